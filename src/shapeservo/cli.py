@@ -1,0 +1,85 @@
+"""The ``shapeservo`` command line.
+
+Subcommands::
+
+    shapeservo run        one closed-loop episode on the default scene, with a report
+    shapeservo figure     figures of the method (``saturation``: the paper's Fig. 1)
+    shapeservo perf       micro-benchmarks: ``control``, ``world``, ``perception``
+    shapeservo bench      controllers side by side over many targets
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from shapeservo.errors import ShapeServoError
+
+
+def _perf(args: argparse.Namespace) -> int:
+    json_path = Path(args.json) if args.json else None
+    runners: dict[str, Callable[..., Any]] = {}
+    if args.what == "control":
+        from shapeservo.perf import perf_control
+
+        runners["control"] = perf_control
+    elif args.what == "world":
+        from shapeservo.sim.perf import perf_world
+
+        runners["world"] = perf_world
+    elif args.what == "perception":
+        from shapeservo.perception.perf import perf_perception
+
+        runners["perception"] = perf_perception
+    runners[args.what](json_path=json_path)
+    return 0
+
+
+def _figure(args: argparse.Namespace) -> int:
+    from shapeservo.report.figures import saturation_figure
+
+    out = saturation_figure(Path(args.out))
+    print(f"wrote {out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of the ``shapeservo`` command."""
+    parser = argparse.ArgumentParser(prog="shapeservo", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    fig = sub.add_parser("figure", help="draw a figure of the method")
+    fig.add_argument("name", choices=["saturation"], help="which figure")
+    fig.add_argument("--out", required=True, help="output image file (PNG, PDF, SVG)")
+    fig.set_defaults(func=_figure)
+
+    perf = sub.add_parser("perf", help="micro-benchmarks (print a table, optionally write JSON)")
+    perf.add_argument("what", choices=["control", "world", "perception"])
+    perf.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    perf.set_defaults(func=_perf)
+
+    try:
+        from shapeservo.experiments.cli import add_subcommands
+    except ImportError:  # pragma: no cover - only while the closed loop is being built
+        pass
+    else:
+        add_subcommands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``shapeservo`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ShapeServoError as exc:
+        print(f"shapeservo: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
