@@ -8,7 +8,9 @@ from numpy.typing import ArrayLike, NDArray
 from shapeservo.errors import ConfigError, LimitError, ShapeError
 
 
-def as_vector(x: ArrayLike, name: str, size: int | None = None, finite: bool = True) -> NDArray[np.float64]:
+def as_vector(
+    x: ArrayLike, name: str, size: int | None = None, finite: bool = True
+) -> NDArray[np.float64]:
     """Return ``x`` as a 1-D float64 array, or raise :class:`ShapeError` naming ``name``."""
     try:
         a = np.asarray(x, dtype=np.float64)
@@ -24,7 +26,10 @@ def as_vector(x: ArrayLike, name: str, size: int | None = None, finite: bool = T
 
 
 def as_matrix(
-    x: ArrayLike, name: str, shape: tuple[int | None, int | None] = (None, None), finite: bool = True
+    x: ArrayLike,
+    name: str,
+    shape: tuple[int | None, int | None] = (None, None),
+    finite: bool = True,
 ) -> NDArray[np.float64]:
     """Return ``x`` as a 2-D float64 array of the given shape (``None`` = any)."""
     try:
@@ -41,7 +46,9 @@ def as_matrix(
     return a
 
 
-def check_limits(u_min: ArrayLike, u_max: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def check_limits(
+    u_min: ArrayLike, u_max: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Validate per-joint asymmetric limits ``u_min < 0 < u_max`` and return float64 copies."""
     lo = as_vector(u_min, "u_min")
     hi = as_vector(u_max, "u_max")

@@ -1,0 +1,26 @@
+"""Shape controllers acting through an estimated deformation Jacobian.
+
+==============  ===================================================================
+``smc``         the paper's integral SMC (erf saturation + anti-windup by default)
+``classic``     proportional baseline ``v = -lambda J_hat^+ e`` (hard clip)
+==============  ===================================================================
+
+:func:`make_controller` builds the named variants used by the CLI and the benchmark.
+"""
+
+from __future__ import annotations
+
+from shapeservo.control.base import ControllerConfig, ControlOutput, JacobianController
+from shapeservo.control.classic import ClassicConfig, JacobianPController
+from shapeservo.control.smc import ChatteringWarning, IntegralSMC, SMCConfig
+
+__all__ = [
+    "ChatteringWarning",
+    "ClassicConfig",
+    "ControlOutput",
+    "ControllerConfig",
+    "IntegralSMC",
+    "JacobianController",
+    "JacobianPController",
+    "SMCConfig",
+]

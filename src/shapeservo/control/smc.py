@@ -1,0 +1,169 @@
+"""The paper's integral sliding mode controller (eq. 9) with anti-windup and an adaptive gain.
+
+One step, in order (see docs/paper-notes.md, section 7)::
+
+    k = 0:  e1_0 = s_0 - s_d                       (so sigma1(0) = 0: no reaching phase)
+    update J_hat from (s_k - s_{k-1}, u_{k-1})      (the estimator, applied input)
+    e1     = s - s_d
+    sigma1 = e1 - e1_0 + I1
+    Theta1 = -eta1 phi_eps1(||sigma1||) sigma1
+    v      = pinv_damped(J_hat) (s_d_dot - lambda1 e1 - k1 sigma1 + Theta1)
+    u      = g(v), clipped again to the limits     (u = 0 and a fault if not finite)
+    eta1  <- exact leaky step, capped at eta1_max
+    I1    <- I1 + dt (lambda1 e1 - a J_hat (u - v))  (a = 1: anti-windup, a = 0: the paper)
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from shapeservo._validate import check_positive
+from shapeservo.control.base import ControllerConfig, JacobianController, check_p_le_q
+from shapeservo.estimation.base import JacobianEstimator
+from shapeservo.robust import adaptive_gain_step, phi
+
+__all__ = ["ChatteringWarning", "IntegralSMC", "SMCConfig"]
+
+
+class ChatteringWarning(UserWarning):
+    """The discrete chattering condition ``dt (k1 + eta1_max / eps1) <= 1`` is violated."""
+
+
+@dataclass(frozen=True)
+class SMCConfig(ControllerConfig):
+    """Gains of the integral SMC. Defaults ``k1 = lambda1 = 1`` reproduce the paper.
+
+    Attributes
+    ----------
+    k1 : float
+        Sliding-surface gain, 1/s.
+    lambda1 : float
+        Error gain in the integral surface, 1/s (on sigma1 = 0 the error decays at this rate).
+    eps1 : float
+        Boundary layer of the robust term (feature units); ~1-5 % of a typical ``||e1(0)||``.
+    gamma1 : float
+        Leakage of the adaptive gain, 1/s.
+    eta1_max : float
+        Cap on the adaptive gain (feature units / s). The default 1.0 keeps the discrete
+        chattering condition ``dt (k1 + eta1_max / eps1) <= 1`` at 30 Hz with ``eps1 = 0.05``.
+    eta1_0 : float
+        Initial adaptive gain.
+    anti_windup : bool
+        ``True`` (default): the integral subtracts ``J_hat (u - v)`` so the saturation deficit
+        does not wind it up. ``False``: the paper's surface.
+    """
+
+    k1: float = 1.0
+    lambda1: float = 1.0
+    eps1: float = 0.05
+    gamma1: float = 0.5
+    eta1_max: float = 1.0
+    eta1_0: float = 0.0
+    anti_windup: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("k1", "lambda1", "gamma1", "eta1_max", "eta1_0"):
+            check_positive(getattr(self, name), name, allow_zero=True)
+        check_positive(self.eps1, "eps1")
+        if self.eta1_0 > self.eta1_max:
+            raise ValueError(f"eta1_0 = {self.eta1_0} exceeds eta1_max = {self.eta1_max}")
+        if self.chattering_number > 1.0:
+            warnings.warn(
+                f"dt (k1 + eta1_max / eps1) = {self.chattering_number:.3g} > 1: the discrete "
+                "loop will chatter once the adaptive gain grows; lower eta1_max or raise eps1",
+                ChatteringWarning,
+                stacklevel=3,
+            )
+
+    @property
+    def chattering_number(self) -> float:
+        """``dt (k1 + eta1_max / eps1)``; must be <= 1 for a chattering-free discrete loop."""
+        return self.dt * (self.k1 + self.eta1_max / self.eps1)
+
+
+class IntegralSMC(JacobianController):
+    """Integral sliding mode shape controller (the paper's eq. 9, corrected; see module doc).
+
+    Parameters
+    ----------
+    config : SMCConfig
+        Limits, period, saturation and gains.
+    estimator : JacobianEstimator
+        Online Jacobian estimator (the paper's law by default, see
+        :func:`shapeservo.estimation.make_estimator`). Needs ``p <= q``.
+
+    Attributes (state, after each step)
+    -----------------------------------
+    sigma1 : ndarray (p,)
+        Sliding variable, feature units.
+    eta1 : float
+        Adaptive gain.
+    I1 : ndarray (p,)
+        Integral part of the surface.
+    """
+
+    name: ClassVar[str] = "smc"
+    config: SMCConfig
+
+    def __init__(self, config: SMCConfig, estimator: JacobianEstimator) -> None:
+        check_p_le_q(estimator.p, estimator.q)
+        super().__init__(config, estimator)
+        self._a = 1.0 if config.anti_windup else 0.0
+
+    def _reset_law(self, s0: NDArray[np.float64]) -> None:
+        self.e1_0 = s0 - self.s_d
+        self.I1 = np.zeros(self.p)
+        self.sigma1 = np.zeros(self.p)
+        self.theta1 = np.zeros(self.p)
+        self.eta1 = float(self.config.eta1_0)
+
+    def _retarget(self) -> None:
+        # Restart the surface at the current error so sigma1 is 0 again.
+        self.e1_0 = self.s_last - self.s_d
+        self.I1 = np.zeros(self.p)
+
+    def _command(
+        self,
+        e1: NDArray[np.float64],
+        s_d_dot: NDArray[np.float64],
+        pinv: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        c = self.config
+        v, self.sigma1, self.theta1, self._r = _smc_command(
+            e1, self.e1_0, self.I1, self.eta1, c.eps1, c.k1, c.lambda1, s_d_dot, pinv
+        )
+        return v
+
+    def _after(
+        self, e1: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]
+    ) -> None:
+        c = self.config
+        self.eta1 = adaptive_gain_step(self.eta1, self._r, c.gamma1, c.eps1, c.dt, c.eta1_max)
+        self.I1 = _smc_integral(self.I1, e1, u, v, self.estimator._J, c.lambda1, self._a, c.dt)
+
+
+@numba.njit(cache=True)
+def _smc_command(e1, e1_0, I1, eta1, eps1, k1, lambda1, s_d_dot, pinv):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """sigma1 = e1 - e1_0 + I1; Theta1 = -eta1 phi(|sigma1|) sigma1; v = pinv (...)."""
+    sigma1 = e1 - e1_0 + I1
+    r = math.sqrt(np.dot(sigma1, sigma1))
+    theta1 = (-eta1 * phi(r, eps1)) * sigma1
+    v = pinv @ (s_d_dot - lambda1 * e1 - k1 * sigma1 + theta1)
+    return v, sigma1, theta1, r
+
+
+@numba.njit(cache=True)
+def _smc_integral(I1, e1, u, v, J, lambda1, a, dt):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """I1 + dt (lambda1 e1 - a J (u - v))."""
+    drive = lambda1 * e1
+    if a != 0.0:
+        drive = drive - a * (J @ (u - v))
+    return I1 + dt * drive

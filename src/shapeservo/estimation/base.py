@@ -1,0 +1,187 @@
+"""The interface every Jacobian estimator implements, with the shared safeguards.
+
+An estimator keeps ``J_hat`` (p x q, feature units per rad) and is fed, once per control
+period, the new feature vector ``s_k`` and the input *applied* over the previous period
+``u_{k-1}`` (rad/s) -- never the commanded one, since only the applied input caused the change.
+The base class handles the bookkeeping common to all laws:
+
+- the first call only stores ``s_0``;
+- a dead-zone: when ``||u_{k-1}|| < deadzone`` nothing is learned (no excitation);
+- a rejected update (non-finite result) leaves ``J_hat`` unchanged and is counted;
+- a cap on the Frobenius norm ``||J_hat||_F <= frobenius_cap``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from shapeservo._kernels import all_finite
+from shapeservo._validate import as_matrix, check_positive
+from shapeservo.errors import ConfigError
+
+__all__ = ["JacobianEstimator", "UpdateInfo"]
+
+
+@dataclass(frozen=True, slots=True)
+class UpdateInfo:
+    """What one :meth:`JacobianEstimator.update` call did.
+
+    Attributes
+    ----------
+    updated : bool
+        ``J_hat`` changed.
+    reason : str
+        ``"updated"``, ``"first"`` (stored s_0), ``"deadzone"``, ``"rejected"`` (non-finite
+        input or result) or ``"capped"`` (updated, then scaled to the Frobenius cap).
+    """
+
+    updated: bool
+    reason: str
+
+
+_FIRST = UpdateInfo(False, "first")
+_REJECTED = UpdateInfo(False, "rejected")
+_DEADZONE = UpdateInfo(False, "deadzone")
+_UPDATED = UpdateInfo(True, "updated")
+_CAPPED = UpdateInfo(True, "capped")
+
+
+class JacobianEstimator(ABC):
+    """Online estimate of the deformation Jacobian ``J`` with ``ds/dt = J u``.
+
+    Parameters
+    ----------
+    n_features : int
+        ``p``, the number of shape features.
+    n_joints : int
+        ``q``, the number of joints (inputs).
+    dt : float
+        Control period, s.
+    deadzone : float
+        No update while ``||u_{k-1}|| < deadzone`` (rad/s). A good value is ~2 % of the
+        smallest joint limit, more with noisy features.
+    frobenius_cap : float
+        Upper bound on ``||J_hat||_F`` (feature units per rad).
+    """
+
+    name: ClassVar[str] = "base"
+    #: Whether :meth:`update` uses the commanded ``v_{k-1}`` (the paper's literal law does).
+    needs_command: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        n_features: int,
+        n_joints: int,
+        *,
+        dt: float,
+        deadzone: float = 1e-3,
+        frobenius_cap: float = 1e4,
+    ) -> None:
+        if int(n_features) < 1 or int(n_joints) < 1:
+            raise ConfigError(
+                f"n_features and n_joints must be >= 1, got {n_features} and {n_joints}"
+            )
+        self.p = int(n_features)
+        self.q = int(n_joints)
+        self.dt = check_positive(dt, "dt")
+        self.deadzone = check_positive(deadzone, "deadzone", allow_zero=True)
+        self.frobenius_cap = check_positive(frobenius_cap, "frobenius_cap")
+        self._J = np.zeros((self.p, self.q))
+        self._s_prev: NDArray[np.float64] | None = None
+        self.n_updates = 0
+        self.n_rejected = 0
+        self.n_deadzone = 0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def J(self) -> NDArray[np.float64]:
+        """Current estimate ``J_hat`` (p x q), read-only view."""
+        view = self._J.view()
+        view.setflags(write=False)
+        return view
+
+    def reset(self, J0: ArrayLike) -> None:
+        """Start again from the estimate ``J0`` (p x q); forget the stored features."""
+        J0 = as_matrix(J0, "J0", (self.p, self.q))
+        self._J = J0.copy()
+        self._s_prev = None
+        self.n_updates = self.n_rejected = self.n_deadzone = 0
+        self._reset_law()
+
+    def _reset_law(self) -> None:  # noqa: B027 - optional hook
+        """Reset the law's own state (covariances, integrals). Override when there is any."""
+
+    # ------------------------------------------------------------------ update
+    def update(
+        self,
+        s: NDArray[np.float64],
+        u_prev: NDArray[np.float64] | None,
+        v_prev: NDArray[np.float64] | None = None,
+    ) -> UpdateInfo:
+        """Feed the new features ``s_k`` and the input applied since the last call.
+
+        Never raises on bad values: non-finite or wrongly shaped data is rejected and
+        ``J_hat`` is left unchanged.
+
+        Parameters
+        ----------
+        s : ndarray, shape (p,)
+            Features now (feature units).
+        u_prev : ndarray, shape (q,) or None
+            Applied joint velocity over the last period (rad/s); ``None`` on the first call.
+        v_prev : ndarray, shape (q,), optional
+            Commanded joint velocity over the last period (used only by the literal law).
+        """
+        s = np.asarray(s, dtype=np.float64)
+        if s.shape != (self.p,) or not all_finite(s):
+            self.n_rejected += 1
+            return _REJECTED
+        s_prev, self._s_prev = self._s_prev, s.copy()
+        if s_prev is None or u_prev is None:
+            self._first(s)
+            return _FIRST
+        u = np.asarray(u_prev, dtype=np.float64)
+        if u.shape != (self.q,) or not all_finite(u):
+            self.n_rejected += 1
+            return _REJECTED
+        y = (s - s_prev) / self.dt
+        if float(u @ u) < self.deadzone * self.deadzone:
+            self.n_deadzone += 1
+            self._skip(y)
+            return _DEADZONE
+        if v_prev is not None:
+            v_prev = np.asarray(v_prev, dtype=np.float64)
+            if v_prev.shape != (self.q,) or not all_finite(v_prev):
+                v_prev = None
+        new = self._law(y, u, v_prev)
+        if new is None or not all_finite(new):
+            self.n_rejected += 1
+            return _REJECTED
+        norm2 = float(np.vdot(new, new))
+        info = _UPDATED
+        if norm2 > self.frobenius_cap * self.frobenius_cap:
+            new = new * (self.frobenius_cap / np.sqrt(norm2))
+            info = _CAPPED
+        self._J = new
+        self.n_updates += 1
+        return info
+
+    def _first(self, s: NDArray[np.float64]) -> None:  # noqa: B027 - optional hook
+        """Hook called with ``s_0`` on the first update."""
+
+    def _skip(self, y: NDArray[np.float64]) -> None:  # noqa: B027 - optional hook
+        """Hook called when the dead-zone skips an update (``y`` = feature rate, units/s)."""
+
+    @abstractmethod
+    def _law(
+        self, y: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64] | None
+    ) -> NDArray[np.float64] | None:
+        """Return the new ``J_hat`` from the measured feature rate ``y`` and applied ``u``."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(p={self.p}, q={self.q}, dt={self.dt})"

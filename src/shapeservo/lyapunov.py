@@ -1,0 +1,150 @@
+"""A Lyapunov monitor: log ``V(t)`` on a run and check the bound of the paper's section 6.
+
+With ``V = 1/2 ||sigma1||^2 + 1/2 ||sigma2||^2 + 1/2 (eta1_hat - eta1)^2 + 1/2 (eta2_hat - eta2)^2``
+(``eta_i`` the true bound of the lumped disturbance ``d_i`` on ``sigma_i' = -k_i sigma_i + Theta_i
++ d_i``), the proof gives::
+
+    V(t) <= V(0) e^{-a t} + (b / a) (1 - e^{-a t})
+    a = min(2 k1, 2 k2, gamma1, gamma2)       (= min(2, gamma1, gamma2) for unit gains)
+    b = gamma1 eta1^2 / 2 + gamma2 eta2^2 / 2 + delta (eta1 eps1 + eta2 eps2),  delta = W(1/e)
+
+The bound is loose; it is a consistency check on logged runs, not a performance claim. On a
+logged run ``eta_i`` is measured as ``sup ||d_i||`` with ``d_i`` recovered from the logged
+sliding variables by finite differences. Without the paper's Jacobian law (no ``sigma2``),
+the second terms are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from shapeservo._validate import check_positive
+from shapeservo.robust import LEMMA1_DELTA, phi
+
+__all__ = ["LyapunovCheck", "LyapunovMonitor"]
+
+
+@dataclass(frozen=True)
+class LyapunovCheck:
+    """Result of :meth:`LyapunovMonitor.check`.
+
+    Attributes
+    ----------
+    t : ndarray (n,)
+        Times, s.
+    V : ndarray (n,)
+        Logged Lyapunov function.
+    bound : ndarray (n,)
+        The section-6 bound.
+    holds : bool
+        ``V <= bound`` at every logged step (with a relative tolerance of 1e-9).
+    eta1, eta2 : float
+        Measured disturbance bounds ``sup ||d_i||``.
+    margin : float
+        ``min(bound - V)``.
+    """
+
+    t: NDArray[np.float64]
+    V: NDArray[np.float64]
+    bound: NDArray[np.float64]
+    holds: bool
+    eta1: float
+    eta2: float
+    margin: float
+
+
+class LyapunovMonitor:
+    """Logs the sliding variables and adaptive gains of a run and checks the bound.
+
+    Parameters
+    ----------
+    dt : float
+        Control period, s.
+    k1, gamma1, eps1 : float
+        Controller gains (see :class:`~shapeservo.control.SMCConfig`).
+    k2, gamma2, eps2 : float, optional
+        Jacobian-law gains; omit when the estimator has no sliding variable.
+    """
+
+    def __init__(
+        self,
+        dt: float,
+        *,
+        k1: float,
+        gamma1: float,
+        eps1: float,
+        k2: float | None = None,
+        gamma2: float | None = None,
+        eps2: float | None = None,
+    ) -> None:
+        self.dt = check_positive(dt, "dt")
+        self.k1, self.gamma1, self.eps1 = k1, gamma1, eps1
+        self.has2 = k2 is not None and gamma2 is not None and eps2 is not None
+        self.k2, self.gamma2, self.eps2 = k2, gamma2, eps2
+        self._sigma1: list[NDArray[np.float64]] = []
+        self._sigma2: list[NDArray[np.float64]] = []
+        self._eta1: list[float] = []
+        self._eta2: list[float] = []
+
+    def record(
+        self,
+        sigma1: ArrayLike,
+        eta1: float,
+        sigma2: ArrayLike | None = None,
+        eta2: float | None = None,
+    ) -> None:
+        """Log one step (call after each controller step)."""
+        self._sigma1.append(np.array(sigma1, dtype=np.float64))
+        self._eta1.append(float(eta1))
+        if self.has2:
+            self._sigma2.append(np.array(sigma2, dtype=np.float64))
+            self._eta2.append(float(eta2 if eta2 is not None else 0.0))
+
+    def __len__(self) -> int:
+        return len(self._sigma1)
+
+    @staticmethod
+    def _disturbance(
+        sig: NDArray[np.float64], eta: NDArray[np.float64], k: float, eps: float, dt: float
+    ) -> float:
+        """``sup ||d||`` with ``d_k = (sigma_{k+1} - sigma_k)/dt + k sigma_k - Theta_k``."""
+        if len(sig) < 2:
+            return 0.0
+        theta = np.array(
+            [-e * phi(float(np.linalg.norm(s)), eps) * s for s, e in zip(sig, eta, strict=True)]
+        )
+        d = np.diff(sig, axis=0) / dt + k * sig[:-1] - theta[:-1]
+        return float(np.max(np.linalg.norm(d, axis=1)))
+
+    def check(self) -> LyapunovCheck:
+        """Compute ``V``, the bound and whether it holds over the logged run."""
+        s1 = np.array(self._sigma1)
+        e1 = np.array(self._eta1)
+        n = len(s1)
+        t = np.arange(n) * self.dt
+        eta1 = self._disturbance(s1, e1, self.k1, self.eps1, self.dt)
+        V = 0.5 * np.sum(s1 * s1, axis=1) + 0.5 * (e1 - eta1) ** 2
+        a = min(2.0 * self.k1, self.gamma1)
+        b = 0.5 * self.gamma1 * eta1**2 + LEMMA1_DELTA * eta1 * self.eps1
+        eta2 = 0.0
+        if self.has2:
+            assert self.k2 is not None and self.gamma2 is not None and self.eps2 is not None
+            s2 = np.array(self._sigma2)
+            e2 = np.array(self._eta2)
+            eta2 = self._disturbance(s2, e2, self.k2, self.eps2, self.dt)
+            V = V + 0.5 * np.sum(s2 * s2, axis=1) + 0.5 * (e2 - eta2) ** 2
+            a = min(a, 2.0 * self.k2, self.gamma2)
+            b += 0.5 * self.gamma2 * eta2**2 + LEMMA1_DELTA * eta2 * self.eps2
+        if a > 0:
+            decay = np.exp(-a * t)
+            bound = V[0] * decay + (b / a) * (1.0 - decay)
+        else:
+            bound = V[0] + b * t
+        slack = bound - V
+        holds = bool(np.all(slack >= -1e-9 * np.maximum(1.0, np.abs(bound))))
+        return LyapunovCheck(
+            t=t, V=V, bound=bound, holds=holds, eta1=eta1, eta2=eta2, margin=float(slack.min())
+        )
