@@ -73,7 +73,7 @@ class Saturation:
         return int(self.u_min.size)
 
     def level(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Saturation level ``m_i`` (rad/s, > 0): ``u_max,i`` where ``v_i >= 0``, else ``-u_min,i``."""
+        """Saturation level ``m_i`` (rad/s): ``u_max,i`` where ``v_i >= 0``, else ``-u_min,i``."""
         return np.where(v >= 0.0, self.u_max, -self.u_min)
 
     def __call__(self, v: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -168,7 +168,7 @@ class JacobianController(ABC):
     ) -> NDArray[np.float64]:
         """Designed velocity ``v`` (rad/s) from the error and ``J_hat^+``."""
 
-    def _after(
+    def _after(  # noqa: B027 - optional hook
         self, e1: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]
     ) -> None:
         """Hook: update the law's state once ``u`` (applied) and ``v`` are known."""
