@@ -1,0 +1,320 @@
+"""MJCF (MuJoCo XML) of the default scene, generated from a :class:`WorldConfig`.
+
+The arm bodies are built from the UR5e standard DH parameters at the home configuration
+``q0`` (every joint has ``ref = q0[i]``, so MuJoCo's reference pose ``qpos0`` is home). The
+cable is a MuJoCo ``<composite type="cable">`` with the ``mujoco.elasticity.cable`` plugin,
+created inside the gripper body (its first segment is rigid in the gripper). Its initial
+vertices trace a smooth bow from the gripper to the post; with ``flat="true"`` the stress-free
+shape is straight, so the settled shape is the elastic equilibrium under gravity. The far end
+is welded to the post (``cable.end == "post"``) or left free.
+
+Contacts are disabled: the arm is kinematic, the cable hangs clear of the floor and the arm,
+and contact-free physics is both faster and free of stiff contact impulses.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shapeservo.robot.kinematics import dh_transform
+from shapeservo.robot.ur5e import JOINT_NAMES, UR5E
+from shapeservo.sim.config import CameraConfig, WorldConfig
+
+#: Name prefix of the cable composite (bodies are ``cable_B_first`` ... ``cable_B_last``).
+CABLE_PREFIX = "cable_"
+#: Colours (RGBA) of the scene; neutral greys/blues so a hue threshold isolates the cable.
+ARM_RGBA = (0.62, 0.66, 0.74, 1.0)
+JOINT_RGBA = (0.28, 0.32, 0.42, 1.0)
+GRIPPER_RGBA = (0.25, 0.25, 0.28, 1.0)
+POST_RGBA = (0.38, 0.40, 0.45, 1.0)
+FLOOR_RGBA = (0.52, 0.55, 0.60, 1.0)
+
+LINK_RADIUS = 0.038
+#: Rotor inertia of the arm joints (kg m^2): large, so the cable cannot accelerate the arm
+#: within a physics step (its joint positions are then overwritten kinematically anyway).
+ARM_ARMATURE = 100.0
+JOINT_RADIUS = 0.048
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """Names and geometry of a generated scene.
+
+    Attributes
+    ----------
+    xml : str
+        The MJCF text.
+    joint_names : tuple of str
+        The six arm joints, base to wrist.
+    flange_body, tool_site : str
+        Body name of the tool flange (DH frame 6) and site at the gripper end of the cable.
+    post_body : str or None
+        Body the far end is welded to (``None`` when the end is free).
+    vertices : ndarray, shape (n_segments + 1, 3)
+        Initial cable vertices (m, world frame) at the home configuration.
+    tool : ndarray, shape (4, 4)
+        Flange -> gripper (tool) transform.
+    """
+
+    xml: str
+    joint_names: tuple[str, ...]
+    flange_body: str
+    tool_site: str
+    post_body: str | None
+    vertices: NDArray[np.float64]
+    tool: NDArray[np.float64]
+
+
+def tool_transform(tool_length: float) -> NDArray[np.float64]:
+    """Flange -> tool transform: a translation of ``tool_length`` (m) along the flange ``z``."""
+    T = np.eye(4)
+    T[2, 3] = tool_length
+    return T
+
+
+def _fmt(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
+    return " ".join(f"{float(x):.9g}" for x in np.ravel(v))
+
+
+def _mat2quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation matrix -> unit quaternion (w, x, y, z)."""
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).ravel())
+    return q
+
+
+def _polyline_length(p: NDArray[np.float64]) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def resample_polyline(p: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """Resample a polyline (M x D) to ``n`` points equally spaced in arc length."""
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0.0:
+        return np.repeat(p[:1], n, axis=0)
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, p[:, k]) for k in range(p.shape[1])], axis=1)
+
+
+def initial_vertices(
+    start: NDArray[np.float64],
+    end: NDArray[np.float64],
+    length: float,
+    n_segments: int,
+    sag: str = "down",
+) -> NDArray[np.float64]:
+    """Vertices of a smooth bow of arc length ``length`` from ``start`` to ``end`` (m).
+
+    The curve is ``start + tau (end - start) + b sin^2(pi tau) n`` with ``n`` the unit vector
+    of world ``-z`` (``sag="down"``) or ``+z`` orthogonal to the chord; ``b`` is found by
+    bisection so that the ``n_segments``-segment polyline has the requested length. Both end
+    tangents are along the chord.
+    """
+    chord = end - start
+    dist = float(np.linalg.norm(chord))
+    c = chord / dist
+    g = np.array([0.0, 0.0, -1.0 if sag == "down" else 1.0])
+    nrm = g - np.dot(g, c) * c
+    if np.linalg.norm(nrm) < 1e-6:  # vertical chord: bow sideways
+        nrm = np.array([1.0, 0.0, 0.0]) - c[0] * c
+    nrm /= np.linalg.norm(nrm)
+    tau = np.linspace(0.0, 1.0, 2001)[:, None]
+
+    def verts(b: float) -> NDArray[np.float64]:
+        dense = start + tau * chord + b * np.sin(np.pi * tau) ** 2 * nrm
+        return resample_polyline(dense, n_segments + 1)
+
+    lo, hi = 0.0, length
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if _polyline_length(verts(mid)) < length:
+            lo = mid
+        else:
+            hi = mid
+    return verts(0.5 * (lo + hi))
+
+
+def camera_xyaxes(cam: CameraConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Camera ``x`` (image right) and ``y`` (image up) axes in the world frame."""
+    pos, look, up = np.array(cam.position), np.array(cam.lookat), np.array(cam.up)
+    fwd = (look - pos) / np.linalg.norm(look - pos)
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    yax = np.cross(right, fwd)
+    return right, yax
+
+
+def build_scene(config: WorldConfig) -> SceneInfo:
+    """Generate the MJCF of the scene described by ``config``.
+
+    Returns
+    -------
+    SceneInfo
+        The XML and the names/geometry needed to drive and observe it.
+    """
+    cable = config.cable
+    q0 = np.array(config.q0)
+    tool = tool_transform(config.tool_length)
+    T_tool = UR5E.fk(q0, tool)
+    start = T_tool[:3, 3]
+    end = start + np.array(cable.post_offset)
+    verts_world = initial_vertices(start, end, cable.length, cable.n_segments, cable.initial_sag)
+    # Composite vertices are expressed in the frame of the body that holds it (the tool).
+    R, p = T_tool[:3, :3], T_tool[:3, 3]
+    verts_tool = (verts_world - p) @ R
+
+    # --- arm: nested bodies, body k has DH frame k-1 at home and joint k about its z ---
+    lines: list[str] = []
+    ind = "    "
+    depth = 2
+    A_prev = np.eye(4)  # pose of body k relative to body k-1 (at home)
+    for k in range(6):
+        name = JOINT_NAMES[k]
+        pos, quat = A_prev[:3, 3], _mat2quat(A_prev[:3, :3])
+        lines.append(
+            f"{ind * depth}<body name={quoteattr(name)} pos='{_fmt(pos)}' "
+            f"quat='{_fmt(quat)}' gravcomp='1'>"
+        )
+        depth += 1
+        lines.append(
+            f"{ind * depth}<joint name={quoteattr(name)} type='hinge' axis='0 0 1' "
+            f"ref='{q0[k]:.12g}' armature='{ARM_ARMATURE}' damping='0' "
+            f"range='{config.q_min[k]:.12g} {config.q_max[k]:.12g}'/>"
+        )
+        # joint housing along the joint axis
+        lines.append(
+            f"{ind * depth}<geom type='cylinder' size='{JOINT_RADIUS} 0.06' "
+            f"rgba='{_fmt(JOINT_RGBA)}' mass='0.1'/>"
+        )
+        A = dh_transform(q0[k], UR5E.d[k], UR5E.a[k], UR5E.alpha[k])
+        # In body k's frame, frame k is at A(q0) (constant: body k rotates with joint k).
+        p1 = np.array([0.0, 0.0, UR5E.d[k]])
+        p2 = A[:3, 3]
+        for a, b in ((np.zeros(3), p1), (p1, p2)):
+            if np.linalg.norm(b - a) > 1e-6:
+                lines.append(
+                    f"{ind * depth}<geom type='capsule' fromto='{_fmt(a)} {_fmt(b)}' "
+                    f"size='{LINK_RADIUS}' rgba='{_fmt(ARM_RGBA)}' mass='0.1'/>"
+                )
+        A_prev = A
+    # flange (DH frame 6) with the gripper and the cable
+    pos, quat = A_prev[:3, 3], _mat2quat(A_prev[:3, :3])
+    lines.append(
+        f"{ind * depth}<body name='flange' pos='{_fmt(pos)}' quat='{_fmt(quat)}' gravcomp='1'>"
+    )
+    depth += 1
+    tl = config.tool_length
+    gl = max(tl, 0.02)
+    lines.append(
+        f"{ind * depth}<geom type='box' pos='0 0 {gl / 2:.6g}' size='0.03 0.045 {gl / 2:.6g}' "
+        f"rgba='{_fmt(GRIPPER_RGBA)}' mass='0.1'/>"
+    )
+    lines.append(f"{ind * depth}<body name='tool' pos='0 0 {tl:.9g}' gravcomp='1'>")
+    depth += 1
+    lines.append(f"{ind * depth}<site name='tool_site' size='0.005' group='5'/>")
+    lines.append(_cable_xml(config, verts_tool, ind * depth))
+    for _ in range(8):
+        depth -= 1
+        lines.append(f"{ind * depth}</body>")
+    arm_xml = "\n".join(lines)
+
+    # --- post ---
+    post_xml = ""
+    equality_xml = ""
+    post_body = None
+    if cable.end == "post":
+        post_body = "post"
+        h = float(end[2])
+        last_dir = verts_world[-1] - verts_world[-2]
+        last_dir /= np.linalg.norm(last_dir)
+        post_xml = (
+            f"    <body name='post' pos='{_fmt(end)}'>\n"
+            f"      <geom type='cylinder' pos='{_fmt(0.03 * last_dir - [0, 0, h / 2])}' "
+            f"size='0.02 {max(h / 2 - 0.02, 0.01):.6g}' rgba='{_fmt(POST_RGBA)}'/>\n"
+            f"      <geom type='box' pos='{_fmt(0.03 * last_dir)}' size='0.03 0.03 0.03' "
+            f"rgba='{_fmt(POST_RGBA)}'/>\n"
+            "    </body>"
+        )
+        equality_xml = (
+            "  <equality>\n"
+            f"    <weld name='post_clamp' body1='{CABLE_PREFIX}B_last' body2='post' "
+            "solref='0.01 1'/>\n"
+            "  </equality>"
+        )
+
+    cams_xml = []
+    for cam in config.cameras:
+        xa, ya = camera_xyaxes(cam)
+        cams_xml.append(
+            f"    <camera name={quoteattr(cam.name)} pos='{_fmt(cam.position)}' "
+            f"xyaxes='{_fmt(xa)} {_fmt(ya)}' fovy='{cam.fovy:.9g}'/>"
+        )
+    offw = max(c.width for c in config.cameras)
+    offh = max(c.height for c in config.cameras)
+
+    xml = f"""<mujoco model="shapeservo_cable_world">
+  <compiler angle="radian" autolimits="true"/>
+  <extension>
+    <plugin plugin="mujoco.elasticity.cable"/>
+  </extension>
+  <option timestep="{config.timestep:.9g}" integrator="implicitfast"
+          gravity="0 0 {-config.gravity:.9g}">
+    <flag contact="disable" energy="disable"/>
+  </option>
+  <visual>
+    <global offwidth="{offw}" offheight="{offh}"/>
+    <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0.05 0.05 0.05"/>
+    <rgba haze="0 0 0 0" fog="0 0 0 0"/>
+  </visual>
+  <worldbody>
+    <light directional="true" pos="0 0 3" dir="0 0.3 -1" castshadow="false"
+           diffuse="0.35 0.35 0.35" specular="0 0 0"/>
+    <geom name="floor" type="plane" size="2 2 0.5" rgba="{_fmt(FLOOR_RGBA)}"/>
+    <geom name="robot_base" type="cylinder" pos="0 0 0.04" size="0.07 0.04"
+          rgba="{_fmt(JOINT_RGBA)}"/>
+{chr(10).join(cams_xml)}
+{arm_xml}
+{post_xml}
+  </worldbody>
+{equality_xml}
+</mujoco>
+"""
+    return SceneInfo(
+        xml=xml,
+        joint_names=JOINT_NAMES,
+        flange_body="flange",
+        tool_site="tool_site",
+        post_body=post_body,
+        vertices=verts_world,
+        tool=tool,
+    )
+
+
+def _cable_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: str) -> str:
+    cable = config.cable
+    seg = cable.segment_length
+    r = cable.radius
+    volume = math.pi * r * r * seg + 4.0 / 3.0 * math.pi * r**3  # MuJoCo's capsule volume
+    mass_seg = cable.mass / cable.n_segments
+    density = mass_seg / volume
+    vtx = "\n".join(f"{ind}    {_fmt(v)}" for v in verts_tool)
+    return f"""{ind}<composite prefix="{CABLE_PREFIX}" type="cable" initial="none" vertex="
+{vtx}">
+{ind}  <plugin plugin="mujoco.elasticity.cable">
+{ind}    <config key="twist" value="{cable.shear_modulus:.9g}"/>
+{ind}    <config key="bend" value="{cable.young_modulus:.9g}"/>
+{ind}    <config key="flat" value="true"/>
+{ind}    <config key="vmax" value="0"/>
+{ind}  </plugin>
+{ind}  <joint kind="main" damping="{cable.damping:.9g}" armature="{cable.armature:.9g}"/>
+{ind}  <geom type="capsule" size="{r:.9g}" rgba="{_fmt(cable.rgba)}" density="{density:.9g}"/>
+{ind}</composite>"""

@@ -1,0 +1,489 @@
+"""The simulated world: a kinematic UR5e holding an elastic cable, watched by cameras.
+
+Execution model (as in the paper): the commanded joint velocity is executed exactly. Each
+``step(u, dt)`` runs ``n = ceil(dt / timestep)`` physics substeps of ``h = dt / n``; in every
+substep the arm joints are set kinematically, ``q <- q + u h`` with joint velocity ``u``, and
+MuJoCo integrates the cable, which reacts physically (elastic rod, gravity, damping, clamp).
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import weakref
+from types import TracebackType
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from shapeservo._validate import as_vector, check_positive
+from shapeservo.errors import ConfigError, SimulationError
+from shapeservo.robot.kinematics import dh_transform
+from shapeservo.robot.ur5e import UR5E
+from shapeservo.sim import camera as cam
+from shapeservo.sim.config import WorldConfig
+from shapeservo.sim.scene import CABLE_PREFIX, SceneInfo, build_scene, resample_polyline
+
+#: Largest cable joint speed (rad/s) considered physical; above it the run is declared unstable.
+MAX_CABLE_SPEED = 500.0
+
+
+def _close_renderers(renderers: dict[tuple[int, int], mujoco.Renderer]) -> None:
+    for r in renderers.values():
+        r.close()
+    renderers.clear()
+
+
+def _tool_position(q: NDArray[np.float64], tool_length: float) -> NDArray[np.float64]:
+    """Fast (unvalidated) UR5e forward kinematics of the tool point (m)."""
+    T = np.eye(4)
+    for i in range(6):
+        T = T @ dh_transform(q[i], UR5E.d[i], UR5E.a[i], UR5E.alpha[i])
+    return T[:3, 3] + tool_length * T[:3, 2]
+
+
+class CableWorld:
+    """A MuJoCo scene of a UR5e-like arm holding an elastic cable (see module docstring).
+
+    Parameters
+    ----------
+    config : WorldConfig, optional
+        The scene; ``WorldConfig()`` when omitted.
+
+    Attributes
+    ----------
+    config : WorldConfig
+        The configuration (frozen).
+    model, data : mujoco.MjModel, mujoco.MjData
+        The MuJoCo model and state (exposed for inspection; prefer the methods).
+    scene : SceneInfo
+        The generated MJCF and names.
+    n_clipped_steps : int
+        Number of :meth:`step` calls whose command exceeded the velocity limits (clipped).
+    clip_counts : ndarray of int, shape (6,)
+        Per-joint number of clipped commands.
+    n_position_limited : int
+        Number of physics substeps in which a joint was stopped at a position limit.
+    n_reach_limited : int
+        Number of physics substeps in which the reach guard stopped the arm (see
+        ``CableConfig.max_stretch``).
+    rng : numpy.random.Generator
+        Generator seeded by :meth:`reset` (used for the start perturbation).
+
+    Notes
+    -----
+    The world is deterministic: the same configuration, seed and command sequence give
+    bit-identical trajectories. It is a context manager; ``close()`` frees the renderers.
+    """
+
+    def __init__(self, config: WorldConfig | None = None) -> None:
+        if config is None:
+            config = WorldConfig()
+        if not isinstance(config, WorldConfig):
+            raise ConfigError(f"config must be a WorldConfig, got {type(config).__name__}")
+        self.config = config
+        self.scene: SceneInfo = build_scene(config)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
+        except ValueError as exc:  # pragma: no cover - a bug in the generator
+            raise ConfigError(f"MuJoCo rejected the generated scene: {exc}") from exc
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in self.scene.joint_names])
+        self._vadr = np.array([m.jnt_dofadr[m.joint(n).id] for n in self.scene.joint_names])
+        arm = set(self._vadr.tolist())
+        self._cable_dofs = np.array([i for i in range(m.nv) if i not in arm], dtype=int)
+        self._cable_bodies = np.array(
+            [i for i in range(m.nbody) if m.body(i).name.startswith(CABLE_PREFIX + "B_")]
+        )
+        if self._cable_bodies.size != config.cable.n_segments:  # pragma: no cover
+            raise SimulationError(
+                f"expected {config.cable.n_segments} cable bodies, found {self._cable_bodies.size}"
+            )
+        self._last_geom = int(np.flatnonzero(m.geom_bodyid == self._cable_bodies[-1])[0])
+        self._tool_site = m.site(self.scene.tool_site).id
+        self._cam_ids = {c.name: m.camera(c.name).id for c in config.cameras}
+        self._u_min = np.array(config.u_min)
+        self._u_max = np.array(config.u_max)
+        self._q_min = np.array(config.q_min)
+        self._q_max = np.array(config.q_max)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        # Free GL contexts before interpreter teardown even if close() is never called.
+        self._finalizer = weakref.finalize(self, _close_renderers, self._renderers)
+        self._closed = False
+        self._home_state: NDArray[np.float64] | None = None
+        self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._time = 0.0
+        self.n_clipped_steps = 0
+        self.clip_counts = np.zeros(6, dtype=int)
+        self.n_position_limited = 0
+        self.n_reach_limited = 0
+        self._post: NDArray[np.float64] | None = None
+        if config.cable.end == "post":
+            self._post = self.scene.vertices[-1].copy()
+            self._max_reach = config.cable.max_stretch * config.cable.length
+        self.rng = np.random.default_rng(None)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def q(self) -> NDArray[np.float64]:
+        """Joint positions (rad), shape (6,); a copy."""
+        return self.data.qpos[self._qadr].copy()
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s) since the end of the last :meth:`reset`."""
+        return self._time
+
+    def velocity_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Per-joint ``(u_min, u_max)`` (rad/s); copies."""
+        return self._u_min.copy(), self._u_max.copy()
+
+    def position_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Per-joint ``(q_min, q_max)`` (rad); copies."""
+        return self._q_min.copy(), self._q_max.copy()
+
+    # ---------------------------------------------------------------- running
+    def reset(self, seed: int | None = None) -> None:
+        """Put the arm at home (``q0``, perturbed when ``config.reset_noise > 0``) and settle.
+
+        The cable starts from its initial bow and is simulated at rest for
+        ``config.settle_time`` seconds. Afterwards ``time == 0`` and the clip counters are
+        zero. The settled home state is cached, so later resets without noise are cheap and
+        bit-identical to the first.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Seeds :attr:`rng` (the start perturbation).
+        """
+        self._check_open()
+        self.rng = np.random.default_rng(seed)
+        m, d = self.model, self.data
+        if self._home_state is None:
+            mujoco.mj_resetData(m, d)
+            mujoco.mj_forward(m, d)
+            self.settle(self.config.settle_time)
+            self._home_state = np.empty(mujoco.mj_stateSize(m, self._state_spec))
+            mujoco.mj_getState(m, d, self._home_state, self._state_spec)
+        else:
+            mujoco.mj_setState(m, d, self._home_state, self._state_spec)
+            mujoco.mj_forward(m, d)
+        if self.config.reset_noise > 0.0:
+            r = self.config.reset_noise
+            q = np.clip(
+                np.array(self.config.q0) + self.rng.uniform(-r, r, size=6), self._q_min, self._q_max
+            )
+            self.move_to(q)
+            self.settle(self.config.settle_time)
+        self._time = 0.0
+        self.n_clipped_steps = 0
+        self.clip_counts[:] = 0
+        self.n_position_limited = 0
+        self.n_reach_limited = 0
+
+    def step(self, u: ArrayLike, dt: float | None = None) -> None:
+        """Execute joint velocity ``u`` (rad/s) for ``dt`` seconds.
+
+        The command is clipped to ``[u_min, u_max]`` (counted in :attr:`n_clipped_steps`
+        and :attr:`clip_counts`); a joint reaching a position limit stops there (counted in
+        :attr:`n_position_limited`). Otherwise ``q(t + dt) = q(t) + u dt`` exactly.
+
+        Parameters
+        ----------
+        u : array_like, shape (6,)
+            Joint velocity (rad/s).
+        dt : float, optional
+            Duration (s); ``config.dt`` when omitted.
+
+        Raises
+        ------
+        ShapeError
+            If ``u`` is not 6 finite numbers.
+        SimulationError
+            If the physics becomes unstable.
+        """
+        self._check_open()
+        uv = as_vector(u, "u", size=6)
+        duration = self.config.dt if dt is None else check_positive(dt, "dt")
+        over = (uv > self._u_max) | (uv < self._u_min)
+        if np.any(over):
+            self.n_clipped_steps += 1
+            self.clip_counts += over
+            uv = np.clip(uv, self._u_min, self._u_max)
+        self._advance(uv, duration)
+
+    def settle(self, seconds: float) -> None:
+        """Hold the arm still for ``seconds`` of simulated time (the cable relaxes)."""
+        self._check_open()
+        s = check_positive(seconds, "seconds", allow_zero=True)
+        if s > 0.0:
+            self._advance(np.zeros(6), s)
+
+    def move_to(self, q: ArrayLike, speed: float = 1.0) -> float:
+        """Drive the arm along a straight joint-space line to ``q`` within the limits.
+
+        The joint velocity is constant, the largest one for which every joint stays within
+        ``speed`` times its velocity limit; the cable reacts physically on the way.
+
+        Parameters
+        ----------
+        q : array_like, shape (6,)
+            Goal joint positions (rad), within the position limits.
+        speed : float
+            Fraction in (0, 1] of the velocity limits.
+
+        Returns
+        -------
+        float
+            Duration of the motion (s).
+        """
+        self._check_open()
+        goal = self._check_q(q)
+        frac = check_positive(speed, "speed")
+        if frac > 1.0:
+            raise ConfigError(f"speed must be in (0, 1], got {speed}")
+        dq = goal - self.q
+        lim = np.where(dq >= 0, self._u_max, -self._u_min) * frac
+        duration = float(np.max(np.abs(dq) / lim))
+        if duration <= 0.0:
+            return 0.0
+        u = dq / duration
+        n_full = int(duration // self.config.dt)
+        for _ in range(n_full):
+            self._advance(u, self.config.dt)
+        rest = duration - n_full * self.config.dt
+        if rest > 1e-12:
+            self._advance(u, rest)
+        return duration
+
+    def set_joint_positions(self, q: ArrayLike, settle: float | None = None) -> None:
+        """Bring the arm to ``q`` (rad) and let the cable settle.
+
+        The arm moves there along a straight joint-space line at the velocity limits (see
+        :meth:`move_to`) rather than jumping, so the clamped cable is never torn; then it
+        rests ``settle`` seconds (default ``config.settle_time``). Time advances.
+        """
+        self.move_to(q)
+        self.settle(self.config.settle_time if settle is None else settle)
+
+    def _check_q(self, q: ArrayLike) -> NDArray[np.float64]:
+        qv = as_vector(q, "q", size=6)
+        tol = 1e-9
+        if np.any(qv < self._q_min - tol) or np.any(qv > self._q_max + tol):
+            raise ConfigError(
+                f"q = {np.round(qv, 4)} rad is outside the joint position limits "
+                f"[{np.round(self._q_min, 4)}, {np.round(self._q_max, 4)}]"
+            )
+        return np.clip(qv, self._q_min, self._q_max)
+
+    def _advance(self, u: NDArray[np.float64], duration: float) -> None:
+        m, d = self.model, self.data
+        n = max(1, int(np.ceil(duration / self.config.timestep - 1e-9)))
+        h = duration / n
+        m.opt.timestep = h
+        qa, va = self._qadr, self._vadr
+        q = d.qpos[qa].copy()
+        for _ in range(n):
+            q_next = q + u * h
+            if np.any(q_next < self._q_min) or np.any(q_next > self._q_max):
+                q_next = np.clip(q_next, self._q_min, self._q_max)
+                self.n_position_limited += 1
+            if self._post is not None and not self._reach_ok(q, q_next):
+                q_next = q
+                self.n_reach_limited += 1
+            v = (q_next - q) / h
+            d.qpos[qa] = q
+            d.qvel[va] = v
+            mujoco.mj_step(m, d)
+            d.qpos[qa] = q_next
+            d.qvel[va] = v
+            q = q_next
+        self._time += duration
+        mujoco.mj_kinematics(m, d)
+        cv = d.qvel[self._cable_dofs]
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(cv))):
+            raise SimulationError(f"the simulation produced NaN/inf at t = {self._time:.3f} s")
+        vmax = float(np.max(np.abs(cv))) if cv.size else 0.0
+        if vmax > MAX_CABLE_SPEED:
+            raise SimulationError(
+                f"the cable blew up at t = {self._time:.3f} s (joint speed {vmax:.3g} rad/s > "
+                f"{MAX_CABLE_SPEED} rad/s)"
+            )
+
+    def _reach_ok(self, q: NDArray[np.float64], q_next: NDArray[np.float64]) -> bool:
+        """False if moving to ``q_next`` takes the gripper beyond the reach guard, outwards."""
+        assert self._post is not None
+        d_next = float(np.linalg.norm(_tool_position(q_next, self.config.tool_length) - self._post))
+        if d_next <= self._max_reach:
+            return True
+        d_now = float(np.linalg.norm(_tool_position(q, self.config.tool_length) - self._post))
+        return d_next <= d_now
+
+    # ----------------------------------------------------------- ground truth
+    def cable_vertices(self) -> NDArray[np.float64]:
+        """Raw cable polyline (n_segments + 1 x 3, m, world frame), gripper end first."""
+        d = self.data
+        pts = d.xpos[self._cable_bodies]
+        end = 2.0 * d.geom_xpos[self._last_geom] - pts[-1]
+        return np.vstack([pts, end])
+
+    def centreline_3d(self) -> NDArray[np.float64]:
+        """Cable centreline: ``n_centreline`` points equally spaced in arc length.
+
+        Returns
+        -------
+        ndarray, shape (n_centreline, 3)
+            World-frame points (m), gripper end first.
+        """
+        return resample_polyline(self.cable_vertices(), self.config.n_centreline)
+
+    def centreline_px(self, camera: int | str = 0) -> NDArray[np.float64]:
+        """The centreline projected into ``camera``.
+
+        Returns
+        -------
+        ndarray, shape (n_centreline, 2)
+            ``(x, y) = (column, row)`` subpixel coordinates, origin at the centre of the
+            top-left pixel, gripper end first.
+        """
+        px, _ = cam.project(
+            self.centreline_3d(), self.camera_intrinsics(camera), self.camera_pose(camera)
+        )
+        return px
+
+    def tool_pose(self) -> NDArray[np.float64]:
+        """Pose (4x4, world frame) of the gripper end of the cable, as MuJoCo computes it."""
+        T = np.eye(4)
+        T[:3, :3] = self.data.site_xmat[self._tool_site].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[self._tool_site]
+        return T
+
+    def fk(self, q: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Tool pose (4x4) from the pure-numpy DH model (the base is the world origin)."""
+        return UR5E.fk(self.q if q is None else q, self.scene.tool)
+
+    def jacobian(self, q: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Geometric Jacobian J_r (6x6) of the tool point, world frame (see ur5e.jacobian)."""
+        return UR5E.jacobian(self.q if q is None else q, self.scene.tool)
+
+    # ---------------------------------------------------------------- cameras
+    def _camera(self, camera: int | str) -> int:
+        cams = self.config.cameras
+        if isinstance(camera, str):
+            for i, c in enumerate(cams):
+                if c.name == camera:
+                    return i
+            raise ConfigError(
+                f"unknown camera {camera!r}; expected one of {[c.name for c in cams]}"
+            )
+        if isinstance(camera, bool) or not isinstance(camera, int | np.integer):
+            raise ConfigError(f"camera must be an index or a name, got {camera!r}")
+        if not 0 <= int(camera) < len(cams):
+            raise ConfigError(f"camera index {camera} out of range [0, {len(cams) - 1}]")
+        return int(camera)
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        """Names of the cameras, in configuration order."""
+        return tuple(c.name for c in self.config.cameras)
+
+    def camera_intrinsics(self, camera: int | str = 0) -> NDArray[np.float64]:
+        """Intrinsic matrix K (3x3, px) of ``camera`` (ground truth; see ``sim.camera``)."""
+        c = self.config.cameras[self._camera(camera)]
+        return cam.intrinsics(c.width, c.height, c.fovy)
+
+    def camera_pose(self, camera: int | str = 0) -> NDArray[np.float64]:
+        """``T_world_cam`` (4x4) of ``camera``, OpenCV axes (x right, y down, z forward)."""
+        c = self.config.cameras[self._camera(camera)]
+        cid = self._cam_ids[c.name]
+        return cam.pose_from_mujoco(self.data.cam_xpos[cid], self.data.cam_xmat[cid])
+
+    def image_size(self, camera: int | str = 0) -> tuple[int, int]:
+        """``(width, height)`` (px) of ``camera``."""
+        c = self.config.cameras[self._camera(camera)]
+        return c.width, c.height
+
+    def _renderer(self, camera: int | str) -> tuple[mujoco.Renderer, int]:
+        self._check_open()
+        c = self.config.cameras[self._camera(camera)]
+        key = (c.width, c.height)
+        if key not in self._renderers:
+            if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+                os.environ["MUJOCO_GL"] = "egl"  # pragma: no cover - set on import already
+            try:
+                r = mujoco.Renderer(self.model, height=c.height, width=c.width)
+            except (mujoco.FatalError, RuntimeError, ImportError) as exc:
+                raise SimulationError(
+                    "cannot create an offscreen renderer; set MUJOCO_GL=egl (or osmesa) before "
+                    f"mujoco is first imported (import shapeservo.sim first): {exc}"
+                ) from exc
+            if not self._renderers:
+                # Runs before mujoco.egl's own exit hook (LIFO), so the contexts are freed
+                # while the EGL display is still alive.
+                atexit.register(_close_renderers, self._renderers)
+            self._renderers[key] = r
+        return self._renderers[key], self._cam_ids[c.name]
+
+    def render(self, camera: int | str = 0) -> NDArray[np.uint8]:
+        """Colour image of ``camera``, shape (H, W, 3), RGB uint8 (a new array)."""
+        r, cid = self._renderer(camera)
+        r.disable_depth_rendering()
+        r.update_scene(self.data, camera=cid)
+        return np.asarray(r.render(), dtype=np.uint8).copy()
+
+    def render_depth(self, camera: int | str = 0) -> NDArray[np.float32]:
+        """Depth image of ``camera``, shape (H, W), float32, metres along the optical axis."""
+        r, cid = self._renderer(camera)
+        r.enable_depth_rendering()
+        try:
+            r.update_scene(self.data, camera=cid)
+            depth = np.asarray(r.render(), dtype=np.float32).copy()
+        finally:
+            r.disable_depth_rendering()
+        return depth
+
+    # -------------------------------------------------------------- lifecycle
+    def _check_open(self) -> None:
+        if self._closed:
+            raise SimulationError("this CableWorld is closed")
+
+    def close(self) -> None:
+        """Free the renderers; the world cannot be used afterwards. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._finalizer()
+
+    def __enter__(self) -> CableWorld:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (
+            f"CableWorld(t={self._time:.3f} s, q={np.round(self.q, 3).tolist()}, "
+            f"cable={c.cable.length} m/{c.cable.n_segments} seg, end={c.cable.end!r}, "
+            f"cameras={list(self.camera_names)})"
+        )
+
+    def state(self) -> dict[str, Any]:
+        """A small summary of the state (for logs): time, q, clip counters."""
+        return {
+            "time": self._time,
+            "q": self.q.tolist(),
+            "n_clipped_steps": self.n_clipped_steps,
+            "clip_counts": self.clip_counts.tolist(),
+            "n_position_limited": self.n_position_limited,
+            "n_reach_limited": self.n_reach_limited,
+        }
