@@ -125,17 +125,18 @@ class ScaledClip(Saturation):
     def scale(self, v: NDArray[np.float64]) -> float:
         """The common factor ``c in (0, 1]`` applied to ``v``."""
         a = np.abs(v)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             ratio = np.where(a > 0.0, self.level(v) / a, np.inf)
         return float(min(1.0, ratio.min()))
 
     def _numpy(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
-        return v * self.scale(v)
+        # the final clip only removes the last-ulp rounding of v_j * (m_j / |v_j|)
+        return np.minimum(np.maximum(v * self.scale(v), self.u_min), self.u_max)
 
     def jacobian(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         a = np.abs(v)
         m = self.level(v)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             ratio = np.where(a > 0.0, m / a, np.inf)
         j = int(np.argmin(ratio))
         c = float(ratio[j])

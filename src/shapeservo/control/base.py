@@ -127,6 +127,7 @@ class JacobianController(ABC):
         self.dt = config.dt
         self._zero_p = np.zeros(self.p)
         self._zero_p.setflags(write=False)
+        self.n_faults = 0
         self._ready = False
 
     # ---------------------------------------------------------------- episode

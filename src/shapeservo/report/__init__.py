@@ -1,0 +1,1 @@
+"""Plots, animations and summaries of runs and of the method."""

@@ -1,0 +1,47 @@
+"""The Lyapunov monitor on logged runs."""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest import DT
+
+from shapeservo.control import IntegralSMC, SMCConfig
+from shapeservo.estimation import make_estimator
+from shapeservo.lyapunov import LyapunovMonitor
+from shapeservo.plants import NonlinearPlant
+
+
+def logged_run(seed: int, n: int = 450) -> LyapunovMonitor:
+    plant = NonlinearPlant(6, 6, dt=DT, seed=seed)
+    cfg = SMCConfig(u_min=(-0.3,) * 6, u_max=(0.4,) * 6, dt=DT)
+    est = make_estimator("paper", 6, 6, dt=DT, lambda2=5.0)
+    ctl = IntegralSMC(cfg, est)
+    mon = LyapunovMonitor(
+        DT, k1=cfg.k1, gamma1=cfg.gamma1, eps1=cfg.eps1, k2=est.k2, gamma2=est.gamma2, eps2=est.eps2
+    )
+    s = plant.reset()
+    ctl.reset(s, plant.features(np.full(6, 0.5)), plant.jacobian())
+    for _ in range(n):
+        out = ctl.step(s)
+        mon.record(ctl.sigma1, ctl.eta1, est.sigma2, est.eta2)
+        s = plant.step(out.u)
+    return mon
+
+
+def test_bound_holds_on_logged_runs() -> None:
+    for seed in range(3):
+        chk = logged_run(seed).check()
+        assert chk.holds, (seed, chk.margin)
+        assert chk.V.shape == chk.bound.shape == chk.t.shape
+        assert chk.eta1 > 0.0
+
+
+def test_bound_detects_violation() -> None:
+    """An adaptive gain that grows while sigma stays 0 is inconsistent with the dynamics."""
+    mon = LyapunovMonitor(DT, k1=1.0, gamma1=0.5, eps1=0.05)
+    for k in range(200):
+        mon.record(np.zeros(3), 0.05 * k)
+    chk = mon.check()
+    assert len(mon) == 200
+    assert chk.eta1 == 0.0
+    assert not chk.holds and chk.margin < 0
