@@ -1,0 +1,480 @@
+"""Compiled kernels of the centreline extractor (numba, ``cache=True``).
+
+Images are ``uint8`` 0/1 arrays with a one-pixel zero border, so that no kernel needs bounds
+checks. Coordinates inside kernels are ``(row, col)``; the Python side converts to
+``(x, y) = (col, row)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# 8-neighbourhood in ring order: N, NE, E, SE, S, SW, W, NW
+_DY = np.array([-1, -1, 0, 1, 1, 1, 0, -1], dtype=np.int64)
+_DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
+
+
+@njit(cache=True, nogil=True)
+def thin(img: np.ndarray) -> int:
+    """Zhang-Suen thinning in place, then removal of redundant (staircase) pixels.
+
+    Only border pixels are visited (a queue of candidates), so the cost grows with the
+    cable's area, not the image's. Returns the number of skeleton pixels.
+    """
+    h, w = img.shape
+    cap = 0
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if img[y, x]:
+                cap += 1
+    cy = np.empty(cap, np.int32)
+    cx = np.empty(cap, np.int32)
+    ny = np.empty(cap, np.int32)
+    nx = np.empty(cap, np.int32)
+    dy = np.empty(cap, np.int32)
+    dx = np.empty(cap, np.int32)
+    stamp = np.zeros((h, w), np.int32)
+    n = 0
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if img[y, x]:
+                if (
+                    img[y - 1, x] == 0
+                    or img[y + 1, x] == 0
+                    or img[y, x - 1] == 0
+                    or img[y, x + 1] == 0
+                    or img[y - 1, x - 1] == 0
+                    or img[y - 1, x + 1] == 0
+                    or img[y + 1, x - 1] == 0
+                    or img[y + 1, x + 1] == 0
+                ):
+                    cy[n] = y
+                    cx[n] = x
+                    n += 1
+    sub = 0
+    idle = 0
+    ver = 1
+    while True:
+        nd = 0
+        for k in range(n):
+            y = cy[k]
+            x = cx[k]
+            if img[y, x] == 0:
+                continue
+            p2 = img[y - 1, x]
+            p3 = img[y - 1, x + 1]
+            p4 = img[y, x + 1]
+            p5 = img[y + 1, x + 1]
+            p6 = img[y + 1, x]
+            p7 = img[y + 1, x - 1]
+            p8 = img[y, x - 1]
+            p9 = img[y - 1, x - 1]
+            b = p2 + p3 + p4 + p5 + p6 + p7 + p8 + p9
+            if b < 2 or b > 6:
+                continue
+            a = (
+                (p2 == 0 and p3 == 1)
+                + (p3 == 0 and p4 == 1)
+                + (p4 == 0 and p5 == 1)
+                + (p5 == 0 and p6 == 1)
+                + (p6 == 0 and p7 == 1)
+                + (p7 == 0 and p8 == 1)
+                + (p8 == 0 and p9 == 1)
+                + (p9 == 0 and p2 == 1)
+            )
+            if a != 1:
+                continue
+            if sub == 0:
+                if p2 * p4 * p6 != 0 or p4 * p6 * p8 != 0:
+                    continue
+            else:
+                if p2 * p4 * p8 != 0 or p2 * p6 * p8 != 0:
+                    continue
+            dy[nd] = y
+            dx[nd] = x
+            nd += 1
+        for k in range(nd):
+            img[dy[k], dx[k]] = 0
+        sub ^= 1
+        if nd == 0:
+            idle += 1
+            if idle >= 2:
+                break
+            continue
+        idle = 0
+        ver += 1
+        m = 0
+        for k in range(n):
+            y = cy[k]
+            x = cx[k]
+            if img[y, x] and stamp[y, x] != ver:
+                stamp[y, x] = ver
+                ny[m] = y
+                nx[m] = x
+                m += 1
+        for k in range(nd):
+            for j in range(8):
+                yy = dy[k] + _DY[j]
+                xx = dx[k] + _DX[j]
+                if img[yy, xx] and stamp[yy, xx] != ver:
+                    stamp[yy, xx] = ver
+                    ny[m] = yy
+                    nx[m] = xx
+                    m += 1
+        cy, ny = ny, cy
+        cx, nx = nx, cx
+        n = m
+    # staircase clean-up: delete simple, non-end pixels (8-connectivity number 1)
+    changed = True
+    while changed:
+        changed = False
+        for k in range(n):
+            y = cy[k]
+            x = cx[k]
+            if img[y, x] == 0:
+                continue
+            b = 0
+            for j in range(8):
+                b += img[y + _DY[j], x + _DX[j]]
+            if b < 2:
+                continue
+            # Yokoi connectivity number (8-connectivity), ring E, NE, N, NW, W, SW, S, SE
+            x1 = 1 - img[y, x + 1]
+            x2 = 1 - img[y - 1, x + 1]
+            x3 = 1 - img[y - 1, x]
+            x4 = 1 - img[y - 1, x - 1]
+            x5 = 1 - img[y, x - 1]
+            x6 = 1 - img[y + 1, x - 1]
+            x7 = 1 - img[y + 1, x]
+            x8 = 1 - img[y + 1, x + 1]
+            c = (x1 - x1 * x2 * x3) + (x3 - x3 * x4 * x5) + (x5 - x5 * x6 * x7) + (x7 - x7 * x8 * x1)
+            if c == 1:
+                img[y, x] = 0
+                changed = True
+    cnt = 0
+    for k in range(n):
+        if img[cy[k], cx[k]]:
+            cnt += 1
+    return cnt
+
+
+@njit(cache=True, nogil=True)
+def trace_graph(skel: np.ndarray):
+    """Split a thin skeleton into nodes and pixel chains.
+
+    Returns
+    -------
+    node_kind : (K,) int8
+        0 end point, 1 junction cluster, 2 pseudo-node of an isolated cycle.
+    node_pos : (K, 2) float64
+        Node position (row, col): the centroid of a junction cluster.
+    edge_u, edge_v : (E,) int32
+        Node at the start and end of each chain.
+    edge_off : (E + 1,) int64
+        Chain ``e`` is ``pix[edge_off[e]:edge_off[e + 1]]``.
+    pix : (P, 2) int32
+        Chain pixels (row, col), each chain including its two node pixels.
+    """
+    h, w = skel.shape
+    npx = 0
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if skel[y, x]:
+                npx += 1
+    py = np.empty(npx, np.int32)
+    px = np.empty(npx, np.int32)
+    deg = np.zeros((h, w), np.int8)
+    k = 0
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if skel[y, x]:
+                py[k] = y
+                px[k] = x
+                k += 1
+                d = 0
+                for j in range(8):
+                    d += skel[y + _DY[j], x + _DX[j]]
+                deg[y, x] = d
+    node_id = np.full((h, w), -1, np.int32)
+    kinds = np.empty(npx + 1, np.int8)
+    pos = np.zeros((npx + 1, 2), np.float64)
+    nn = 0
+    stack = np.empty(npx, np.int64)
+    for k in range(npx):
+        y = py[k]
+        x = px[k]
+        if node_id[y, x] >= 0:
+            continue
+        d = deg[y, x]
+        if d == 1 or d == 0:
+            node_id[y, x] = nn
+            kinds[nn] = 0
+            pos[nn, 0] = y
+            pos[nn, 1] = x
+            nn += 1
+        elif d >= 3:
+            # flood fill the junction cluster (8-connected pixels of degree >= 3)
+            node_id[y, x] = nn
+            stack[0] = y * w + x
+            sp = 1
+            sy = 0.0
+            sx = 0.0
+            cnt = 0
+            while sp > 0:
+                sp -= 1
+                yy = stack[sp] // w
+                xx = stack[sp] % w
+                sy += yy
+                sx += xx
+                cnt += 1
+                for j in range(8):
+                    y2 = yy + _DY[j]
+                    x2 = xx + _DX[j]
+                    if skel[y2, x2] and deg[y2, x2] >= 3 and node_id[y2, x2] < 0:
+                        node_id[y2, x2] = nn
+                        stack[sp] = y2 * w + x2
+                        sp += 1
+            kinds[nn] = 1
+            pos[nn, 0] = sy / cnt
+            pos[nn, 1] = sx / cnt
+            nn += 1
+    # chains
+    visited = np.zeros((h, w), np.uint8)
+    eu = np.empty(npx + 1, np.int32)
+    ev = np.empty(npx + 1, np.int32)
+    eoff = np.zeros(npx + 2, np.int64)
+    cap = 2 * npx + 16
+    pix = np.empty((cap, 2), np.int32)
+    ne = 0
+    npix = 0
+    for k in range(npx):
+        y = py[k]
+        x = px[k]
+        a = node_id[y, x]
+        if a < 0:
+            continue
+        for j in range(8):
+            y1 = y + _DY[j]
+            x1 = x + _DX[j]
+            if not skel[y1, x1]:
+                continue
+            b = node_id[y1, x1]
+            if b >= 0:
+                if b != a and y * w + x < y1 * w + x1:
+                    # two node pixels touching: a chain of two pixels
+                    if npix + 2 > cap or ne + 1 > npx:
+                        continue
+                    eu[ne] = a
+                    ev[ne] = b
+                    pix[npix, 0] = y
+                    pix[npix, 1] = x
+                    pix[npix + 1, 0] = y1
+                    pix[npix + 1, 1] = x1
+                    npix += 2
+                    ne += 1
+                    eoff[ne] = npix
+                continue
+            if visited[y1, x1]:
+                continue
+            if ne + 1 > npx:
+                continue
+            pix[npix, 0] = y
+            pix[npix, 1] = x
+            npix += 1
+            prev_y = y
+            prev_x = x
+            cur_y = y1
+            cur_x = x1
+            end = -1
+            while True:
+                visited[cur_y, cur_x] = 1
+                pix[npix, 0] = cur_y
+                pix[npix, 1] = cur_x
+                npix += 1
+                nxt_y = -1
+                nxt_x = -1
+                for jj in range(8):
+                    y2 = cur_y + _DY[jj]
+                    x2 = cur_x + _DX[jj]
+                    if not skel[y2, x2] or (y2 == prev_y and x2 == prev_x):
+                        continue
+                    if node_id[y2, x2] >= 0:
+                        # prefer ending at a node (but not back at the start pixel at once)
+                        if not (npix == 2 and node_id[y2, x2] == a and y2 == y and x2 == x):
+                            nxt_y = y2
+                            nxt_x = x2
+                            break
+                    elif not visited[y2, x2]:
+                        nxt_y = y2
+                        nxt_x = x2
+                if nxt_y < 0:
+                    break
+                if node_id[nxt_y, nxt_x] >= 0:
+                    pix[npix, 0] = nxt_y
+                    pix[npix, 1] = nxt_x
+                    npix += 1
+                    end = node_id[nxt_y, nxt_x]
+                    break
+                prev_y = cur_y
+                prev_x = cur_x
+                cur_y = nxt_y
+                cur_x = nxt_x
+            if end < 0:
+                end = a  # dead end (should not happen on a clean skeleton)
+            eu[ne] = a
+            ev[ne] = end
+            ne += 1
+            eoff[ne] = npix
+    # isolated cycles (no node at all)
+    for k in range(npx):
+        y = py[k]
+        x = px[k]
+        if node_id[y, x] >= 0 or visited[y, x] or deg[y, x] != 2:
+            continue
+        if ne + 1 > npx:
+            break
+        node_id[y, x] = nn
+        kinds[nn] = 2
+        pos[nn, 0] = y
+        pos[nn, 1] = x
+        a = nn
+        nn += 1
+        pix[npix, 0] = y
+        pix[npix, 1] = x
+        npix += 1
+        prev_y = y
+        prev_x = x
+        cur_y = -1
+        cur_x = -1
+        for jj in range(8):
+            y2 = y + _DY[jj]
+            x2 = x + _DX[jj]
+            if skel[y2, x2]:
+                cur_y = y2
+                cur_x = x2
+                break
+        while cur_y >= 0:
+            visited[cur_y, cur_x] = 1
+            pix[npix, 0] = cur_y
+            pix[npix, 1] = cur_x
+            npix += 1
+            nxt_y = -1
+            nxt_x = -1
+            for jj in range(8):
+                y2 = cur_y + _DY[jj]
+                x2 = cur_x + _DX[jj]
+                if not skel[y2, x2] or (y2 == prev_y and x2 == prev_x):
+                    continue
+                if y2 == y and x2 == x and npix > 3:
+                    nxt_y = y2
+                    nxt_x = x2
+                    break
+                if not visited[y2, x2] and node_id[y2, x2] < 0:
+                    nxt_y = y2
+                    nxt_x = x2
+            if nxt_y < 0 or (nxt_y == y and nxt_x == x):
+                pix[npix, 0] = y
+                pix[npix, 1] = x
+                npix += 1
+                break
+            prev_y = cur_y
+            prev_x = cur_x
+            cur_y = nxt_y
+            cur_x = nxt_x
+        eu[ne] = a
+        ev[ne] = a
+        ne += 1
+        eoff[ne] = npix
+    return kinds[:nn], pos[:nn], eu[:ne], ev[:ne], eoff[: ne + 1], pix[:npix]
+
+
+@njit(cache=True, nogil=True)
+def _sample(img: np.ndarray, y: float, x: float) -> float:
+    """Bilinear sample of a 0/1 uint8 image at (row, col); 0 outside."""
+    h, w = img.shape
+    if y < 0.0 or x < 0.0 or y > h - 1.001 or x > w - 1.001:
+        return 0.0
+    y0 = int(y)
+    x0 = int(x)
+    fy = y - y0
+    fx = x - x0
+    v00 = img[y0, x0]
+    v01 = img[y0, x0 + 1]
+    v10 = img[y0 + 1, x0]
+    v11 = img[y0 + 1, x0 + 1]
+    return (v00 * (1 - fx) + v01 * fx) * (1 - fy) + (v10 * (1 - fx) + v11 * fx) * fy
+
+
+@njit(cache=True, nogil=True)
+def _edge_along(img: np.ndarray, y: float, x: float, ny: float, nx: float, rmax: float) -> float:
+    """Distance (px) along the unit direction (ny, nx) to the 0.5 level of the mask; -1 if none."""
+    step = 0.25
+    prev = _sample(img, y, x)
+    if prev < 0.5:
+        return -1.0
+    r = step
+    while r <= rmax:
+        v = _sample(img, y + ny * r, x + nx * r)
+        if v < 0.5:
+            # linear interpolation of the 0.5 crossing between r - step and r
+            return r - step + step * (prev - 0.5) / max(prev - v, 1e-9)
+        prev = v
+        r += step
+    return -1.0
+
+
+@njit(cache=True, nogil=True)
+def refine_normals(
+    img: np.ndarray,
+    pts: np.ndarray,
+    fixed: np.ndarray,
+    half_win: int,
+    width: float,
+    out: np.ndarray,
+    local_w: np.ndarray,
+) -> int:
+    """Move each point of a dense path (row, col) to the mid-point of the mask's two edges.
+
+    The normal is taken from the path itself (``pts[i + half_win] - pts[i - half_win]``).
+    Points flagged ``fixed`` (bridged through crossings or gaps) and points whose cross
+    section is wider than 1.6 ``width`` (another strand nearby) keep their position.
+    ``local_w[i]`` gets the measured cross-section (px), or -1. Returns how many moved.
+    """
+    n = pts.shape[0]
+    rmax = 1.6 * width + 2.0
+    moved = 0
+    for i in range(n):
+        out[i, 0] = pts[i, 0]
+        out[i, 1] = pts[i, 1]
+        local_w[i] = -1.0
+        if fixed[i]:
+            continue
+        a = max(0, i - half_win)
+        b = min(n - 1, i + half_win)
+        ty = pts[b, 0] - pts[a, 0]
+        tx = pts[b, 1] - pts[a, 1]
+        nrm = np.sqrt(ty * ty + tx * tx)
+        if nrm < 1e-9:
+            continue
+        ny = tx / nrm
+        nx = -ty / nrm
+        e1 = _edge_along(img, pts[i, 0], pts[i, 1], ny, nx, rmax)
+        e2 = _edge_along(img, pts[i, 0], pts[i, 1], -ny, -nx, rmax)
+        if e1 < 0.0 or e2 < 0.0:
+            continue
+        wd = e1 + e2
+        if wd > 1.6 * width + 1.0:
+            continue
+        off = 0.5 * (e1 - e2)
+        out[i, 0] = pts[i, 0] + ny * off
+        out[i, 1] = pts[i, 1] + nx * off
+        local_w[i] = wd
+        moved += 1
+    return moved
+
+
+@njit(cache=True, nogil=True)
+def march_to_edge(img: np.ndarray, y: float, x: float, dy: float, dx: float, rmax: float) -> float:
+    """Distance (px) from (row, col) along unit (dy, dx) to the mask's 0.5 level; -1 if none."""
+    return _edge_along(img, y, x, dy, dx, rmax)

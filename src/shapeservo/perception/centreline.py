@@ -1,0 +1,933 @@
+"""Binary mask of one cable -> ordered, subpixel centreline.
+
+Pipeline (see ``docs/perception.md``):
+
+1. connected components; drop specks; count pieces; crop to their bounding box;
+2. fill small holes; thin the crop (Zhang-Suen plus staircase clean-up, compiled, visiting
+   border pixels only);
+3. split the skeleton into nodes (ends, junction clusters) and pixel chains (compiled);
+4. prune spurs; merge each pair of odd junctions joined by a chain into one crossing region
+   (this is how a shallow crossing, whose two strands share a stretch of skeleton, becomes
+   one 4-way crossing); estimate every branch's position and direction 1-3 cable widths
+   away from the region (quadratic fit), where the skeleton is undisturbed;
+5. search the walk end to end that covers the skeleton with the least total bending through
+   the crossings (branch-and-bound over the few crossings); with a previous frame, the
+   near-ties are broken by closeness to it;
+6. chain pieces across gaps; orient (previous frame, else the start hint, else topmost end);
+7. subpixel: move each point to the mid-point of the mask's two edges along the normal,
+   smooth (Savitzky-Golay), extend the ends to the tip of the mask minus half a width,
+   resample to ``n_points`` equally spaced by arc length.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.signal import savgol_filter
+
+from shapeservo.errors import ConfigError, ShapeError
+from shapeservo.perception import _core
+from shapeservo.perception.types import CentrelineResult, Status, empty_result
+
+_END, _JUNCTION, _CYCLE = 0, 1, 2
+_PAD = 2
+
+
+# ----------------------------------------------------------------------------- validation
+def as_mask(mask: object, name: str = "mask") -> NDArray[np.uint8]:
+    """Return a (H, W) uint8 view/copy of a bool or uint8 mask (non-zero = foreground).
+
+    Raises
+    ------
+    ShapeError
+        Not a numpy array, not 2-D, smaller than 3 x 3, or of another dtype than bool/uint8.
+    """
+    if not isinstance(mask, np.ndarray):
+        raise ShapeError(f"{name} must be a numpy array (H, W) of bool or uint8, got {type(mask).__name__}")
+    if mask.ndim != 2:
+        raise ShapeError(f"{name} must be 2-D (H, W), got shape {mask.shape}")
+    if mask.shape[0] < 3 or mask.shape[1] < 3:
+        raise ShapeError(f"{name} must be at least 3 x 3 px, got shape {mask.shape}")
+    if mask.dtype == np.bool_:
+        return np.ascontiguousarray(mask).view(np.uint8)
+    if mask.dtype == np.uint8:
+        return np.ascontiguousarray(mask)
+    raise ShapeError(
+        f"{name} must have dtype bool or uint8, got {mask.dtype} (threshold it first, e.g. mask > 0.5)"
+    )
+
+
+def _as_points(x: ArrayLike | None, name: str, shape1: int | None = None) -> NDArray | None:
+    if x is None:
+        return None
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be an array of numbers, got {x!r}") from exc
+    if shape1 is None:
+        if a.shape != (2,):
+            raise ShapeError(f"{name} must have shape (2,) (x, y in px), got {a.shape}")
+    elif a.ndim != 2 or a.shape[1] != 2 or a.shape[0] < 2:
+        raise ShapeError(f"{name} must have shape (M, 2) with M >= 2 (x, y in px), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ShapeError(f"{name} must be finite, got non-finite values")
+    return a
+
+
+@dataclass(frozen=True)
+class ExtractorConfig:
+    """Tuning of :func:`extract_centreline` (all lengths in px unless said otherwise).
+
+    Attributes
+    ----------
+    min_blob_px : int
+        Connected pieces smaller than this many pixels are ignored as specks.
+    max_hole_px : int
+        Background holes up to this area inside the cable are filled.
+    max_components : int
+        More pieces than this -> ``SEVERAL_OBJECTS``.
+    max_gap_px : float
+        Pieces are chained across gaps up to this distance, else ``SEVERAL_OBJECTS``.
+    max_gap_bend_rad : float
+        Largest total bending (rad) accepted across a bridged gap.
+    min_confidence : float
+        Below this confidence the status is ``LOW_CONFIDENCE``.
+    max_foreground_fraction : float
+        More foreground than this fraction of the frame -> ``BAD_INPUT``.
+    smooth_px : float
+        Half-window of the Savitzky-Golay smoothing along the path.
+    """
+
+    min_blob_px: int = 30
+    max_hole_px: int = 64
+    max_components: int = 6
+    max_gap_px: float = 120.0
+    max_gap_bend_rad: float = 1.6
+    min_confidence: float = 0.5
+    max_foreground_fraction: float = 0.5
+    smooth_px: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("min_blob_px", "max_hole_px", "max_components"):
+            v = getattr(self, name)
+            if not isinstance(v, int | np.integer) or v < 0:
+                raise ConfigError(f"{name} must be an integer >= 0, got {v!r}")
+        for name in ("max_gap_px", "max_gap_bend_rad", "smooth_px"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
+        for name in ("min_confidence", "max_foreground_fraction"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
+                raise ConfigError(f"{name} must be in [0, 1], got {v!r}")
+
+
+DEFAULT_CONFIG = ExtractorConfig()
+
+
+# ----------------------------------------------------------------------------- geometry
+def _arclen(p: NDArray) -> NDArray:
+    if len(p) < 2:
+        return np.zeros(len(p))
+    return np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
+
+
+def resample(p: NDArray, n: int) -> NDArray:
+    """Resample a polyline (M, 2) to ``n`` points equally spaced by arc length."""
+    s = _arclen(p)
+    if s[-1] <= 0:
+        return np.repeat(p[:1], n, 0)
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
+
+
+def _ang(u: NDArray, v: NDArray) -> float:
+    c = float(u[0] * v[0] + u[1] * v[1])
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
+def _unit(v: NDArray) -> NDArray:
+    n = math.hypot(v[0], v[1])
+    return v / n if n > 1e-12 else np.array([1.0, 0.0])
+
+
+def _fit_end(chain: NDArray, s: NDArray, t0: float, t1: float) -> tuple[NDArray, NDArray]:
+    """Position at arc ``t0`` and unit tangent (increasing arc) of a quadratic fit on [t0, t1]."""
+    sel = (s >= t0 - 1e-9) & (s <= t1 + 1e-9)
+    if sel.sum() < 4:
+        i0 = int(np.clip(np.searchsorted(s, t0), 0, len(s) - 1))
+        i1 = len(s) - 1 if i0 < len(s) - 1 else i0
+        j0 = max(0, i0 - 1) if i1 == i0 else i0
+        return chain[i0].astype(np.float64), _unit(chain[i1] - chain[j0])
+    ss = s[sel] - t0
+    pp = chain[sel]
+    deg = 2 if ss[-1] > 6.0 and len(ss) >= 6 else 1
+    a = np.vander(ss, deg + 1, increasing=True)
+    coef, *_ = np.linalg.lstsq(a, pp, rcond=None)
+    return coef[0], _unit(coef[1])
+
+
+def _hermite(p0: NDArray, t0: NDArray, p1: NDArray, t1: NDArray) -> NDArray:
+    """Cubic Hermite from p0 (unit tangent t0) to p1 (unit tangent t1), ~1 px spacing, no ends."""
+    d = math.hypot(*(p1 - p0))
+    n = max(2, int(math.ceil(d)))
+    u = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
+    h00 = 2 * u**3 - 3 * u**2 + 1
+    h10 = u**3 - 2 * u**2 + u
+    h01 = -2 * u**3 + 3 * u**2
+    h11 = u**3 - u**2
+    return h00 * p0 + h10 * d * t0 + h01 * p1 + h11 * d * t1
+
+
+# ----------------------------------------------------------------------------- graph
+class _Graph:
+    """Skeleton graph of the crop, in (x, y) px of the full image."""
+
+    def __init__(self, sk: NDArray[np.uint8], origin: NDArray, width: float) -> None:
+        kinds, pos, eu, ev, eoff, pix = _core.trace_graph(sk)
+        self.w = width
+        self.kind = kinds.astype(np.int64)
+        self.pos = pos[:, ::-1] + origin
+        self.eu = eu.astype(np.int64).tolist()
+        self.ev = ev.astype(np.int64).tolist()
+        xy = pix[:, ::-1].astype(np.float64) + origin
+        self.chain: list[NDArray] = []
+        self.s: list[NDArray] = []
+        for e in range(len(eu)):
+            c = xy[eoff[e] : eoff[e + 1]]
+            self.chain.append(c)
+            self.s.append(_arclen(c))
+        self.length = [float(s[-1]) if len(s) else 0.0 for s in self.s]
+        self.alive = [len(c) >= 2 for c in self.chain]
+
+    def degree(self) -> NDArray:
+        d = np.zeros(len(self.kind), np.int64)
+        for e, ok in enumerate(self.alive):
+            if ok:
+                d[self.eu[e]] += 1
+                d[self.ev[e]] += 1
+        return d
+
+    def prune_spurs(self, max_len: float) -> None:
+        for _ in range(3):
+            deg = self.degree()
+            changed = False
+            order = sorted(range(len(self.alive)), key=lambda e: self.length[e])
+            for e in order:
+                if not self.alive[e] or self.length[e] >= max_len:
+                    continue
+                u, v = self.eu[e], self.ev[e]
+                ku, kv = self.kind[u], self.kind[v]
+                if ku == _END and kv == _JUNCTION:
+                    j = v
+                elif kv == _END and ku == _JUNCTION:
+                    j = u
+                else:
+                    continue
+                if deg[j] >= 3:
+                    self.alive[e] = False
+                    deg[j] -= 1
+                    deg[u if j == v else v] -= 1
+                    changed = True
+            if not changed:
+                break
+
+
+class _UF:
+    def __init__(self, n: int) -> None:
+        self.p = list(range(n))
+
+    def find(self, a: int) -> int:
+        while self.p[a] != a:
+            self.p[a] = self.p[self.p[a]]
+            a = self.p[a]
+        return a
+
+    def union(self, a: int, b: int) -> None:
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.p[max(ra, rb)] = min(ra, rb)
+
+
+@dataclass
+class _Branch:
+    edge: int
+    side: int  # 0: chain start at the region, 1: chain end at the region
+    region: int
+    anchor: NDArray  # position (x, y) where the branch leaves the region
+    tangent: NDArray  # unit, pointing away from the region along the branch
+    trim: float  # arc length cut off at this end
+
+
+@dataclass
+class _Walk:
+    steps: list[tuple[int, int]]  # (edge, direction 0 = along chain, 1 = reversed)
+    cost: float
+    start_virtual: int  # branch id or -1
+    end_virtual: int
+    covered: float
+    n_cross: int
+
+
+class _Regions:
+    """Crossing regions, branches and the walk search over one skeleton graph."""
+
+    def __init__(self, g: _Graph) -> None:
+        self.g = g
+        w = g.w
+        n = len(g.kind)
+        uf = _UF(n)
+        internal = [False] * len(g.alive)
+        # 1. tiny chains between junctions: thinning artefacts
+        for e, ok in enumerate(g.alive):
+            if ok and g.eu[e] != g.ev[e]:
+                if g.kind[g.eu[e]] == _JUNCTION and g.kind[g.ev[e]] == _JUNCTION:
+                    if g.length[e] <= 0.5 * w + 2.0:
+                        uf.union(g.eu[e], g.ev[e])
+                        internal[e] = True
+        # 2. odd regions: pair them through the chain joining them (a shared stretch)
+        def region_degree() -> dict[int, int]:
+            d: dict[int, int] = {}
+            for e, ok in enumerate(g.alive):
+                if ok and not internal[e]:
+                    for v in (g.eu[e], g.ev[e]):
+                        if g.kind[v] == _JUNCTION:
+                            r = uf.find(v)
+                            d[r] = d.get(r, 0) + 1
+            return d
+
+        deg = region_degree()
+        odd = sorted(r for r, d in deg.items() if d % 2 == 1)
+        if len(odd) >= 2:
+            cand: dict[tuple[int, int], tuple[float, int]] = {}
+            for e, ok in enumerate(g.alive):
+                if not ok or internal[e]:
+                    continue
+                u, v = g.eu[e], g.ev[e]
+                if g.kind[u] != _JUNCTION or g.kind[v] != _JUNCTION:
+                    continue
+                ru, rv = uf.find(u), uf.find(v)
+                if ru == rv or ru not in odd or rv not in odd:
+                    continue
+                if g.length[e] > 12.0 * w + 20.0:
+                    continue
+                key = (min(ru, rv), max(ru, rv))
+                if key not in cand or g.length[e] < cand[key][0]:
+                    cand[key] = (g.length[e], e)
+            for a, b in _best_matching(odd, cand):
+                _, e = cand[(a, b)]
+                uf.union(a, b)
+                internal[e] = True
+        # 3. short self-loops of a region (bubbles around holes) are internal
+        for e, ok in enumerate(g.alive):
+            if ok and not internal[e]:
+                u, v = g.eu[e], g.ev[e]
+                if g.kind[u] == _JUNCTION and g.kind[v] == _JUNCTION and uf.find(u) == uf.find(v):
+                    if g.length[e] <= 3.0 * w + 4.0:
+                        internal[e] = True
+        self.internal = internal
+        self.uf = uf
+        self.edges = [e for e, ok in enumerate(g.alive) if ok and not internal[e]]
+        # regions and branches
+        self.branches: list[_Branch] = []
+        self.region_branches: dict[int, list[int]] = {}
+        self.edge_branch: dict[tuple[int, int], int] = {}
+        for e in self.edges:
+            for side, v in ((0, g.eu[e]), (1, g.ev[e])):
+                if g.kind[v] == _END:
+                    continue
+                r = uf.find(v) if g.kind[v] == _JUNCTION else -1 - v
+                other = g.ev[e] if side == 0 else g.eu[e]
+                to_region = g.kind[other] != _END
+                b = self._make_branch(e, side, r, to_region)
+                self.edge_branch[(e, side)] = len(self.branches)
+                self.region_branches.setdefault(r, []).append(len(self.branches))
+                self.branches.append(b)
+        self.odd_regions = {r for r, bs in self.region_branches.items() if len(bs) % 2 == 1}
+        self._pair_cost: dict[tuple[int, int], float] = {}
+
+    def _make_branch(self, e: int, side: int, region: int, to_region: bool) -> _Branch:
+        g = self.g
+        w = g.w
+        chain = g.chain[e] if side == 0 else g.chain[e][::-1]
+        s = g.s[e] if side == 0 else g.s[e][-1] - g.s[e][::-1]
+        length = g.length[e]
+        trim = 0.8 * w + 1.0
+        trim = min(trim, (0.45 if to_region else 0.7) * length)
+        t1 = min(trim + 2.5 * w + 4.0, (0.5 if to_region else 1.0) * length)
+        t1 = max(t1, trim + min(3.0, length - trim))
+        anchor, tangent = _fit_end(chain, s, trim, t1)
+        return _Branch(e, side, region, anchor, tangent, trim)
+
+    def pair_cost(self, bi: int, bo: int) -> float:
+        """Bending (rad) of entering a region through branch ``bi`` and leaving through ``bo``."""
+        key = (bi, bo)
+        c = self._pair_cost.get(key)
+        if c is None:
+            a, b = self.branches[bi], self.branches[bo]
+            u = -a.tangent
+            v = b.tangent
+            ch = b.anchor - a.anchor
+            d = math.hypot(ch[0], ch[1])
+            if d < 0.5 * self.g.w:
+                c = _ang(u, v)
+            else:
+                ch = ch / d
+                c = _ang(u, ch) + _ang(ch, v)
+            self._pair_cost[key] = c
+        return c
+
+    def pieces(self) -> list[list[int]]:
+        """Edges grouped by connected piece of the graph."""
+        g = self.g
+        uf = _UF(len(g.kind))
+        for e in self.edges:
+            uf.union(self._node_key(g.eu[e]), self._node_key(g.ev[e]))
+        groups: dict[int, list[int]] = {}
+        for e in self.edges:
+            groups.setdefault(uf.find(self._node_key(g.eu[e])), []).append(e)
+        return list(groups.values())
+
+    def _node_key(self, v: int) -> int:
+        return self.uf.find(v) if self.g.kind[v] == _JUNCTION else v
+
+    def search(self, edges: list[int], max_expand: int = 20000) -> list[_Walk]:
+        """All end-to-end walks over the piece, best (least cost) first."""
+        g = self.g
+        w = g.w
+        eset = set(edges)
+        total = sum(g.length[e] for e in edges)
+        walks: list[_Walk] = []
+        seen: set[tuple] = set()
+        budget = [max_expand]
+
+        def other_end(e: int, d: int) -> tuple[int, int]:
+            # returns (node, side at which we arrive)
+            return (g.ev[e], 1) if d == 0 else (g.eu[e], 0)
+
+        def finish(steps, cost, sv, ev_, used, n_cross):
+            covered = sum(g.length[e] for e in used)
+            c = cost + (total - covered) / w + 0.5 * ((sv >= 0) + (ev_ >= 0))
+            key = tuple(steps)
+            rkey = tuple((e, 1 - d) for e, d in reversed(steps))
+            k = min(key, rkey)
+            if k in seen:
+                return
+            seen.add(k)
+            walks.append(_Walk(list(steps), c, sv, ev_, covered, n_cross))
+
+        def walk_from(e: int, d: int, steps, cost, used, sv, n_cross):
+            if budget[0] <= 0:
+                return
+            budget[0] -= 1
+            steps.append((e, d))
+            used.add(e)
+            node, side = other_end(e, d)
+            if g.kind[node] == _END:
+                finish(steps, cost, sv, -1, used, n_cross)
+            else:
+                bi = self.edge_branch[(e, side)]
+                r = self.branches[bi].region
+                moved = False
+                for bo in self.region_branches[r]:
+                    b = self.branches[bo]
+                    if bo == bi or b.edge in used or b.edge not in eset:
+                        continue
+                    if b.edge == e and len(self.region_branches[r]) > 1 and bo == bi:
+                        continue
+                    moved = True
+                    walk_from(
+                        b.edge, b.side, steps, cost + self.pair_cost(bi, bo), used, sv,
+                        n_cross + (len(self.region_branches[r]) >= 4),
+                    )
+                if r in self.odd_regions or not moved:
+                    finish(steps, cost, sv, bi, used, n_cross)
+            steps.pop()
+            used.discard(e)
+
+        starts = []
+        for e in edges:
+            for d, v in ((0, g.eu[e]), (1, g.ev[e])):
+                if g.kind[v] == _END:
+                    starts.append((e, d, -1))
+        if not starts:  # no real end: start from odd regions (a cable end lies on a strand)
+            for r in self.odd_regions:
+                for bo in self.region_branches[r]:
+                    b = self.branches[bo]
+                    if b.edge in eset:
+                        starts.append((b.edge, b.side, bo))
+        if not starts:  # closed cycle: open it anywhere
+            for r, bs in self.region_branches.items():
+                for bo in bs:
+                    b = self.branches[bo]
+                    if b.edge in eset:
+                        starts.append((b.edge, b.side, bo))
+                        break
+                if starts:
+                    break
+        for e, d, sv in starts:
+            walk_from(e, d, [], 0.0, set(), sv, 0)
+        walks.sort(key=lambda wk: wk.cost)
+        return walks
+
+    def polyline(self, walk: _Walk) -> tuple[NDArray, NDArray, list[bool]]:
+        """Points (x, y), per-point 'bridged' flags and [start is a real end, end is a real end]."""
+        g = self.g
+        parts: list[NDArray] = []
+        flags: list[NDArray] = []
+        prev_branch = -1
+        for k, (e, d) in enumerate(walk.steps):
+            chain = g.chain[e] if d == 0 else g.chain[e][::-1]
+            s = g.s[e] if d == 0 else g.s[e][-1] - g.s[e][::-1]
+            side_in = 0 if d == 0 else 1  # side of the chain we enter from
+            side_out = 1 - side_in
+            b_in = self.edge_branch.get((e, side_in), -1)
+            b_out = self.edge_branch.get((e, side_out), -1)
+            t0 = self.branches[b_in].trim if b_in >= 0 else 0.0
+            t1 = s[-1] - (self.branches[b_out].trim if b_out >= 0 else 0.0)
+            if k > 0 and prev_branch >= 0 and b_in >= 0:
+                a, b = self.branches[prev_branch], self.branches[b_in]
+                br = _hermite(a.anchor, -a.tangent, b.anchor, b.tangent)
+                parts.append(np.vstack([a.anchor[None], br, b.anchor[None]]))
+                flags.append(np.ones(len(br) + 2, bool))
+            elif k == 0 and b_in >= 0:
+                parts.append(self.branches[b_in].anchor[None])
+                flags.append(np.zeros(1, bool))
+            sel = (s > t0) & (s < t1)
+            parts.append(chain[sel])
+            flags.append(np.zeros(int(sel.sum()), bool))
+            if b_out >= 0:
+                parts.append(self.branches[b_out].anchor[None])
+                flags.append(np.zeros(1, bool))
+            prev_branch = b_out
+        pts = np.vstack(parts)
+        fl = np.concatenate(flags)
+        # drop duplicates
+        keep = np.ones(len(pts), bool)
+        keep[1:] = np.hypot(*np.diff(pts, axis=0).T) > 1e-6
+        e0, d0 = walk.steps[0]
+        e1, d1 = walk.steps[-1]
+        first = g.eu[e0] if d0 == 0 else g.ev[e0]
+        last = g.ev[e1] if d1 == 0 else g.eu[e1]
+        ends = [bool(g.kind[first] == _END), bool(g.kind[last] == _END)]
+        return pts[keep], fl[keep], ends
+
+
+def _best_matching(nodes: list[int], cand: dict[tuple[int, int], tuple[float, int]]):
+    """Pairs of ``nodes`` joined by candidate chains: most pairs, then least total length."""
+    if not cand:
+        return []
+    idx = {v: i for i, v in enumerate(nodes)}
+    if len(nodes) > 16:
+        used: set[int] = set()
+        out = []
+        for (a, b), _ in sorted(cand.items(), key=lambda kv: kv[1][0]):
+            if a not in used and b not in used:
+                used |= {a, b}
+                out.append((a, b))
+        return out
+    adj: dict[int, list[tuple[int, float]]] = {}
+    for (a, b), (length, _) in cand.items():
+        adj.setdefault(idx[a], []).append((idx[b], length))
+        adj.setdefault(idx[b], []).append((idx[a], length))
+    memo: dict[int, tuple[int, float, tuple]] = {}
+
+    def best(mask: int) -> tuple[int, float, tuple]:
+        # first unmatched index i; either leave it single or match it
+        if mask in memo:
+            return memo[mask]
+        i = 0
+        while i < len(nodes) and mask >> i & 1:
+            i += 1
+        if i >= len(nodes):
+            return (0, 0.0, ())
+        r = best(mask | 1 << i)
+        res = (r[0], r[1], r[2])
+        for j, length in adj.get(i, []):
+            if not mask >> j & 1:
+                r2 = best(mask | 1 << i | 1 << j)
+                c = (r2[0] + 1, r2[1] + length, ((nodes[i], nodes[j]), *r2[2]))
+                if c[0] > res[0] or (c[0] == res[0] and c[1] < res[1]):
+                    res = c
+        memo[mask] = res
+        return res
+
+    return [tuple(sorted(p)) for p in best(0)[2]]
+
+
+# ----------------------------------------------------------------------------- main entry
+@dataclass
+class _Piece:
+    pts: NDArray
+    fixed: NDArray
+    ends: list[bool]
+    walks: list[_Walk]
+    covered: float
+    total: float
+    n_cross: int
+    ambiguity: float  # cost gap to the best different walk (rad); inf if unique
+
+
+def _piece_ends(p: NDArray, w: float) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    s = _arclen(p)
+    span = min(2.5 * w + 4.0, s[-1])
+    a0, t0 = _fit_end(p, s, 0.0, span)
+    rp = p[::-1]
+    rs = s[-1] - s[::-1]
+    a1, t1 = _fit_end(rp, rs, 0.0, span)
+    return a0, -t0, a1, -t1  # positions and outward tangents at start and end
+
+
+def _chain_pieces(pieces: list[_Piece], w: float, cfg: ExtractorConfig):
+    """Order and orient pieces so that bridging the gaps costs least; None if implausible."""
+    k = len(pieces)
+    ends = [_piece_ends(p.pts, w) for p in pieces]
+    best = None
+    for perm in itertools.permutations(range(1, k)):
+        order = (0, *perm)
+        for flips in itertools.product((False, True), repeat=k):
+            if flips[0]:
+                continue  # the whole chain reversed is the same chain
+            cost = 0.0
+            gaps = []
+            ok = True
+            for a, b, fa, fb in zip(order[:-1], order[1:], flips[:-1], flips[1:], strict=True):
+                ea, eb = ends[a], ends[b]
+                pa, ta = (ea[0], ea[1]) if fa else (ea[2], ea[3])  # leaving end of a
+                pb, tb = (eb[2], eb[3]) if fb else (eb[0], eb[1])  # entering end of b
+                ch = pb - pa
+                d = math.hypot(*ch)
+                if d > cfg.max_gap_px:
+                    ok = False
+                    break
+                bend = _ang(ta, -tb) if d < 1.0 else _ang(ta, ch / d) + _ang(ch / d, -tb)
+                if bend > cfg.max_gap_bend_rad:
+                    ok = False
+                    break
+                cost += bend + d / (10.0 * w)
+                gaps.append(d)
+            if ok and (best is None or cost < best[0]):
+                best = (cost, order, flips, gaps)
+    return best
+
+
+def extract_centreline(
+    mask: NDArray,
+    n_points: int = 32,
+    start_hint: ArrayLike | None = None,
+    previous: ArrayLike | None = None,
+    config: ExtractorConfig = DEFAULT_CONFIG,
+) -> CentrelineResult:
+    """Ordered, subpixel centreline of the single cable in a binary mask.
+
+    Parameters
+    ----------
+    mask : (H, W) bool or uint8 ndarray
+        Foreground (non-zero) = cable.
+    n_points : int
+        Number of output points (>= 2), equally spaced along the arc length.
+    start_hint : (2,) array_like or None
+        Approximate pixel ``(x, y)`` of the gripper end; the path starts at the end nearer
+        to it.
+    previous : (M, 2) array_like or None
+        Last frame's ordered points ``(x, y)`` px (any M >= 2). Used to keep the orientation
+        (no index flip) and to break near-ties at crossings. When it is decisive it wins
+        over ``start_hint``.
+    config : ExtractorConfig
+        Thresholds.
+
+    Returns
+    -------
+    CentrelineResult
+        ``points`` is (n_points, 2) px ``(x, y)``, NaN unless :attr:`~CentrelineResult.has_points`.
+        Without ``start_hint`` and ``previous`` the path starts at the topmost end.
+
+    Raises
+    ------
+    ShapeError
+        ``mask`` is not a 2-D bool/uint8 array of at least 3 x 3 px, or the hints are malformed.
+    ConfigError
+        ``n_points`` is not an integer >= 2.
+    """
+    t_start = time.perf_counter()
+    m8 = as_mask(mask)
+    if isinstance(n_points, bool) or not isinstance(n_points, int | np.integer) or n_points < 2:
+        raise ConfigError(f"n_points must be an integer >= 2, got {n_points!r}")
+    n_points = int(n_points)
+    hint = _as_points(start_hint, "start_hint")
+    prev = _as_points(previous, "previous", 2)
+    if not isinstance(config, ExtractorConfig):
+        raise ConfigError(f"config must be an ExtractorConfig, got {type(config).__name__}")
+
+    def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
+        return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
+
+    h, w_img = m8.shape
+    n_fg = cv2.countNonZero(m8)
+    if n_fg == 0:
+        return done(Status.NO_OBJECT, "the mask is empty")
+    if n_fg > config.max_foreground_fraction * h * w_img:
+        return done(
+            Status.BAD_INPUT,
+            f"{n_fg / (h * w_img):.0%} of the frame is foreground "
+            f"(> {config.max_foreground_fraction:.0%}): not a cable",
+        )
+    ncc, labels, stats, _ = cv2.connectedComponentsWithStats(m8, connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = np.nonzero(areas >= max(1, config.min_blob_px))[0] + 1
+    if len(keep) == 0:
+        return done(Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask")
+    if len(keep) > config.max_components:
+        return done(
+            Status.SEVERAL_OBJECTS,
+            f"{len(keep)} pieces (> max_components={config.max_components})",
+            len(keep),
+        )
+    x0 = int(stats[keep, cv2.CC_STAT_LEFT].min())
+    y0 = int(stats[keep, cv2.CC_STAT_TOP].min())
+    x1 = int((stats[keep, cv2.CC_STAT_LEFT] + stats[keep, cv2.CC_STAT_WIDTH]).max())
+    y1 = int((stats[keep, cv2.CC_STAT_TOP] + stats[keep, cv2.CC_STAT_HEIGHT]).max())
+    crop = np.zeros((y1 - y0 + 2 * _PAD, x1 - x0 + 2 * _PAD), np.uint8)
+    inner = crop[_PAD:-_PAD, _PAD:-_PAD]
+    if len(keep) == ncc - 1:
+        np.not_equal(m8[y0:y1, x0:x1], 0, out=inner.view(bool))
+    else:
+        lut = np.zeros(ncc, np.uint8)
+        lut[keep] = 1
+        inner[...] = lut[labels[y0:y1, x0:x1]]
+    area = int(areas[keep - 1].sum())
+    # fill small holes
+    if config.max_hole_px > 0:
+        nh, hl, hst, _ = cv2.connectedComponentsWithStats(1 - crop, connectivity=4)
+        if nh > 2:
+            small = np.nonzero(hst[:, cv2.CC_STAT_AREA] <= config.max_hole_px)[0]
+            small = small[small != hl[0, 0]]
+            if len(small):
+                lut = np.zeros(nh, np.uint8)
+                lut[small] = 1
+                crop |= lut[hl]
+    img = crop.copy()  # keep the filled crop for the subpixel step
+    n_sk = _core.thin(img)
+    origin = np.array([x0 - _PAD, y0 - _PAD], np.float64)
+    if n_sk < 2:
+        return done(Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep))
+    g = _Graph(img, origin, 1.0)
+    total_len = float(sum(g.length))
+    width = max(1.0, area / max(total_len, 1.0))
+    if total_len < 3.0 * width:
+        return done(
+            Status.BAD_INPUT,
+            f"blob of width ~{width:.0f} px and length ~{total_len:.0f} px: not a cable",
+            len(keep),
+        )
+    g.w = width
+    g.prune_spurs(1.0 * width + 3.0)
+    reg = _Regions(g)
+    groups = reg.pieces()
+    # drop tiny skeleton pieces (left-overs of specks kept by min_blob_px)
+    groups = [es for es in groups if sum(g.length[e] for e in es) >= 2.0 * width]
+    if not groups:
+        return done(Status.BAD_INPUT, "no piece longer than two widths", len(keep))
+    if len(groups) > config.max_components:
+        return done(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces", len(keep))
+    pieces: list[_Piece] = []
+    for es in groups:
+        walks = reg.search(es)
+        if not walks:
+            return done(Status.LOW_CONFIDENCE, "no walk found through the skeleton", len(keep))
+        best = walks[0]
+        total = sum(g.length[e] for e in es)
+        amb = walks[1].cost - best.cost if len(walks) > 1 else math.inf
+        pts, fixed, ends = reg.polyline(best)
+        pieces.append(_Piece(pts, fixed, ends, walks, best.covered, total, best.n_cross, amb))
+    # several pieces with many real ends, that the best walk leaves largely unexplained
+    n_real_ends = int(np.sum(g.kind[np.unique(np.array([[g.eu[e], g.ev[e]] for e in reg.edges]))] == _END))
+    # ------------------------------------------------------------------ previous frame: near-ties
+    if prev is not None and len(pieces) == 1 and len(pieces[0].walks) > 1:
+        p0 = pieces[0]
+        cands = [wk for wk in p0.walks[:6] if wk.cost <= p0.walks[0].cost + 0.6]
+        if len(cands) > 1:
+            m = len(prev)
+            scores = []
+            for wk in cands:
+                q = resample(reg.polyline(wk)[0], m)
+                scores.append(min(np.mean(np.hypot(*(q - prev).T)), np.mean(np.hypot(*(q[::-1] - prev).T))))
+            j = int(np.argmin(scores))
+            if j != 0:
+                pts, fixed, ends = reg.polyline(cands[j])
+                p0.pts, p0.fixed, p0.ends = pts, fixed, ends
+                p0.covered, p0.n_cross = cands[j].covered, cands[j].n_cross
+            srt = sorted(scores)
+            # the previous frame disambiguates when the chosen walk is clearly closer
+            if srt[1] > 1.5 * srt[0] + 1.0:
+                p0.ambiguity = max(p0.ambiguity, 0.5)
+    # ------------------------------------------------------------------ chain pieces over gaps
+    gap_px = 0.0
+    if len(pieces) == 1:
+        pts, fixed, ends = pieces[0].pts, pieces[0].fixed, pieces[0].ends
+    else:
+        ch = _chain_pieces(pieces, width, config)
+        if ch is None:
+            return done(
+                Status.SEVERAL_OBJECTS,
+                f"{len(pieces)} pieces that do not line up as one cable "
+                f"(gap > {config.max_gap_px:g} px or bend > {config.max_gap_bend_rad:g} rad)",
+                len(keep),
+            )
+        _, order, flips, gaps = ch
+        parts, fl = [], []
+        ends = [True, True]
+        prev_end = None
+        for i, (pi, f) in enumerate(zip(order, flips, strict=True)):
+            pc = pieces[pi]
+            p = pc.pts[::-1] if f else pc.pts
+            fx = pc.fixed[::-1] if f else pc.fixed
+            e2 = pc.ends[::-1] if f else pc.ends
+            if i == 0:
+                ends[0] = e2[0]
+            if prev_end is not None:
+                pa, ta = prev_end
+                a0, t0, _, _ = _piece_ends(p, width)
+                br = _hermite(pa, -ta, p[0], t0)
+                parts.append(br)
+                fl.append(np.ones(len(br), bool))
+            parts.append(p)
+            fl.append(fx)
+            _, _, a1, t1 = _piece_ends(p, width)
+            prev_end = (p[-1], -t1)
+            ends[1] = e2[1]
+        pts = np.vstack(parts)
+        fixed = np.concatenate(fl)
+        gap_px = float(sum(gaps))
+    # ------------------------------------------------------------------ orientation
+    flip = False
+    decided = False
+    if prev is not None:
+        q = resample(pts, len(prev))
+        d_f = float(np.mean(np.hypot(*(q - prev).T)))
+        d_r = float(np.mean(np.hypot(*(q[::-1] - prev).T)))
+        if min(d_f, d_r) < 0.8 * max(d_f, d_r):
+            flip = d_r < d_f
+            decided = True
+    if not decided and hint is not None:
+        flip = math.hypot(*(pts[-1] - hint)) < math.hypot(*(pts[0] - hint))
+        decided = True
+    if not decided:
+        a, b = pts[0], pts[-1]
+        flip = (b[1], b[0]) < (a[1], a[0])
+    if flip:
+        pts = pts[::-1].copy()
+        fixed = fixed[::-1].copy()
+        ends = ends[::-1]
+    # ------------------------------------------------------------------ subpixel
+    pts, local_w, n_meas = _refine(crop, pts, fixed, ends, origin, width, config)
+    if len(pts) < 2:
+        return done(Status.BAD_INPUT, "degenerate path", len(keep))
+    out = resample(pts, n_points)
+    out.flags.writeable = False
+    length = float(_arclen(pts)[-1])
+    w_est = float(np.median(local_w)) if len(local_w) else width
+    # ------------------------------------------------------------------ confidence and status
+    covered = sum(p.covered for p in pieces)
+    total = sum(p.total for p in pieces)
+    n_cross = sum(p.n_cross for p in pieces)
+    amb = min(p.ambiguity for p in pieces)
+    c_amb = 1.0 if not math.isfinite(amb) else min(1.0, 0.35 + 0.65 * amb / 0.5)
+    cov = covered / max(total, 1e-9)
+    c_cov = min(1.0, max(0.0, (cov - 0.6) / 0.3))
+    c_gap = max(0.0, 1.0 - 2.0 * gap_px / max(length, 1e-9))
+    c_end = 0.8 ** (2 - sum(ends))
+    free = max(1, int(np.sum(~fixed)))
+    c_meas = min(1.0, max(0.0, (n_meas / free - 0.3) / 0.4))
+    conf = float(np.clip(c_amb * c_cov * c_gap * c_end * c_meas, 0.0, 1.0))
+    msgs = []
+    if cov < 0.9:
+        msgs.append(f"path explains {cov:.0%} of the skeleton")
+    if c_amb < 1.0:
+        msgs.append(f"crossing pairing margin {amb:.2f} rad")
+    if sum(ends) < 2:
+        msgs.append(f"{2 - sum(ends)} end(s) hidden in a crossing")
+    if n_real_ends > 2 and cov < 0.85:
+        return done(
+            Status.SEVERAL_OBJECTS,
+            f"skeleton has {n_real_ends} ends and one path explains {cov:.0%} of it",
+            len(keep),
+        )
+    if len(pieces) > 1:
+        status = Status.GAP
+        msgs.insert(0, f"{len(pieces)} pieces chained, {gap_px:.0f} px bridged")
+    elif conf < config.min_confidence:
+        status = Status.LOW_CONFIDENCE
+    else:
+        status = Status.OK
+    return CentrelineResult(
+        points=out,
+        status=status,
+        confidence=conf,
+        length_px=length,
+        width_px=w_est,
+        n_components=len(keep),
+        n_crossings=n_cross,
+        gap_px=gap_px,
+        time_ms=(time.perf_counter() - t_start) * 1e3,
+        message="; ".join(msgs) if msgs else "ok",
+    )
+
+
+def _refine(crop, pts, fixed, ends, origin, width, cfg: ExtractorConfig):
+    """Subpixel refinement of a pixel path (x, y); returns (points, local widths, n measured)."""
+    s = _arclen(pts)
+    if s[-1] < 1.0:
+        return pts, np.zeros(0), 0
+    n = int(math.ceil(s[-1])) + 1
+    t = np.linspace(0.0, s[-1], n)
+    p = np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1)
+    fx = np.interp(t, s, fixed.astype(np.float64)) > 0.01
+    rc = np.ascontiguousarray((p - origin)[:, ::-1])
+    out = np.empty_like(rc)
+    lw = np.empty(n)
+    half = max(2, int(round(0.5 * width)))
+    n_meas = _core.refine_normals(crop, rc, fx, half, float(width), out, lw)
+    good = lw > 0
+    local_w = lw[good]
+    hw = 0.5 * float(np.median(local_w)) if len(local_w) else 0.5 * width
+    # smoothing along the path
+    win = 2 * int(round(cfg.smooth_px)) + 1
+    if n >= win + 2 and win >= 5:
+        out = savgol_filter(out, win, 2, axis=0, mode="interp")
+    # extend / trim the real ends to the mask's tip minus half a width
+    res = out
+    for end in (0, 1):
+        if not ends[end]:
+            continue
+        q = res if end == 1 else res[::-1]
+        k = min(len(q) - 1, max(2, int(round(width))))
+        if k < 2:
+            continue
+        tan = q[-1] - q[-1 - k]
+        nt = math.hypot(*tan)
+        if nt < 1e-9:
+            continue
+        tan = tan / nt
+        e = _core.march_to_edge(crop, float(q[-1, 0]), float(q[-1, 1]), float(tan[0]), float(tan[1]), 2.0 * width + 4.0)
+        if e < 0:
+            continue
+        ext = e - hw
+        if ext > 0.25:
+            q = np.vstack([q, q[-1] + tan * ext])
+        elif ext < -0.25:
+            sq = _arclen(q)
+            keep_to = sq[-1] + ext
+            if keep_to > 1.0:
+                j = int(np.searchsorted(sq, keep_to))
+                f = (keep_to - sq[j - 1]) / max(sq[j] - sq[j - 1], 1e-9)
+                q = np.vstack([q[:j], q[j - 1] + f * (q[j] - q[j - 1])])
+        res = q if end == 1 else q[::-1]
+    xy = res[:, ::-1] + origin
+    return xy, local_w, n_meas

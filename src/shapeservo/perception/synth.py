@@ -1,0 +1,389 @@
+"""Generated binary masks of a cable with a known, ordered centreline.
+
+Every case is a smooth random curve (built from a random curvature profile, so it is smooth
+to second order), drawn as a tube of a given width: pixel ``(x, y)`` is foreground iff the
+distance from its centre to the curve is at most ``width / 2``. Pixel coordinates are
+``(x, y) = (column, row)`` with the centre of the top-left pixel at ``(0, 0)``.
+
+Kinds of curves:
+
+``"smooth"``
+    no self-contact at all;
+``"loop"``
+    one alpha loop: the cable crosses itself once at an angle of at least 30 degrees;
+``"shallow"``
+    a U-turn that comes back over the first strand at a shallow angle (8 to 30 degrees);
+``"double"``
+    two crossings.
+
+Perturbations: boundary noise and specks (``noise``), small holes inside the cable
+(``holes``), and a band of the cable hidden by an occluder (``occlusion``, which splits the
+mask in two pieces and leaves a gap).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from shapeservo.errors import ConfigError
+
+KINDS = ("smooth", "loop", "shallow", "double")
+
+_DS = 0.25  # px, spacing of the dense true centreline
+
+
+@dataclass(frozen=True)
+class SynthCase:
+    """One generated mask and its ground truth.
+
+    Attributes
+    ----------
+    mask : (H, W) bool
+        The cable's mask.
+    centreline : (M, 2) float64
+        The true centreline, px ``(x, y)``, densely sampled (0.25 px), ordered from the
+        gripper end (``centreline[0]``) to the free end.
+    width : float
+        Tube width, px.
+    kind : str
+        One of :data:`KINDS`.
+    crossing_angles_deg : tuple of float
+        Angle of each self-crossing, degrees (empty for ``"smooth"``).
+    occluded : bool
+        Whether a band of the cable was hidden (the mask then has a gap).
+    """
+
+    mask: NDArray[np.bool_]
+    centreline: NDArray[np.float64]
+    width: float
+    kind: str
+    crossing_angles_deg: tuple[float, ...] = field(default=())
+    occluded: bool = False
+
+    @property
+    def n_crossings(self) -> int:
+        """Number of self-crossings of the true curve."""
+        return len(self.crossing_angles_deg)
+
+
+def arc_length(curve: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cumulative arc length (px) of a polyline ``(M, 2)``, starting at 0."""
+    d = np.hypot(*np.diff(curve, axis=0).T)
+    return np.concatenate(([0.0], np.cumsum(d)))
+
+
+def _integrate(kappa: NDArray[np.float64], theta0: float) -> NDArray[np.float64]:
+    theta = theta0 + np.concatenate(([0.0], np.cumsum(kappa[:-1]) * _DS))
+    xy = np.stack([np.cos(theta), np.sin(theta)], axis=1) * _DS
+    return np.concatenate([np.zeros((1, 2)), np.cumsum(xy[:-1], axis=0)], axis=0)
+
+
+def _smooth_noise(rng: np.random.Generator, n: int, amp: float, n_modes: int = 4) -> NDArray:
+    s = np.linspace(0.0, 1.0, n)
+    out = np.zeros(n)
+    for k in range(1, n_modes + 1):
+        out += rng.normal(0.0, amp / k) * np.sin(np.pi * k * s + rng.uniform(0, 2 * np.pi))
+    return out
+
+
+def _bump(n: int, centre: int, sigma: float, total: float) -> NDArray[np.float64]:
+    i = np.arange(n)
+    g = np.exp(-0.5 * ((i - centre) / sigma) ** 2)
+    return g * (total / (g.sum() * _DS))
+
+
+def _crossings(curve: NDArray[np.float64]) -> list[tuple[float, float, NDArray]]:
+    """Self-intersections of a polyline: (arc_i, arc_j, point) with the angle computed later."""
+    c = curve[::8]  # 2 px segments
+    a, b = c[:-1], c[1:]
+    d = b - a
+    n = len(a)
+    if n < 3:
+        return []
+    # pairwise segment intersection
+    ax, ay = a[:, 0][:, None], a[:, 1][:, None]
+    dx, dy = d[:, 0][:, None], d[:, 1][:, None]
+    ex, ey = d[:, 0][None, :], d[:, 1][None, :]
+    fx, fy = a[:, 0][None, :] - ax, a[:, 1][None, :] - ay
+    den = dx * ey - dy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (fx * ey - fy * ex) / den
+        u = (fx * dy - fy * dx) / den
+    hit = (t >= 0) & (t < 1) & (u >= 0) & (u < 1) & (np.abs(den) > 1e-12)
+    hit &= np.triu(np.ones((n, n), bool), k=2)
+    out = []
+    s = arc_length(c)
+    for i, j in zip(*np.nonzero(hit), strict=True):
+        p = a[i] + t[i, j] * d[i]
+        out.append((s[i] + t[i, j] * np.hypot(*d[i]), s[j] + u[i, j] * np.hypot(*d[j]), p))
+    return out
+
+
+def _angle_between(u: NDArray, v: NDArray) -> float:
+    c = abs(float(np.dot(u, v)) / (np.linalg.norm(u) * np.linalg.norm(v)))
+    return float(np.degrees(np.arccos(min(1.0, c))))
+
+
+def _valid(curve: NDArray, width: float, n_cross: int, min_angle: float, max_angle: float):
+    """Check the designated crossing count and angles, and that nothing else touches."""
+    cr = _crossings(curve)
+    if len(cr) != n_cross:
+        return None
+    s_all = arc_length(curve)
+    angles = []
+    centres = []
+    for si, sj, p in cr:
+        i = int(np.searchsorted(s_all, si))
+        j = int(np.searchsorted(s_all, sj))
+        k = 8
+        ti = curve[min(i + k, len(curve) - 1)] - curve[max(i - k, 0)]
+        tj = curve[min(j + k, len(curve) - 1)] - curve[max(j - k, 0)]
+        ang = _angle_between(ti, tj)
+        if not (min_angle <= ang <= max_angle):
+            return None
+        angles.append(ang)
+        centres.append((p, (width / 2 + 3) / np.sin(np.radians(ang) / 2) + width))
+    # no other contact: coarse points farther apart than 3 widths along the curve stay apart
+    c = curve[::8]
+    s = s_all[::8]
+    tree = cKDTree(c)
+    pairs = tree.query_pairs(width + 3.0, output_type="ndarray")
+    if len(pairs):
+        far = np.abs(s[pairs[:, 0]] - s[pairs[:, 1]]) > 3.0 * width + 6.0
+        for i, j in pairs[far]:
+            ok = any(
+                np.hypot(*(c[i] - p)) < r and np.hypot(*(c[j] - p)) < r for p, r in centres
+            )
+            if not ok:
+                return None
+    # crossings must not sit near an end of the cable
+    for si, sj, _ in cr:
+        for sv in (si, sj):
+            if sv < 4 * width + 10 or sv > s_all[-1] - 4 * width - 10:
+                return None
+    return tuple(angles)
+
+
+def _place(rng, curve, shape, margin) -> NDArray | None:
+    h, w = shape
+    ang = rng.uniform(0, 2 * np.pi)
+    r = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    c = curve @ r.T
+    lo, hi = c.min(axis=0), c.max(axis=0)
+    span = hi - lo
+    room = np.array([w - 1 - 2 * margin, h - 1 - 2 * margin]) - span
+    if np.any(room < 0):
+        return None
+    off = np.array([margin, margin]) - lo + rng.uniform(0, 1, 2) * room
+    return c + off
+
+
+def random_curve(
+    rng: np.random.Generator,
+    kind: str = "smooth",
+    width: float = 8.0,
+    shape: tuple[int, int] = (480, 640),
+    max_tries: int = 400,
+) -> tuple[NDArray[np.float64], tuple[float, ...]]:
+    """Draw a random smooth curve of a given kind that fits in the frame.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of randomness (seed it for reproducible data).
+    kind : str
+        One of :data:`KINDS`.
+    width : float
+        Cable width, px (used to keep strands apart and the curve in the frame).
+    shape : (int, int)
+        Frame shape ``(H, W)``, px.
+    max_tries : int
+        Rejection-sampling budget.
+
+    Returns
+    -------
+    curve : (M, 2) float64
+        Dense ordered centreline, px ``(x, y)``, 0.25 px spacing.
+    angles : tuple of float
+        Crossing angles, degrees.
+    """
+    if kind not in KINDS:
+        raise ConfigError(f"kind must be one of {KINDS}, got {kind!r}")
+    w = float(width)
+    margin = w + 4.0
+    r_min = max(18.0, 1.8 * w)
+    for _ in range(max_tries):
+        if kind == "smooth":
+            length = rng.uniform(250, 650)
+            n = int(length / _DS)
+            kappa = _smooth_noise(rng, n, 0.6 / r_min)
+            kappa = np.clip(kappa, -1 / r_min, 1 / r_min)
+            spec = (0, 0.0, 180.0)
+        elif kind == "loop":
+            length = rng.uniform(400, 750)
+            n = int(length / _DS)
+            kappa = _smooth_noise(rng, n, 0.15 / r_min, 3)
+            radius = rng.uniform(max(2.2 * w, 22.0), 55.0)
+            sigma = rng.uniform(0.7, 1.2) * np.pi * radius / _DS
+            total = rng.choice([-1.0, 1.0]) * rng.uniform(2 * np.pi - 0.3, 2 * np.pi + 0.9)
+            kappa = kappa + _bump(n, int(n * rng.uniform(0.4, 0.6)), sigma, total)
+            spec = (1, 30.0, 150.0)
+        elif kind == "shallow":
+            alpha = np.radians(rng.uniform(10.0, 30.0))
+            radius = rng.uniform(max(1.2 * w, 12.0), 30.0)
+            gap = 2.0 * radius
+            l1 = gap / np.tan(alpha) + rng.uniform(5 * w + 40, 5 * w + 140)
+            l2 = gap / np.sin(alpha) + rng.uniform(5 * w + 40, 5 * w + 160)
+            length = l1 + np.pi * radius + l2
+            n = int(length / _DS)
+            kappa = _smooth_noise(rng, n, 0.03 / r_min, 2)
+            sigma = 0.4 * np.pi * radius / _DS
+            sign = rng.choice([-1.0, 1.0])
+            centre = int((l1 + 0.5 * np.pi * radius) / _DS)
+            kappa = kappa + _bump(n, centre, sigma, sign * (np.pi + alpha))
+            spec = (1, 8.0, 32.0)
+        else:  # double
+            length = rng.uniform(600, 950)
+            n = int(length / _DS)
+            kappa = _smooth_noise(rng, n, 0.1 / r_min, 3)
+            for centre in (rng.uniform(0.25, 0.38), rng.uniform(0.62, 0.75)):
+                radius = rng.uniform(max(2.2 * w, 22.0), 45.0)
+                sigma = rng.uniform(0.7, 1.1) * np.pi * radius / _DS
+                total = rng.choice([-1.0, 1.0]) * rng.uniform(2 * np.pi - 0.2, 2 * np.pi + 0.8)
+                kappa = kappa + _bump(n, int(n * centre), sigma, total)
+            spec = (2, 30.0, 150.0)
+        curve = _integrate(kappa, 0.0)
+        placed = _place(rng, curve, shape, margin)
+        if placed is None:
+            continue
+        angles = _valid(placed, w, *spec)
+        if angles is None:
+            continue
+        return placed, angles
+    raise ConfigError(f"could not draw a {kind!r} curve of width {w} px in {max_tries} tries")
+
+
+def render_tube(
+    curve: NDArray[np.float64], width: float, shape: tuple[int, int] = (480, 640)
+) -> NDArray[np.bool_]:
+    """Rasterise the tube of ``width`` px around a dense polyline (exact pixel-centre test)."""
+    h, w = shape
+    band = np.zeros((h, w), np.uint8)
+    pts = np.round(curve[::2] * 16).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(band, [pts], False, 1, thickness=int(np.ceil(width)) + 4, shift=4)
+    ys, xs = np.nonzero(band)
+    seg_a, seg_b = curve[:-1], curve[1:]
+    tree = cKDTree(curve)
+    q = np.stack([xs, ys], axis=1).astype(np.float64)
+    _, idx = tree.query(q)
+    # exact point-to-segment distance on the two segments around the nearest vertex
+    best = np.full(len(q), np.inf)
+    for off in (-1, 0):
+        k = np.clip(idx + off, 0, len(seg_a) - 1)
+        a, b = seg_a[k], seg_b[k]
+        d = b - a
+        t = np.clip(np.einsum("ij,ij->i", q - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0, 1)
+        dist = np.hypot(*(q - (a + t[:, None] * d)).T)
+        best = np.minimum(best, dist)
+    mask = np.zeros((h, w), bool)
+    mask[ys, xs] = best <= width / 2.0
+    return mask
+
+
+def perturb(
+    rng: np.random.Generator,
+    mask: NDArray[np.bool_],
+    curve: NDArray[np.float64],
+    width: float,
+    noise: float = 0.0,
+    holes: int = 0,
+    occlusion: float = 0.0,
+) -> NDArray[np.bool_]:
+    """Return a perturbed copy of ``mask``.
+
+    Parameters
+    ----------
+    noise : float
+        Probability of flipping each pixel within 1 px of the tube boundary; also scatters
+        ``int(200 * noise)`` specks of 1-4 px in the background.
+    holes : int
+        Number of small background discs (radius <= 0.3 width) punched inside the tube.
+    occlusion : float
+        Length of an occluded band, px, centred at a random point of the middle half.
+    """
+    out = mask.copy()
+    h, w = mask.shape
+    if noise > 0:
+        er = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        di = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        band = di & ~er
+        flip = band & (rng.random(mask.shape) < noise)
+        out ^= flip
+        for _ in range(int(200 * noise)):
+            x, y = int(rng.integers(0, w - 2)), int(rng.integers(0, h - 2))
+            out[y : y + int(rng.integers(1, 3)), x : x + int(rng.integers(1, 3))] = True
+    if holes > 0 and width >= 6:
+        s = arc_length(curve)
+        for _ in range(holes):
+            i = int(np.searchsorted(s, rng.uniform(0.1, 0.9) * s[-1]))
+            p = curve[i] + rng.normal(0, 0.15 * width, 2)
+            r = rng.uniform(0.8, 0.3 * width)
+            cv2.circle(out.view(np.uint8), (int(round(p[0])), int(round(p[1]))), int(round(r)), 0, -1)
+    if occlusion > 0:
+        s = arc_length(curve)
+        i = int(np.searchsorted(s, rng.uniform(0.3, 0.7) * s[-1]))
+        j0 = int(np.searchsorted(s, s[i] - occlusion / 2))
+        j1 = int(np.searchsorted(s, s[i] + occlusion / 2))
+        sub = curve[j0:j1]
+        pts = np.round(sub * 16).astype(np.int32).reshape(-1, 1, 2)
+        occ = np.zeros((h, w), np.uint8)
+        cv2.polylines(occ, [pts], False, 1, thickness=int(width * 2 + 6), shift=4)
+        out &= ~occ.astype(bool)
+    return out
+
+
+def make_case(
+    rng: np.random.Generator,
+    kind: str = "smooth",
+    width: float | None = None,
+    shape: tuple[int, int] = (480, 640),
+    noise: float = 0.0,
+    holes: int = 0,
+    occlusion: float = 0.0,
+) -> SynthCase:
+    """Generate one mask with its true centreline.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Seeded generator.
+    kind : str
+        One of :data:`KINDS`.
+    width : float or None
+        Cable width, px; ``None`` draws an integer in 3..15.
+    shape : (int, int)
+        ``(H, W)`` of the mask, px.
+    noise, holes, occlusion
+        See :func:`perturb`.
+    """
+    wd = float(rng.integers(3, 16)) if width is None else float(width)
+    curve, angles = random_curve(rng, kind, wd, shape)
+    if rng.random() < 0.5:
+        curve = curve[::-1].copy()
+    mask = render_tube(curve, wd, shape)
+    if noise or holes or occlusion:
+        mask = perturb(rng, mask, curve, wd, noise, holes, occlusion)
+    return SynthCase(mask, curve, wd, kind, angles, occlusion > 0)
+
+
+def random_mask(
+    rng: np.random.Generator, kind: str = "smooth", width: float | None = None, **kw: float
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Shortcut for :func:`make_case` returning ``(mask, true_centreline)``."""
+    case = make_case(rng, kind, width, **kw)  # type: ignore[arg-type]
+    return case.mask, case.centreline
