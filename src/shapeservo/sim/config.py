@@ -87,7 +87,7 @@ class CableConfig:
     mass: float = 0.08
     young_modulus: float = 1.0e7
     shear_modulus: float = 5.0e6
-    damping: float = 2.0e-3
+    damping: float = 1.0e-2
     armature: float = 2.0e-5
     n_segments: int = 24
     rgba: tuple[float, float, float, float] = (0.95, 0.35, 0.1, 1.0)

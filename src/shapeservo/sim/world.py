@@ -223,6 +223,33 @@ class CableWorld:
         if s > 0.0:
             self._advance(np.zeros(6), s)
 
+    def wait_until_still(
+        self, tol: float = 2e-4, chunk: float = 0.25, max_seconds: float = 10.0
+    ) -> float:
+        """Hold the arm still until the cable stops moving.
+
+        Settles in chunks of ``chunk`` seconds until no centreline point moves more than
+        ``tol`` metres during a chunk, or ``max_seconds`` have passed.
+
+        Returns
+        -------
+        float
+            Simulated seconds waited.
+        """
+        tol_m = check_positive(tol, "tol")
+        ch = check_positive(chunk, "chunk")
+        limit = check_positive(max_seconds, "max_seconds")
+        waited = 0.0
+        prev = self.centreline_3d()
+        while waited < limit:
+            self.settle(ch)
+            waited += ch
+            cur = self.centreline_3d()
+            if float(np.abs(cur - prev).max()) < tol_m:
+                break
+            prev = cur
+        return waited
+
     def move_to(self, q: ArrayLike, speed: float = 1.0) -> float:
         """Drive the arm along a straight joint-space line to ``q`` within the limits.
 
@@ -371,7 +398,8 @@ class CableWorld:
         return UR5E.jacobian(self.q if q is None else q, self.scene.tool)
 
     # ---------------------------------------------------------------- cameras
-    def _camera(self, camera: int | str) -> int:
+    def camera_index(self, camera: int | str) -> int:
+        """Index of ``camera`` (an index or a name); raises ConfigError if unknown."""
         cams = self.config.cameras
         if isinstance(camera, str):
             for i, c in enumerate(cams):
@@ -393,23 +421,23 @@ class CableWorld:
 
     def camera_intrinsics(self, camera: int | str = 0) -> NDArray[np.float64]:
         """Intrinsic matrix K (3x3, px) of ``camera`` (ground truth; see ``sim.camera``)."""
-        c = self.config.cameras[self._camera(camera)]
+        c = self.config.cameras[self.camera_index(camera)]
         return cam.intrinsics(c.width, c.height, c.fovy)
 
     def camera_pose(self, camera: int | str = 0) -> NDArray[np.float64]:
         """``T_world_cam`` (4x4) of ``camera``, OpenCV axes (x right, y down, z forward)."""
-        c = self.config.cameras[self._camera(camera)]
+        c = self.config.cameras[self.camera_index(camera)]
         cid = self._cam_ids[c.name]
         return cam.pose_from_mujoco(self.data.cam_xpos[cid], self.data.cam_xmat[cid])
 
     def image_size(self, camera: int | str = 0) -> tuple[int, int]:
         """``(width, height)`` (px) of ``camera``."""
-        c = self.config.cameras[self._camera(camera)]
+        c = self.config.cameras[self.camera_index(camera)]
         return c.width, c.height
 
     def _renderer(self, camera: int | str) -> tuple[mujoco.Renderer, int]:
         self._check_open()
-        c = self.config.cameras[self._camera(camera)]
+        c = self.config.cameras[self.camera_index(camera)]
         key = (c.width, c.height)
         if key not in self._renderers:
             if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
