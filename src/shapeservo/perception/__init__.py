@@ -1,1 +1,66 @@
-"""Perception: camera image -> ordered cable centreline (2-D and 3-D)."""
+"""Perception: camera image -> ordered cable centreline, in 2-D and 3-D.
+
+Main entry points
+-----------------
+:func:`extract_centreline`
+    binary mask (H, W) -> :class:`CentrelineResult` (N ordered subpixel points, status,
+    confidence). A plain function: any image source can use it.
+:func:`segment_hsv`, :class:`HSVSegmenter`, :class:`Segmenter`
+    RGB -> mask (default: the simulated orange-red cable); plug in any other segmenter.
+:class:`CentrelineTracker`
+    frame after frame, keeps the orientation and rejects flips and jumps.
+:func:`lift_depth`, :func:`triangulate`, :func:`match_epipolar`
+    3-D from a depth image or from two views.
+:mod:`shapeservo.perception.synth`
+    generated masks with known centrelines, for tests and the benchmark.
+
+Pixel coordinates are ``(x, y) = (column, row)``, centre of the top-left pixel at (0, 0).
+"""
+
+from __future__ import annotations
+
+from shapeservo.perception.centreline import (
+    DEFAULT_CONFIG,
+    ExtractorConfig,
+    extract_centreline,
+    resample,
+)
+from shapeservo.perception.geometry import (
+    fundamental_from_projections,
+    lift_depth,
+    match_epipolar,
+    project,
+    triangulate,
+)
+from shapeservo.perception.segment import (
+    DEFAULT_LOWER,
+    DEFAULT_UPPER,
+    HSVSegmenter,
+    Segmenter,
+    clean_mask,
+    segment_hsv,
+)
+from shapeservo.perception.tracker import CentrelineTracker
+from shapeservo.perception.types import WITH_POINTS, CentrelineResult, Status
+
+__all__ = [
+    "DEFAULT_CONFIG",
+    "DEFAULT_LOWER",
+    "DEFAULT_UPPER",
+    "WITH_POINTS",
+    "CentrelineResult",
+    "CentrelineTracker",
+    "ExtractorConfig",
+    "HSVSegmenter",
+    "Segmenter",
+    "Status",
+    "clean_mask",
+    "extract_centreline",
+    "fundamental_from_projections",
+    "lift_depth",
+    "match_epipolar",
+    "project",
+    "resample",
+    "segment_hsv",
+    "triangulate",
+]

@@ -478,3 +478,174 @@ def refine_normals(
 def march_to_edge(img: np.ndarray, y: float, x: float, dy: float, dx: float, rmax: float) -> float:
     """Distance (px) from (row, col) along unit (dy, dx) to the mask's 0.5 level; -1 if none."""
     return _edge_along(img, y, x, dy, dx, rmax)
+
+
+@njit(cache=True, nogil=True)
+def component_stats(labels: np.ndarray, n_labels: int, y0: int, y1: int, x0: int, x1: int):
+    """Area and bounding box ``(x0, y0, x1, y1)`` (exclusive ends) of each label in a window."""
+    area = np.zeros(n_labels, np.int64)
+    box = np.empty((n_labels, 4), np.int64)
+    box[:, 0] = 1 << 30
+    box[:, 1] = 1 << 30
+    box[:, 2] = -1
+    box[:, 3] = -1
+    for y in range(y0, y1):
+        for x in range(x0, x1):
+            lab = labels[y, x]
+            if lab > 0:
+                area[lab] += 1
+                if x < box[lab, 0]:
+                    box[lab, 0] = x
+                if y < box[lab, 1]:
+                    box[lab, 1] = y
+                if x + 1 > box[lab, 2]:
+                    box[lab, 2] = x + 1
+                if y + 1 > box[lab, 3]:
+                    box[lab, 3] = y + 1
+    return area, box
+
+
+@njit(cache=True, nogil=True)
+def fill_holes(img: np.ndarray, outside: np.ndarray, max_area: int) -> int:
+    """Fill the 4-connected background holes of ``img`` up to ``max_area`` px, in place.
+
+    ``outside`` is ``img`` flood-filled with 2 from the border (so holes are its zeros); it
+    is overwritten. Returns the number of pixels filled.
+    """
+    h, w = img.shape
+    stack = np.empty(h * w, np.int64)
+    comp = np.empty(h * w, np.int64)
+    filled = 0
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if outside[y, x] != 0:
+                continue
+            outside[y, x] = 3
+            stack[0] = y * w + x
+            sp = 1
+            nc = 0
+            while sp > 0:
+                sp -= 1
+                c = stack[sp]
+                comp[nc] = c
+                nc += 1
+                cy = c // w
+                cx = c % w
+                for j in range(4):
+                    yy = cy + (-1 if j == 0 else (1 if j == 1 else 0))
+                    xx = cx + (-1 if j == 2 else (1 if j == 3 else 0))
+                    if outside[yy, xx] == 0:
+                        outside[yy, xx] = 3
+                        stack[sp] = yy * w + xx
+                        sp += 1
+            if nc <= max_area:
+                for k in range(nc):
+                    img[comp[k] // w, comp[k] % w] = 1
+                filled += nc
+    return filled
+
+
+@njit(cache=True, nogil=True)
+def fit_end(chain: np.ndarray, s: np.ndarray, t0: float, t1: float):
+    """Least-squares quadratic (or line) ``p(s)`` on ``t0 <= s <= t1``.
+
+    Returns the position at ``t0`` and the unit tangent there (direction of increasing s).
+    """
+    n = 0
+    for i in range(s.shape[0]):
+        if s[i] >= t0 - 1e-9 and s[i] <= t1 + 1e-9:
+            n += 1
+    pos = np.empty(2)
+    tan = np.empty(2)
+    if n < 4:
+        i0 = 0
+        while i0 < s.shape[0] - 1 and s[i0] < t0:
+            i0 += 1
+        i1 = min(i0 + 1, s.shape[0] - 1)
+        j0 = i0 if i1 > i0 else max(0, i0 - 1)
+        pos[0] = chain[i0, 0]
+        pos[1] = chain[i0, 1]
+        tan[0] = chain[i1, 0] - chain[j0, 0]
+        tan[1] = chain[i1, 1] - chain[j0, 1]
+    else:
+        span = 0.0
+        for i in range(s.shape[0]):
+            if s[i] >= t0 - 1e-9 and s[i] <= t1 + 1e-9:
+                span = max(span, s[i] - t0)
+        quad = span > 6.0 and n >= 6
+        # normal equations in u = (s - t0) / span for conditioning
+        sc = max(span, 1e-9)
+        m00 = 0.0
+        m01 = 0.0
+        m02 = 0.0
+        m12 = 0.0
+        m22 = 0.0
+        bx0 = 0.0
+        bx1 = 0.0
+        bx2 = 0.0
+        by0 = 0.0
+        by1 = 0.0
+        by2 = 0.0
+        for i in range(s.shape[0]):
+            if s[i] >= t0 - 1e-9 and s[i] <= t1 + 1e-9:
+                u = (s[i] - t0) / sc
+                m00 += 1.0
+                m01 += u
+                m02 += u * u
+                m12 += u * u * u
+                m22 += u * u * u * u
+                bx0 += chain[i, 0]
+                bx1 += chain[i, 0] * u
+                bx2 += chain[i, 0] * u * u
+                by0 += chain[i, 1]
+                by1 += chain[i, 1] * u
+                by2 += chain[i, 1] * u * u
+        if quad:
+            a = np.array([[m00, m01, m02], [m01, m02, m12], [m02, m12, m22]])
+            cx = np.linalg.solve(a, np.array([bx0, bx1, bx2]))
+            cy = np.linalg.solve(a, np.array([by0, by1, by2]))
+        else:
+            a = np.array([[m00, m01], [m01, m02]])
+            cx = np.linalg.solve(a, np.array([bx0, bx1]))
+            cy = np.linalg.solve(a, np.array([by0, by1]))
+        pos[0] = cx[0]
+        pos[1] = cy[0]
+        tan[0] = cx[1]
+        tan[1] = cy[1]
+    nt = np.sqrt(tan[0] * tan[0] + tan[1] * tan[1])
+    if nt < 1e-12:
+        tan[0] = 1.0
+        tan[1] = 0.0
+    else:
+        tan[0] /= nt
+        tan[1] /= nt
+    return pos, tan
+
+
+@njit(cache=True, nogil=True)
+def smooth_quadratic(p: np.ndarray, half: int) -> np.ndarray:
+    """Savitzky-Golay smoothing (order 2) of a polyline with a window shrinking at the ends.
+
+    The window of point ``i`` is ``2 k + 1`` samples with ``k = min(half, i, n - 1 - i)``, so
+    the end points stay put and a quadratic arc is reproduced exactly.
+    """
+    n = p.shape[0]
+    out = np.empty_like(p)
+    for i in range(n):
+        k = min(half, i, n - 1 - i)
+        if k < 1:
+            out[i, 0] = p[i, 0]
+            out[i, 1] = p[i, 1]
+            continue
+        # SG order-2 centre weights: (3 (3k^2 + 3k - 1) - 15 j^2) / ((2k - 1)(2k + 1)(2k + 3))
+        den = (2 * k - 1) * (2 * k + 1) * (2 * k + 3)
+        c0 = 3.0 * (3 * k * k + 3 * k - 1)
+        sx = 0.0
+        sy = 0.0
+        for j in range(-k, k + 1):
+            wgt = (c0 - 15.0 * j * j) / den
+            sx += wgt * p[i + j, 0]
+            sy += wgt * p[i + j, 1]
+        out[i, 0] = sx
+        out[i, 1] = sy
+    return out

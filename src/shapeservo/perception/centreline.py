@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import savgol_filter
 
 from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.perception import _core
@@ -159,18 +158,7 @@ def _unit(v: NDArray) -> NDArray:
 
 def _fit_end(chain: NDArray, s: NDArray, t0: float, t1: float) -> tuple[NDArray, NDArray]:
     """Position at arc ``t0`` and unit tangent (increasing arc) of a quadratic fit on [t0, t1]."""
-    sel = (s >= t0 - 1e-9) & (s <= t1 + 1e-9)
-    if sel.sum() < 4:
-        i0 = int(np.clip(np.searchsorted(s, t0), 0, len(s) - 1))
-        i1 = len(s) - 1 if i0 < len(s) - 1 else i0
-        j0 = max(0, i0 - 1) if i1 == i0 else i0
-        return chain[i0].astype(np.float64), _unit(chain[i1] - chain[j0])
-    ss = s[sel] - t0
-    pp = chain[sel]
-    deg = 2 if ss[-1] > 6.0 and len(ss) >= 6 else 1
-    a = np.vander(ss, deg + 1, increasing=True)
-    coef, *_ = np.linalg.lstsq(a, pp, rcond=None)
-    return coef[0], _unit(coef[1])
+    return _core.fit_end(np.ascontiguousarray(chain, dtype=np.float64), s, float(t0), float(t1))
 
 
 def _hermite(p0: NDArray, t0: NDArray, p1: NDArray, t1: NDArray) -> NDArray:
@@ -678,9 +666,11 @@ def extract_centreline(
             f"{n_fg / (h * w_img):.0%} of the frame is foreground "
             f"(> {config.max_foreground_fraction:.0%}): not a cable",
         )
-    ncc, labels, stats, _ = cv2.connectedComponentsWithStats(m8, connectivity=8)
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    keep = np.nonzero(areas >= max(1, config.min_blob_px))[0] + 1
+    bx, by, bw, bh = cv2.boundingRect(m8)
+    ncc, labels = cv2.connectedComponents(m8, connectivity=8, ltype=cv2.CV_32S)
+    areas_all, boxes = _core.component_stats(labels, ncc, by, by + bh, bx, bx + bw)
+    keep = np.nonzero(areas_all >= max(1, config.min_blob_px))[0]
+    keep = keep[keep > 0]
     if len(keep) == 0:
         return done(Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask")
     if len(keep) > config.max_components:
@@ -689,10 +679,8 @@ def extract_centreline(
             f"{len(keep)} pieces (> max_components={config.max_components})",
             len(keep),
         )
-    x0 = int(stats[keep, cv2.CC_STAT_LEFT].min())
-    y0 = int(stats[keep, cv2.CC_STAT_TOP].min())
-    x1 = int((stats[keep, cv2.CC_STAT_LEFT] + stats[keep, cv2.CC_STAT_WIDTH]).max())
-    y1 = int((stats[keep, cv2.CC_STAT_TOP] + stats[keep, cv2.CC_STAT_HEIGHT]).max())
+    x0, y0 = int(boxes[keep, 0].min()), int(boxes[keep, 1].min())
+    x1, y1 = int(boxes[keep, 2].max()), int(boxes[keep, 3].max())
     crop = np.zeros((y1 - y0 + 2 * _PAD, x1 - x0 + 2 * _PAD), np.uint8)
     inner = crop[_PAD:-_PAD, _PAD:-_PAD]
     if len(keep) == ncc - 1:
@@ -701,17 +689,12 @@ def extract_centreline(
         lut = np.zeros(ncc, np.uint8)
         lut[keep] = 1
         inner[...] = lut[labels[y0:y1, x0:x1]]
-    area = int(areas[keep - 1].sum())
-    # fill small holes
+    area = int(areas_all[keep].sum())
+    # fill small holes (background not reachable from the border, up to max_hole_px)
     if config.max_hole_px > 0:
-        nh, hl, hst, _ = cv2.connectedComponentsWithStats(1 - crop, connectivity=4)
-        if nh > 2:
-            small = np.nonzero(hst[:, cv2.CC_STAT_AREA] <= config.max_hole_px)[0]
-            small = small[small != hl[0, 0]]
-            if len(small):
-                lut = np.zeros(nh, np.uint8)
-                lut[small] = 1
-                crop |= lut[hl]
+        outside = crop.copy()
+        cv2.floodFill(outside, None, (0, 0), 2)
+        area += _core.fill_holes(crop, outside, int(config.max_hole_px))
     img = crop.copy()  # keep the filled crop for the subpixel step
     n_sk = _core.thin(img)
     origin = np.array([x0 - _PAD, y0 - _PAD], np.float64)
@@ -898,9 +881,9 @@ def _refine(crop, pts, fixed, ends, origin, width, cfg: ExtractorConfig):
     local_w = lw[good]
     hw = 0.5 * float(np.median(local_w)) if len(local_w) else 0.5 * width
     # smoothing along the path
-    win = 2 * int(round(cfg.smooth_px)) + 1
-    if n >= win + 2 and win >= 5:
-        out = savgol_filter(out, win, 2, axis=0, mode="interp")
+    half_s = int(round(cfg.smooth_px))
+    if half_s >= 2:
+        out = _core.smooth_quadratic(out, half_s)
     # extend / trim the real ends to the mask's tip minus half a width
     res = out
     for end in (0, 1):
