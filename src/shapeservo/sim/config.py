@@ -261,7 +261,7 @@ class WorldConfig:
     """
 
     dt: float = 1.0 / 30.0
-    timestep: float = 0.004
+    timestep: float = 1.0 / 240.0
     settle_time: float = 3.0
     u_min: tuple[float, ...] = (-0.25, -0.35, -0.3, -0.45, -0.55, -0.5)
     u_max: tuple[float, ...] = (0.3, 0.3, 0.35, 0.5, 0.5, 0.6)

@@ -123,7 +123,7 @@ def perf_world(
             "wall s": phys["wall_s"],
             "x realtime": phys["realtime_factor"],
             "step ms": phys["step_ms"],
-            "render ms": float("nan"),
+            "render ms": "-",
         },
         {
             "mode": f"+ {c0.width}x{c0.height} camera @ {1.0 / cfg.dt:.0f} Hz",

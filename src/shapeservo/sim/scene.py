@@ -265,7 +265,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
   <extension>
     <plugin plugin="mujoco.elasticity.cable"/>
   </extension>
-  <option timestep="{config.timestep:.9g}" integrator="implicitfast"
+  <option timestep="{config.timestep:.9g}" integrator="implicitfast" solver="CG" jacobian="dense"
           gravity="0 0 {-config.gravity:.9g}">
     <flag contact="disable" energy="disable"/>
   </option>
