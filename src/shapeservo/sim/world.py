@@ -9,7 +9,6 @@ MuJoCo integrates the cable, which reacts physically (elastic rod, gravity, damp
 from __future__ import annotations
 
 import atexit
-import os
 import weakref
 from types import TracebackType
 from typing import Any
@@ -440,8 +439,6 @@ class CableWorld:
         c = self.config.cameras[self.camera_index(camera)]
         key = (c.width, c.height)
         if key not in self._renderers:
-            if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-                os.environ["MUJOCO_GL"] = "egl"  # pragma: no cover - set on import already
             try:
                 r = mujoco.Renderer(self.model, height=c.height, width=c.width)
             except (mujoco.FatalError, RuntimeError, ImportError) as exc:
