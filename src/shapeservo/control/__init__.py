@@ -12,9 +12,11 @@ from __future__ import annotations
 
 from shapeservo.control.base import ControllerConfig, ControlOutput, JacobianController
 from shapeservo.control.classic import ClassicConfig, JacobianPController
+from shapeservo.control.factory import CONTROLLERS, make_controller
 from shapeservo.control.smc import ChatteringWarning, IntegralSMC, SMCConfig
 
 __all__ = [
+    "CONTROLLERS",
     "ChatteringWarning",
     "ClassicConfig",
     "ControlOutput",
@@ -23,4 +25,5 @@ __all__ = [
     "JacobianController",
     "JacobianPController",
     "SMCConfig",
+    "make_controller",
 ]

@@ -8,11 +8,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from shapeservo.io import atomic_write_bytes  # noqa: E402
-from shapeservo.saturation import ErfSaturation, HardClip, TanhSaturation  # noqa: E402
+from shapeservo.io import atomic_write_bytes
+from shapeservo.saturation import ErfSaturation, HardClip, TanhSaturation
 
 __all__ = ["saturation_figure"]
 

@@ -1,0 +1,82 @@
+"""Build the named controller variants used by the CLI and the benchmark."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from shapeservo.control.base import JacobianController
+from shapeservo.control.classic import ClassicConfig, JacobianPController
+from shapeservo.control.smc import IntegralSMC, SMCConfig
+from shapeservo.errors import ConfigError
+from shapeservo.estimation import make_estimator
+
+__all__ = ["CONTROLLERS", "make_controller"]
+
+#: name -> (description, default estimator, config overrides)
+CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
+    "smc": ("the paper's integral SMC, erf saturation, anti-windup (default)", "paper", {}),
+    "smc-clip": ("the same with hard clipping", "paper", {"saturation": "clip"}),
+    "smc-paper": (
+        "the paper's form: erf saturation, no anti-windup",
+        "paper",
+        {"anti_windup": False},
+    ),
+    "classic": ("v = -lambda J^+ e with Broyden and hard clip", "broyden", {}),
+}
+
+
+def make_controller(
+    name: str,
+    *,
+    n_features: int,
+    n_joints: int,
+    dt: float,
+    u_min: tuple[float, ...],
+    u_max: tuple[float, ...],
+    estimator: str | None = None,
+    controller_params: Mapping[str, Any] | None = None,
+    estimator_params: Mapping[str, Any] | None = None,
+) -> JacobianController:
+    """Build controller ``name`` (see :data:`CONTROLLERS`) with its estimator.
+
+    Parameters
+    ----------
+    name : str
+        ``smc``, ``smc-clip``, ``smc-paper``, ``classic`` (``mpc`` from
+        :mod:`shapeservo.control.mpc` when available).
+    n_features, n_joints : int
+        ``p`` and ``q``.
+    dt : float
+        Control period, s.
+    u_min, u_max : tuple of float
+        Joint velocity limits, rad/s.
+    estimator : str, optional
+        Estimator name; the variant's default when ``None``.
+    controller_params, estimator_params : mapping, optional
+        Extra keyword arguments of the config / the estimator. Keys that do not apply to the
+        chosen controller raise :class:`ConfigError`.
+    """
+    cparams = dict(controller_params or {})
+    eparams = dict(estimator_params or {})
+    if name == "mpc":
+        from shapeservo.control.mpc import MPCConfig, MPCController
+
+        est = make_estimator(estimator or "broyden", n_features, n_joints, dt=dt, **eparams)
+        try:
+            mcfg = MPCConfig(u_min=tuple(u_min), u_max=tuple(u_max), dt=dt, **cparams)
+        except TypeError as exc:
+            raise ConfigError(f"bad parameters for controller 'mpc': {exc}") from None
+        return MPCController(mcfg, est)
+    if name not in CONTROLLERS:
+        known = [*sorted(CONTROLLERS), "mpc"]
+        raise ConfigError(f"unknown controller {name!r}; expected one of {known}")
+    _, default_est, overrides = CONTROLLERS[name]
+    est = make_estimator(estimator or default_est, n_features, n_joints, dt=dt, **eparams)
+    kwargs = {"u_min": tuple(u_min), "u_max": tuple(u_max), "dt": dt, **overrides, **cparams}
+    try:
+        if name == "classic":
+            return JacobianPController(ClassicConfig(**kwargs), est)
+        return IntegralSMC(SMCConfig(**kwargs), est)
+    except TypeError as exc:
+        raise ConfigError(f"bad parameters for controller {name!r}: {exc}") from None

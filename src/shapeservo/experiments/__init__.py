@@ -1,0 +1,1 @@
+"""Experiments: run configuration, the ``run`` command, the benchmark harness."""

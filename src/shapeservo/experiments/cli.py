@@ -1,0 +1,46 @@
+"""Subcommands of ``shapeservo`` built on the experiments package (``run``, ``bench``)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def _run(args: argparse.Namespace) -> int:
+    from shapeservo.experiments.config import load_config
+    from shapeservo.experiments.run import run
+
+    cfg = load_config(args.config).with_overrides(
+        seed=args.seed,
+        controller=args.controller,
+        estimator=args.estimator,
+        features=args.features,
+        loop_perfect_perception=True if args.perfect_perception else None,
+        loop_duration=args.duration,
+    )
+    run(cfg, Path(args.out), progress=not args.no_progress)
+    return 0
+
+
+def add_subcommands(sub: Any) -> None:
+    """Register ``run`` (and ``bench`` when available) on the CLI's subparsers."""
+    from shapeservo.control import CONTROLLERS
+    from shapeservo.estimation import ESTIMATORS
+    from shapeservo.features import FEATURES
+
+    p = sub.add_parser("run", help="one closed-loop episode on the default scene, with a report")
+    p.add_argument("--config", default=None, help="TOML or YAML run configuration")
+    p.add_argument("--out", default="results/run", help="results folder (default results/run)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the target")
+    p.add_argument("--controller", choices=[*sorted(CONTROLLERS), "mpc"], default=None)
+    p.add_argument("--estimator", choices=sorted(ESTIMATORS), default=None)
+    p.add_argument("--features", choices=sorted(FEATURES), default=None)
+    p.add_argument("--duration", type=float, default=None, help="time budget, s")
+    p.add_argument(
+        "--perfect-perception",
+        action="store_true",
+        help="use the simulator's ground-truth centreline instead of the camera image",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)

@@ -1,0 +1,217 @@
+"""The configuration of a run: world, loop, controller, estimator, features, target.
+
+Loaded from TOML (or YAML when PyYAML is installed) and overridable from the command line.
+Every section is validated when the file is read, with a message that names the bad key.
+
+Example file::
+
+    seed = 0
+    controller = "smc"          # smc, smc-clip, smc-paper, classic, mpc
+    estimator = "paper"         # paper, paper-literal, broyden, rls, kalman, fixed
+    features = "bezier3"
+
+    [controller_params]
+    eps1 = 1.0
+
+    [world]
+    u_max = [0.08, 0.08, 0.1, 0.15, 0.15, 0.2]
+
+    [loop]
+    duration = 25.0
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from shapeservo._validate import check_positive
+from shapeservo.errors import ConfigError
+from shapeservo.loop import LoopConfig
+from shapeservo.sim.config import WorldConfig
+
+__all__ = ["DEFAULT_WORLD", "RunConfig", "load_config"]
+
+#: The default scene of ``shapeservo run``: the world's defaults with tight, asymmetric
+#: velocity limits so that saturation is active for a good part of the motion.
+DEFAULT_WORLD = {
+    "u_max": [0.06, 0.06, 0.08, 0.12, 0.12, 0.15],
+    "u_min": [-0.05, -0.07, -0.06, -0.1, -0.14, -0.12],
+}
+DEFAULT_CONTROLLER_PARAMS = {"eps1": 1.0, "eta1_max": 10.0}
+DEFAULT_ESTIMATOR_PARAMS = {
+    "paper": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
+    "paper-literal": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
+    "broyden": {"alpha": 0.3, "deadzone": 0.003},
+    "rls": {"forgetting": 0.98, "deadzone": 0.003},
+    "kalman": {"process_var": 1e-2, "meas_var": 10.0, "deadzone": 0.003},
+    "fixed": {},
+}
+
+
+def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    return MappingProxyType(dict(d or {}))
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything one ``shapeservo run`` episode needs (validated on construction).
+
+    Attributes
+    ----------
+    world : WorldConfig
+        The scene.
+    loop : LoopConfig
+        Episode settings.
+    controller, estimator, features : str
+        Names (see ``shapeservo.control.CONTROLLERS``, ``shapeservo.estimation.ESTIMATORS``,
+        ``shapeservo.features.FEATURES``); ``estimator = None`` takes the controller's.
+    controller_params, estimator_params, feature_params : mapping
+        Keyword arguments of each part; estimator parameters default per estimator.
+    seed : int
+        Seed of the target draw.
+    target_min_rms_px, target_max_rms_px : float
+        Range of the target's RMS distance from the start shape (px).
+    """
+
+    world: WorldConfig = field(default_factory=lambda: WorldConfig.from_dict(DEFAULT_WORLD))
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    controller: str = "smc"
+    estimator: str | None = None
+    features: str = "bezier3"
+    controller_params: Mapping[str, Any] = field(
+        default_factory=lambda: _frozen(DEFAULT_CONTROLLER_PARAMS)
+    )
+    estimator_params: Mapping[str, Any] | None = None
+    feature_params: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
+    seed: int = 0
+    target_min_rms_px: float = 20.0
+    target_max_rms_px: float = 60.0
+
+    def __post_init__(self) -> None:
+        from shapeservo.control import CONTROLLERS
+        from shapeservo.estimation import ESTIMATORS
+        from shapeservo.features import FEATURES
+
+        if self.controller not in [*CONTROLLERS, "mpc"]:
+            raise ConfigError(
+                f"unknown controller {self.controller!r}; expected one of "
+                f"{[*sorted(CONTROLLERS), 'mpc']}"
+            )
+        if self.estimator is not None and self.estimator not in ESTIMATORS:
+            raise ConfigError(
+                f"unknown estimator {self.estimator!r}; expected one of {sorted(ESTIMATORS)}"
+            )
+        if self.features not in FEATURES:
+            raise ConfigError(
+                f"unknown feature map {self.features!r}; expected one of {sorted(FEATURES)}"
+            )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
+        check_positive(self.target_min_rms_px, "target_min_rms_px", allow_zero=True)
+        check_positive(self.target_max_rms_px, "target_max_rms_px")
+        if self.target_max_rms_px <= self.target_min_rms_px:
+            raise ConfigError("target_max_rms_px must exceed target_min_rms_px")
+        object.__setattr__(self, "controller_params", _frozen(self.controller_params))
+        object.__setattr__(self, "feature_params", _frozen(self.feature_params))
+        if self.estimator_params is not None:
+            object.__setattr__(self, "estimator_params", _frozen(self.estimator_params))
+
+    @property
+    def estimator_name(self) -> str:
+        """The estimator actually used (the controller's default when not set)."""
+        if self.estimator is not None:
+            return self.estimator
+        from shapeservo.control import CONTROLLERS
+
+        return CONTROLLERS[self.controller][1] if self.controller in CONTROLLERS else "broyden"
+
+    @property
+    def resolved_estimator_params(self) -> dict[str, Any]:
+        """Estimator parameters: the file's, or the defaults for this estimator."""
+        if self.estimator_params is not None:
+            return dict(self.estimator_params)
+        return dict(DEFAULT_ESTIMATOR_PARAMS.get(self.estimator_name, {}))
+
+    def with_overrides(self, **kw: Any) -> RunConfig:
+        """A copy with top-level fields replaced; ``loop_*`` keys replace loop fields."""
+        loop_kw = {k[5:]: v for k, v in kw.items() if k.startswith("loop_") and v is not None}
+        top = {k: v for k, v in kw.items() if not k.startswith("loop_") and v is not None}
+        cfg = replace(self, **top) if top else self
+        if loop_kw:
+            cfg = replace(cfg, loop=replace(cfg.loop, **loop_kw))
+        return cfg
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (JSON/TOML-friendly)."""
+        return {
+            "seed": self.seed,
+            "controller": self.controller,
+            "estimator": self.estimator_name,
+            "features": self.features,
+            "controller_params": dict(self.controller_params),
+            "estimator_params": self.resolved_estimator_params,
+            "feature_params": dict(self.feature_params),
+            "target_min_rms_px": self.target_min_rms_px,
+            "target_max_rms_px": self.target_max_rms_px,
+            "loop": asdict(self.loop),
+            "world": self.world.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> RunConfig:
+        """Build from a nested mapping (a parsed TOML/YAML file); unknown keys raise."""
+        if not isinstance(d, Mapping):
+            raise ConfigError(f"a run configuration must be a table, got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ConfigError(f"unknown key(s) {unknown}; expected some of {sorted(known)}")
+        kw = dict(d)
+        world = dict(DEFAULT_WORLD)
+        world.update(kw.pop("world", {}) or {})
+        kw["world"] = WorldConfig.from_dict(world)
+        loop = kw.pop("loop", {}) or {}
+        loop_known = {f.name for f in fields(LoopConfig)}
+        bad = sorted(set(loop) - loop_known)
+        if bad:
+            raise ConfigError(
+                f"unknown key(s) in [loop]: {bad}; expected some of {sorted(loop_known)}"
+            )
+        kw["loop"] = LoopConfig(**loop)
+        if "controller_params" in kw:
+            merged = dict(DEFAULT_CONTROLLER_PARAMS)
+            merged.update(kw["controller_params"] or {})
+            kw["controller_params"] = merged
+        try:
+            return cls(**kw)
+        except TypeError as exc:
+            raise ConfigError(f"bad run configuration: {exc}") from None
+
+
+def load_config(path: str | Path | None) -> RunConfig:
+    """Read a TOML (``.toml``) or YAML (``.yaml``/``.yml``) run configuration; None = defaults."""
+    if path is None:
+        return RunConfig()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"configuration file {str(p)!r} does not exist")
+    text = p.read_text()
+    if p.suffix.lower() in (".yaml", ".yml"):
+        try:
+            import yaml  # type: ignore[import-untyped]
+        except ImportError:
+            raise ConfigError("YAML configuration needs PyYAML: pip install pyyaml") from None
+        data = yaml.safe_load(text) or {}
+    elif p.suffix.lower() == ".toml":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    else:
+        raise ConfigError(f"configuration file must end in .toml, .yaml or .yml, got {p.name!r}")
+    return RunConfig.from_dict(data)

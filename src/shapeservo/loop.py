@@ -1,0 +1,504 @@
+"""One closed-loop episode: render -> perceive -> features -> estimate J -> control -> apply.
+
+The loop runs at the camera rate (``world.config.dt``, 30 Hz by default; the world integrates
+the physics in substeps). Everything is logged per step in a table that loads in pandas.
+Safe behaviour, in order of precedence:
+
+1. a frame whose centreline is unusable (status other than ``ok``) holds the arm: zero
+   velocity is applied and the controller is told so (the estimator learns nothing from it);
+2. when no valid frame has arrived for ``watchdog_s`` the episode stops (``stopped_by =
+   "watchdog"``);
+3. the command is clipped to the world's velocity limits before it is applied, whatever the
+   controller returned; the violation (should be 0) is logged.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from shapeservo._validate import check_positive
+from shapeservo.control.base import JacobianController
+from shapeservo.control.smc import IntegralSMC
+from shapeservo.errors import ConfigError, ShapeServoError
+from shapeservo.estimation import explore_jacobian
+from shapeservo.features import FeatureMap
+from shapeservo.geometry import resample, rms_distance
+from shapeservo.lyapunov import LyapunovMonitor
+
+__all__ = [
+    "Episode",
+    "ImagePerception",
+    "LoopConfig",
+    "Measurement",
+    "Perceiver",
+    "PerfectPerception",
+    "run_episode",
+]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Settings of one episode.
+
+    Attributes
+    ----------
+    duration : float
+        Time budget of the servoing phase, s (simulated or real).
+    converge_px : float
+        The episode has converged once the RMS centreline error is at most this (px).
+    hold_s : float
+        Stop early after staying converged this long (s); ``0`` runs the whole budget.
+    n_points : int
+        Points of the resampled centreline used for errors and features.
+    camera : int or str
+        Camera the controller looks through.
+    perfect_perception : bool
+        Use the simulator's projected ground truth instead of the image.
+    explore : bool
+        Start from an exploratory estimate of ``J`` (small moves of each joint).
+    explore_fraction : float
+        Exploration speed, fraction of each joint's smaller limit.
+    explore_duration : float
+        Duration of each exploratory half-move, s.
+    explore_settle : float
+        Zero-velocity wait before each exploratory measurement, s.
+    watchdog_s : float
+        Stop when no valid frame arrived for this long, s.
+    frame_every : int
+        Keep every k-th camera frame for the animation (0: none).
+    """
+
+    duration: float = 30.0
+    converge_px: float = 2.0
+    hold_s: float = 1.0
+    n_points: int = 32
+    camera: int | str = 0
+    perfect_perception: bool = False
+    explore: bool = True
+    explore_fraction: float = 0.3
+    explore_duration: float = 0.3
+    explore_settle: float = 0.3
+    watchdog_s: float = 0.5
+    frame_every: int = 3
+
+    def __post_init__(self) -> None:
+        check_positive(self.duration, "loop.duration")
+        check_positive(self.converge_px, "loop.converge_px")
+        check_positive(self.hold_s, "loop.hold_s", allow_zero=True)
+        check_positive(self.explore_fraction, "loop.explore_fraction")
+        check_positive(self.explore_duration, "loop.explore_duration")
+        check_positive(self.explore_settle, "loop.explore_settle", allow_zero=True)
+        check_positive(self.watchdog_s, "loop.watchdog_s")
+        if int(self.n_points) < 4:
+            raise ConfigError(f"loop.n_points must be >= 4, got {self.n_points}")
+        if int(self.frame_every) < 0:
+            raise ConfigError(f"loop.frame_every must be >= 0, got {self.frame_every}")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What perception made of one frame.
+
+    Attributes
+    ----------
+    centreline : ndarray (N, 2) or None
+        Ordered centreline, px, gripper end first; ``None`` when unusable.
+    status : str
+        ``"ok"`` or the reason it is unusable.
+    confidence : float
+        In [0, 1].
+    """
+
+    centreline: NDArray[np.float64] | None
+    status: str = "ok"
+    confidence: float = 1.0
+
+
+class Perceiver(Protocol):
+    """Turns the current camera frame (and, in simulation, the world) into a measurement."""
+
+    def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement: ...
+
+
+class PerfectPerception:
+    """The simulator's projected ground truth (no image processing): an upper bound."""
+
+    def __init__(self, camera: int | str = 0, n_points: int = 32) -> None:
+        self.camera, self.n_points = camera, n_points
+
+    needs_frame = False
+
+    def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
+        return Measurement(resample(world.centreline_px(self.camera), self.n_points))
+
+
+class ImagePerception:
+    """Colour segmentation + the ordered-centreline tracker on each rendered frame."""
+
+    needs_frame = True
+
+    def __init__(self, n_points: int = 32, start_hint: NDArray[np.float64] | None = None) -> None:
+        from shapeservo.perception import CentrelineTracker
+
+        self.tracker = CentrelineTracker(n_points=n_points, start_hint=start_hint)
+
+    def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
+        if frame is None:
+            return Measurement(None, "no frame", 0.0)
+        res = self.tracker.update(frame)
+        status = res.status.name.lower() if hasattr(res.status, "name") else str(res.status)
+        if status != "ok":
+            return Measurement(None, status, float(res.confidence))
+        return Measurement(np.asarray(res.points, dtype=np.float64), "ok", float(res.confidence))
+
+
+@dataclass
+class Episode:
+    """Everything one episode produced.
+
+    Attributes
+    ----------
+    log : pandas.DataFrame
+        One row per control step (see :func:`run_episode` for the columns).
+    summary : dict
+        Scalars: ``converged``, ``final_rms_px``, ``time_to_converge_s``,
+        ``max_limit_violation``, ``saturated_fraction`` and more.
+    frames : list of (t, image, measured centreline or None)
+        Every ``frame_every``-th camera frame.
+    start_image, final_image : ndarray or None
+        Camera frames at the start and the end.
+    target_px : ndarray (N, 2)
+        Target centreline, px.
+    start_px : ndarray (N, 2)
+        Start centreline, px (ground truth when known).
+    lyapunov : object or None
+        :class:`~shapeservo.lyapunov.LyapunovCheck` of the run, for the SMC.
+    """
+
+    log: pd.DataFrame
+    summary: dict[str, Any]
+    frames: list[tuple[float, NDArray[np.uint8], NDArray[np.float64] | None]] = field(repr=False)
+    start_image: NDArray[np.uint8] | None = field(repr=False)
+    final_image: NDArray[np.uint8] | None = field(repr=False)
+    target_px: NDArray[np.float64] = field(repr=False)
+    start_px: NDArray[np.float64] = field(repr=False)
+    final_px: NDArray[np.float64] = field(repr=False)
+    lyapunov: Any = field(default=None, repr=False)
+
+
+def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
+    return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
+
+
+def run_episode(
+    world: Any,
+    target_px: NDArray[np.float64],
+    controller: JacobianController,
+    features: FeatureMap,
+    config: LoopConfig | None = None,
+    perceiver: Perceiver | None = None,
+    *,
+    target_3d: NDArray[np.float64] | None = None,
+    J0: NDArray[np.float64] | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> Episode:
+    """Servo the cable from its current shape to ``target_px``; return the logged episode.
+
+    Parameters
+    ----------
+    world : World
+        Arm + camera (:class:`~shapeservo.robot.interface.World`); a simulated world with
+        ground truth adds true errors (px and mm) to the log.
+    target_px : ndarray (N, 2)
+        Target centreline in the controller's camera, px, gripper end first.
+    controller : JacobianController
+        Controller with its estimator (``p = features.dim``).
+    features : FeatureMap
+        Centreline -> features.
+    config : LoopConfig
+        Episode settings.
+    perceiver : Perceiver, optional
+        Default: :class:`PerfectPerception` if ``config.perfect_perception`` else
+        :class:`ImagePerception`.
+    target_3d : ndarray (N, 3), optional
+        Target centreline in 3-D (m) for the error in mm.
+    J0 : ndarray (p, q), optional
+        Initial Jacobian; estimated by exploratory moves when ``None`` and
+        ``config.explore``, else zeros are refused.
+    progress : callable ``(t, rms_px)``, optional
+        Called after each step (for a progress bar).
+
+    Returns
+    -------
+    Episode
+
+    Log columns
+    -----------
+    ``t`` (s), ``rms_px`` (perceived), ``rms_px_true`` / ``rms_mm_true`` (ground truth, NaN
+    without), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
+    ``eta1``, ``eta2``, ``saturated``, ``violation``; vectors as ``s_i``, ``s_d_i``,
+    ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``;
+    stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
+    ``ms_physics``.
+    """
+    cfg = config or LoopConfig()
+    n = int(cfg.n_points)
+    cam = cfg.camera
+    if perceiver is None:
+        perceiver = PerfectPerception(cam, n) if cfg.perfect_perception else ImagePerception(n)
+    needs_frame = bool(getattr(perceiver, "needs_frame", True))
+    target_c = resample(np.asarray(target_px, dtype=np.float64), n)
+    s_d = features(target_c)
+    u_min, u_max = (np.asarray(a, dtype=np.float64) for a in world.velocity_limits())
+    if controller.q != u_min.size or controller.p != features.dim:
+        raise ConfigError(
+            f"controller is p={controller.p}, q={controller.q} but the features give "
+            f"p={features.dim} and the arm has q={u_min.size} joints"
+        )
+    ctl_lo, ctl_hi = controller.u_min, controller.u_max
+    if np.any(ctl_lo < u_min - 1e-12) or np.any(ctl_hi > u_max + 1e-12):
+        raise ConfigError("the controller's limits are wider than the arm's velocity limits")
+    dt = float(controller.dt)
+    has_truth = hasattr(world, "centreline_px")
+
+    def render() -> NDArray[np.uint8] | None:
+        return world.render(cam) if (needs_frame or cfg.frame_every) else None
+
+    def measure_features() -> NDArray[np.float64]:
+        m = perceiver(world.render(cam) if needs_frame else None, world)
+        if m.centreline is None:
+            raise ShapeServoError(f"perception failed during exploration: {m.status}")
+        return features(m.centreline)
+
+    # ------------------------------------------------------------ initial estimate
+    t_explore0 = time.perf_counter()
+    explore_s = 0.0
+    if J0 is None:
+        if not cfg.explore:
+            raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
+
+        def apply(u: NDArray[np.float64], seconds: float) -> None:
+            for _ in range(max(1, round(seconds / dt))):
+                world.step(u, dt)
+
+        def measure() -> NDArray[np.float64]:
+            if cfg.explore_settle > 0:
+                apply(np.zeros(u_min.size), cfg.explore_settle)
+            return measure_features()
+
+        t_world0 = world.time
+        J0 = explore_jacobian(
+            apply,
+            measure,
+            ctl_lo,
+            ctl_hi,
+            fraction=cfg.explore_fraction,
+            duration=cfg.explore_duration,
+        )
+        if cfg.explore_settle > 0:
+            apply(np.zeros(u_min.size), cfg.explore_settle)
+        explore_s = world.time - t_world0
+    wall_explore = time.perf_counter() - t_explore0
+
+    # ------------------------------------------------------------------ start
+    frame = render()
+    start_image = frame
+    m = perceiver(frame if needs_frame else None, world)
+    if m.centreline is None:
+        raise ShapeServoError(f"perception failed on the first frame: {m.status}")
+    s0 = features(m.centreline)
+    controller.reset(s0, s_d, J0)
+    start_px = resample(world.centreline_px(cam), n) if has_truth else m.centreline
+    est = controller.estimator
+    monitor: LyapunovMonitor | None = None
+    if isinstance(controller, IntegralSMC):
+        c = controller.config
+        has2 = hasattr(est, "sigma2")
+        monitor = LyapunovMonitor(
+            dt,
+            k1=c.k1,
+            gamma1=c.gamma1,
+            eps1=c.eps1,
+            k2=getattr(est, "k2", None) if has2 else None,
+            gamma2=getattr(est, "gamma2", None) if has2 else None,
+            eps2=getattr(est, "eps2", None) if has2 else None,
+        )
+
+    rows: list[dict[str, Any]] = []
+    frames: list[tuple[float, NDArray[np.uint8], NDArray[np.float64] | None]] = []
+    u_applied = np.zeros(u_min.size)
+    last_valid_t = 0.0
+    converged_since: float | None = None
+    stopped_by = "time"
+    n_steps = max(1, math.ceil(cfg.duration / dt - 1e-9))
+    wall0 = time.perf_counter()
+    pc = time.perf_counter
+    for k in range(n_steps):
+        t = k * dt
+        t0 = pc()
+        if k > 0:
+            frame = render()
+        t1 = pc()
+        m = perceiver(frame if needs_frame else None, world) if k > 0 else m
+        t2 = pc()
+        s = features(m.centreline) if m.centreline is not None else None
+        t3 = pc()
+        if s is not None:
+            out = controller.step(s, u_applied=u_applied)
+            u_cmd, v, e1 = out.u, out.v, out.e1
+            fault, reason, est_reason, cond = out.fault, out.reason, out.estimator, out.cond
+            last_valid_t = t
+        else:
+            u_cmd = v = np.zeros(u_min.size)
+            e1 = np.full(controller.p, np.nan)
+            fault, reason, est_reason, cond = False, f"hold: {m.status}", "", float("nan")
+        t4 = pc()
+        u = np.minimum(np.maximum(u_cmd, u_min), u_max)  # safety net, never loosened
+        violation = float(max(0.0, np.max(u_cmd - u_max), np.max(u_min - u_cmd)))
+        if not np.all(np.isfinite(u)):
+            u = np.zeros(u_min.size)
+        world.step(u, dt)
+        u_applied = u
+        t5 = pc()
+        level = np.where(v >= 0, u_max, -u_min)
+        rms = rms_distance(m.centreline, target_c) if m.centreline is not None else math.nan
+        rms_true = rms_mm = math.nan
+        if has_truth:
+            rms_true = rms_distance(resample(world.centreline_px(cam), n), target_c)
+            if target_3d is not None:
+                c3 = resample(world.centreline_3d(), n)
+                rms_mm = 1000.0 * rms_distance(c3, resample(target_3d, n))
+        sigma1 = getattr(controller, "sigma1", np.full(controller.p, np.nan))
+        sigma2 = getattr(est, "sigma2", np.full(controller.p, np.nan))
+        eta1 = float(getattr(controller, "eta1", math.nan))
+        eta2 = float(getattr(est, "eta2", math.nan))
+        if monitor is not None and s is not None:
+            monitor.record(sigma1, eta1, sigma2 if monitor.has2 else None, eta2)
+        row: dict[str, Any] = {
+            "t": t,
+            "rms_px": rms,
+            "rms_px_true": rms_true,
+            "rms_mm_true": rms_mm,
+            "status": m.status,
+            "confidence": m.confidence,
+            "fault": fault,
+            "reason": reason,
+            "estimator": est_reason,
+            "cond": cond,
+            "eta1": eta1,
+            "eta2": eta2,
+            "saturated": bool(np.any(np.abs(v) > level)),
+            "violation": violation,
+            "ms_render": 1e3 * (t1 - t0),
+            "ms_perceive": 1e3 * (t2 - t1),
+            "ms_features": 1e3 * (t3 - t2),
+            "ms_control": 1e3 * (t4 - t3),
+            "ms_physics": 1e3 * (t5 - t4),
+        }
+        for name, vec in (
+            ("s", s if s is not None else np.full(controller.p, np.nan)),
+            ("s_d", s_d),
+            ("e1", e1),
+            ("sigma1", sigma1),
+            ("sigma2", sigma2),
+            ("v", v),
+            ("u", u),
+            ("u_min", u_min),
+            ("u_max", u_max),
+            ("q", world.q),
+        ):
+            row.update(_columns(name, np.asarray(vec, dtype=np.float64)))
+        rows.append(row)
+        if cfg.frame_every and frame is not None and k % cfg.frame_every == 0:
+            frames.append((t, frame, m.centreline))
+        err = rms_true if has_truth else rms
+        if progress is not None:
+            progress(t + dt, err)
+        if err <= cfg.converge_px:
+            converged_since = t if converged_since is None else converged_since
+            if cfg.hold_s > 0 and t + dt - converged_since >= cfg.hold_s:
+                stopped_by = "converged"
+                break
+        else:
+            converged_since = None
+        if t + dt - last_valid_t > cfg.watchdog_s:
+            stopped_by = "watchdog"
+            break
+    wall = time.perf_counter() - wall0
+    final_image = world.render(cam) if (needs_frame or cfg.frame_every) else None
+    final_px = resample(world.centreline_px(cam), n) if has_truth else m.centreline
+    log = pd.DataFrame(rows)
+    lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None
+    summary = _summarise(log, cfg, dt, converged_since, stopped_by, wall, lyap)
+    summary.update(
+        {
+            "controller": controller.name,
+            "estimator_name": est.name,
+            "features": getattr(features, "label", features.name),
+            "p": controller.p,
+            "q": controller.q,
+            "explore_s": explore_s,
+            "explore_wall_s": wall_explore,
+            "perfect_perception": not needs_frame,
+        }
+    )
+    return Episode(
+        log=log,
+        summary=summary,
+        frames=frames,
+        start_image=start_image,
+        final_image=final_image,
+        target_px=target_c,
+        start_px=start_px,
+        final_px=np.asarray(final_px),
+        lyapunov=lyap,
+    )
+
+
+def _summarise(
+    log: pd.DataFrame,
+    cfg: LoopConfig,
+    dt: float,
+    converged_since: float | None,
+    stopped_by: str,
+    wall: float,
+    lyap: Any,
+) -> dict[str, Any]:
+    err = log["rms_px_true"] if log["rms_px_true"].notna().any() else log["rms_px"]
+    final = float(err.iloc[-1])
+    converged = bool(final <= cfg.converge_px)
+    ok = log["status"] == "ok"
+    ctl_ms = log.loc[ok, "ms_control"]
+    return {
+        "converged": converged,
+        "final_rms_px": final,
+        "initial_rms_px": float(err.iloc[0]),
+        "final_rms_mm": float(log["rms_mm_true"].iloc[-1]),
+        "time_to_converge_s": float(converged_since)
+        if converged and converged_since is not None
+        else None,
+        "max_limit_violation": float(log["violation"].max()),
+        "saturated_fraction": float(log["saturated"].mean()),
+        "steps": len(log),
+        "sim_time_s": len(log) * dt,
+        "wall_s": wall,
+        "realtime_factor": len(log) * dt / wall if wall > 0 else math.inf,
+        "stopped_by": stopped_by,
+        "perception_failures": int((~ok).sum()),
+        "controller_faults": int(log["fault"].sum()),
+        "step_time_us_median": float(1e3 * ctl_ms.median()) if len(ctl_ms) else math.nan,
+        "step_time_us_p99": float(1e3 * ctl_ms.quantile(0.99)) if len(ctl_ms) else math.nan,
+        "ms_per_step_median": {
+            k[3:]: float(log[k].median())
+            for k in ("ms_render", "ms_perceive", "ms_features", "ms_control", "ms_physics")
+        },
+        "lyapunov_bound_holds": None if lyap is None else bool(lyap.holds),
+    }
