@@ -17,7 +17,7 @@ _DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
 
 @njit(cache=True, nogil=True)
 def thin(img: np.ndarray) -> int:
-    """Zhang-Suen thinning in place, then removal of redundant (staircase) pixels.
+    """Zhang-Suen thinning (Lu-Wang variant) in place, then removal of redundant (staircase) pixels.
 
     Only border pixels are visited (a queue of candidates), so the cost grows with the
     cable's area, not the image's. Returns the number of skeleton pixels.
@@ -71,7 +71,8 @@ def thin(img: np.ndarray) -> int:
             p8 = img[y, x - 1]
             p9 = img[y - 1, x - 1]
             b = p2 + p3 + p4 + p5 + p6 + p7 + p8 + p9
-            if b < 2 or b > 6:
+            # Lu-Wang: b >= 3 (not 2) so that 2-px thick diagonal strands do not vanish
+            if b < 3 or b > 6:
                 continue
             a = (
                 (p2 == 0 and p3 == 1)
@@ -649,3 +650,18 @@ def smooth_quadratic(p: np.ndarray, half: int) -> np.ndarray:
         out[i, 0] = sx
         out[i, 1] = sy
     return out
+
+
+@njit(cache=True, nogil=True)
+def width_estimate(img: np.ndarray) -> float:
+    """Rough cable width (px): 2 x area / number of boundary pixels (4-neighbour background)."""
+    h, w = img.shape
+    area = 0
+    nb = 0
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if img[y, x]:
+                area += 1
+                if img[y - 1, x] == 0 or img[y + 1, x] == 0 or img[y, x - 1] == 0 or img[y, x + 1] == 0:
+                    nb += 1
+    return 2.0 * area / max(nb, 1)

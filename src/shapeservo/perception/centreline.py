@@ -101,6 +101,9 @@ class ExtractorConfig:
         More foreground than this fraction of the frame -> ``BAD_INPUT``.
     smooth_px : float
         Half-window of the Savitzky-Golay smoothing along the path.
+    denoise : bool
+        Thin a 3 x 3 majority-filtered copy of the mask when the cable is >= 5 px wide
+        (ragged edges otherwise grow spurs); the subpixel step always uses the mask itself.
     """
 
     min_blob_px: int = 30
@@ -111,6 +114,7 @@ class ExtractorConfig:
     min_confidence: float = 0.5
     max_foreground_fraction: float = 0.5
     smooth_px: float = 4.0
+    denoise: bool = True
 
     def __post_init__(self) -> None:
         for name in ("min_blob_px", "max_hole_px", "max_components"):
@@ -202,13 +206,23 @@ class _Graph:
                 d[self.ev[e]] += 1
         return d
 
-    def prune_spurs(self, max_len: float) -> None:
-        for _ in range(3):
+    def _leave_dir(self, e: int, node: int, dist: float) -> NDArray:
+        """Unit direction of chain ``e`` leaving ``node``, over ``dist`` px of arc."""
+        c = self.chain[e] if self.eu[e] == node else self.chain[e][::-1]
+        s = self.s[e] if self.eu[e] == node else self.s[e][-1] - self.s[e][::-1]
+        k = int(np.searchsorted(s, min(dist, 0.5 * s[-1])))
+        return _unit(c[min(k, len(c) - 1)] - c[0])
+
+    def prune_spurs(self, short: float, long: float, straight_rad: float = 0.7) -> None:
+        """Remove end chains shorter than ``short``, or shorter than ``long`` when the two other
+        chains at their junction continue each other within ``straight_rad`` (a side spur)."""
+        w = self.w
+        for _ in range(4):
             deg = self.degree()
             changed = False
             order = sorted(range(len(self.alive)), key=lambda e: self.length[e])
             for e in order:
-                if not self.alive[e] or self.length[e] >= max_len:
+                if not self.alive[e] or self.length[e] >= long:
                     continue
                 u, v = self.eu[e], self.ev[e]
                 ku, kv = self.kind[u], self.kind[v]
@@ -218,11 +232,25 @@ class _Graph:
                     j = u
                 else:
                     continue
-                if deg[j] >= 3:
-                    self.alive[e] = False
-                    deg[j] -= 1
-                    deg[u if j == v else v] -= 1
-                    changed = True
+                if deg[j] < 3:
+                    continue
+                if self.length[e] >= short:
+                    if deg[j] != 3:
+                        continue
+                    others = [
+                        f for f, ok in enumerate(self.alive)
+                        if ok and f != e and (self.eu[f] == j or self.ev[f] == j)
+                    ]
+                    if len(others) != 2 or self.eu[others[0]] == self.ev[others[0]]:
+                        continue
+                    d1 = self._leave_dir(others[0], j, 2.0 * w + 3.0)
+                    d2 = self._leave_dir(others[1], j, 2.0 * w + 3.0)
+                    if _ang(d1, -d2) > straight_rad:
+                        continue
+                self.alive[e] = False
+                deg[j] -= 1
+                deg[u if j == v else v] -= 1
+                changed = True
             if not changed:
                 break
 
@@ -348,7 +376,7 @@ class _Regions:
         length = g.length[e]
         trim = 0.8 * w + 1.0
         trim = min(trim, (0.45 if to_region else 0.7) * length)
-        t1 = min(trim + 2.5 * w + 4.0, (0.5 if to_region else 1.0) * length)
+        t1 = min(trim + max(2.5 * w + 4.0, 20.0), (0.5 if to_region else 1.0) * length)
         t1 = max(t1, trim + min(3.0, length - trim))
         anchor, tangent = _fit_end(chain, s, trim, t1)
         return _Branch(e, side, region, anchor, tangent, trim)
@@ -564,7 +592,7 @@ class _Piece:
 
 def _piece_ends(p: NDArray, w: float) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     s = _arclen(p)
-    span = min(2.5 * w + 4.0, s[-1])
+    span = min(max(2.5 * w + 4.0, 20.0), s[-1])
     a0, t0 = _fit_end(p, s, 0.0, span)
     rp = p[::-1]
     rs = s[-1] - s[::-1]
@@ -695,7 +723,12 @@ def extract_centreline(
         outside = crop.copy()
         cv2.floodFill(outside, None, (0, 0), 2)
         area += _core.fill_holes(crop, outside, int(config.max_hole_px))
-    img = crop.copy()  # keep the filled crop for the subpixel step
+    # thin a denoised copy (3 x 3 majority vote) when the cable is wide enough to afford it;
+    # the subpixel step uses the mask itself
+    if config.denoise and _core.width_estimate(crop) >= 5.0:
+        img = cv2.medianBlur(crop, 3)
+    else:
+        img = crop.copy()
     n_sk = _core.thin(img)
     origin = np.array([x0 - _PAD, y0 - _PAD], np.float64)
     if n_sk < 2:
@@ -710,7 +743,7 @@ def extract_centreline(
             len(keep),
         )
     g.w = width
-    g.prune_spurs(1.0 * width + 3.0)
+    g.prune_spurs(1.0 * width + 3.0, 3.0 * width + 3.0)
     reg = _Regions(g)
     groups = reg.pieces()
     # drop tiny skeleton pieces (left-overs of specks kept by min_blob_px)
@@ -825,7 +858,7 @@ def extract_centreline(
     cov = covered / max(total, 1e-9)
     c_cov = min(1.0, max(0.0, (cov - 0.6) / 0.3))
     c_gap = max(0.0, 1.0 - 2.0 * gap_px / max(length, 1e-9))
-    c_end = 0.8 ** (2 - sum(ends))
+    c_end = 0.6 ** (2 - sum(ends))
     free = max(1, int(np.sum(~fixed)))
     c_meas = min(1.0, max(0.0, (n_meas / free - 0.3) / 0.4))
     conf = float(np.clip(c_amb * c_cov * c_gap * c_end * c_meas, 0.0, 1.0))

@@ -161,10 +161,12 @@ def _valid(curve: NDArray, width: float, n_cross: int, min_angle: float, max_ang
             )
             if not ok:
                 return None
-    # crossings must not sit near an end of the cable
-    for si, sj, _ in cr:
+    # both ends must lie clear of every crossing region (where a shallow crossing's strands
+    # merge into one blob), so that each end shows as a branch of its own
+    for (si, sj, _), (_, r) in zip(cr, centres, strict=True):
+        clear = r + 2 * width + 10
         for sv in (si, sj):
-            if sv < 4 * width + 10 or sv > s_all[-1] - 4 * width - 10:
+            if sv < clear or sv > s_all[-1] - clear:
                 return None
     return tuple(angles)
 
