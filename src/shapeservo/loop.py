@@ -252,10 +252,15 @@ def run_episode(
     cfg = config or LoopConfig()
     n = int(cfg.n_points)
     cam = cfg.camera
-    if perceiver is None:
-        perceiver = PerfectPerception(cam, n) if cfg.perfect_perception else ImagePerception(n)
-    needs_frame = bool(getattr(perceiver, "needs_frame", True))
     target_c = resample(np.asarray(target_px, dtype=np.float64), n)
+    if perceiver is None:
+        # the target is given gripper end first: its first point orients the first frame
+        perceiver = (
+            PerfectPerception(cam, n)
+            if cfg.perfect_perception
+            else ImagePerception(n, start_hint=target_c[0])
+        )
+    needs_frame = bool(getattr(perceiver, "needs_frame", True))
     s_d = features(target_c)
     u_min, u_max = (np.asarray(a, dtype=np.float64) for a in world.velocity_limits())
     if controller.q != u_min.size or controller.p != features.dim:

@@ -1,0 +1,75 @@
+"""Run configuration: defaults, TOML loading, overrides, clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from shapeservo.errors import ConfigError
+from shapeservo.experiments.config import DEFAULT_WORLD, RunConfig, load_config
+
+
+def test_defaults_are_the_demo_scene() -> None:
+    c = RunConfig()
+    assert c.world.u_max == tuple(DEFAULT_WORLD["u_max"])
+    assert c.controller == "smc" and c.estimator_name == "paper"
+    assert c.resolved_estimator_params["lambda2"] > 1.0
+    assert RunConfig(controller="classic").estimator_name == "broyden"
+
+
+def test_toml_round_trip(tmp_path: Path) -> None:
+    p = tmp_path / "run.toml"
+    p.write_text(
+        """
+seed = 3
+controller = "smc-clip"
+features = "points3"
+[controller_params]
+eps1 = 2.0
+[world]
+u_max = [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
+[loop]
+duration = 5.0
+perfect_perception = true
+"""
+    )
+    c = load_config(p)
+    assert c.seed == 3 and c.controller == "smc-clip" and c.features == "points3"
+    assert c.controller_params["eps1"] == 2.0 and c.controller_params["eta1_max"] == 10.0
+    assert c.world.u_max == (0.1,) * 6
+    assert c.loop.duration == 5.0 and c.loop.perfect_perception
+    d = c.to_dict()
+    assert d["world"]["u_max"] == [0.1] * 6 or tuple(d["world"]["u_max"]) == (0.1,) * 6
+    o = c.with_overrides(seed=9, loop_duration=2.0, controller=None)
+    assert o.seed == 9 and o.loop.duration == 2.0 and o.controller == "smc-clip"
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('controller = "pid"', "unknown controller 'pid'"),
+        ('estimator = "ukf"', "unknown estimator 'ukf'"),
+        ('features = "wavelets"', "unknown feature map 'wavelets'"),
+        ("colour = 1", r"unknown key\(s\) \['colour'\]"),
+        ("[loop]\nspeed = 1", r"unknown key\(s\) in \[loop\]: \['speed'\]"),
+        ("[loop]\nduration = -3", "loop.duration must be finite and > 0"),
+        ("[world]\nu_min = [0.1, -0.1, -0.1, -0.1, -0.1, -0.1]", "u_min"),
+        ('seed = "x"', "seed must be an integer"),
+        ("seed = [", "invalid TOML"),
+    ],
+)
+def test_bad_files_give_clear_errors(tmp_path: Path, text: str, message: str) -> None:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        load_config(p)
+
+
+def test_missing_and_wrong_suffix(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+    p = tmp_path / "run.ini"
+    p.write_text("")
+    with pytest.raises(ConfigError, match=r"\.toml, \.yaml or \.yml"):
+        load_config(p)

@@ -1,0 +1,137 @@
+"""The episode runner on a fake world: convergence, logging, safe behaviour."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import FakeWorld
+
+from shapeservo.control import make_controller
+from shapeservo.errors import ConfigError
+from shapeservo.features import make_features
+from shapeservo.loop import LoopConfig, Measurement, PerfectPerception, run_episode
+from shapeservo.robot.interface import GroundTruthWorld
+
+Q_GOAL = np.array([0.5, -0.4, 0.3, -0.5, 0.4, 0.3])
+
+
+def build(world: FakeWorld, name: str = "smc", **cp: float):
+    lo, hi = world.velocity_limits()
+    return make_controller(
+        name,
+        n_features=6,
+        n_joints=6,
+        dt=1 / 30,
+        u_min=tuple(lo),
+        u_max=tuple(hi),
+        controller_params={"eps1": 1.0, "eta1_max": 10.0, **cp} if name.startswith("smc") else cp,
+        estimator_params={"lambda2": 9.0, "k2": 0.0, "deadzone": 0.003}
+        if name.startswith("smc")
+        else {"alpha": 0.3},
+    )
+
+
+def test_fake_world_is_a_world() -> None:
+    assert isinstance(FakeWorld(), GroundTruthWorld)
+
+
+@pytest.mark.parametrize("name", ["smc", "smc-clip", "smc-paper", "classic"])
+def test_converges_with_limits_held(name: str) -> None:
+    w = FakeWorld()
+    target = w.shape(Q_GOAL)
+    cfg = LoopConfig(duration=25.0, perfect_perception=True, frame_every=5, explore_settle=0.0)
+    ep = run_episode(w, target, build(w, name), make_features("bezier3"), cfg)
+    s = ep.summary
+    assert s["converged"], s
+    assert s["final_rms_px"] <= 2.0
+    assert s["max_limit_violation"] == 0.0
+    assert s["saturated_fraction"] > 0.1
+    assert s["stopped_by"] == "converged"
+    applied = np.array(w.applied)
+    assert np.all(applied >= w.u_min) and np.all(applied <= w.u_max)
+    assert isinstance(ep.log, pd.DataFrame) and len(ep.log) == s["steps"]
+    for col in ("t", "rms_px", "s_0", "s_d_5", "e1_0", "sigma1_0", "v_5", "u_5", "u_min_0", "cond"):
+        assert col in ep.log.columns
+    assert ep.frames and ep.start_image is not None
+
+
+class Flaky:
+    """Perfect perception that fails on chosen steps."""
+
+    needs_frame = False
+
+    def __init__(self, bad: set[int] | None = None, fail_after: int | None = None) -> None:
+        self.k = 0
+        self.bad = bad or set()
+        self.fail_after = fail_after
+        self.inner = PerfectPerception(0, 32)
+
+    def __call__(self, frame, world) -> Measurement:  # type: ignore[no-untyped-def]
+        self.k += 1
+        if self.k - 1 in self.bad or (self.fail_after is not None and self.k > self.fail_after):
+            return Measurement(None, "no_object", 0.0)
+        return self.inner(frame, world)
+
+
+def test_failed_frames_hold_the_arm() -> None:
+    w = FakeWorld()
+    bad = set(range(40, 200, 7))
+    cfg = LoopConfig(duration=25.0, frame_every=0, explore=False, hold_s=0.0)
+    ctl = build(w)
+    J0 = np.zeros((6, 6))
+    # a crude initial Jacobian by finite differences of the analytic shape
+    f = make_features("bezier3")
+    for j in range(6):
+        dq = np.zeros(6)
+        dq[j] = 1e-4
+        J0[:, j] = (f(w.shape(dq)) - f(w.shape(-dq))) / 2e-4
+    ep = run_episode(w, w.shape(Q_GOAL), ctl, f, cfg, Flaky(bad), J0=J0)
+    log = ep.log
+    held = log.status != "ok"
+    assert held.sum() == len(bad)
+    u = log[[f"u_{j}" for j in range(6)]].to_numpy()
+    assert np.all(u[held.to_numpy()] == 0.0)
+    assert log.loc[held, "reason"].str.startswith("hold").all()
+    assert ep.summary["perception_failures"] == len(bad)
+    assert ep.summary["final_rms_px"] < 2.0
+
+
+def test_watchdog_stops_motion() -> None:
+    w = FakeWorld()
+    cfg = LoopConfig(duration=10.0, frame_every=0, explore_settle=0.0, watchdog_s=0.5)
+    ep = run_episode(
+        w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, Flaky(fail_after=50)
+    )
+    assert ep.summary["stopped_by"] == "watchdog"
+    # exploration uses 24 + 1 frames; the watchdog fires 0.5 s after the last valid frame
+    assert 0.5 <= ep.log.t.iloc[-1] - ep.log.t[ep.log.status == "ok"].iloc[-1] <= 0.5 + 2 / 30
+
+
+def test_controller_limits_wider_than_arm_refused() -> None:
+    w = FakeWorld()
+    ctl = make_controller(
+        "classic", n_features=6, n_joints=6, dt=1 / 30, u_min=(-1.0,) * 6, u_max=(1.0,) * 6
+    )
+    with pytest.raises(ConfigError, match="wider"):
+        run_episode(
+            w,
+            w.shape(Q_GOAL),
+            ctl,
+            make_features("bezier3"),
+            LoopConfig(explore=False),
+            J0=np.eye(6),
+        )
+
+
+def test_feature_dimension_mismatch_refused() -> None:
+    w = FakeWorld()
+    with pytest.raises(ConfigError, match="p=6"):
+        run_episode(w, w.shape(Q_GOAL), build(w), make_features("points", n=4), LoopConfig())
+
+
+def test_bad_loop_config() -> None:
+    with pytest.raises(ConfigError, match="loop.duration"):
+        LoopConfig(duration=-1.0)
+    with pytest.raises(ConfigError, match="n_points"):
+        LoopConfig(n_points=2)
