@@ -131,7 +131,7 @@ def test_feature_dimension_mismatch_refused() -> None:
 
 
 def test_bad_loop_config() -> None:
-    with pytest.raises(ConfigError, match="loop.duration"):
+    with pytest.raises(ConfigError, match=r"loop\.duration"):
         LoopConfig(duration=-1.0)
     with pytest.raises(ConfigError, match="n_points"):
         LoopConfig(n_points=2)
