@@ -149,7 +149,12 @@ def thin(img: np.ndarray) -> int:
             x6 = 1 - img[y + 1, x - 1]
             x7 = 1 - img[y + 1, x]
             x8 = 1 - img[y + 1, x + 1]
-            c = (x1 - x1 * x2 * x3) + (x3 - x3 * x4 * x5) + (x5 - x5 * x6 * x7) + (x7 - x7 * x8 * x1)
+            c = (
+                (x1 - x1 * x2 * x3)
+                + (x3 - x3 * x4 * x5)
+                + (x5 - x5 * x6 * x7)
+                + (x7 - x7 * x8 * x1)
+            )
             if c == 1:
                 img[y, x] = 0
                 changed = True
@@ -662,6 +667,11 @@ def width_estimate(img: np.ndarray) -> float:
         for x in range(1, w - 1):
             if img[y, x]:
                 area += 1
-                if img[y - 1, x] == 0 or img[y + 1, x] == 0 or img[y, x - 1] == 0 or img[y, x + 1] == 0:
+                if (
+                    img[y - 1, x] == 0
+                    or img[y + 1, x] == 0
+                    or img[y, x - 1] == 0
+                    or img[y, x + 1] == 0
+                ):
                     nb += 1
     return 2.0 * area / max(nb, 1)

@@ -48,7 +48,9 @@ def as_mask(mask: object, name: str = "mask") -> NDArray[np.uint8]:
         Not a numpy array, not 2-D, smaller than 3 x 3, or of another dtype than bool/uint8.
     """
     if not isinstance(mask, np.ndarray):
-        raise ShapeError(f"{name} must be a numpy array (H, W) of bool or uint8, got {type(mask).__name__}")
+        raise ShapeError(
+            f"{name} must be a numpy array (H, W) of bool or uint8, got {type(mask).__name__}"
+        )
     if mask.ndim != 2:
         raise ShapeError(f"{name} must be 2-D (H, W), got shape {mask.shape}")
     if mask.shape[0] < 3 or mask.shape[1] < 3:
@@ -58,7 +60,8 @@ def as_mask(mask: object, name: str = "mask") -> NDArray[np.uint8]:
     if mask.dtype == np.uint8:
         return np.ascontiguousarray(mask)
     raise ShapeError(
-        f"{name} must have dtype bool or uint8, got {mask.dtype} (threshold it first, e.g. mask > 0.5)"
+        f"{name} must have dtype bool or uint8, got {mask.dtype} "
+        "(threshold it first, e.g. mask > 0.5)"
     )
 
 
@@ -168,7 +171,7 @@ def _fit_end(chain: NDArray, s: NDArray, t0: float, t1: float) -> tuple[NDArray,
 def _hermite(p0: NDArray, t0: NDArray, p1: NDArray, t1: NDArray) -> NDArray:
     """Cubic Hermite from p0 (unit tangent t0) to p1 (unit tangent t1), ~1 px spacing, no ends."""
     d = math.hypot(*(p1 - p0))
-    n = max(2, int(math.ceil(d)))
+    n = max(2, math.ceil(d))
     u = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
     h00 = 2 * u**3 - 3 * u**2 + 1
     h10 = u**3 - 2 * u**2 + u
@@ -238,7 +241,8 @@ class _Graph:
                     if deg[j] != 3:
                         continue
                     others = [
-                        f for f, ok in enumerate(self.alive)
+                        f
+                        for f, ok in enumerate(self.alive)
                         if ok and f != e and (self.eu[f] == j or self.ev[f] == j)
                     ]
                     if len(others) != 2 or self.eu[others[0]] == self.ev[others[0]]:
@@ -307,6 +311,7 @@ class _Regions:
                     if g.length[e] <= 0.5 * w + 2.0:
                         uf.union(g.eu[e], g.ev[e])
                         internal[e] = True
+
         # 2. odd regions: pair them through the chain joining them (a shared stretch)
         def region_degree() -> dict[int, int]:
             d: dict[int, int] = {}
@@ -459,7 +464,12 @@ class _Regions:
                         continue
                     moved = True
                     walk_from(
-                        b.edge, b.side, steps, cost + self.pair_cost(bi, bo), used, sv,
+                        b.edge,
+                        b.side,
+                        steps,
+                        cost + self.pair_cost(bi, bo),
+                        used,
+                        sv,
                         n_cross + (len(self.region_branches[r]) >= 4),
                     )
                 if r in self.odd_regions or not moved:
@@ -479,7 +489,7 @@ class _Regions:
                     if b.edge in eset:
                         starts.append((b.edge, b.side, bo))
         if not starts:  # closed cycle: open it anywhere
-            for r, bs in self.region_branches.items():
+            for bs in self.region_branches.values():
                 for bo in bs:
                     b = self.branches[bo]
                     if b.edge in eset:
@@ -491,6 +501,16 @@ class _Regions:
             walk_from(e, d, [], 0.0, set(), sv, 0)
         walks.sort(key=lambda wk: wk.cost)
         return walks
+
+    def crossings(self, walk: _Walk) -> int:
+        """Crossings passed by a walk: a region with 2k branches holds k - 1 of them."""
+        seen = set()
+        for e, _ in walk.steps:
+            for side in (0, 1):
+                b = self.edge_branch.get((e, side))
+                if b is not None:
+                    seen.add(self.branches[b].region)
+        return sum(max(0, len(self.region_branches[r]) // 2 - 1) for r in seen)
 
     def polyline(self, walk: _Walk) -> tuple[NDArray, NDArray, list[bool]]:
         """Points (x, y), per-point 'bridged' flags and [start is a real end, end is a real end]."""
@@ -761,9 +781,13 @@ def extract_centreline(
         total = sum(g.length[e] for e in es)
         amb = walks[1].cost - best.cost if len(walks) > 1 else math.inf
         pts, fixed, ends = reg.polyline(best)
-        pieces.append(_Piece(pts, fixed, ends, walks, best.covered, total, best.n_cross, amb))
+        pieces.append(
+            _Piece(pts, fixed, ends, walks, best.covered, total, reg.crossings(best), amb)
+        )
     # several pieces with many real ends, that the best walk leaves largely unexplained
-    n_real_ends = int(np.sum(g.kind[np.unique(np.array([[g.eu[e], g.ev[e]] for e in reg.edges]))] == _END))
+    n_real_ends = int(
+        np.sum(g.kind[np.unique(np.array([[g.eu[e], g.ev[e]] for e in reg.edges]))] == _END)
+    )
     # ------------------------------------------------------------------ previous frame: near-ties
     if prev is not None and len(pieces) == 1 and len(pieces[0].walks) > 1:
         p0 = pieces[0]
@@ -773,12 +797,14 @@ def extract_centreline(
             scores = []
             for wk in cands:
                 q = resample(reg.polyline(wk)[0], m)
-                scores.append(min(np.mean(np.hypot(*(q - prev).T)), np.mean(np.hypot(*(q[::-1] - prev).T))))
+                scores.append(
+                    min(np.mean(np.hypot(*(q - prev).T)), np.mean(np.hypot(*(q[::-1] - prev).T)))
+                )
             j = int(np.argmin(scores))
             if j != 0:
                 pts, fixed, ends = reg.polyline(cands[j])
                 p0.pts, p0.fixed, p0.ends = pts, fixed, ends
-                p0.covered, p0.n_cross = cands[j].covered, cands[j].n_cross
+                p0.covered, p0.n_cross = cands[j].covered, reg.crossings(cands[j])
             srt = sorted(scores)
             # the previous frame disambiguates when the chosen walk is clearly closer
             if srt[1] > 1.5 * srt[0] + 1.0:
@@ -808,15 +834,15 @@ def extract_centreline(
             if i == 0:
                 ends[0] = e2[0]
             if prev_end is not None:
-                pa, ta = prev_end
-                a0, t0, _, _ = _piece_ends(p, width)
-                br = _hermite(pa, -ta, p[0], t0)
+                pa, ta = prev_end  # end point and direction of travel there
+                _, t_out, _, _ = _piece_ends(p, width)  # outward tangent at this piece's start
+                br = _hermite(pa, ta, p[0], -t_out)
                 parts.append(br)
                 fl.append(np.ones(len(br), bool))
             parts.append(p)
             fl.append(fx)
-            _, _, a1, t1 = _piece_ends(p, width)
-            prev_end = (p[-1], -t1)
+            _, _, _, t1 = _piece_ends(p, width)
+            prev_end = (p[-1], t1)
             ends[1] = e2[1]
         pts = np.vstack(parts)
         fixed = np.concatenate(fl)
@@ -901,20 +927,20 @@ def _refine(crop, pts, fixed, ends, origin, width, cfg: ExtractorConfig):
     s = _arclen(pts)
     if s[-1] < 1.0:
         return pts, np.zeros(0), 0
-    n = int(math.ceil(s[-1])) + 1
+    n = math.ceil(s[-1]) + 1
     t = np.linspace(0.0, s[-1], n)
     p = np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1)
     fx = np.interp(t, s, fixed.astype(np.float64)) > 0.01
     rc = np.ascontiguousarray((p - origin)[:, ::-1])
     out = np.empty_like(rc)
     lw = np.empty(n)
-    half = max(2, int(round(0.5 * width)))
+    half = max(2, round(0.5 * width))
     n_meas = _core.refine_normals(crop, rc, fx, half, float(width), out, lw)
     good = lw > 0
     local_w = lw[good]
     hw = 0.5 * float(np.median(local_w)) if len(local_w) else 0.5 * width
     # smoothing along the path
-    half_s = int(round(cfg.smooth_px))
+    half_s = round(cfg.smooth_px)
     if half_s >= 2:
         out = _core.smooth_quadratic(out, half_s)
     # extend / trim the real ends to the mask's tip minus half a width
@@ -923,7 +949,7 @@ def _refine(crop, pts, fixed, ends, origin, width, cfg: ExtractorConfig):
         if not ends[end]:
             continue
         q = res if end == 1 else res[::-1]
-        k = min(len(q) - 1, max(2, int(round(width))))
+        k = min(len(q) - 1, max(2, round(width)))
         if k < 2:
             continue
         tan = q[-1] - q[-1 - k]
@@ -931,7 +957,9 @@ def _refine(crop, pts, fixed, ends, origin, width, cfg: ExtractorConfig):
         if nt < 1e-9:
             continue
         tan = tan / nt
-        e = _core.march_to_edge(crop, float(q[-1, 0]), float(q[-1, 1]), float(tan[0]), float(tan[1]), 2.0 * width + 4.0)
+        e = _core.march_to_edge(
+            crop, float(q[-1, 0]), float(q[-1, 1]), float(tan[0]), float(tan[1]), 2.0 * width + 4.0
+        )
         if e < 0:
             continue
         ext = e - hw

@@ -8,6 +8,8 @@ points to pixels.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -18,7 +20,10 @@ from shapeservo.errors import ConfigError, ShapeError
 def _check_k(k: ArrayLike) -> NDArray[np.float64]:
     km = as_matrix(k, "K", (3, 3))
     if km[2, 0] != 0 or km[2, 1] != 0 or km[2, 2] == 0 or km[0, 0] <= 0 or km[1, 1] <= 0:
-        raise ShapeError(f"K must be a pinhole matrix [[fx,s,cx],[0,fy,cy],[0,0,1]], fx, fy > 0; got {km.tolist()}")
+        raise ShapeError(
+            "K must be a pinhole matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0; "
+            f"got {km.tolist()}"
+        )
     return km / km[2, 2]
 
 
@@ -66,7 +71,10 @@ def lift_depth(
     """
     pts = _check_points(points_px, "points_px")
     if not isinstance(depth, np.ndarray) or depth.ndim != 2:
-        raise ShapeError(f"depth must be a 2-D array (H, W) in metres, got {getattr(depth, 'shape', type(depth))}")
+        raise ShapeError(
+            "depth must be a 2-D array (H, W) in metres, "
+            f"got {getattr(depth, 'shape', type(depth))}"
+        )
     if not np.issubdtype(depth.dtype, np.floating):
         raise ShapeError(f"depth must be float (metres), got dtype {depth.dtype}")
     if not isinstance(radius_px, int | np.integer) or radius_px < 0:
@@ -114,9 +122,13 @@ def fundamental_from_projections(P_a: ArrayLike, P_b: ArrayLike) -> NDArray[np.f
 
 
 def match_epipolar(
-    points_a: ArrayLike, polyline_b: ArrayLike, F: ArrayLike, window: float = 0.25
+    points_a: ArrayLike,
+    polyline_b: ArrayLike,
+    F: ArrayLike,
+    window: float = 0.25,
+    min_angle_deg: float = 8.0,
 ) -> NDArray[np.float64]:
-    """For each ordered point of view a, the point of view b's ordered polyline on its epipolar line.
+    """Match ordered points of view a to view b's ordered polyline along epipolar lines.
 
     Correspondence by index alone is wrong under perspective (arc length is not preserved);
     this intersects the epipolar line ``F x_a`` with the polyline of view b, keeping the
@@ -133,6 +145,9 @@ def match_epipolar(
         Fundamental matrix, ``x_b^T F x_a = 0``.
     window : float
         Fraction of the length around the expected position where intersections are kept.
+    min_angle_deg : float
+        Intersections where the epipolar line and the polyline meet at a smaller angle
+        (degrees) are ill-conditioned and dropped.
 
     Returns
     -------
@@ -156,6 +171,14 @@ def match_epipolar(
         fa = seg_a @ line[:2] + line[2]
         fb = seg_b @ line[:2] + line[2]
         hit = np.nonzero((fa == 0) | (fa * fb < 0))[0]
+        if hit.size == 0:
+            continue
+        seg = seg_b[hit] - seg_a[hit]
+        sn = np.hypot(seg[:, 0], seg[:, 1])
+        ln = math.hypot(line[0], line[1])
+        sin_ang = np.abs(seg @ line[:2]) / np.maximum(sn * ln, 1e-12)
+        keep = sin_ang >= math.sin(math.radians(min_angle_deg))
+        hit = hit[keep]
         if hit.size == 0:
             continue
         t = fa[hit] / np.where(fa[hit] - fb[hit] == 0, 1.0, fa[hit] - fb[hit])
@@ -192,7 +215,9 @@ def triangulate(
     a = _check_points(points_a, "points_a")
     b = _check_points(points_b, "points_b")
     if a.shape != b.shape:
-        raise ShapeError(f"points_a and points_b must have the same shape, got {a.shape} and {b.shape}")
+        raise ShapeError(
+            f"points_a and points_b must have the same shape, got {a.shape} and {b.shape}"
+        )
     pa = as_matrix(P_a, "P_a", (3, 4))
     pb = as_matrix(P_b, "P_b", (3, 4))
     n = len(a)

@@ -70,7 +70,9 @@ def baseline_centreline(mask: np.ndarray, n_points: int = 32, start_hint=None) -
     if len(xy) < 2:
         return np.full((n_points, 2), np.nan)
     out = resample(xy, n_points)
-    if start_hint is not None and np.hypot(*(out[-1] - start_hint)) < np.hypot(*(out[0] - start_hint)):
+    if start_hint is not None and np.hypot(*(out[-1] - start_hint)) < np.hypot(
+        *(out[0] - start_hint)
+    ):
         out = out[::-1]
     return out
 
@@ -180,7 +182,9 @@ def perf_perception(
         if prev_aff is not None:
             os.sched_setaffinity(0, prev_aff)
 
-    acc = [evaluate(r.points, c.centreline, c.width) for r, (_, c) in zip(results, cases, strict=True)]
+    acc = [
+        evaluate(r.points, c.centreline, c.width) for r, (_, c) in zip(results, cases, strict=True)
+    ]
     b_acc = [evaluate(p, c.centreline, c.width) for p, (_, c) in zip(b_points, cases, strict=True)]
 
     def summarise(sel: list[int], name: str) -> dict[str, Any]:
@@ -248,8 +252,8 @@ def perf_perception(
             "threads": "cv2 1, numba 1",
             "cpu": pin_note,
             "machine": platform.processor() or platform.machine(),
-            "error_metric": "mean point-to-curve distance of the output points, over ordered results",
-            "ordered_metric": "every point within max(2, w/2) px of the true curve near its arc position",
+            "error_metric": "mean point-to-curve distance of the output points (ordered results)",
+            "ordered_metric": "each point within max(2, w/2) px of the true curve near its arc",
             "generation_s": t_gen,
             "total_s": time.perf_counter() - t_all,
         },
@@ -279,7 +283,8 @@ def perf_perception(
         met = ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["goals_met"].items())
         print(
             f"goals (<= {GOALS['median_ms']} ms median, <= {GOALS['p90_ms']} ms p90, "
-            f">= {100 * GOALS['ordered_fraction']:.1f} % ordered, <= {GOALS['mean_error_px']} px): {met}"
+            f">= {100 * GOALS['ordered_fraction']:.1f} % ordered, "
+            f"<= {GOALS['mean_error_px']} px): {met}"
         )
         print(
             f"crossing cases ordered {100 * out['ordered_fraction_crossing']:.1f} %, "

@@ -81,7 +81,7 @@ def clean_mask(
     if open_px > 0:
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((int(open_px), int(open_px)), np.uint8))
     if min_blob_px > 0:
-        n, lab, st, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+        _, lab, st, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
         small = st[:, cv2.CC_STAT_AREA] < min_blob_px
         small[0] = False
         if small.any():

@@ -156,9 +156,7 @@ def _valid(curve: NDArray, width: float, n_cross: int, min_angle: float, max_ang
     if len(pairs):
         far = np.abs(s[pairs[:, 0]] - s[pairs[:, 1]]) > 3.0 * width + 6.0
         for i, j in pairs[far]:
-            ok = any(
-                np.hypot(*(c[i] - p)) < r and np.hypot(*(c[j] - p)) < r for p, r in centres
-            )
+            ok = any(np.hypot(*(c[i] - p)) < r and np.hypot(*(c[j] - p)) < r for p, r in centres)
             if not ok:
                 return None
     # both ends must lie clear of every crossing region (where a shallow crossing's strands
@@ -289,7 +287,9 @@ def render_tube(
         k = np.clip(idx + off, 0, len(seg_a) - 1)
         a, b = seg_a[k], seg_b[k]
         d = b - a
-        t = np.clip(np.einsum("ij,ij->i", q - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0, 1)
+        t = np.clip(
+            np.einsum("ij,ij->i", q - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0, 1
+        )
         dist = np.hypot(*(q - (a + t[:, None] * d)).T)
         best = np.minimum(best, dist)
     mask = np.zeros((h, w), bool)
@@ -335,7 +335,7 @@ def perturb(
             i = int(np.searchsorted(s, rng.uniform(0.1, 0.9) * s[-1]))
             p = curve[i] + rng.normal(0, 0.15 * width, 2)
             r = rng.uniform(0.8, 0.3 * width)
-            cv2.circle(out.view(np.uint8), (int(round(p[0])), int(round(p[1]))), int(round(r)), 0, -1)
+            cv2.circle(out.view(np.uint8), (round(p[0]), round(p[1])), round(r), 0, -1)
     if occlusion > 0:
         s = arc_length(curve)
         i = int(np.searchsorted(s, rng.uniform(0.3, 0.7) * s[-1]))

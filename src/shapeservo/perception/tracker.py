@@ -40,7 +40,11 @@ def slide_along(points: NDArray, previous: NDArray) -> float:
         foot = a + t[:, None] * d
         # nearest foot within a window around the expected index (crossings make it ambiguous)
         dist = np.hypot(*(q - foot).T)
-        k = int(np.argmin(dist + 0.05 * np.abs(np.arange(len(a)) - i * (len(a) / max(len(points) - 1, 1)))))
+        k = int(
+            np.argmin(
+                dist + 0.05 * np.abs(np.arange(len(a)) - i * (len(a) / max(len(points) - 1, 1)))
+            )
+        )
         shifts[i] = s_prev[k] + t[k] * math.sqrt(dd[k]) - s_prev[min(i, len(s_prev) - 1)]
     return float(np.median(shifts))
 
@@ -157,4 +161,6 @@ class CentrelineTracker:
         if not problems:
             return res
         msg = "; ".join(problems) + ("" if res.message == "ok" else "; " + res.message)
-        return replace(res, status=Status.LOW_CONFIDENCE, confidence=min(res.confidence, 0.3), message=msg)
+        return replace(
+            res, status=Status.LOW_CONFIDENCE, confidence=min(res.confidence, 0.3), message=msg
+        )
