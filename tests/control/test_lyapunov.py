@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from conftest import DT
+from ctl_helpers import DT
 
 from shapeservo.control import IntegralSMC, SMCConfig
 from shapeservo.estimation import make_estimator

@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import DT, make_smc, well_conditioned
+from ctl_helpers import DT, make_smc, well_conditioned
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import FakeWorld
+from fake_world import FakeWorld
 
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
