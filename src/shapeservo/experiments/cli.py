@@ -44,3 +44,7 @@ def add_subcommands(sub: Any) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
+
+    from shapeservo.experiments.bench_cli import add_bench_parser
+
+    add_bench_parser(sub)

@@ -1,0 +1,142 @@
+"""The ``shapeservo bench`` subcommand: argument parser and handler (imports nothing heavy)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+__all__ = ["add_bench_parser", "bench_command"]
+
+_CONTROLLERS = "smc,smc-clip,smc-paper,classic,mpc"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return v
+
+
+def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``bench`` on the CLI's subparsers; returns its parser."""
+    b = sub.add_parser(
+        "bench",
+        help="controllers side by side over many seeded targets (local processes or Ray)",
+        description="Benchmark controllers over seeded reachable targets; resumable. "
+        "See docs/benchmark.md.",
+    )
+    b.add_argument("--targets", type=_positive_int, default=100, help="targets (default 100)")
+    b.add_argument(
+        "--controllers",
+        default=_CONTROLLERS,
+        help=f"comma-separated controllers (default {_CONTROLLERS})",
+    )
+    b.add_argument(
+        "--seeds", default="0", help="episode seeds: list and ranges, e.g. 0,1,5-9 (default 0)"
+    )
+    b.add_argument("--executor", choices=["local", "ray"], default="local")
+    b.add_argument(
+        "--address", default=None, help="Ray cluster address (default RAY_ADDRESS, else local)"
+    )
+    b.add_argument(
+        "--workers", type=_positive_int, default=None, help="parallel episodes (default: CPUs)"
+    )
+    b.add_argument("--out", default="results/bench", help="results folder (default results/bench)")
+    b.add_argument("--config", default=None, help="TOML or YAML run configuration (scene, loop)")
+    b.add_argument("--duration", type=_positive_float, default=None, help="time budget, s")
+    b.add_argument(
+        "--converge-px", type=_positive_float, default=None, help="success threshold, px"
+    )
+    b.add_argument(
+        "--perfect-perception",
+        action="store_true",
+        help="use the simulator's ground-truth centreline instead of the camera image",
+    )
+    b.add_argument(
+        "--reset-noise",
+        type=_nonneg_float,
+        default=0.01,
+        help="half-width (rad) of the seeded start perturbation (default 0.01)",
+    )
+    b.add_argument("--target-seed", type=_nonneg_int, default=None, help="seed of the targets")
+    b.add_argument("--episode-logs", choices=["csv", "none"], default="csv")
+    b.add_argument(
+        "--timing-steps",
+        type=_nonneg_int,
+        default=2000,
+        help="steps of the SMC/MPC step-time micro-benchmark (0: skip)",
+    )
+    b.add_argument(
+        "--retry-failed", action="store_true", help="run again episodes recorded with an error"
+    )
+    b.add_argument("--quiet", action="store_true", help="no progress lines")
+    b.set_defaults(func=bench_command)
+    return b
+
+
+def bench_command(args: argparse.Namespace) -> int:
+    """Handler of ``shapeservo bench``."""
+    from pathlib import Path
+
+    from shapeservo.experiments.bench import BenchConfig, run_bench
+    from shapeservo.experiments.config import load_config
+
+    run = load_config(args.config).with_overrides(
+        seed=args.target_seed,
+        loop_perfect_perception=True if args.perfect_perception else None,
+        loop_duration=args.duration,
+        loop_converge_px=args.converge_px,
+        loop_frame_every=0,
+    )
+    cfg = BenchConfig(
+        n_targets=args.targets,
+        controllers=args.controllers,
+        seeds=args.seeds,
+        run=run,
+        reset_noise=args.reset_noise,
+        episode_logs=args.episode_logs,
+        timing_steps=args.timing_steps,
+    )
+    res = run_bench(
+        cfg,
+        Path(args.out),
+        executor=args.executor,
+        workers=args.workers,
+        address=args.address,
+        retry_failed=args.retry_failed,
+        verbose=not args.quiet,
+    )
+    return 0 if res.summary["n_errors"] == 0 else 1

@@ -1,0 +1,148 @@
+"""Executors of the benchmark: a local process pool or a Ray cluster, both streaming.
+
+Both take the episode specs and a picklable top-level worker ``spec -> result`` and yield
+``(spec, result)`` as episodes finish, in completion order. The worker is expected never to
+raise (it records its own exceptions); what can still go wrong here is the worker process
+dying (a segfault, the OOM killer): such an episode is reported through ``on_crash`` as an
+error result, never dropped.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from shapeservo.errors import ConfigError
+
+__all__ = ["EXECUTORS", "run_local", "run_ray"]
+
+EXECUTORS = ("local", "ray")
+
+Spec = Mapping[str, Any]
+Worker = Callable[[Spec], dict[str, Any]]
+OnCrash = Callable[[Spec, str], dict[str, Any]]
+
+#: A spec in flight when the pool broke this many times is recorded as an error.
+MAX_ATTEMPTS = 2
+
+
+def _n_workers(workers: int | None) -> int:
+    n = (os.cpu_count() or 1) if workers is None else int(workers)
+    if n < 1:
+        raise ConfigError(f"workers must be >= 1, got {workers}")
+    return n
+
+
+def run_local(
+    specs: Sequence[Spec],
+    worker: Worker,
+    on_crash: OnCrash,
+    workers: int | None = None,
+    start_method: str = "spawn",
+) -> Iterator[tuple[Spec, dict[str, Any]]]:
+    """Run ``worker`` on every spec in a local process pool; yield results as they finish.
+
+    Parameters
+    ----------
+    specs : sequence of mapping
+        Episode specs (picklable).
+    worker : callable
+        Top-level function ``spec -> result``.
+    on_crash : callable
+        ``(spec, message) -> result`` for an episode whose worker process died.
+    workers : int, optional
+        Pool size (default ``os.cpu_count()``).
+    start_method : str
+        ``spawn`` (default, safe with MuJoCo's GL and numba) or ``forkserver``.
+    """
+    n = _n_workers(workers)
+    if start_method not in ("spawn", "forkserver"):
+        raise ConfigError(f"start_method must be 'spawn' or 'forkserver', got {start_method!r}")
+    todo = list(specs)
+    if not todo:
+        return
+    attempts = [0] * len(todo)
+    pending = list(range(len(todo)))
+    ctx = multiprocessing.get_context(start_method)
+    while pending:
+        pool = ProcessPoolExecutor(max_workers=min(n, len(pending)), mp_context=ctx)
+        futs: dict[Future[dict[str, Any]], int] = {}
+        broken = False
+        try:
+            for i in pending:
+                futs[pool.submit(worker, todo[i])] = i
+            left = set(futs)
+            while left:
+                done, left = wait(left, return_when=FIRST_COMPLETED)
+                for f in done:
+                    i = futs[f]
+                    try:
+                        res = f.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        continue
+                    except Exception as exc:  # e.g. an unpicklable result
+                        res = on_crash(todo[i], f"{type(exc).__name__}: {exc}")
+                    pending.remove(i)
+                    yield todo[i], res
+                if broken:
+                    break
+        finally:
+            pool.shutdown(wait=not broken, cancel_futures=True)
+        if broken:
+            for i in list(pending):
+                attempts[i] += 1
+                if attempts[i] >= MAX_ATTEMPTS:
+                    pending.remove(i)
+                    yield todo[i], on_crash(todo[i], "worker process died (BrokenProcessPool)")
+
+
+def run_ray(
+    specs: Sequence[Spec],
+    worker: Worker,
+    on_crash: OnCrash,
+    workers: int | None = None,
+    address: str | None = None,
+) -> Iterator[tuple[Spec, dict[str, Any]]]:
+    """Run ``worker`` on every spec as Ray tasks; yield results as they finish.
+
+    Connects to the cluster at ``address`` (or ``RAY_ADDRESS``); without either, starts a
+    local Ray instance with ``workers`` CPUs (default ``os.cpu_count()``) and shuts it down
+    afterwards. A Ray instance already initialised in this process is used as it is.
+    """
+    try:
+        import ray
+    except ImportError:  # pragma: no cover - ray is a dependency of the benchmark
+        raise ConfigError("--executor ray needs Ray: pip install 'ray[default]'") from None
+    todo = list(specs)
+    started = False
+    if not ray.is_initialized():
+        addr = address or os.environ.get("RAY_ADDRESS") or None
+        if addr:
+            ray.init(address=addr)
+        else:
+            ray.init(num_cpus=_n_workers(workers), include_dashboard=False)
+        started = True
+    try:
+        if not todo:
+            return
+        remote = ray.remote(num_cpus=1)(worker)
+        refs = {remote.remote(s): s for s in todo}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                spec = refs.pop(ref)
+                try:
+                    res = ray.get(ref)
+                except Exception as exc:  # worker died, task failed in Ray itself
+                    msg = str(exc).strip().splitlines()
+                    res = on_crash(spec, f"{type(exc).__name__}: {msg[-1] if msg else ''}")
+                yield spec, res
+    finally:
+        if started:
+            ray.shutdown()
