@@ -146,18 +146,15 @@ def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
         if not p:
             continue
         try:
-            if "-" in p:
-                a, b = p.split("-", 1)
-                lo, hi = int(a), int(b)
-                if hi < lo:
-                    raise ConfigError(f"empty seed range {p!r} in {text!r}")
-                out.extend(range(lo, hi + 1))
-            else:
-                out.append(int(p))
+            a, _, b = p.partition("-")
+            lo, hi = (int(a), int(b)) if "-" in p else (int(p), int(p))
         except ValueError:
             raise ConfigError(
                 f"bad seed {p!r} in {text!r}; expected non-negative integers or ranges like 0-9"
             ) from None
+        if hi < lo:
+            raise ConfigError(f"empty seed range {p!r} in {text!r}")
+        out.extend(range(lo, hi + 1))
     if not out:
         raise ConfigError(f"no seed in {text!r}")
     neg = [s for s in out if s < 0]
@@ -359,6 +356,29 @@ def run_bench_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
         return error_record(spec, msg)
 
 
+_WARM: set[tuple[str, str]] = set()
+
+
+def _warm_up(name: str, make: Callable[[], Any], p: int, q: int, dt: float) -> None:
+    """Step a throw-away controller once per process so that JIT compilation and cache
+    loading do not land in the first timed steps. Touches no state the episode uses."""
+    import numpy as np
+
+    from shapeservo.plants import LinearPlant
+
+    ctl = make()
+    key = (name, type(ctl.estimator).__name__)
+    if key in _WARM:
+        return
+    J = np.eye(p, q) * 50.0
+    plant = LinearPlant(J, np.linspace(-5.0, 5.0, p), dt)
+    s = plant.reset()
+    ctl.reset(s, np.zeros(p), J)
+    for _ in range(30):
+        s = plant.step(ctl.step(s).u)
+    _WARM.add(key)
+
+
 def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
     import numpy as np
 
@@ -383,17 +403,22 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
     try:
         world.reset(int(spec["seed"]))
         lo, hi = world.velocity_limits()
-        ctl = make_controller(
-            name,
-            n_features=fmap.dim,
-            n_joints=lo.size,
-            dt=world_cfg.dt,
-            u_min=tuple(lo),
-            u_max=tuple(hi),
-            estimator=est["name"],
-            controller_params=st["controller_params"][name],
-            estimator_params=est["params"],
-        )
+
+        def make() -> Any:
+            return make_controller(
+                name,
+                n_features=fmap.dim,
+                n_joints=lo.size,
+                dt=world_cfg.dt,
+                u_min=tuple(lo),
+                u_max=tuple(hi),
+                estimator=est["name"],
+                controller_params=st["controller_params"][name],
+                estimator_params=est["params"],
+            )
+
+        _warm_up(name, make, fmap.dim, lo.size, world_cfg.dt)
+        ctl = make()
         ep = run_episode(world, target_px, ctl, fmap, loop, target_3d=target_3d)
         clipped = int(world.n_clipped_steps)
     finally:

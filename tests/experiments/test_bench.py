@@ -1,0 +1,253 @@
+"""The benchmark's parts without running episodes: store, metrics, intervals, configs, CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from shapeservo.cli import main
+from shapeservo.errors import ConfigError
+from shapeservo.experiments.bench import (
+    BENCH_CONTROLLERS,
+    BenchConfig,
+    error_record,
+    parse_controllers,
+    parse_seeds,
+    run_bench_episode,
+)
+from shapeservo.experiments.bench_metrics import (
+    episode_metrics,
+    summarise,
+    t_interval,
+    wilson_interval,
+)
+from shapeservo.experiments.bench_store import EpisodeStore
+from shapeservo.experiments.config import RunConfig
+
+# ------------------------------------------------------------------------------- store
+
+
+def rec(c: str, t: int, s: int = 0, **kw: object) -> dict:
+    return {"controller": c, "target_id": t, "seed": s, "error": None, **kw}
+
+
+def test_store_roundtrip_and_json_safety(tmp_path) -> None:
+    st = EpisodeStore(tmp_path / "e.jsonl")
+    assert st.load() == {}
+    st.append(rec("smc", 0, x=np.float64(1.5), y=float("nan"), z=np.int64(3)))
+    st.append(rec("mpc", 0, x=2.0))
+    text = (tmp_path / "e.jsonl").read_text()
+    assert text.count("\n") == 2 and "NaN" not in text
+    got = st.load()
+    assert list(got) == [("smc", 0, 0), ("mpc", 0, 0)]
+    assert got[("smc", 0, 0)]["y"] is None and got[("smc", 0, 0)]["z"] == 3
+
+
+def test_store_drops_a_partial_last_line_and_repairs_the_file(tmp_path) -> None:
+    p = tmp_path / "e.jsonl"
+    st = EpisodeStore(p)
+    st.append(rec("smc", 0))
+    st.append(rec("smc", 1))
+    whole = p.read_bytes()
+    with open(p, "ab") as fh:  # a torn write: half a record, no newline
+        fh.write(b'{"controller": "smc", "target_id": 2, "se')
+    with pytest.warns(RuntimeWarning, match="partial"):
+        got = st.load()
+    assert list(got) == [("smc", 0, 0), ("smc", 1, 0)]
+    assert p.read_bytes() == whole  # repaired: the next append starts on a fresh line
+    st.append(rec("smc", 2))
+    assert len(st.load()) == 3
+
+
+def test_store_last_record_of_a_key_wins_and_bad_lines_are_dropped(tmp_path) -> None:
+    p = tmp_path / "e.jsonl"
+    p.write_text(
+        json.dumps(rec("smc", 0, error="boom"))
+        + "\n[1, 2]\n"
+        + json.dumps({"no": "key"})
+        + "\n"
+        + json.dumps(rec("smc", 0, ok=True))
+        + "\n"
+    )
+    with pytest.warns(RuntimeWarning, match="2 partial or corrupt"):
+        got = EpisodeStore(p).load()
+    assert got == {("smc", 0, 0): rec("smc", 0, ok=True)}
+
+
+def test_store_refuses_a_record_without_its_key(tmp_path) -> None:
+    with pytest.raises(KeyError):
+        EpisodeStore(tmp_path / "e.jsonl").append({"controller": "smc"})
+
+
+# ----------------------------------------------------------------------------- metrics
+
+
+def fake_log(err: list[float], v: np.ndarray, u: np.ndarray, viol: list[float] | None = None):
+    n = len(err)
+    lim_lo = np.array([-0.1, -0.2])
+    lim_hi = np.array([0.2, 0.1])
+    d: dict[str, object] = {
+        "t": np.arange(n) / 10.0,
+        "rms_px": err,
+        "rms_px_true": err,
+        "rms_mm_true": [e * 2 for e in err],
+        "status": ["ok"] * n,
+        "violation": viol or [0.0] * n,
+        "ms_control": np.arange(1, n + 1) * 0.001,
+    }
+    for j in range(2):
+        d[f"v_{j}"], d[f"u_{j}"] = v[:, j], u[:, j]
+        d[f"u_min_{j}"], d[f"u_max_{j}"] = [lim_lo[j]] * n, [lim_hi[j]] * n
+    return pd.DataFrame(d)
+
+
+def test_episode_metrics_by_hand() -> None:
+    err = [8.0, 4.0, 6.0, 3.0, 1.5, 2.5, 1.0, 0.5]  # start error 10
+    v = np.array([[0.5, 0.0], [0.2, 0.0], [0.1, 0.0], [0.0, -0.3], [0, 0], [0, 0], [0, 0], [0, 0]])
+    u = np.clip(v, [-0.1, -0.2], [0.2, 0.1])
+    m = episode_metrics(fake_log(err, v, u), 10.0, 0.1, converge_px=2.0)
+    assert m["success"] is True
+    assert m["initial_rms_px"] == 10.0 and m["final_rms_px"] == 0.5
+    # E = [10, 8, 4, 6, 3, 1.5, 2.5, 1, 0.5]: last above 2 px is index 6 (2.5) -> t = 0.7 s
+    assert m["time_to_converge_s"] == pytest.approx(0.7)
+    assert m["overshoot_px"] == pytest.approx(2.0)  # 4 -> 6
+    assert m["overshoot_pct"] == pytest.approx(20.0)
+    # steps 0, 1 (v >= 0.999 * 0.2) and 3 (v = -0.3 < -0.2) are saturated
+    assert m["saturated_fraction"] == pytest.approx(3 / 8)
+    tv = np.abs(np.diff(u, axis=0)).sum()
+    assert m["chattering"] == pytest.approx(tv / 0.8)
+    assert m["limit_violations"] == 0 and m["max_limit_violation"] == 0.0
+    assert m["final_rms_mm"] == pytest.approx(1.0)
+    assert m["step_time_us_median"] == pytest.approx(4.5)
+
+
+def test_episode_metrics_failure_and_violations() -> None:
+    err = [5.0, 1.0, 3.0]
+    v = np.zeros((3, 2))
+    u = np.array([[0.0, 0.0], [0.25, 0.0], [0.0, 0.0]])  # u above u_max = 0.2 at step 1
+    m = episode_metrics(fake_log(err, v, u, viol=[0.0, 0.0, 0.01]), 6.0, 0.1, 2.0)
+    assert m["success"] is False and m["time_to_converge_s"] is None
+    assert m["limit_violations"] == 2
+    assert m["max_limit_violation"] == pytest.approx(0.05)
+    assert m["overshoot_px"] == pytest.approx(2.0)
+
+
+def test_wilson_interval_reference_values() -> None:
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.27753, abs=1e-5)
+    lo, hi = wilson_interval(5, 10)
+    assert (lo, hi) == pytest.approx((0.23659, 0.76341), abs=1e-5)
+    assert all(math.isnan(x) for x in wilson_interval(0, 0))
+
+
+def test_t_interval_matches_scipy() -> None:
+    x = np.array([1.0, 2.0, 4.0, 7.0, None, float("nan")], dtype=object)
+    lo, hi = t_interval(list(x))
+    a = np.array([1.0, 2.0, 4.0, 7.0])
+    ref = stats.t.interval(0.95, 3, loc=a.mean(), scale=stats.sem(a))
+    assert (lo, hi) == pytest.approx(ref)
+    assert all(math.isnan(v) for v in t_interval([1.0]))
+
+
+def test_summary_counts_errors_as_failures() -> None:
+    spec = {"controller": "mpc", "target_id": 3, "seed": 0}
+    records = [
+        {**rec("mpc", 0), "success": True, "final_rms_px": 1.0, "limit_violations": 0},
+        {**rec("mpc", 1), "success": False, "final_rms_px": 5.0, "limit_violations": 0},
+        error_record(spec, "ShapeServoError: boom")["record"],
+    ]
+    (row,) = summarise(records, ["mpc"])
+    assert row["n"] == 3 and row["n_error"] == 1
+    assert row["success_rate"] == pytest.approx(1 / 3)
+    assert row["final_rms_px_mean"] == pytest.approx(3.0)
+
+
+# ------------------------------------------------------------------------------ config
+
+
+def test_parse_controllers_and_seeds() -> None:
+    assert parse_controllers("smc, mpc") == ("smc", "mpc")
+    assert parse_controllers(list(BENCH_CONTROLLERS)) == BENCH_CONTROLLERS
+    with pytest.raises(ConfigError, match="'pid'"):
+        parse_controllers("smc,pid")
+    with pytest.raises(ConfigError, match="twice"):
+        parse_controllers("smc,smc")
+    with pytest.raises(ConfigError, match="no controller"):
+        parse_controllers(" , ")
+    assert parse_seeds("0,2,5-7") == (0, 2, 5, 6, 7)
+    assert parse_seeds(3) == (3,)
+    for bad, match in [("x", "'x'"), ("3-1", "empty"), ("1,1", "twice"), ("-2", "bad seed")]:
+        with pytest.raises(ConfigError, match=match):
+            parse_seeds(bad)
+
+
+def test_bench_config_validation() -> None:
+    with pytest.raises(ConfigError, match="n_targets"):
+        BenchConfig(n_targets=0)
+    with pytest.raises(ConfigError, match="reset_noise"):
+        BenchConfig(reset_noise=-1.0)
+    with pytest.raises(ConfigError, match="'lqr'"):
+        BenchConfig(controller_params={"lqr": {}})
+    with pytest.raises(ConfigError, match="episode_logs"):
+        BenchConfig(episode_logs="parquet")
+    cfg = BenchConfig(controller_params={"mpc": {"horizon": 15}})
+    assert cfg.params_of("mpc") == {"horizon": 15}
+    assert cfg.params_of("smc") == {"eps1": 1.0, "eta1_max": 10.0}
+    assert cfg.params_of("classic") == {}
+    json.dumps(cfg.to_dict())  # JSON-able
+
+
+def test_episode_settings_change_with_what_matters() -> None:
+    a = BenchConfig().episode_settings()
+    assert BenchConfig(n_targets=3, seeds=(1, 2)).episode_settings() == a
+    run = RunConfig().with_overrides(loop_duration=5.0)
+    assert BenchConfig(run=run).episode_settings()["loop"] != a["loop"]
+    assert BenchConfig(reset_noise=0.0).episode_settings()["world"] != a["world"]
+
+
+def test_worker_records_an_exception_and_never_raises() -> None:
+    spec = {
+        "controller": "smc",
+        "target_id": 0,
+        "seed": 0,
+        "target": {"centreline_px": [], "centreline_3d": [], "meta": {}},
+        "settings": {**BenchConfig().episode_settings(), "features": "no-such-map"},
+    }
+    out = run_bench_episode(spec)
+    r = out["record"]
+    assert "ConfigError: unknown feature map 'no-such-map'" in r["error"]
+    assert r["success"] is None and r["final_rms_px"] is None
+    assert (r["controller"], r["target_id"], r["seed"]) == ("smc", 0, 0)
+    assert out["files"] == {}
+
+
+# --------------------------------------------------------------------------------- CLI
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--targets", "0"], "positive integer"),
+        (["--targets", "ten"], "positive integer"),
+        (["--executor", "dask"], "invalid choice"),
+        (["--duration", "-1"], "positive number"),
+    ],
+)
+def test_cli_rejects_bad_arguments(args, message, capsys, tmp_path) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--out", str(tmp_path), *args])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_cli_unknown_controller_is_a_clear_error(capsys, tmp_path) -> None:
+    code = main(["bench", "--out", str(tmp_path / "b"), "--controllers", "smc,pid"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "unknown controller(s) ['pid']" in err and "smc-clip" in err
+    assert not (tmp_path / "b").exists()  # failed before touching the disk
