@@ -4,8 +4,9 @@ Importing this package selects headless EGL rendering when there is no display (
 ``MUJOCO_GL`` yourself to override, e.g. ``osmesa``).
 
 Main names: :class:`WorldConfig`, :class:`CableConfig`, :class:`CameraConfig`,
-:class:`CableWorld`; targets live in :mod:`shapeservo.sim.targets`, the benchmark in
-:mod:`shapeservo.sim.perf`.
+:class:`CableWorld`; disturbances (:class:`OccluderConfig`, :class:`CameraMoveConfig`,
+:func:`perturbed`, :func:`occluder_hiding`) in :mod:`shapeservo.sim.disturbances`; targets
+live in :mod:`shapeservo.sim.targets`, the benchmark in :mod:`shapeservo.sim.perf`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,23 @@ import os
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-from shapeservo.sim.config import CableConfig, CameraConfig, WorldConfig
+from shapeservo.sim.config import (
+    CableConfig,
+    CameraConfig,
+    CameraMoveConfig,
+    OccluderConfig,
+    WorldConfig,
+)
+from shapeservo.sim.disturbances import occluder_hiding, perturbed
 from shapeservo.sim.world import CableWorld
 
-__all__ = ["CableConfig", "CableWorld", "CameraConfig", "WorldConfig"]
+__all__ = [
+    "CableConfig",
+    "CableWorld",
+    "CameraConfig",
+    "CameraMoveConfig",
+    "OccluderConfig",
+    "WorldConfig",
+    "occluder_hiding",
+    "perturbed",
+]

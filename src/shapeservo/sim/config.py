@@ -18,6 +18,8 @@ from shapeservo._validate import check_limits, check_positive
 from shapeservo.errors import ConfigError
 
 CableEnd = Literal["post", "free"]
+#: Largest allowed post drift speed (m/s).
+MAX_POST_DRIFT = 0.1
 
 
 def _floats(value: Any, name: str, size: int | None = None) -> tuple[float, ...]:
@@ -32,6 +34,19 @@ def _floats(value: Any, name: str, size: int | None = None) -> tuple[float, ...]
     if not np.all(np.isfinite(arr)):
         raise ConfigError(f"{name} must be finite, got {value!r}")
     return tuple(float(v) for v in arr)
+
+
+def _tuple_of(value: Any, cls: type, name: str) -> tuple[Any, ...]:
+    """``value`` as a tuple of ``cls`` instances (mappings are converted), or ConfigError."""
+    if isinstance(value, cls | Mapping):
+        value = (value,)
+    if isinstance(value, str) or not isinstance(value, list | tuple):
+        raise ConfigError(f"{name} must be a sequence of {cls.__name__}, got {value!r}")
+    out = tuple(cls.from_dict(v) if isinstance(v, Mapping) else v for v in value)
+    for k, v in enumerate(out):
+        if not isinstance(v, cls):
+            raise ConfigError(f"{name}[{k}] must be a {cls.__name__}, got {type(v).__name__}")
+    return out
 
 
 def _check_keys(cls: type, d: Mapping[str, Any], where: str) -> None:
@@ -219,6 +234,134 @@ class CameraConfig:
         return cls(**dict(d))
 
 
+#: Default colour of occluders: a dull blue-grey (HSV saturation ~0.38, hue ~220 deg), far
+#: from the orange-red cable in hue and below the cable segmenter's saturation threshold.
+OCCLUDER_RGBA = (0.30, 0.36, 0.48, 1.0)
+OccluderShape = Literal["box", "capsule"]
+RotationFrame = Literal["camera", "world"]
+
+
+@dataclass(frozen=True)
+class OccluderConfig:
+    """A static, purely visual object that hides part of the cable from the cameras.
+
+    Occluders have no mass and never collide (``contype = conaffinity = 0``), so they change
+    the images but not the physics.
+
+    Parameters
+    ----------
+    position : tuple of 3 floats
+        Centre (m, world frame).
+    size : tuple of floats
+        ``"box"``: 3 half-extents (m) along the local x, y, z axes. ``"capsule"``: radius and
+        half-length (m) of the cylinder part, along the local z axis.
+    shape : {"box", "capsule"}
+        Geometry type.
+    euler_deg : tuple of 3 floats
+        Orientation of the local axes: intrinsic rotations (degrees) about x, then the new y,
+        then the new z (``R = Rx Ry Rz``; MuJoCo's ``eulerseq="xyz"``).
+    rgba : tuple of 4 floats
+        Colour in [0, 1]. The default is a dull blue-grey that a hue/saturation threshold on
+        the orange cable rejects; a saturated red/orange would be segmented as cable.
+    """
+
+    position: tuple[float, float, float] = (0.6, 0.0, 0.6)
+    size: tuple[float, ...] = (0.05, 0.05, 0.002)
+    shape: OccluderShape = "box"
+    euler_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rgba: tuple[float, float, float, float] = OCCLUDER_RGBA
+
+    def __post_init__(self) -> None:
+        if self.shape not in ("box", "capsule"):
+            raise ConfigError(f"occluder.shape must be 'box' or 'capsule', got {self.shape!r}")
+        object.__setattr__(self, "position", _floats(self.position, "occluder.position", 3))
+        n = 3 if self.shape == "box" else 2
+        what = "3 half-extents" if n == 3 else "(radius, half-length)"
+        try:
+            size = _floats(self.size, "occluder.size", n)
+        except ConfigError as exc:
+            raise ConfigError(
+                f"occluder.size of a {self.shape} must be {what} in m, got {self.size!r}"
+            ) from exc
+        if not all(v > 0.0 for v in size):
+            raise ConfigError(f"occluder.size must be > 0 (m), got {size}")
+        object.__setattr__(self, "size", size)
+        object.__setattr__(self, "euler_deg", _floats(self.euler_deg, "occluder.euler_deg", 3))
+        rgba = _floats(self.rgba, "occluder.rgba", 4)
+        if not all(0.0 <= c <= 1.0 for c in rgba):
+            raise ConfigError(f"occluder.rgba components must be in [0, 1], got {rgba}")
+        object.__setattr__(self, "rgba", rgba)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> OccluderConfig:
+        """Build from a mapping (e.g. a TOML table); unknown keys raise ConfigError."""
+        _check_keys(cls, d, "occluder")
+        return cls(**dict(d))
+
+
+@dataclass(frozen=True)
+class CameraMoveConfig:
+    """A scheduled, instantaneous change of a camera pose during an episode.
+
+    The move is applied by :meth:`CableWorld.move_camera` at the end of the first physics
+    advance (``step``, ``settle``, ``move_to``...) after which ``world.time >= time``, so the
+    next rendered image already shows the new view. ``reset()`` restores the configured pose
+    and re-arms the schedule.
+
+    Parameters
+    ----------
+    time : float
+        Simulated time after ``reset()`` (s), >= 0.
+    camera : int or str
+        Camera index or name.
+    translation : tuple of 3 floats
+        Displacement of the camera centre (m, world frame).
+    rotation_deg : tuple of 3 floats
+        Rotation vector (axis times angle, degrees) of the change of orientation, about the
+        camera centre; its axes are those of ``rotation_frame``.
+    rotation_frame : {"camera", "world"}
+        ``"camera"``: the camera's own OpenCV axes (x right, y down, z forward), so
+        ``(0, 5, 0)`` pans 5 degrees to the right and ``(5, 0, 0)`` tilts 5 degrees up.
+        ``"world"``: the world axes.
+    """
+
+    time: float = 0.0
+    camera: int | str = 0
+    translation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation_frame: RotationFrame = "camera"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time", check_positive(self.time, "camera_move.time", True))
+        cam = self.camera
+        if isinstance(cam, bool) or not isinstance(cam, int | np.integer | str):
+            raise ConfigError(f"camera_move.camera must be an index or a name, got {cam!r}")
+        if not isinstance(cam, str):
+            if cam < 0:
+                raise ConfigError(f"camera_move.camera index must be >= 0, got {cam}")
+            object.__setattr__(self, "camera", int(cam))
+        tr = _floats(self.translation, "camera_move.translation", 3)
+        object.__setattr__(self, "translation", tr)
+        rot = _floats(self.rotation_deg, "camera_move.rotation_deg", 3)
+        if math.sqrt(sum(r * r for r in rot)) >= 180.0:
+            raise ConfigError(
+                f"camera_move.rotation_deg must be a rotation vector shorter than 180 degrees, "
+                f"got {rot}"
+            )
+        object.__setattr__(self, "rotation_deg", rot)
+        if self.rotation_frame not in ("camera", "world"):
+            raise ConfigError(
+                f"camera_move.rotation_frame must be 'camera' or 'world', "
+                f"got {self.rotation_frame!r}"
+            )
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> CameraMoveConfig:
+        """Build from a mapping (e.g. a TOML table); unknown keys raise ConfigError."""
+        _check_keys(cls, d, "camera_move")
+        return cls(**dict(d))
+
+
 #: Default home configuration (rad): gripper at ~0.5 m height, tool axis horizontal.
 DEFAULT_Q0 = (math.pi, -1.9, 1.9, 0.0, math.pi / 2, 0.0)
 #: Default half-width of the joint position window around home (rad).
@@ -258,6 +401,16 @@ class WorldConfig:
     reset_noise : float
         Half-width (rad) of a seeded uniform perturbation of the start configuration applied
         by ``reset(seed)``; 0 (default) starts exactly at ``q0``.
+    post_drift : tuple of 3 floats
+        Disturbance: constant velocity (m/s, world frame) of the post holding the clamped far
+        end, from ``post_drift_start`` seconds after ``reset()`` on; zero (default) is off.
+        At most 0.1 m/s in norm; needs ``cable.end == "post"``.
+    post_drift_start : float
+        Simulated time after ``reset()`` (s) at which the post starts drifting.
+    camera_moves : tuple of CameraMoveConfig
+        Disturbance: scheduled camera moves during an episode (default none).
+    occluders : tuple of OccluderConfig
+        Disturbance: static visual objects hiding part of the cable (default none).
     """
 
     dt: float = 1.0 / 30.0
@@ -278,6 +431,10 @@ class WorldConfig:
     tool_length: float = 0.06
     gravity: float = 9.81
     reset_noise: float = 0.0
+    post_drift: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    post_drift_start: float = 0.0
+    camera_moves: tuple[CameraMoveConfig, ...] = ()
+    occluders: tuple[OccluderConfig, ...] = ()
 
     def __post_init__(self) -> None:
         dt = check_positive(self.dt, "dt")
@@ -333,6 +490,40 @@ class WorldConfig:
         object.__setattr__(self, "gravity", g)
         rn = check_positive(self.reset_noise, "reset_noise", allow_zero=True)
         object.__setattr__(self, "reset_noise", rn)
+        drift = _floats(self.post_drift, "post_drift", 3)
+        speed = math.sqrt(sum(v * v for v in drift))
+        if speed > MAX_POST_DRIFT:
+            raise ConfigError(
+                f"|post_drift| = {speed:.4g} m/s must be <= {MAX_POST_DRIFT} m/s (a slow drift)"
+            )
+        if speed > 0.0 and self.cable.end != "post":
+            raise ConfigError(
+                f"post_drift = {drift} m/s needs a clamped far end (cable.end = 'post'), "
+                f"got cable.end = {self.cable.end!r}"
+            )
+        object.__setattr__(self, "post_drift", drift)
+        pds = check_positive(self.post_drift_start, "post_drift_start", allow_zero=True)
+        object.__setattr__(self, "post_drift_start", pds)
+        moves = _tuple_of(self.camera_moves, CameraMoveConfig, "camera_moves")
+        for k, mv in enumerate(moves):
+            if isinstance(mv.camera, str):
+                if mv.camera not in names:
+                    raise ConfigError(
+                        f"camera_moves[{k}].camera = {mv.camera!r} is not a camera; "
+                        f"expected one of {names}"
+                    )
+            elif not mv.camera < len(cams):
+                raise ConfigError(
+                    f"camera_moves[{k}].camera = {mv.camera} out of range [0, {len(cams) - 1}]"
+                )
+        object.__setattr__(self, "camera_moves", moves)
+        occ = _tuple_of(self.occluders, OccluderConfig, "occluders")
+        object.__setattr__(self, "occluders", occ)
+
+    @property
+    def has_disturbances(self) -> bool:
+        """True if a post drift, a camera move or an occluder is configured."""
+        return any(v != 0.0 for v in self.post_drift) or bool(self.camera_moves or self.occluders)
 
     @property
     def n_substeps(self) -> int:
@@ -369,7 +560,15 @@ class WorldConfig:
             if isinstance(cams, Mapping):
                 cams = [cams]
             kw["cameras"] = tuple(CameraConfig.from_dict(c) for c in cams)
-        for key in ("u_min", "u_max", "q0", "q_min", "q_max"):
+        for key in ("u_min", "u_max", "q0", "q_min", "q_max", "post_drift"):
             if key in kw:
                 kw[key] = _floats(kw[key], key)
+        for key, sub in (("camera_moves", CameraMoveConfig), ("occluders", OccluderConfig)):
+            if key in kw:
+                items = kw[key]
+                if isinstance(items, Mapping):
+                    items = [items]
+                if isinstance(items, str) or not isinstance(items, list | tuple):
+                    raise ConfigError(f"{key} must be a list of tables, got {items!r}")
+                kw[key] = tuple(sub.from_dict(x) if isinstance(x, Mapping) else x for x in items)
         return cls(**kw)

@@ -6,7 +6,10 @@ cable is a MuJoCo ``<composite type="cable">`` with the ``mujoco.elasticity.cabl
 created inside the gripper body (its first segment is rigid in the gripper). Its initial
 vertices trace a smooth bow from the gripper to the post; with ``flat="true"`` the stress-free
 shape is straight, so the settled shape is the elastic equilibrium under gravity. The far end
-is welded to the post (``cable.end == "post"``) or left free.
+is welded to the post (``cable.end == "post"``) or left free. The post is a *mocap* body, so
+the world can move it at runtime (``WorldConfig.post_drift``); while it stays put it behaves
+exactly like a static body (bit-identical trajectories). Occluders
+(``WorldConfig.occluders``) are static world geoms that never collide.
 
 Contacts are disabled: the arm is kinematic, the cable hangs clear of the floor and the arm,
 and contact-free physics is both faster and free of stiff contact impulses.
@@ -23,10 +26,13 @@ from numpy.typing import NDArray
 
 from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import JOINT_NAMES, UR5E
-from shapeservo.sim.config import CameraConfig, WorldConfig
+from shapeservo.sim.config import CameraConfig, OccluderConfig, WorldConfig
+from shapeservo.sim.rotations import euler_xyz_deg_to_matrix, matrix_to_quat
 
 #: Name prefix of the cable composite (bodies are ``cable_B_first`` ... ``cable_B_last``).
 CABLE_PREFIX = "cable_"
+#: Name prefix of the occluder geoms (``occluder_0``, ``occluder_1``, ...).
+OCCLUDER_PREFIX = "occluder_"
 #: Colours (RGBA) of the scene; neutral greys/blues so a hue threshold isolates the cable.
 ARM_RGBA = (0.62, 0.66, 0.74, 1.0)
 JOINT_RGBA = (0.28, 0.32, 0.42, 1.0)
@@ -236,7 +242,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
         last_dir = verts_world[-1] - verts_world[-2]
         last_dir /= np.linalg.norm(last_dir)
         post_xml = (
-            f"    <body name='post' pos='{_fmt(end)}'>\n"
+            f"    <body name='post' pos='{_fmt(end)}' mocap='true'>\n"
             f"      <geom type='cylinder' pos='{_fmt(0.03 * last_dir - [0, 0, h / 2])}' "
             f"size='0.02 {max(h / 2 - 0.02, 0.01):.6g}' rgba='{_fmt(POST_RGBA)}'/>\n"
             f"      <geom type='box' pos='{_fmt(0.03 * last_dir)}' size='0.03 0.03 0.03' "
@@ -257,6 +263,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
             f"    <camera name={quoteattr(cam.name)} pos='{_fmt(cam.position)}' "
             f"xyaxes='{_fmt(xa)} {_fmt(ya)}' fovy='{cam.fovy:.9g}'/>"
         )
+    occluder_xml = "\n".join(occluder_geom_xml(i, o) for i, o in enumerate(config.occluders))
     offw = max(c.width for c in config.cameras)
     offh = max(c.height for c in config.cameras)
 
@@ -284,6 +291,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
 {chr(10).join(cams_xml)}
 {arm_xml}
 {post_xml}
+{occluder_xml}
   </worldbody>
 {equality_xml}
 </mujoco>
@@ -296,6 +304,16 @@ def build_scene(config: WorldConfig) -> SceneInfo:
         post_body=post_body,
         vertices=verts_world,
         tool=tool,
+    )
+
+
+def occluder_geom_xml(index: int, occ: OccluderConfig) -> str:
+    """MJCF ``<geom>`` of occluder ``index`` (named ``occluder_<index>``): massless, no contact."""
+    quat = matrix_to_quat(euler_xyz_deg_to_matrix(occ.euler_deg))
+    return (
+        f"    <geom name='{OCCLUDER_PREFIX}{index}' type='{occ.shape}' pos='{_fmt(occ.position)}' "
+        f"quat='{_fmt(quat)}' size='{_fmt(occ.size)}' rgba='{_fmt(occ.rgba)}' "
+        "contype='0' conaffinity='0' mass='0'/>"
     )
 
 

@@ -4,6 +4,11 @@ Execution model (as in the paper): the commanded joint velocity is executed exac
 ``step(u, dt)`` runs ``n = ceil(dt / timestep)`` physics substeps of ``h = dt / n``; in every
 substep the arm joints are set kinematically, ``q <- q + u h`` with joint velocity ``u``, and
 MuJoCo integrates the cable, which reacts physically (elastic rod, gravity, damping, clamp).
+
+Disturbances (all off by default, see ``docs/world.md``): the post holding the clamped end can
+drift at a constant velocity (``WorldConfig.post_drift``), cameras can be moved at runtime
+(:meth:`CableWorld.move_camera`, or scheduled by ``WorldConfig.camera_moves``) and occluders
+can hide part of the cable (``WorldConfig.occluders``). ``reset()`` undoes the first two.
 """
 
 from __future__ import annotations
@@ -11,18 +16,19 @@ from __future__ import annotations
 import atexit
 import weakref
 from types import TracebackType
-from typing import Any
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_vector, check_positive
-from shapeservo.errors import ConfigError, SimulationError
+from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import UR5E
 from shapeservo.sim import camera as cam
-from shapeservo.sim.config import WorldConfig
+from shapeservo.sim.config import CameraMoveConfig, WorldConfig
+from shapeservo.sim.rotations import matrix_to_quat, rotvec_deg_to_matrix
 from shapeservo.sim.scene import CABLE_PREFIX, SceneInfo, build_scene, resample_polyline
 
 #: Largest cable joint speed (rad/s) considered physical; above it the run is declared unstable.
@@ -68,6 +74,11 @@ class CableWorld:
     n_reach_limited : int
         Number of physics substeps in which the reach guard stopped the arm (see
         ``CableConfig.max_stretch``).
+    n_drift_limited : int
+        Number of physics substeps in which the drifting post was held back because it would
+        have pulled the cable beyond ``max_stretch * length`` from the gripper end.
+    n_camera_moves : int
+        Number of camera moves applied since the last reset (scheduled or by hand).
     rng : numpy.random.Generator
         Generator seeded by :meth:`reset` (used for the start perturbation).
 
@@ -104,6 +115,13 @@ class CableWorld:
         self._last_geom = int(np.flatnonzero(m.geom_bodyid == self._cable_bodies[-1])[0])
         self._tool_site = m.site(self.scene.tool_site).id
         self._cam_ids = {c.name: m.camera(c.name).id for c in config.cameras}
+        self._cam_pos0 = m.cam_pos.copy()
+        self._cam_quat0 = m.cam_quat.copy()
+        self._moves: tuple[CameraMoveConfig, ...] = tuple(
+            sorted(config.camera_moves, key=lambda mv: mv.time)
+        )
+        self._next_move = 0
+        self.n_camera_moves = 0
         self._u_min = np.array(config.u_min)
         self._u_max = np.array(config.u_max)
         self._q_min = np.array(config.q_min)
@@ -119,10 +137,21 @@ class CableWorld:
         self.clip_counts = np.zeros(6, dtype=int)
         self.n_position_limited = 0
         self.n_reach_limited = 0
+        self.n_drift_limited = 0
         self._post: NDArray[np.float64] | None = None
+        self._post_home: NDArray[np.float64] | None = None
+        self._mocap = -1
+        self._drift: NDArray[np.float64] | None = None
         if config.cable.end == "post":
-            self._post = self.scene.vertices[-1].copy()
+            self._post_home = self.scene.vertices[-1].copy()
+            self._post = self._post_home.copy()
             self._max_reach = config.cable.max_stretch * config.cable.length
+            assert self.scene.post_body is not None
+            self._mocap = int(m.body_mocapid[m.body(self.scene.post_body).id])
+            if any(v != 0.0 for v in config.post_drift):
+                self._drift = np.array(config.post_drift)
+        # False while reset() settles: disturbances act only during an episode.
+        self._active = False
         self.rng = np.random.default_rng(None)
         self.reset()
 
@@ -160,8 +189,13 @@ class CableWorld:
             Seeds :attr:`rng` (the start perturbation).
         """
         self._check_open()
+        self._active = False
         self.rng = np.random.default_rng(seed)
         m, d = self.model, self.data
+        m.cam_pos[:] = self._cam_pos0
+        m.cam_quat[:] = self._cam_quat0
+        if self._post_home is not None:
+            self._post = self._post_home.copy()
         if self._home_state is None:
             mujoco.mj_resetData(m, d)
             mujoco.mj_forward(m, d)
@@ -183,6 +217,11 @@ class CableWorld:
         self.clip_counts[:] = 0
         self.n_position_limited = 0
         self.n_reach_limited = 0
+        self.n_drift_limited = 0
+        self.n_camera_moves = 0
+        self._next_move = 0
+        self._active = True
+        self._apply_due_camera_moves()
 
     def step(self, u: ArrayLike, dt: float | None = None) -> None:
         """Execute joint velocity ``u`` (rad/s) for ``dt`` seconds.
@@ -313,7 +352,9 @@ class CableWorld:
         m.opt.timestep = h
         qa, va = self._qadr, self._vadr
         q = d.qpos[qa].copy()
-        for _ in range(n):
+        drifting = self._active and self._drift is not None
+        t0 = self._time
+        for i in range(n):
             q_next = q + u * h
             if np.any(q_next < self._q_min) or np.any(q_next > self._q_max):
                 q_next = np.clip(q_next, self._q_min, self._q_max)
@@ -322,6 +363,8 @@ class CableWorld:
                 q_next = q
                 self.n_reach_limited += 1
             v = (q_next - q) / h
+            if drifting:
+                self._drift_post(t0 + i * h, h, q_next)
             d.qpos[qa] = q
             d.qvel[va] = v
             mujoco.mj_step(m, d)
@@ -339,6 +382,32 @@ class CableWorld:
                 f"the cable blew up at t = {self._time:.3f} s (joint speed {vmax:.3g} rad/s > "
                 f"{MAX_CABLE_SPEED} rad/s)"
             )
+        if self._active and self._next_move < len(self._moves):
+            self._apply_due_camera_moves()
+
+    def _drift_post(self, t: float, h: float, q_next: NDArray[np.float64]) -> None:
+        """Advance the drifting post over the substep ``[t, t + h]`` (s since reset)."""
+        assert self._post is not None and self._drift is not None
+        dt_eff = t + h - max(t, self.config.post_drift_start)
+        if dt_eff <= 0.0:
+            return
+        new = self._post + self._drift * dt_eff
+        tool = _tool_position(q_next, self.config.tool_length)
+        d_new = float(np.linalg.norm(new - tool))
+        if d_new > self._max_reach and d_new > float(np.linalg.norm(self._post - tool)):
+            self.n_drift_limited += 1
+            return
+        self._post = new
+        self.data.mocap_pos[self._mocap] = new
+
+    def _apply_due_camera_moves(self) -> None:
+        while (
+            self._next_move < len(self._moves)
+            and self._moves[self._next_move].time <= self._time + 1e-9
+        ):
+            mv = self._moves[self._next_move]
+            self._next_move += 1
+            self.move_camera(mv.camera, mv.translation, mv.rotation_deg, mv.rotation_frame)
 
     def _reach_ok(self, q: NDArray[np.float64], q_next: NDArray[np.float64]) -> bool:
         """False if moving to ``q_next`` takes the gripper beyond the reach guard, outwards."""
@@ -352,7 +421,32 @@ class CableWorld:
     # ----------------------------------------------------------- ground truth
     def cable_vertices(self) -> NDArray[np.float64]:
         """Raw cable polyline (n_segments + 1 x 3, m, world frame), gripper end first."""
-        d = self.data
+        return self._vertices(self.data)
+
+    def home_centreline_3d(self) -> NDArray[np.float64]:
+        """Centreline (n_centreline x 3, m, world frame) of the settled home state.
+
+        The cached state ``reset()`` returns to (at ``q0``, without ``reset_noise``); the
+        current state is not touched.
+        """
+        self._check_open()
+        assert self._home_state is not None
+        d = mujoco.MjData(self.model)
+        mujoco.mj_setState(self.model, d, self._home_state, self._state_spec)
+        mujoco.mj_kinematics(self.model, d)
+        return resample_polyline(self._vertices(d), self.config.n_centreline)
+
+    def post_position(self) -> NDArray[np.float64]:
+        """Current position (m, world frame) of the post holding the clamped end; a copy.
+
+        It is the configured position (home gripper end + ``cable.post_offset``) unless
+        ``post_drift`` moves it. Raises ConfigError when the far end is free.
+        """
+        if self._post is None:
+            raise ConfigError("the cable has no post: cable.end is 'free'")
+        return self._post.copy()
+
+    def _vertices(self, d: mujoco.MjData) -> NDArray[np.float64]:
         pts = d.xpos[self._cable_bodies]
         end = 2.0 * d.geom_xpos[self._last_geom] - pts[-1]
         return np.vstack([pts, end])
@@ -428,6 +522,93 @@ class CableWorld:
         c = self.config.cameras[self.camera_index(camera)]
         cid = self._cam_ids[c.name]
         return cam.pose_from_mujoco(self.data.cam_xpos[cid], self.data.cam_xmat[cid])
+
+    def configured_camera_pose(self, camera: int | str = 0) -> NDArray[np.float64]:
+        """``T_world_cam`` (4x4, OpenCV axes) of ``camera`` as configured, ignoring moves."""
+        cid = self._cam_ids[self.config.cameras[self.camera_index(camera)].name]
+        xmat = np.zeros(9)
+        mujoco.mju_quat2Mat(xmat, self._cam_quat0[cid])
+        return cam.pose_from_mujoco(self._cam_pos0[cid], xmat)
+
+    def set_camera_pose(self, camera: int | str, T_world_cam: ArrayLike) -> None:
+        """Place ``camera`` at ``T_world_cam`` (4x4, OpenCV axes: x right, y down, z forward).
+
+        Takes effect at once for :meth:`render`, :meth:`camera_pose` and
+        :meth:`centreline_px`; ``reset()`` restores the configured pose. Intrinsics are
+        unchanged. Counts as a camera move (:attr:`n_camera_moves`).
+
+        Raises
+        ------
+        ShapeError
+            If ``T_world_cam`` is not a finite 4x4 rigid transform.
+        """
+        self._check_open()
+        cid = self._cam_ids[self.config.cameras[self.camera_index(camera)].name]
+        T = np.asarray(T_world_cam, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ShapeError(f"T_world_cam must be a finite 4x4 matrix, got shape {T.shape}")
+        R = T[:3, :3]
+        if (
+            not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+            or np.linalg.det(R) < 0
+            or not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0])
+        ):
+            raise ShapeError(
+                "T_world_cam must be a rigid transform (orthonormal rotation with det +1, "
+                f"last row 0 0 0 1), got {np.round(T, 4).tolist()}"
+            )
+        # MuJoCo cameras look along -z with y up: R_mj = R_cv diag(1, -1, -1).
+        self.model.cam_pos[cid] = T[:3, 3]
+        self.model.cam_quat[cid] = matrix_to_quat(R @ np.diag([1.0, -1.0, -1.0]))
+        mujoco.mj_camlight(self.model, self.data)
+        self.n_camera_moves += 1
+
+    def move_camera(
+        self,
+        camera: int | str = 0,
+        translation: ArrayLike = (0.0, 0.0, 0.0),
+        rotation_deg: ArrayLike = (0.0, 0.0, 0.0),
+        rotation_frame: Literal["camera", "world"] = "camera",
+    ) -> NDArray[np.float64]:
+        """Move ``camera`` relative to its current pose (a bump to an uncalibrated setup).
+
+        The camera centre moves by ``translation`` and the orientation turns about the
+        camera centre by the rotation vector ``rotation_deg``. Moves accumulate;
+        ``reset()`` restores the configured pose. Takes effect at once for :meth:`render`,
+        :meth:`camera_pose` and :meth:`centreline_px` (ground truth stays consistent).
+
+        Parameters
+        ----------
+        camera : int or str
+            Camera index or name.
+        translation : array_like, shape (3,)
+            Displacement of the camera centre (m, world frame).
+        rotation_deg : array_like, shape (3,)
+            Rotation vector (unit axis times angle, degrees, < 180) of the change of
+            orientation, with axes of ``rotation_frame``.
+        rotation_frame : {"camera", "world"}
+            ``"camera"``: the camera's own current OpenCV axes (x right, y down, z forward),
+            so ``(0, 5, 0)`` pans 5 deg to the right and ``(5, 0, 0)`` tilts 5 deg up;
+            ``"world"``: world axes (``(0, 0, 5)`` yaws 5 deg counter-clockwise seen from
+            above).
+
+        Returns
+        -------
+        ndarray, shape (4, 4)
+            The new ``T_world_cam``.
+        """
+        t = as_vector(translation, "translation", size=3)
+        rv = as_vector(rotation_deg, "rotation_deg", size=3)
+        if float(np.linalg.norm(rv)) >= 180.0:
+            raise ConfigError(f"rotation_deg must be shorter than 180 degrees, got {rv}")
+        if rotation_frame not in ("camera", "world"):
+            raise ConfigError(f"rotation_frame must be 'camera' or 'world', got {rotation_frame!r}")
+        T = self.camera_pose(camera)
+        dR = rotvec_deg_to_matrix(rv)
+        T[:3, :3] = T[:3, :3] @ dR if rotation_frame == "camera" else dR @ T[:3, :3]
+        T[:3, 3] += t
+        self.set_camera_pose(camera, T)
+        return T
 
     def image_size(self, camera: int | str = 0) -> tuple[int, int]:
         """``(width, height)`` (px) of ``camera``."""
@@ -511,4 +692,6 @@ class CableWorld:
             "clip_counts": self.clip_counts.tolist(),
             "n_position_limited": self.n_position_limited,
             "n_reach_limited": self.n_reach_limited,
+            "n_drift_limited": self.n_drift_limited,
+            "n_camera_moves": self.n_camera_moves,
         }
