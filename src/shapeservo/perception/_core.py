@@ -17,7 +17,7 @@ _DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
 
 @njit(cache=True, nogil=True)
 def thin(img: np.ndarray) -> int:
-    """Zhang-Suen thinning (Lu-Wang variant) in place, then removal of redundant (staircase) pixels.
+    """Guo-Hall thinning in place, then removal of redundant (staircase) pixels.
 
     Only border pixels are visited (a queue of candidates), so the cost grows with the
     cable's area, not the image's. Returns the number of skeleton pixels.
@@ -34,7 +34,6 @@ def thin(img: np.ndarray) -> int:
     nx = np.empty(cap, np.int32)
     dy = np.empty(cap, np.int32)
     dx = np.empty(cap, np.int32)
-    stamp = np.zeros((h, w), np.int32)
     n = 0
     for y in range(1, h - 1):
         for x in range(1, w - 1):
@@ -54,7 +53,6 @@ def thin(img: np.ndarray) -> int:
                     n += 1
     sub = 0
     idle = 0
-    ver = 1
     while True:
         nd = 0
         for k in range(n):
@@ -70,27 +68,26 @@ def thin(img: np.ndarray) -> int:
             p7 = img[y + 1, x - 1]
             p8 = img[y, x - 1]
             p9 = img[y - 1, x - 1]
-            b = p2 + p3 + p4 + p5 + p6 + p7 + p8 + p9
-            # Lu-Wang: b >= 3 (not 2) so that 2-px thick diagonal strands do not vanish
-            if b < 3 or b > 6:
-                continue
-            a = (
-                (p2 == 0 and p3 == 1)
-                + (p3 == 0 and p4 == 1)
-                + (p4 == 0 and p5 == 1)
-                + (p5 == 0 and p6 == 1)
-                + (p6 == 0 and p7 == 1)
-                + (p7 == 0 and p8 == 1)
-                + (p8 == 0 and p9 == 1)
-                + (p9 == 0 and p2 == 1)
+            # Guo-Hall (1989) algorithm A1: C(p) = 1, 2 <= N(p) <= 3, and the sub-iteration's
+            # directional condition. Unlike Zhang-Suen it keeps 2-px diagonal strands.
+            c = (
+                ((p2 == 0) and (p3 == 1 or p4 == 1))
+                + ((p4 == 0) and (p5 == 1 or p6 == 1))
+                + ((p6 == 0) and (p7 == 1 or p8 == 1))
+                + ((p8 == 0) and (p9 == 1 or p2 == 1))
             )
-            if a != 1:
+            if c != 1:
+                continue
+            n1 = (p9 | p2) + (p3 | p4) + (p5 | p6) + (p7 | p8)
+            n2 = (p2 | p3) + (p4 | p5) + (p6 | p7) + (p8 | p9)
+            nn = min(n1, n2)
+            if nn < 2 or nn > 3:
                 continue
             if sub == 0:
-                if p2 * p4 * p6 != 0 or p4 * p6 * p8 != 0:
+                if (p6 | p7 | (1 - p9)) & p8:
                     continue
             else:
-                if p2 * p4 * p8 != 0 or p2 * p6 * p8 != 0:
+                if (p2 | p3 | (1 - p5)) & p4:
                     continue
             dy[nd] = y
             dx[nd] = x
@@ -104,13 +101,14 @@ def thin(img: np.ndarray) -> int:
                 break
             continue
         idle = 0
-        ver += 1
+        # next candidates: surviving ones and the neighbours of deleted pixels, each once
+        # (bit 2 of img marks "already listed" while the list is built, then is cleared)
         m = 0
         for k in range(n):
             y = cy[k]
             x = cx[k]
-            if img[y, x] and stamp[y, x] != ver:
-                stamp[y, x] = ver
+            if img[y, x] == 1:
+                img[y, x] = 3
                 ny[m] = y
                 nx[m] = x
                 m += 1
@@ -118,11 +116,13 @@ def thin(img: np.ndarray) -> int:
             for j in range(8):
                 yy = dy[k] + _DY[j]
                 xx = dx[k] + _DX[j]
-                if img[yy, xx] and stamp[yy, xx] != ver:
-                    stamp[yy, xx] = ver
+                if img[yy, xx] == 1:
+                    img[yy, xx] = 3
                     ny[m] = yy
                     nx[m] = xx
                     m += 1
+        for k in range(m):
+            img[ny[k], nx[k]] = 1
         cy, ny = ny, cy
         cx, nx = nx, cx
         n = m
@@ -190,7 +190,10 @@ def trace_graph(skel: np.ndarray):
                 npx += 1
     py = np.empty(npx, np.int32)
     px = np.empty(npx, np.int32)
-    deg = np.zeros((h, w), np.int8)
+    # per-pixel arrays are only ever read at skeleton pixels: initialise those only
+    deg = np.empty((h, w), np.int8)
+    node_id = np.empty((h, w), np.int32)
+    visited = np.empty((h, w), np.uint8)
     k = 0
     for y in range(1, h - 1):
         for x in range(1, w - 1):
@@ -202,7 +205,8 @@ def trace_graph(skel: np.ndarray):
                 for j in range(8):
                     d += skel[y + _DY[j], x + _DX[j]]
                 deg[y, x] = d
-    node_id = np.full((h, w), -1, np.int32)
+                node_id[y, x] = -1
+                visited[y, x] = 0
     kinds = np.empty(npx + 1, np.int8)
     pos = np.zeros((npx + 1, 2), np.float64)
     nn = 0
@@ -246,7 +250,6 @@ def trace_graph(skel: np.ndarray):
             pos[nn, 1] = sx / cnt
             nn += 1
     # chains
-    visited = np.zeros((h, w), np.uint8)
     eu = np.empty(npx + 1, np.int32)
     ev = np.empty(npx + 1, np.int32)
     eoff = np.zeros(npx + 2, np.int64)
@@ -675,3 +678,66 @@ def width_estimate(img: np.ndarray) -> float:
                 ):
                     nb += 1
     return 2.0 * area / max(nb, 1)
+
+
+@njit(cache=True, nogil=True)
+def hermite(p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray) -> np.ndarray:
+    """Cubic Hermite from p0 (unit tangent t0) to p1 (unit tangent t1), ~1 px steps, no ends."""
+    dx = p1[0] - p0[0]
+    dy = p1[1] - p0[1]
+    d = np.sqrt(dx * dx + dy * dy)
+    n = max(2, int(np.ceil(d)))
+    out = np.empty((n - 1, 2))
+    for k in range(1, n):
+        u = k / n
+        h00 = 2 * u**3 - 3 * u**2 + 1
+        h10 = u**3 - 2 * u**2 + u
+        h01 = -2 * u**3 + 3 * u**2
+        h11 = u**3 - u**2
+        out[k - 1, 0] = h00 * p0[0] + h10 * d * t0[0] + h01 * p1[0] + h11 * d * t1[0]
+        out[k - 1, 1] = h00 * p0[1] + h10 * d * t0[1] + h01 * p1[1] + h11 * d * t1[1]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def chain_arclen(pix: np.ndarray, eoff: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (px) inside each chain ``pix[eoff[e]:eoff[e + 1]]``."""
+    s = np.empty(pix.shape[0])
+    for e in range(eoff.shape[0] - 1):
+        a = eoff[e]
+        b = eoff[e + 1]
+        if b <= a:
+            continue
+        s[a] = 0.0
+        for i in range(a + 1, b):
+            dy = pix[i, 0] - pix[i - 1, 0]
+            dx = pix[i, 1] - pix[i - 1, 1]
+            s[i] = s[i - 1] + np.sqrt(dx * dx + dy * dy)
+    return s
+
+
+@njit(cache=True, nogil=True)
+def resample_path(pts: np.ndarray, fixed: np.ndarray, step: float):
+    """Resample a polyline at ``step`` px of arc length; a sample is fixed if a neighbour is."""
+    n = pts.shape[0]
+    s = np.empty(n)
+    s[0] = 0.0
+    for i in range(1, n):
+        dx = pts[i, 0] - pts[i - 1, 0]
+        dy = pts[i, 1] - pts[i - 1, 1]
+        s[i] = s[i - 1] + np.sqrt(dx * dx + dy * dy)
+    total = s[n - 1]
+    m = int(np.ceil(total / step)) + 1
+    out = np.empty((m, 2))
+    fx = np.zeros(m, np.bool_)
+    j = 0
+    for k in range(m):
+        t = min(total, k * total / max(m - 1, 1))
+        while j < n - 2 and s[j + 1] < t:
+            j += 1
+        seg = s[j + 1] - s[j]
+        f = (t - s[j]) / seg if seg > 1e-12 else 0.0
+        out[k, 0] = pts[j, 0] + f * (pts[j + 1, 0] - pts[j, 0])
+        out[k, 1] = pts[j, 1] + f * (pts[j + 1, 1] - pts[j, 1])
+        fx[k] = fixed[j] or fixed[j + 1]
+    return out, fx, total

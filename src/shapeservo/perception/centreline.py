@@ -36,6 +36,7 @@ from shapeservo.perception.types import CentrelineResult, Status, empty_result
 
 _END, _JUNCTION, _CYCLE = 0, 1, 2
 _PAD = 2
+_DENOISE_MIN_WIDTH = 3.5  # px, rough width (2 area / boundary) from which to denoise
 
 
 # ----------------------------------------------------------------------------- validation
@@ -105,7 +106,7 @@ class ExtractorConfig:
     smooth_px : float
         Half-window of the Savitzky-Golay smoothing along the path.
     denoise : bool
-        Thin a 3 x 3 majority-filtered copy of the mask when the cable is >= 5 px wide
+        Thin a 3 x 3 majority-filtered copy of the mask unless the cable is very thin
         (ragged edges otherwise grow spurs); the subpixel step always uses the mask itself.
     """
 
@@ -116,7 +117,7 @@ class ExtractorConfig:
     max_gap_bend_rad: float = 1.6
     min_confidence: float = 0.5
     max_foreground_fraction: float = 0.5
-    smooth_px: float = 4.0
+    smooth_px: float = 6.0
     denoise: bool = True
 
     def __post_init__(self) -> None:
@@ -170,14 +171,12 @@ def _fit_end(chain: NDArray, s: NDArray, t0: float, t1: float) -> tuple[NDArray,
 
 def _hermite(p0: NDArray, t0: NDArray, p1: NDArray, t1: NDArray) -> NDArray:
     """Cubic Hermite from p0 (unit tangent t0) to p1 (unit tangent t1), ~1 px spacing, no ends."""
-    d = math.hypot(*(p1 - p0))
-    n = max(2, math.ceil(d))
-    u = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
-    h00 = 2 * u**3 - 3 * u**2 + 1
-    h10 = u**3 - 2 * u**2 + u
-    h01 = -2 * u**3 + 3 * u**2
-    h11 = u**3 - u**2
-    return h00 * p0 + h10 * d * t0 + h01 * p1 + h11 * d * t1
+    return _core.hermite(
+        np.asarray(p0, np.float64),
+        np.asarray(t0, np.float64),
+        np.asarray(p1, np.float64),
+        np.asarray(t1, np.float64),
+    )
 
 
 # ----------------------------------------------------------------------------- graph
@@ -191,15 +190,13 @@ class _Graph:
         self.pos = pos[:, ::-1] + origin
         self.eu = eu.astype(np.int64).tolist()
         self.ev = ev.astype(np.int64).tolist()
-        xy = pix[:, ::-1].astype(np.float64) + origin
-        self.chain: list[NDArray] = []
-        self.s: list[NDArray] = []
-        for e in range(len(eu)):
-            c = xy[eoff[e] : eoff[e + 1]]
-            self.chain.append(c)
-            self.s.append(_arclen(c))
-        self.length = [float(s[-1]) if len(s) else 0.0 for s in self.s]
-        self.alive = [len(c) >= 2 for c in self.chain]
+        xy = pix[:, ::-1] + origin
+        s_all = _core.chain_arclen(pix, eoff)
+        bounds = eoff.tolist()
+        self.chain: list[NDArray] = [xy[a:b] for a, b in itertools.pairwise(bounds)]
+        self.s: list[NDArray] = [s_all[a:b] for a, b in itertools.pairwise(bounds)]
+        self.length = [float(s_all[b - 1]) if b > a else 0.0 for a, b in itertools.pairwise(bounds)]
+        self.alive = [b - a >= 2 for a, b in itertools.pairwise(bounds)]
 
     def degree(self) -> NDArray:
         d = np.zeros(len(self.kind), np.int64)
@@ -642,7 +639,10 @@ def _chain_pieces(pieces: list[_Piece], w: float, cfg: ExtractorConfig):
                 if d > cfg.max_gap_px:
                     ok = False
                     break
-                bend = _ang(ta, -tb) if d < 1.0 else _ang(ta, ch / d) + _ang(ch / d, -tb)
+                if d < max(3.0, w):  # a tiny gap: its chord direction means nothing
+                    bend = _ang(ta, -tb)
+                else:
+                    bend = _ang(ta, ch / d) + _ang(ch / d, -tb)
                 if bend > cfg.max_gap_bend_rad:
                     ok = False
                     break
@@ -745,7 +745,7 @@ def extract_centreline(
         area += _core.fill_holes(crop, outside, int(config.max_hole_px))
     # thin a denoised copy (3 x 3 majority vote) when the cable is wide enough to afford it;
     # the subpixel step uses the mask itself
-    if config.denoise and _core.width_estimate(crop) >= 5.0:
+    if config.denoise and _core.width_estimate(crop) >= _DENOISE_MIN_WIDTH:
         img = cv2.medianBlur(crop, 3)
     else:
         img = crop.copy()
@@ -924,19 +924,25 @@ def extract_centreline(
 
 def _refine(crop, pts, fixed, ends, origin, width, cfg: ExtractorConfig):
     """Subpixel refinement of a pixel path (x, y); returns (points, local widths, n measured)."""
-    s = _arclen(pts)
-    if s[-1] < 1.0:
+    rc0 = np.ascontiguousarray((pts - origin)[:, ::-1])
+    rc, fx, total = _core.resample_path(rc0, np.ascontiguousarray(fixed), 1.0)
+    if total < 1.0:
         return pts, np.zeros(0), 0
-    n = math.ceil(s[-1]) + 1
-    t = np.linspace(0.0, s[-1], n)
-    p = np.stack([np.interp(t, s, pts[:, 0]), np.interp(t, s, pts[:, 1])], axis=1)
-    fx = np.interp(t, s, fixed.astype(np.float64)) > 0.01
-    rc = np.ascontiguousarray((p - origin)[:, ::-1])
+    n = len(rc)
     out = np.empty_like(rc)
     lw = np.empty(n)
     half = max(2, round(0.5 * width))
     n_meas = _core.refine_normals(crop, rc, fx, half, float(width), out, lw)
     good = lw > 0
+    if good.any():
+        # a cross-section much narrower or wider than the cable's median hit a speck or a
+        # hole of the mask: keep the skeleton position there
+        med = float(np.median(lw[good]))
+        odd = good & (np.abs(lw - med) > 0.3 * med + 1.0)
+        if odd.any():
+            out[odd] = rc[odd]
+            n_meas -= int(odd.sum())
+            good &= ~odd
     local_w = lw[good]
     hw = 0.5 * float(np.median(local_w)) if len(local_w) else 0.5 * width
     # smoothing along the path
