@@ -6,7 +6,8 @@ On generated 640 x 480 masks of one cable with a known centreline (widths 3-15 p
 thread:
 
 * time per frame of :func:`~shapeservo.perception.extract_centreline` (median and p90
-  over all frames and repeats, after a warm-up pass), side by side with a baseline:
+  over all frames and repeats, after a warm-up pass; wall clock, and thread CPU time which
+  is immune to other processes taking the core), side by side with a baseline:
   scikit-image ``skeletonize`` + ``skan.Skeleton`` + the geodesic path between the two
   farthest skeleton ends (the common "skeletonize and walk" approach);
 * accuracy of both (see :mod:`shapeservo.perception.metrics`): fraction ordered correctly
@@ -153,16 +154,18 @@ def perf_perception(
         for _, c in cases:  # warm-up (JIT, caches)
             extract_centreline(c.mask, n_points, start_hint=c.centreline[0])
         times: dict[str, list[float]] = {}
+        cpu: dict[str, list[float]] = {}
         for rep in range(repeats):
-            for (name, c), i in zip(cases, range(len(cases)), strict=True):
+            for name, c in cases:
                 hint = c.centreline[0]
+                c0 = time.thread_time()
                 t0 = time.perf_counter()
                 r = extract_centreline(c.mask, n_points, start_hint=hint)
                 dt = (time.perf_counter() - t0) * 1e3
+                cpu.setdefault(name, []).append((time.thread_time() - c0) * 1e3)
                 times.setdefault(name, []).append(dt)
                 if rep == 0:
                     results.append(r)
-                del i
         b_times: dict[str, list[float]] = {}
         b_points = []
         if baseline:
@@ -188,14 +191,17 @@ def perf_perception(
     b_acc = [evaluate(p, c.centreline, c.width) for p, (_, c) in zip(b_points, cases, strict=True)]
 
     def summarise(sel: list[int], name: str) -> dict[str, Any]:
-        tt = [t for k in ([name] if name != "all" else list(times)) for t in times[k]]
-        med, p90 = _stats(tt)
+        keys = [name] if name != "all" else list(times)
+        med, p90 = _stats([t for k in keys for t in times[k]])
+        cmed, cp90 = _stats([t for k in keys for t in cpu[k]])
         ordered = [acc[i].ordered for i in sel]
         errs = [acc[i].mean_error_px for i in sel if acc[i].ordered]
         row: dict[str, Any] = {
             "n_masks": len(sel),
             "median_ms": med,
             "p90_ms": p90,
+            "cpu_median_ms": cmed,
+            "cpu_p90_ms": cp90,
             "ordered_fraction": float(np.mean(ordered)),
             "mean_error_px": float(np.mean(errs)) if errs else float("nan"),
             "statuses": {
@@ -225,6 +231,8 @@ def perf_perception(
     out: dict[str, Any] = {
         "median_ms": overall["median_ms"],
         "p90_ms": overall["p90_ms"],
+        "cpu_median_ms": overall["cpu_median_ms"],
+        "cpu_p90_ms": overall["cpu_p90_ms"],
         "baseline_median_ms": overall.get("baseline_median_ms", float("nan")),
         "baseline_p90_ms": overall.get("baseline_p90_ms", float("nan")),
         "ordered_fraction": overall["ordered_fraction"],
@@ -250,6 +258,9 @@ def perf_perception(
             "seed": seed,
             "n_points": n_points,
             "threads": "cv2 1, numba 1",
+            "timing": "wall clock (perf_counter) per frame; cpu_* = thread CPU time per frame, "
+            "which excludes time the process waited for the core (machine load)",
+            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
             "cpu": pin_note,
             "machine": platform.processor() or platform.machine(),
             "error_metric": "mean point-to-curve distance of the output points (ordered results)",
@@ -266,6 +277,7 @@ def perf_perception(
                 "masks": row["n_masks"],
                 "median ms": row["median_ms"],
                 "p90 ms": row["p90_ms"],
+                "cpu p90 ms": row["cpu_p90_ms"],
                 "ordered %": 100 * row["ordered_fraction"],
                 "error px": row["mean_error_px"],
             }
