@@ -8,7 +8,10 @@ Safe behaviour, in order of precedence:
    velocity is applied and the controller is told so (the estimator learns nothing from it);
 2. when no valid frame has arrived for ``watchdog_s`` the episode stops (``stopped_by =
    "watchdog"``);
-3. the command is clipped to the world's velocity limits before it is applied, whatever the
+3. near a joint position limit the command towards it is scaled down linearly over the last
+   ``position_band`` rad and stops ``position_margin`` rad before the limit (a world without
+   ``position_limits()`` skips this);
+4. the command is clipped to the world's velocity limits before it is applied, whatever the
    controller returned; the violation (should be 0) is logged.
 """
 
@@ -16,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -40,6 +43,7 @@ __all__ = [
     "Measurement",
     "Perceiver",
     "PerfectPerception",
+    "limit_position",
     "run_episode",
 ]
 
@@ -70,10 +74,19 @@ class LoopConfig:
         Duration of each exploratory half-move, s.
     explore_settle : float
         Zero-velocity wait before each exploratory measurement, s.
+    explore_frames : int
+        Frames averaged (arm still) for each exploratory measurement, against noise.
     watchdog_s : float
         Stop when no valid frame arrived for this long, s.
     frame_every : int
         Keep every k-th camera frame for the animation (0: none).
+    position_margin : float
+        Joints stop this far from their position limits, rad.
+    position_band : float
+        Width of the band before the margin where motion towards a limit is scaled down, rad.
+    feature_tau : float
+        Time constant of a first-order low-pass filter on the measured features, s
+        (0: off). Trades a lag of about ``feature_tau`` for less pixel noise.
     """
 
     duration: float = 30.0
@@ -86,8 +99,12 @@ class LoopConfig:
     explore_fraction: float = 0.3
     explore_duration: float = 0.3
     explore_settle: float = 0.3
+    explore_frames: int = 5
     watchdog_s: float = 0.5
     frame_every: int = 3
+    position_margin: float = 0.02
+    position_band: float = 0.15
+    feature_tau: float = 0.0
 
     def __post_init__(self) -> None:
         check_positive(self.duration, "loop.duration")
@@ -97,8 +114,13 @@ class LoopConfig:
         check_positive(self.explore_duration, "loop.explore_duration")
         check_positive(self.explore_settle, "loop.explore_settle", allow_zero=True)
         check_positive(self.watchdog_s, "loop.watchdog_s")
+        check_positive(self.position_margin, "loop.position_margin", allow_zero=True)
+        check_positive(self.position_band, "loop.position_band")
+        check_positive(self.feature_tau, "loop.feature_tau", allow_zero=True)
         if int(self.n_points) < 4:
             raise ConfigError(f"loop.n_points must be >= 4, got {self.n_points}")
+        if int(self.explore_frames) < 1:
+            raise ConfigError(f"loop.explore_frames must be >= 1, got {self.explore_frames}")
         if int(self.frame_every) < 0:
             raise ConfigError(f"loop.frame_every must be >= 0, got {self.frame_every}")
 
@@ -194,6 +216,28 @@ class Episode:
     lyapunov: Any = field(default=None, repr=False)
 
 
+def limit_position(
+    u: NDArray[np.float64],
+    q: NDArray[np.float64],
+    q_min: NDArray[np.float64],
+    q_max: NDArray[np.float64],
+    dt: float,
+    margin: float,
+    band: float,
+) -> NDArray[np.float64]:
+    """Scale joint velocities ``u`` (rad/s) down near the position limits ``q_min, q_max`` (rad).
+
+    Motion towards a limit is multiplied by ``clip((d - margin) / band, 0, 1)``, ``d`` the
+    distance to that limit, and capped so that one period of length ``dt`` never crosses
+    ``limit -+ margin``. Motion away from a limit is untouched; ``|result| <= |u|``.
+    """
+    towards_max = u > 0.0
+    dist = np.where(towards_max, q_max - q, q - q_min) - margin
+    scaled = u * np.clip(dist / band, 0.0, 1.0)
+    cap = np.maximum(dist, 0.0) / dt
+    return np.sign(scaled) * np.minimum(np.abs(scaled), cap)
+
+
 def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
     return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
 
@@ -209,6 +253,8 @@ def run_episode(
     target_3d: NDArray[np.float64] | None = None,
     J0: NDArray[np.float64] | None = None,
     progress: Callable[[float, float], None] | None = None,
+    disturbance: Any = None,
+    events: Sequence[tuple[float, Callable[[Any], None]]] = (),
 ) -> Episode:
     """Servo the cable from its current shape to ``target_px``; return the logged episode.
 
@@ -235,6 +281,11 @@ def run_episode(
         ``config.explore``, else zeros are refused.
     progress : callable ``(t, rms_px)``, optional
         Called after each step (for a progress bar).
+    disturbance : MeasurementDisturbance, optional
+        Corrupts the measurements (noise, drops, delay, failures); see
+        :mod:`shapeservo.disturbances`.
+    events : sequence of ``(t, callable(world))``
+        Called once when the servoing time reaches ``t`` s (e.g. move the camera).
 
     Returns
     -------
@@ -260,6 +311,10 @@ def run_episode(
             if cfg.perfect_perception
             else ImagePerception(n, start_hint=target_c[0])
         )
+    if disturbance is not None and disturbance.active:
+        from shapeservo.disturbances import DisturbedPerception
+
+        perceiver = DisturbedPerception(perceiver, disturbance)
     needs_frame = bool(getattr(perceiver, "needs_frame", True))
     s_d = features(target_c)
     u_min, u_max = (np.asarray(a, dtype=np.float64) for a in world.velocity_limits())
@@ -273,15 +328,20 @@ def run_episode(
         raise ConfigError("the controller's limits are wider than the arm's velocity limits")
     dt = float(controller.dt)
     has_truth = hasattr(world, "centreline_px")
+    q_lim = world.position_limits() if hasattr(world, "position_limits") else None
+    pending = sorted(events, key=lambda e: e[0])
 
     def render() -> NDArray[np.uint8] | None:
         return world.render(cam) if (needs_frame or cfg.frame_every) else None
 
-    def measure_features() -> NDArray[np.float64]:
-        m = perceiver(world.render(cam) if needs_frame else None, world)
-        if m.centreline is None:
-            raise ShapeServoError(f"perception failed during exploration: {m.status}")
-        return features(m.centreline)
+    def measure_features(retries: int = 10) -> NDArray[np.float64]:
+        """Features of the next valid frame, holding the arm still while waiting."""
+        for _ in range(retries):
+            m = perceiver(world.render(cam) if needs_frame else None, world)
+            if m.centreline is not None:
+                return features(m.centreline)
+            world.step(np.zeros(u_min.size), dt)
+        raise ShapeServoError(f"perception failed {retries} frames in a row: {m.status}")
 
     # ------------------------------------------------------------ initial estimate
     t_explore0 = time.perf_counter()
@@ -297,7 +357,11 @@ def run_episode(
         def measure() -> NDArray[np.float64]:
             if cfg.explore_settle > 0:
                 apply(np.zeros(u_min.size), cfg.explore_settle)
-            return measure_features()
+            samples = [measure_features()]
+            for _ in range(int(cfg.explore_frames) - 1):
+                world.step(np.zeros(u_min.size), dt)
+                samples.append(measure_features())
+            return np.mean(samples, axis=0)
 
         t_world0 = world.time
         J0 = explore_jacobian(
@@ -317,8 +381,14 @@ def run_episode(
     frame = render()
     start_image = frame
     m = perceiver(frame if needs_frame else None, world)
+    for _ in range(10):
+        if m.centreline is not None:
+            break
+        world.step(np.zeros(u_min.size), dt)
+        frame = render()
+        m = perceiver(frame if needs_frame else None, world)
     if m.centreline is None:
-        raise ShapeServoError(f"perception failed on the first frame: {m.status}")
+        raise ShapeServoError(f"perception failed on the first frames: {m.status}")
     s0 = features(m.centreline)
     controller.reset(s0, s_d, J0)
     start_px = resample(world.centreline_px(cam), n) if has_truth else m.centreline
@@ -337,6 +407,8 @@ def run_episode(
             eps2=getattr(est, "eps2", None) if has2 else None,
         )
 
+    alpha = 1.0 - math.exp(-dt / cfg.feature_tau) if cfg.feature_tau > 0 else 1.0
+    s_filt = s0.copy()
     rows: list[dict[str, Any]] = []
     frames: list[tuple[float, NDArray[np.uint8], NDArray[np.float64] | None]] = []
     u_applied = np.zeros(u_min.size)
@@ -348,6 +420,8 @@ def run_episode(
     pc = time.perf_counter
     for k in range(n_steps):
         t = k * dt
+        while pending and pending[0][0] <= t + 1e-9:
+            pending.pop(0)[1](world)
         t0 = pc()
         if k > 0:
             frame = render()
@@ -355,6 +429,9 @@ def run_episode(
         m = perceiver(frame if needs_frame else None, world) if k > 0 else m
         t2 = pc()
         s = features(m.centreline) if m.centreline is not None else None
+        if s is not None and alpha < 1.0:
+            s_filt = s_filt + alpha * (s - s_filt)
+            s = s_filt.copy()
         t3 = pc()
         if s is not None:
             out = controller.step(s, u_applied=u_applied)
@@ -370,6 +447,13 @@ def run_episode(
         violation = float(max(0.0, np.max(u_cmd - u_max), np.max(u_min - u_cmd)))
         if not np.all(np.isfinite(u)):
             u = np.zeros(u_min.size)
+        position_scaled = False
+        if q_lim is not None:
+            u_pos = limit_position(
+                u, world.q, q_lim[0], q_lim[1], dt, cfg.position_margin, cfg.position_band
+            )
+            position_scaled = bool(np.any(u_pos != u))
+            u = u_pos
         world.step(u, dt)
         u_applied = u
         t5 = pc()
@@ -402,6 +486,7 @@ def run_episode(
             "eta2": eta2,
             "saturated": bool(np.any(np.abs(v) > level)),
             "violation": violation,
+            "position_scaled": position_scaled,
             "ms_render": 1e3 * (t1 - t0),
             "ms_perceive": 1e3 * (t2 - t1),
             "ms_features": 1e3 * (t3 - t2),
@@ -498,6 +583,7 @@ def _summarise(
         "realtime_factor": len(log) * dt / wall if wall > 0 else math.inf,
         "stopped_by": stopped_by,
         "perception_failures": int((~ok).sum()),
+        "position_scaled_fraction": float(log["position_scaled"].mean()),
         "controller_faults": int(log["fault"].sum()),
         "step_time_us_median": float(1e3 * ctl_ms.median()) if len(ctl_ms) else math.nan,
         "step_time_us_p99": float(1e3 * ctl_ms.quantile(0.99)) if len(ctl_ms) else math.nan,

@@ -25,7 +25,7 @@ def build(world: FakeWorld, name: str = "smc", **cp: float):
         dt=1 / 30,
         u_min=tuple(lo),
         u_max=tuple(hi),
-        controller_params={"eps1": 1.0, "eta1_max": 10.0, **cp} if name.startswith("smc") else cp,
+        controller_params={"eps1": 1.0, "eta1_max": 1.0, **cp} if name.startswith("smc") else cp,
         estimator_params={"lambda2": 9.0, "k2": 0.0, "deadzone": 0.003}
         if name.startswith("smc")
         else {"alpha": 0.3},
@@ -101,7 +101,7 @@ def test_watchdog_stops_motion() -> None:
     w = FakeWorld()
     cfg = LoopConfig(duration=10.0, frame_every=0, explore_settle=0.0, watchdog_s=0.5)
     ep = run_episode(
-        w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, Flaky(fail_after=50)
+        w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, Flaky(fail_after=120)
     )
     assert ep.summary["stopped_by"] == "watchdog"
     # exploration uses 24 + 1 frames; the watchdog fires 0.5 s after the last valid frame

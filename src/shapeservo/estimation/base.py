@@ -8,12 +8,17 @@ The base class handles the bookkeeping common to all laws:
 - the first call only stores ``s_0``;
 - a dead-zone: when ``||u_{k-1}|| < deadzone`` nothing is learned (no excitation);
 - a rejected update (non-finite result) leaves ``J_hat`` unchanged and is counted;
-- a cap on the Frobenius norm ``||J_hat||_F <= frobenius_cap``.
+- a cap on the Frobenius norm ``||J_hat||_F <= frobenius_cap``;
+- an optional longer baseline ``window = m``: the law is fed the mean feature rate over the
+  last ``m`` periods, ``y = (s_k - s_{k-m}) / (m dt)``, with the mean applied input over the
+  same periods. Pixel noise on ``s`` then weighs ``m`` times less against the motion; ``m = 1``
+  is the paper's frame-to-frame pairing.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections import deque
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -67,6 +72,8 @@ class JacobianEstimator(ABC):
         smallest joint limit, more with noisy features.
     frobenius_cap : float
         Upper bound on ``||J_hat||_F`` (feature units per rad).
+    window : int
+        Number of periods ``m`` of the difference fed to the law (see the module doc).
     """
 
     name: ClassVar[str] = "base"
@@ -81,7 +88,11 @@ class JacobianEstimator(ABC):
         dt: float,
         deadzone: float = 1e-3,
         frobenius_cap: float = 1e4,
+        window: int = 1,
     ) -> None:
+        if isinstance(window, bool) or int(window) != window or window < 1:
+            raise ConfigError(f"window must be an integer >= 1, got {window!r}")
+        self.window = int(window)
         if int(n_features) < 1 or int(n_joints) < 1:
             raise ConfigError(
                 f"n_features and n_joints must be >= 1, got {n_features} and {n_joints}"
@@ -93,6 +104,8 @@ class JacobianEstimator(ABC):
         self.frobenius_cap = check_positive(frobenius_cap, "frobenius_cap")
         self._J = np.zeros((self.p, self.q))
         self._s_prev: NDArray[np.float64] | None = None
+        self._s_hist: deque[NDArray[np.float64]] = deque(maxlen=self.window + 1)
+        self._u_hist: deque[NDArray[np.float64]] = deque(maxlen=self.window)
         self.n_updates = 0
         self.n_rejected = 0
         self.n_deadzone = 0
@@ -110,6 +123,8 @@ class JacobianEstimator(ABC):
         J0 = as_matrix(J0, "J0", (self.p, self.q))
         self._J = J0.copy()
         self._s_prev = None
+        self._s_hist.clear()
+        self._u_hist.clear()
         self.n_updates = self.n_rejected = self.n_deadzone = 0
         self._reset_law()
 
@@ -140,6 +155,8 @@ class JacobianEstimator(ABC):
         s = np.asarray(s, dtype=np.float64)
         if s.shape != (self.p,) or not all_finite(s):
             self.n_rejected += 1
+            self._s_hist.clear()
+            self._u_hist.clear()
             return _REJECTED
         s_prev, self._s_prev = self._s_prev, s.copy()
         if s_prev is None or u_prev is None:
@@ -148,8 +165,18 @@ class JacobianEstimator(ABC):
         u = np.asarray(u_prev, dtype=np.float64)
         if u.shape != (self.q,) or not all_finite(u):
             self.n_rejected += 1
+            self._s_hist.clear()
+            self._u_hist.clear()
             return _REJECTED
-        y = (s - s_prev) / self.dt
+        if self.window == 1:
+            y = (s - s_prev) / self.dt
+        else:
+            if not self._s_hist:
+                self._s_hist.append(s_prev)
+            self._s_hist.append(s.copy())
+            self._u_hist.append(u.copy())
+            y = (s - self._s_hist[0]) / (len(self._u_hist) * self.dt)
+            u = np.mean(self._u_hist, axis=0)
         if float(u @ u) < self.deadzone * self.deadzone:
             self.n_deadzone += 1
             self._skip(y)

@@ -36,9 +36,15 @@ class Broyden(JacobianEstimator):
         alpha: float = 0.5,
         deadzone: float = 1e-3,
         frobenius_cap: float = 1e4,
+        window: int = 1,
     ) -> None:
         super().__init__(
-            n_features, n_joints, dt=dt, deadzone=deadzone, frobenius_cap=frobenius_cap
+            n_features,
+            n_joints,
+            dt=dt,
+            deadzone=deadzone,
+            frobenius_cap=frobenius_cap,
+            window=window,
         )
         alpha = check_positive(alpha, "alpha")
         if alpha > 1.0:
@@ -63,9 +69,15 @@ class _SharedCovariance(JacobianEstimator):
         p0: float,
         deadzone: float,
         frobenius_cap: float,
+        window: int = 1,
     ) -> None:
         super().__init__(
-            n_features, n_joints, dt=dt, deadzone=deadzone, frobenius_cap=frobenius_cap
+            n_features,
+            n_joints,
+            dt=dt,
+            deadzone=deadzone,
+            frobenius_cap=frobenius_cap,
+            window=window,
         )
         self.p0 = check_positive(p0, "p0")
         self.P = self.p0 * np.eye(self.q)
@@ -104,9 +116,16 @@ class RLS(_SharedCovariance):
         trace_max: float = 1e4,
         deadzone: float = 1e-3,
         frobenius_cap: float = 1e4,
+        window: int = 1,
     ) -> None:
         super().__init__(
-            n_features, n_joints, dt=dt, p0=p0, deadzone=deadzone, frobenius_cap=frobenius_cap
+            n_features,
+            n_joints,
+            dt=dt,
+            p0=p0,
+            deadzone=deadzone,
+            frobenius_cap=frobenius_cap,
+            window=window,
         )
         forgetting = check_positive(forgetting, "forgetting")
         if forgetting > 1.0:
@@ -159,9 +178,16 @@ class Kalman(_SharedCovariance):
         p0: float = 10.0,
         deadzone: float = 1e-3,
         frobenius_cap: float = 1e4,
+        window: int = 1,
     ) -> None:
         super().__init__(
-            n_features, n_joints, dt=dt, p0=p0, deadzone=deadzone, frobenius_cap=frobenius_cap
+            n_features,
+            n_joints,
+            dt=dt,
+            p0=p0,
+            deadzone=deadzone,
+            frobenius_cap=frobenius_cap,
+            window=window,
         )
         self.process_var = check_positive(process_var, "process_var", allow_zero=True)
         self.meas_var = check_positive(meas_var, "meas_var")

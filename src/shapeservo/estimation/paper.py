@@ -63,9 +63,15 @@ class PaperDiscrete(JacobianEstimator):
         eta2_max: float = 1.0,
         deadzone: float = 1e-3,
         frobenius_cap: float = 1e4,
+        window: int = 1,
     ) -> None:
         super().__init__(
-            n_features, n_joints, dt=dt, deadzone=deadzone, frobenius_cap=frobenius_cap
+            n_features,
+            n_joints,
+            dt=dt,
+            deadzone=deadzone,
+            frobenius_cap=frobenius_cap,
+            window=window,
         )
         self.lambda2 = check_positive(lambda2, "lambda2", allow_zero=True)
         self.k2 = check_positive(k2, "k2", allow_zero=True)

@@ -42,7 +42,7 @@ DEFAULT_WORLD = {
     "u_max": [0.06, 0.06, 0.08, 0.12, 0.12, 0.15],
     "u_min": [-0.05, -0.07, -0.06, -0.1, -0.14, -0.12],
 }
-DEFAULT_CONTROLLER_PARAMS = {"eps1": 1.0, "eta1_max": 10.0}
+DEFAULT_CONTROLLER_PARAMS = {"eps1": 1.0, "eta1_max": 1.0}
 DEFAULT_ESTIMATOR_PARAMS = {
     "paper": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
     "paper-literal": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
