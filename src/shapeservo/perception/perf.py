@@ -132,6 +132,12 @@ def perf_perception(
         ``mean_error_px``, ``per_case`` (same numbers per kind), ``goals``, ``goals_met``...
     """
     t_all = time.perf_counter()
+    if baseline:
+        try:
+            import skan  # noqa: F401  (the baseline needs it; it is a test extra)
+        except ImportError:
+            print("perception: skan is not installed; running without the baseline")
+            baseline = False
     rng = np.random.default_rng(seed)
     cases: list[tuple[str, synth.SynthCase]] = []
     for name, kind, count, kw in CASES:
