@@ -224,12 +224,18 @@ class JacobianController(ABC):
         if s_d_dot is None:
             sd_dot = self._zero_p
         else:
-            sd_dot = np.asarray(s_d_dot, dtype=np.float64)
+            try:
+                sd_dot = np.asarray(s_d_dot, dtype=np.float64)
+            except (TypeError, ValueError):
+                return self._fault("target velocity s_d_dot is not numeric")
             if sd_dot.shape != (self.p,) or not all_finite(sd_dot):
                 return self._fault("bad target velocity s_d_dot")
         u_prev = self.u_prev
         if u_applied is not None:
-            ua = np.asarray(u_applied, dtype=np.float64)
+            try:
+                ua = np.asarray(u_applied, dtype=np.float64)
+            except (TypeError, ValueError):
+                ua = u_prev  # unusable report of the applied input: keep our own
             if ua.shape == (self.q,) and all_finite(ua):
                 u_prev = ua
         info = self.estimator.update(
