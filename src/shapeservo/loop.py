@@ -43,6 +43,7 @@ __all__ = [
     "Measurement",
     "Perceiver",
     "PerfectPerception",
+    "initial_jacobian",
     "limit_position",
     "run_episode",
 ]
@@ -163,9 +164,15 @@ class PerfectPerception:
 
 
 class ImagePerception:
-    """Colour segmentation + the ordered-centreline tracker on each rendered frame."""
+    """Colour segmentation + the ordered-centreline tracker on each rendered frame.
+
+    A result is used when its status is ``ok`` or ``gap`` (a short occluded stretch bridged
+    smoothly between the visible pieces); ``low_confidence``, ``no_object``,
+    ``several_objects`` and ``bad_input`` hold the arm.
+    """
 
     needs_frame = True
+    usable = frozenset({"ok", "gap"})
 
     def __init__(self, n_points: int = 32, start_hint: NDArray[np.float64] | None = None) -> None:
         from shapeservo.perception import CentrelineTracker
@@ -177,9 +184,9 @@ class ImagePerception:
             return Measurement(None, "no frame", 0.0)
         res = self.tracker.update(frame)
         status = res.status.name.lower() if hasattr(res.status, "name") else str(res.status)
-        if status != "ok":
+        if status not in self.usable:
             return Measurement(None, status, float(res.confidence))
-        return Measurement(np.asarray(res.points, dtype=np.float64), "ok", float(res.confidence))
+        return Measurement(np.asarray(res.points, dtype=np.float64), status, float(res.confidence))
 
 
 @dataclass
@@ -242,6 +249,67 @@ def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
     return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
 
 
+def _valid_features(
+    world: Any,
+    perceiver: Perceiver,
+    features: FeatureMap,
+    cfg: LoopConfig,
+    dt: float,
+    retries: int = 10,
+) -> NDArray[np.float64]:
+    """Features of the next valid frame, holding the arm still while waiting."""
+    needs_frame = bool(getattr(perceiver, "needs_frame", True))
+    q = world.velocity_limits()[0].size
+    status = ""
+    for _ in range(retries):
+        m = perceiver(world.render(cfg.camera) if needs_frame else None, world)
+        if m.centreline is not None:
+            return features(m.centreline)
+        status = m.status
+        world.step(np.zeros(q), dt)
+    raise ShapeServoError(f"perception failed {retries} frames in a row: {status}")
+
+
+def initial_jacobian(
+    world: Any,
+    perceiver: Perceiver,
+    features: FeatureMap,
+    u_min: NDArray[np.float64],
+    u_max: NDArray[np.float64],
+    config: LoopConfig | None = None,
+    dt: float = 1.0 / 30.0,
+) -> NDArray[np.float64]:
+    """Initial ``J_hat`` (p x q) by exploratory moves of each joint through ``world``.
+
+    Each joint moves forth and back at ``explore_fraction`` of its smaller limit (see
+    :func:`~shapeservo.estimation.explore_jacobian`); every measurement waits
+    ``explore_settle`` s with the arm still and averages ``explore_frames`` frames. The arm
+    ends where it started.
+    """
+    cfg = config or LoopConfig()
+    q = np.asarray(u_min).size
+
+    def apply(u: NDArray[np.float64], seconds: float) -> None:
+        for _ in range(max(1, round(seconds / dt))):
+            world.step(u, dt)
+
+    def measure() -> NDArray[np.float64]:
+        if cfg.explore_settle > 0:
+            apply(np.zeros(q), cfg.explore_settle)
+        samples = [_valid_features(world, perceiver, features, cfg, dt)]
+        for _ in range(int(cfg.explore_frames) - 1):
+            world.step(np.zeros(q), dt)
+            samples.append(_valid_features(world, perceiver, features, cfg, dt))
+        return np.mean(samples, axis=0)
+
+    J0 = explore_jacobian(
+        apply, measure, u_min, u_max, fraction=cfg.explore_fraction, duration=cfg.explore_duration
+    )
+    if cfg.explore_settle > 0:
+        apply(np.zeros(q), cfg.explore_settle)
+    return J0
+
+
 def run_episode(
     world: Any,
     target_px: NDArray[np.float64],
@@ -285,7 +353,9 @@ def run_episode(
         Corrupts the measurements (noise, drops, delay, failures); see
         :mod:`shapeservo.disturbances`.
     events : sequence of ``(t, callable(world))``
-        Called once when the servoing time reaches ``t`` s (e.g. move the camera).
+        Called once when the servoing time reaches ``t`` s (e.g. move the camera). A
+        callable that returns an (N, 2) array gives a new target centreline (px) for the
+        rest of the episode (the controller gets the new ``s_d``; nothing else is reset).
 
     Returns
     -------
@@ -334,46 +404,14 @@ def run_episode(
     def render() -> NDArray[np.uint8] | None:
         return world.render(cam) if (needs_frame or cfg.frame_every) else None
 
-    def measure_features(retries: int = 10) -> NDArray[np.float64]:
-        """Features of the next valid frame, holding the arm still while waiting."""
-        for _ in range(retries):
-            m = perceiver(world.render(cam) if needs_frame else None, world)
-            if m.centreline is not None:
-                return features(m.centreline)
-            world.step(np.zeros(u_min.size), dt)
-        raise ShapeServoError(f"perception failed {retries} frames in a row: {m.status}")
-
     # ------------------------------------------------------------ initial estimate
     t_explore0 = time.perf_counter()
     explore_s = 0.0
     if J0 is None:
         if not cfg.explore:
             raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
-
-        def apply(u: NDArray[np.float64], seconds: float) -> None:
-            for _ in range(max(1, round(seconds / dt))):
-                world.step(u, dt)
-
-        def measure() -> NDArray[np.float64]:
-            if cfg.explore_settle > 0:
-                apply(np.zeros(u_min.size), cfg.explore_settle)
-            samples = [measure_features()]
-            for _ in range(int(cfg.explore_frames) - 1):
-                world.step(np.zeros(u_min.size), dt)
-                samples.append(measure_features())
-            return np.mean(samples, axis=0)
-
         t_world0 = world.time
-        J0 = explore_jacobian(
-            apply,
-            measure,
-            ctl_lo,
-            ctl_hi,
-            fraction=cfg.explore_fraction,
-            duration=cfg.explore_duration,
-        )
-        if cfg.explore_settle > 0:
-            apply(np.zeros(u_min.size), cfg.explore_settle)
+        J0 = initial_jacobian(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
         explore_s = world.time - t_world0
     wall_explore = time.perf_counter() - t_explore0
 
@@ -421,7 +459,11 @@ def run_episode(
     for k in range(n_steps):
         t = k * dt
         while pending and pending[0][0] <= t + 1e-9:
-            pending.pop(0)[1](world)
+            new_target = pending.pop(0)[1](world)
+            if new_target is not None:
+                target_c = resample(np.asarray(new_target, dtype=np.float64), n)
+                s_d = features(target_c)
+                controller.set_target(s_d)
         t0 = pc()
         if k > 0:
             frame = render()
@@ -477,6 +519,7 @@ def run_episode(
             "rms_px_true": rms_true,
             "rms_mm_true": rms_mm,
             "status": m.status,
+            "valid": s is not None,
             "confidence": m.confidence,
             "fault": fault,
             "reason": reason,
@@ -565,7 +608,7 @@ def _summarise(
     err = log["rms_px_true"] if log["rms_px_true"].notna().any() else log["rms_px"]
     final = float(err.iloc[-1])
     converged = bool(final <= cfg.converge_px)
-    ok = log["status"] == "ok"
+    ok = log["valid"]
     ctl_ms = log.loc[ok, "ms_control"]
     return {
         "converged": converged,

@@ -10,8 +10,13 @@ from typing import Any
 def _run(args: argparse.Namespace) -> int:
     from shapeservo.experiments.config import load_config
     from shapeservo.experiments.run import run
+    from shapeservo.experiments.scenario import parse_disturbance
 
+    scenario = None
+    if args.disturbance:
+        scenario = parse_disturbance(args.disturbance, seed=args.seed or 0)[1]
     cfg = load_config(args.config).with_overrides(
+        disturbance=scenario,
         seed=args.seed,
         controller=args.controller,
         estimator=args.estimator,
@@ -41,6 +46,13 @@ def add_subcommands(sub: Any) -> None:
         "--perfect-perception",
         action="store_true",
         help="use the simulator's ground-truth centreline instead of the camera image",
+    )
+    p.add_argument(
+        "--disturbance",
+        default=None,
+        metavar="NAME=LEVEL",
+        help="a disturbance scenario, e.g. noise=1, occlusion=0.2, camera=5 "
+        "(see shapeservo.experiments.scenario)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)

@@ -18,6 +18,9 @@ Example file::
 
     [loop]
     duration = 25.0
+
+    [disturbance]               # see shapeservo.experiments.scenario
+    noise_px = 1.0
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from typing import Any
 
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
+from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
 from shapeservo.sim.config import WorldConfig
 
@@ -76,6 +80,9 @@ class RunConfig:
         Seed of the target draw.
     target_min_rms_px, target_max_rms_px : float
         Range of the target's RMS distance from the start shape (px).
+    disturbance : Scenario
+        What goes wrong in the episode (nothing by default); see
+        :mod:`shapeservo.experiments.scenario`.
     """
 
     world: WorldConfig = field(default_factory=lambda: WorldConfig.from_dict(DEFAULT_WORLD))
@@ -91,6 +98,7 @@ class RunConfig:
     seed: int = 0
     target_min_rms_px: float = 20.0
     target_max_rms_px: float = 60.0
+    disturbance: Scenario = field(default_factory=Scenario)
 
     def __post_init__(self) -> None:
         from shapeservo.control import CONTROLLERS
@@ -159,6 +167,7 @@ class RunConfig:
             "target_min_rms_px": self.target_min_rms_px,
             "target_max_rms_px": self.target_max_rms_px,
             "loop": asdict(self.loop),
+            "disturbance": self.disturbance.to_dict(),
             "world": self.world.to_dict(),
         }
 
@@ -183,6 +192,7 @@ class RunConfig:
                 f"unknown key(s) in [loop]: {bad}; expected some of {sorted(loop_known)}"
             )
         kw["loop"] = LoopConfig(**loop)
+        kw["disturbance"] = Scenario.from_dict(dict(kw.pop("disturbance", {}) or {}))
         if "controller_params" in kw:
             merged = dict(DEFAULT_CONTROLLER_PARAMS)
             merged.update(kw["controller_params"] or {})

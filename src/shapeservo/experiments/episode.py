@@ -1,0 +1,154 @@
+"""Build and run one configured episode (shared by ``shapeservo run`` and the benchmark).
+
+Given a :class:`~shapeservo.experiments.config.RunConfig` this draws (or takes) a reachable
+target, applies the disturbance scenario and runs :func:`shapeservo.loop.run_episode`:
+
+- a different cable: the target is made on the episode's cable; the initial Jacobian is
+  explored on the *nominal* cable;
+- a drifting clamp: the initial Jacobian is explored on the still scene and the drift starts
+  with the servoing;
+- an occluder or a drifting clamp: present while servoing, absent when the target is made;
+- a camera move: at the scenario's time the camera moves and the target centreline is
+  re-expressed in the new view (the projection of the same 3-D target shape); the
+  controller is not told about the move.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from shapeservo.control import make_controller
+from shapeservo.experiments.config import RunConfig
+from shapeservo.features import make_features
+from shapeservo.loop import (
+    Episode,
+    ImagePerception,
+    PerfectPerception,
+    initial_jacobian,
+    run_episode,
+)
+
+__all__ = ["run_configured"]
+
+
+def run_configured(
+    config: RunConfig,
+    target: Any = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> tuple[Episode, Any]:
+    """Run the episode described by ``config``; return it and its target.
+
+    Parameters
+    ----------
+    config : RunConfig
+        Scene, loop, controller, estimator, features, disturbance scenario, seed.
+    target : shapeservo.sim.targets.Target, optional
+        Use this target instead of drawing one from ``config.seed``.
+    progress : callable ``(t, rms_px)``, optional
+        Per-step callback.
+    """
+    from shapeservo.sim import CableWorld
+    from shapeservo.sim.camera import project
+    from shapeservo.sim.disturbances import occluder_hiding, perturbed
+    from shapeservo.sim.targets import make_targets
+
+    sc = config.disturbance
+    nominal = config.world
+    episode_cfg = (
+        perturbed(nominal, sc.stiffness_scale, sc.length_scale) if sc.cable_changed else nominal
+    )
+    target_cfg = episode_cfg
+    if sc.occlusion > 0:
+        occ = occluder_hiding(episode_cfg, sc.occlusion, sc.occlusion_where, config.loop.camera)
+        episode_cfg = replace(episode_cfg, occluders=(*episode_cfg.occluders, occ))
+    if any(sc.post_drift):
+        episode_cfg = replace(episode_cfg, post_drift=sc.post_drift)
+
+    world = CableWorld(episode_cfg)
+    try:
+        if target is None:
+            twin = world if target_cfg == episode_cfg else CableWorld(target_cfg)
+            try:
+                target = make_targets(
+                    None,
+                    1,
+                    seed=config.seed,
+                    min_rms_px=config.target_min_rms_px,
+                    max_rms_px=config.target_max_rms_px,
+                    camera=config.loop.camera,
+                    world=twin,
+                )[0]
+            finally:
+                if twin is not world:
+                    twin.close()
+        fmap = make_features(config.features, **dict(config.feature_params))
+        lo, hi = world.velocity_limits()
+        ctl = make_controller(
+            config.controller,
+            n_features=fmap.dim,
+            n_joints=lo.size,
+            dt=episode_cfg.dt,
+            u_min=tuple(lo),
+            u_max=tuple(hi),
+            estimator=config.estimator_name,
+            controller_params=config.controller_params,
+            estimator_params=config.resolved_estimator_params,
+        )
+        n = config.loop.n_points
+
+        def perceiver_for() -> Any:
+            if config.loop.perfect_perception:
+                return PerfectPerception(config.loop.camera, n)
+            return ImagePerception(n, start_hint=np.asarray(target.centreline_px)[0])
+
+        J0 = None
+        if sc.cable_changed or any(sc.post_drift):
+            # the initial Jacobian comes from the undisturbed (nominal, still) scene, so the
+            # drift starts with the servoing
+            explore_cfg = replace(nominal, occluders=episode_cfg.occluders)
+            with CableWorld(explore_cfg) as nominal_world:
+                nominal_world.reset()
+                J0 = initial_jacobian(
+                    nominal_world,
+                    perceiver_for(),
+                    fmap,
+                    ctl.u_min,
+                    ctl.u_max,
+                    config.loop,
+                    episode_cfg.dt,
+                )
+        events = []
+        if sc.camera_move_time is not None:
+            target_3d = np.asarray(target.centreline_3d)
+            cam = config.loop.camera
+
+            def move(w: Any) -> np.ndarray:
+                w.move_camera(cam, sc.camera_translation, sc.camera_rotation_deg)
+                px, _ = project(target_3d, w.camera_intrinsics(cam), w.camera_pose(cam))
+                return px
+
+            events.append((sc.camera_move_time, move))
+        world.reset()
+        ep = run_episode(
+            world,
+            target.centreline_px,
+            ctl,
+            fmap,
+            config.loop,
+            perceiver_for(),
+            target_3d=target.centreline_3d,
+            J0=J0,
+            progress=progress,
+            disturbance=sc.measurement,
+            events=events,
+        )
+    finally:
+        world.close()
+    ep.summary["target_seed"] = config.seed
+    ep.summary["target_rms_px_from_start"] = float(target.meta.get("rms_px_from_start", np.nan))
+    ep.summary["disturbance"] = sc.to_dict() if sc.active else None
+    return ep, target

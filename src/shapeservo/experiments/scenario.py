@@ -1,0 +1,169 @@
+"""Disturbance scenarios for ``shapeservo run`` and ``shapeservo bench``.
+
+A :class:`Scenario` gathers everything that can go wrong in one episode; each field is off
+by default. ``name=level`` strings (``--disturbance noise=1``) build the standard ones:
+
+==============  =========================================================================
+``noise=σ``     Gaussian pixel noise of σ px on every centreline coordinate
+``drop=p``      each frame lost with probability p
+``delay=k``     measurements k frames late
+``failure=p``   perception reports a failure with probability p
+``occlusion=f`` an object in front of the cable hides about a fraction f of it (images only)
+``camera=deg``  at t = 8 s the camera turns by ``deg`` degrees (pan) and shifts 2 cm; the
+                target is re-expressed in the new view, the controller is not told
+``drift=mm/s``  the clamped far end drifts sideways at this speed (unmodelled)
+``stiffness=x`` the cable is x times as stiff as the one the initial J_hat came from
+``length=x``    the cable is x times as long as the one the initial J_hat came from
+==============  =========================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from shapeservo._validate import check_positive
+from shapeservo.disturbances import MeasurementDisturbance
+from shapeservo.errors import ConfigError
+
+__all__ = ["DISTURBANCES", "Scenario", "parse_disturbance"]
+
+
+def _vec3(value: Any, name: str) -> tuple[float, float, float]:
+    try:
+        t = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be 3 numbers, got {value!r}") from None
+    if len(t) != 3:
+        raise ConfigError(f"{name} must be 3 numbers, got {value!r}")
+    return (t[0], t[1], t[2])
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Disturbances of one episode (all off by default).
+
+    Attributes
+    ----------
+    noise_px, drop_prob, delay_frames, failure_prob : see
+        :class:`~shapeservo.disturbances.MeasurementDisturbance`.
+    occlusion : float
+        Fraction of the cable hidden by an occluder (0: none), needs image perception.
+    occlusion_where : float
+        Arc-length position (0 gripper .. 1 far end) of the hidden part.
+    camera_move_time : float or None
+        Servoing time (s) at which the camera moves; ``None``: it does not.
+    camera_translation : 3 floats
+        Camera shift, m, world frame.
+    camera_rotation_deg : 3 floats
+        Camera rotation vector, degrees, camera axes.
+    post_drift : 3 floats
+        Velocity of the clamped far end, m/s, world frame.
+    stiffness_scale, length_scale : float
+        Cable of the episode relative to the nominal one used for the initial Jacobian.
+    seed : int
+        Seed of the random measurement disturbances.
+    """
+
+    noise_px: float = 0.0
+    drop_prob: float = 0.0
+    delay_frames: int = 0
+    failure_prob: float = 0.0
+    occlusion: float = 0.0
+    occlusion_where: float = 0.5
+    camera_move_time: float | None = None
+    camera_translation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    camera_rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    post_drift: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    stiffness_scale: float = 1.0
+    length_scale: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _ = self.measurement  # validates the measurement part
+        occ = check_positive(self.occlusion, "occlusion", allow_zero=True)
+        if occ >= 0.8:
+            raise ConfigError(f"occlusion must be in [0, 0.8), got {occ}")
+        where = float(self.occlusion_where)
+        if not 0.0 <= where <= 1.0:
+            raise ConfigError(f"occlusion_where must be in [0, 1], got {where}")
+        if self.camera_move_time is not None:
+            check_positive(self.camera_move_time, "camera_move_time", allow_zero=True)
+        for name in ("camera_translation", "camera_rotation_deg", "post_drift"):
+            object.__setattr__(self, name, _vec3(getattr(self, name), name))
+        for name in ("stiffness_scale", "length_scale"):
+            v = check_positive(getattr(self, name), name)
+            if not 0.1 <= v <= 10.0:
+                raise ConfigError(f"{name} must be in [0.1, 10], got {v}")
+
+    @property
+    def measurement(self) -> MeasurementDisturbance:
+        """The measurement part."""
+        return MeasurementDisturbance(
+            noise_px=self.noise_px,
+            drop_prob=self.drop_prob,
+            delay_frames=self.delay_frames,
+            failure_prob=self.failure_prob,
+            seed=self.seed,
+        )
+
+    @property
+    def cable_changed(self) -> bool:
+        """The cable differs from the nominal one."""
+        return self.stiffness_scale != 1.0 or self.length_scale != 1.0
+
+    @property
+    def active(self) -> bool:
+        """Anything is disturbed."""
+        return self != Scenario(seed=self.seed)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (TOML/JSON friendly)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Scenario:
+        """Build from a ``[disturbance]`` table; unknown keys raise."""
+        known = {f.name for f in fields(cls)}
+        bad = sorted(set(d) - known)
+        if bad:
+            raise ConfigError(
+                f"unknown key(s) in [disturbance]: {bad}; expected some of {sorted(known)}"
+            )
+        return cls(**d)
+
+
+def _camera(level: float) -> Scenario:
+    return Scenario(
+        camera_move_time=8.0,
+        camera_rotation_deg=(0.0, float(level), 0.0),
+        camera_translation=(0.0, 0.02, 0.0),
+    )
+
+
+DISTURBANCES: dict[str, Any] = {
+    "none": lambda level: Scenario(),
+    "noise": lambda level: Scenario(noise_px=float(level)),
+    "drop": lambda level: Scenario(drop_prob=float(level)),
+    "delay": lambda level: Scenario(delay_frames=int(level)),
+    "failure": lambda level: Scenario(failure_prob=float(level)),
+    "occlusion": lambda level: Scenario(occlusion=float(level)),
+    "camera": _camera,
+    "drift": lambda level: Scenario(post_drift=(0.0, float(level) / 1000.0, 0.0)),
+    "stiffness": lambda level: Scenario(stiffness_scale=float(level)),
+    "length": lambda level: Scenario(length_scale=float(level)),
+}
+
+
+def parse_disturbance(text: str, seed: int = 0) -> tuple[str, Scenario]:
+    """``"noise=1"`` -> (``"noise=1"``, Scenario); ``"none"`` is the undisturbed case."""
+    name, _, level = text.strip().partition("=")
+    if name not in DISTURBANCES:
+        raise ConfigError(f"unknown disturbance {name!r}; expected one of {sorted(DISTURBANCES)}")
+    if name != "none" and not level:
+        raise ConfigError(f"disturbance {name!r} needs a level, e.g. {name}=1")
+    try:
+        scenario = DISTURBANCES[name](float(level) if level else 0.0)
+    except ValueError as exc:
+        raise ConfigError(f"bad level {level!r} for disturbance {name!r}: {exc}") from None
+    return text.strip(), replace(scenario, seed=seed)
