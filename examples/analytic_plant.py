@@ -25,7 +25,7 @@ controller.reset(s, target, J0)
 saturated = 0
 for _ in range(600):
     out = controller.step(s)
-    saturated += bool(np.any(out.u != out.v))
+    saturated += bool(np.any((out.v > u_max) | (out.v < u_min)))  # command beyond a limit
     assert np.all(out.u >= u_min) and np.all(out.u <= u_max)
     s = plant.step(out.u)
 
