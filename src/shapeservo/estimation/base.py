@@ -181,9 +181,14 @@ class JacobianEstimator(ABC):
             self.n_deadzone += 1
             self._skip(y)
             return _DEADZONE
-        if v_prev is not None:
-            v_prev = np.asarray(v_prev, dtype=np.float64)
-            if v_prev.shape != (self.q,) or not all_finite(v_prev):
+        if not self.needs_command:
+            v_prev = None
+        elif v_prev is not None:
+            try:
+                v_prev = np.asarray(v_prev, dtype=np.float64)
+            except (TypeError, ValueError):
+                v_prev = None
+            if v_prev is not None and (v_prev.shape != (self.q,) or not all_finite(v_prev)):
                 v_prev = None
         new = self._law(y, u, v_prev)
         if new is None or not all_finite(new):

@@ -107,9 +107,33 @@ class PaperDiscrete(JacobianEstimator):
     def _law(
         self, y: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64] | None
     ) -> NDArray[np.float64]:
-        e2 = y - self._J @ u
-        drive = self._sliding_step(e2)
-        return self._J + (self.dt / float(u @ u)) * np.outer(drive, u)
+        if self.e2_0 is None:
+            self.e2_0 = y - self._J @ u
+        J, self.sigma2, self.I2, self.eta2 = _paper_update(
+            self._J,
+            y,
+            u,
+            self.e2_0,
+            self.I2,
+            self.eta2,
+            self.lambda2,
+            self.k2,
+            self.eps2,
+            self.gamma2,
+            self.dt,
+            self.eta2_max,
+        )
+        return J
+
+
+@numba.njit(cache=True)
+def _paper_update(J, y, u, e2_0, I2, eta2, lambda2, k2, eps2, gamma2, dt, eta2_max):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """J + dt (lambda2 e2 + k2 sigma2 + rho2) u^T / |u|^2, e2 = y - J u; see PaperDiscrete."""
+    e2 = y - J @ u
+    drive, sigma2, I2_new, eta_new = _sliding_kernel(
+        e2, e2_0, I2, eta2, lambda2, k2, eps2, gamma2, dt, eta2_max
+    )
+    return J + (dt / np.dot(u, u)) * np.outer(drive, u), sigma2, I2_new, eta_new
 
 
 @numba.njit(cache=True)
