@@ -27,7 +27,8 @@ from shapeservo.experiments.bench_metrics import (
     wilson_interval,
 )
 from shapeservo.experiments.bench_store import EpisodeStore
-from shapeservo.experiments.config import RunConfig
+from shapeservo.experiments.config import DEFAULT_CONTROLLER_PARAMS, RunConfig
+from shapeservo.experiments.scenario import Scenario
 
 # ------------------------------------------------------------------------------- store
 
@@ -197,7 +198,7 @@ def test_bench_config_validation() -> None:
         BenchConfig(episode_logs="parquet")
     cfg = BenchConfig(controller_params={"mpc": {"horizon": 15}})
     assert cfg.params_of("mpc") == {"horizon": 15}
-    assert cfg.params_of("smc") == {"eps1": 1.0, "eta1_max": 10.0}
+    assert cfg.params_of("smc") == DEFAULT_CONTROLLER_PARAMS
     assert cfg.params_of("classic") == {}
     json.dumps(cfg.to_dict())  # JSON-able
 
@@ -207,7 +208,21 @@ def test_episode_settings_change_with_what_matters() -> None:
     assert BenchConfig(n_targets=3, seeds=(1, 2)).episode_settings() == a
     run = RunConfig().with_overrides(loop_duration=5.0)
     assert BenchConfig(run=run).episode_settings()["loop"] != a["loop"]
-    assert BenchConfig(reset_noise=0.0).episode_settings()["world"] != a["world"]
+    noisy = RunConfig().with_overrides(disturbance=Scenario(noise_px=1.0, seed=5))
+    b = BenchConfig(run=noisy).episode_settings()
+    assert b["disturbance"]["noise_px"] == 1.0 and "seed" not in b["disturbance"]
+    assert BenchConfig(run=RunConfig().with_overrides(seed=3)).episode_settings() != a
+
+
+def test_reset_noise_needs_a_seeded_reset() -> None:
+    from shapeservo.experiments.bench import supports_reset_seed
+
+    if supports_reset_seed():
+        w = BenchConfig(reset_noise=0.01).episode_settings()["world"]
+        assert w["reset_noise"] == 0.01
+    else:
+        with pytest.raises(ConfigError, match="reset_seed"):
+            BenchConfig(reset_noise=0.01)
 
 
 def test_worker_records_an_exception_and_never_raises() -> None:

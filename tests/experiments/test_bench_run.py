@@ -89,7 +89,7 @@ def test_local_run_writes_every_file(local_run) -> None:
             "step_time_us_median",
         ):
             assert k in r
-        assert r["limit_violations"] == 0 and r["world_clipped_steps"] == 0
+        assert r["limit_violations"] == 0 and r["max_limit_violation"] == 0.0
         assert np.isfinite(r["final_rms_px"]) and np.isfinite(r["final_rms_mm"])
         if r["controller"] == "mpc":  # fast enough to get somewhere in 2 s
             assert r["final_rms_px"] < 0.5 * r["initial_rms_px"]
@@ -210,14 +210,20 @@ def test_resume_refuses_different_settings(local_run, tmp_path) -> None:
         run_bench(cfg, out, verbose=False)
 
 
-def test_seed_changes_the_start(local_run) -> None:
-    """Seeds perturb the start configuration: another seed, another start error."""
+def test_seed_seeds_the_disturbance(local_run) -> None:
+    """With a noisy camera the episode seed changes the episode; the same seed repeats it."""
     from shapeservo.experiments.bench import make_specs, run_bench_episode
+    from shapeservo.experiments.scenario import Scenario
     from shapeservo.sim.targets import load_targets
 
-    out, records = local_run
-    spec = dict(make_specs(tiny_config(), load_targets(out / "targets.npz"))[0], seed=7)
-    r = run_bench_episode(spec)["record"]
-    r0 = next(x for x in records if (x["controller"], x["target_id"]) == ("smc", 0))
-    assert r["error"] is None
-    assert not np.isclose(r["initial_rms_px"], r0["initial_rms_px"], rtol=0, atol=1e-6)
+    out, _ = local_run
+    run = RunConfig().with_overrides(
+        **{**LOOP, "loop_duration": 1.0}, disturbance=Scenario(noise_px=2.0)
+    )
+    cfg = BenchConfig(n_targets=1, controllers=("classic",), seeds=(0, 7), run=run)
+    specs = make_specs(cfg, load_targets(out / "targets.npz"))
+    a, b = (run_bench_episode(s)["record"] for s in specs)
+    assert a["error"] is None and b["error"] is None
+    assert a["disturbance"]["noise_px"] == 2.0
+    assert a["final_rms_px"] != b["final_rms_px"]
+    assert run_bench_episode(specs[0])["record"]["final_rms_px"] == a["final_rms_px"]

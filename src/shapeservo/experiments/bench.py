@@ -10,10 +10,13 @@ atomically. See docs/benchmark.md for every metric and file.
 
 Reproducibility: the targets are drawn once (``make_targets`` with the run's ``seed``) and
 saved to ``DIR/targets.npz``; the target itself travels inside each episode spec, so workers
-need no shared file system. The episode ``seed`` seeds the world's reset: the arm starts at
-``q0`` plus a uniform perturbation of half-width ``reset_noise`` rad per joint (0 disables
-it, and then the seed only labels the episode). The same spec gives bit-identical results
-(apart from wall-clock timings) in any process.
+need no shared file system. An episode is exactly the episode ``shapeservo run`` would run
+with the same configuration and target
+(:func:`~shapeservo.experiments.episode.run_configured`), including the run's disturbance
+scenario. The episode ``seed`` seeds the scenario's random measurement disturbances (noise,
+drops, failures) and, with ``reset_noise > 0``, the start configuration (``q0`` plus a uniform
+perturbation of that half-width, rad); without either it only labels the episode. The same
+spec gives bit-identical results (apart from wall-clock timings) in any process.
 """
 
 from __future__ import annotations
@@ -180,10 +183,13 @@ class BenchConfig:
         Episode seeds (each seeds the world's start perturbation).
     run : RunConfig
         Scene, loop settings (duration, success threshold ``converge_px``, perception,
-        exploration), features and the target draw (``seed``, RMS range). Its
-        ``controller`` and ``controller_params`` are not used.
+        exploration), features, disturbance scenario and the target draw (``seed``, RMS
+        range). Its ``controller``, ``estimator`` and their parameters are not used (see
+        ``controller_params``); the scenario's ``seed`` is replaced by each episode's.
     reset_noise : float
-        Half-width (rad) of the seeded start perturbation of each joint; 0 disables it.
+        Half-width (rad) of the seeded start perturbation of each joint; 0 (default)
+        disables it. Needs :func:`~shapeservo.experiments.episode.run_configured` to take
+        ``reset_seed`` (:func:`supports_reset_seed`).
     controller_params : mapping
         Per controller, parameters that replace the defaults of
         :data:`BENCH_CONTROLLER_PARAMS` (e.g. ``{"mpc": {"horizon": 15}}``).
@@ -198,7 +204,7 @@ class BenchConfig:
     controllers: tuple[str, ...] = BENCH_CONTROLLERS
     seeds: tuple[int, ...] = (0,)
     run: RunConfig = field(default_factory=RunConfig)
-    reset_noise: float = 0.01
+    reset_noise: float = 0.0
     controller_params: Mapping[str, Mapping[str, Any]] = field(
         default_factory=lambda: MappingProxyType({})
     )
@@ -214,6 +220,12 @@ class BenchConfig:
         if not isinstance(self.run, RunConfig):
             raise ConfigError(f"run must be a RunConfig, got {type(self.run).__name__}")
         check_positive(self.reset_noise, "reset_noise", allow_zero=True)
+        if self.reset_noise > 0 and not supports_reset_seed():
+            raise ConfigError(
+                f"reset_noise = {self.reset_noise} needs a seeded reset, which "
+                "shapeservo.experiments.episode.run_configured does not offer yet "
+                "(no reset_seed argument); use reset_noise = 0"
+            )
         bad = sorted(set(self.controller_params) - set(BENCH_CONTROLLERS))
         if bad:
             raise ConfigError(
@@ -262,6 +274,7 @@ class BenchConfig:
                 "target_seed": r.seed,
                 "target_min_rms_px": r.target_min_rms_px,
                 "target_max_rms_px": r.target_max_rms_px,
+                "disturbance": {k: v for k, v in r.disturbance.to_dict().items() if k != "seed"},
                 "controller_params": {c: self.params_of(c) for c in BENCH_CONTROLLERS},
                 "estimators": {
                     c: {
@@ -270,7 +283,6 @@ class BenchConfig:
                     }
                     for c in BENCH_CONTROLLERS
                 },
-                "episode_logs": self.episode_logs,
             }
         )
 
@@ -282,6 +294,7 @@ class BenchConfig:
             "seeds": list(self.seeds),
             "reset_noise": self.reset_noise,
             "timing_steps": int(self.timing_steps),
+            "episode_logs": self.episode_logs,
             "episode_settings": self.episode_settings(),
         }
 
@@ -337,7 +350,8 @@ def run_bench_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
     ----------
     spec : mapping
         Made by :func:`make_specs`: ``controller``, ``target_id``, ``seed``, ``target``
-        (arrays as lists), ``settings`` (:meth:`BenchConfig.episode_settings`).
+        (arrays as lists), ``settings`` (:meth:`BenchConfig.episode_settings`) and
+        ``episode_logs`` (``csv`` or ``none``).
 
     Returns
     -------
@@ -379,52 +393,87 @@ def _warm_up(name: str, make: Callable[[], Any], p: int, q: int, dt: float) -> N
     _WARM.add(key)
 
 
-def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
-    import numpy as np
+def supports_reset_seed() -> bool:
+    """Whether :func:`~shapeservo.experiments.episode.run_configured` takes ``reset_seed``
+    (needed for a seeded start perturbation, ``reset_noise > 0``)."""
+    import inspect
 
-    from shapeservo.control import make_controller
-    from shapeservo.features import make_features
-    from shapeservo.geometry import rms_distance
-    from shapeservo.loop import LoopConfig, run_episode
-    from shapeservo.sim import CableWorld
+    from shapeservo.experiments.episode import run_configured
+
+    return "reset_seed" in inspect.signature(run_configured).parameters
+
+
+def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
+    """The :class:`RunConfig` of one benchmark episode (what ``shapeservo run`` would use)."""
+    from shapeservo.experiments.scenario import Scenario
+    from shapeservo.loop import LoopConfig
     from shapeservo.sim.config import WorldConfig
 
-    t_wall = time.perf_counter()
     st = spec["settings"]
     name = spec["controller"]
-    world_cfg = WorldConfig.from_dict(st["world"])
-    loop = LoopConfig(**st["loop"])
-    tgt = spec["target"]
-    target_px = np.asarray(tgt["centreline_px"], dtype=np.float64)
-    target_3d = np.asarray(tgt["centreline_3d"], dtype=np.float64)
-    fmap = make_features(st["features"], **dict(st["feature_params"]))
     est = st["estimators"][name]
-    world = CableWorld(world_cfg)
-    try:
-        world.reset(int(spec["seed"]))
-        lo, hi = world.velocity_limits()
+    return RunConfig(
+        world=WorldConfig.from_dict(st["world"]),
+        loop=LoopConfig(**st["loop"]),
+        controller=name,
+        estimator=est["name"],
+        features=st["features"],
+        controller_params=st["controller_params"][name],
+        estimator_params=est["params"],
+        feature_params=st["feature_params"],
+        seed=int(st["target_seed"]),
+        target_min_rms_px=float(st["target_min_rms_px"]),
+        target_max_rms_px=float(st["target_max_rms_px"]),
+        disturbance=Scenario.from_dict({**st["disturbance"], "seed": int(spec["seed"])}),
+    )
 
-        def make() -> Any:
-            return make_controller(
-                name,
-                n_features=fmap.dim,
-                n_joints=lo.size,
-                dt=world_cfg.dt,
-                u_min=tuple(lo),
-                u_max=tuple(hi),
-                estimator=est["name"],
-                controller_params=st["controller_params"][name],
-                estimator_params=est["params"],
+
+def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
+    from shapeservo.control import make_controller
+    from shapeservo.experiments.episode import run_configured
+    from shapeservo.features import make_features
+    from shapeservo.geometry import rms_distance
+    from shapeservo.sim.targets import Target
+
+    t_wall = time.perf_counter()
+    cfg = episode_run_config(spec)
+    name = cfg.controller
+    tgt = spec["target"]
+    target = Target(
+        q=tgt["q"],
+        centreline_px=tgt["centreline_px"],
+        centreline_3d=tgt["centreline_3d"],
+        camera=tgt["camera"],
+        meta=tgt["meta"],
+    )
+    fmap = make_features(cfg.features, **dict(cfg.feature_params))
+    lo, hi = cfg.world.u_min, cfg.world.u_max
+
+    def make() -> Any:
+        return make_controller(
+            name,
+            n_features=fmap.dim,
+            n_joints=len(lo),
+            dt=cfg.world.dt,
+            u_min=tuple(lo),
+            u_max=tuple(hi),
+            estimator=cfg.estimator_name,
+            controller_params=cfg.controller_params,
+            estimator_params=cfg.resolved_estimator_params,
+        )
+
+    _warm_up(name, make, fmap.dim, len(lo), cfg.world.dt)
+    kw: dict[str, Any] = {}
+    if cfg.world.reset_noise > 0:
+        if not supports_reset_seed():
+            raise ConfigError(
+                "reset_noise > 0 needs run_configured(reset_seed=...); use reset_noise = 0"
             )
-
-        _warm_up(name, make, fmap.dim, lo.size, world_cfg.dt)
-        ctl = make()
-        ep = run_episode(world, target_px, ctl, fmap, loop, target_3d=target_3d)
-        clipped = int(world.n_clipped_steps)
-    finally:
-        world.close()
+        kw["reset_seed"] = int(spec["seed"])
+    ep, _ = run_configured(cfg, target=target, **kw)
     start_err = rms_distance(ep.start_px, ep.target_px)
-    m = episode_metrics(ep.log, start_err, float(ctl.dt), float(loop.converge_px))
+    loop = cfg.loop
+    m = episode_metrics(ep.log, start_err, float(cfg.world.dt), float(loop.converge_px))
     s = ep.summary
     rec = _base_record(spec)
     rec.update(m)
@@ -433,11 +482,10 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
             "estimator": s["estimator_name"],
             "features": s["features"],
             "perfect_perception": bool(s["perfect_perception"]),
+            "disturbance": s.get("disturbance"),
             "stopped_by": s["stopped_by"],
             "perception_failures": int(s["perception_failures"]),
             "controller_faults": int(s["controller_faults"]),
-            "solver_failures": int(getattr(ctl, "n_solver_failures", 0)),
-            "world_clipped_steps": clipped,
             "explore_s": float(s["explore_s"]),
             "target_rms_px_from_start": float(tgt["meta"].get("rms_px_from_start", math.nan)),
             "duration_s": float(loop.duration),
@@ -450,7 +498,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
         }
     )
     files: dict[str, bytes] = {}
-    if st.get("episode_logs", "csv") == "csv":
+    if spec.get("episode_logs", "csv") == "csv":
         rel = _log_path(spec)
         files[rel] = gzip.compress(ep.log.to_csv(index=False).encode("utf-8"), mtime=0)
         rec["log"] = rel
@@ -489,6 +537,7 @@ def make_specs(config: BenchConfig, targets: Sequence[Any]) -> list[dict[str, An
                         "seed": int(seed),
                         "target": tgt,
                         "settings": settings,
+                        "episode_logs": config.episode_logs,
                     }
                 )
     return specs
@@ -609,7 +658,8 @@ def time_step_micro(
                 times[c].append((clock() - t0) / 1000.0)
                 state[c] = plants[c].step(out.u)
     res: dict[str, Any] = {
-        "what": "controller.step() on a LinearPlant, p = q = 6, bench limits and parameters",
+        "what": "controller.step() on a LinearPlant, p = q = 6, bench limits, parameters and "
+        "estimators",
         "n_steps": int(n_steps),
     }
     for c in controllers:

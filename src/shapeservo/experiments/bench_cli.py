@@ -88,8 +88,15 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
     b.add_argument(
         "--reset-noise",
         type=_nonneg_float,
-        default=0.01,
-        help="half-width (rad) of the seeded start perturbation (default 0.01)",
+        default=0.0,
+        help="half-width (rad) of the seeded start perturbation (default 0: none)",
+    )
+    b.add_argument(
+        "--disturbance",
+        default=None,
+        metavar="NAME=LEVEL",
+        help="a disturbance scenario for every episode, e.g. noise=1, occlusion=0.2 "
+        "(see shapeservo.experiments.scenario); its randomness is seeded by the episode seed",
     )
     b.add_argument("--target-seed", type=_nonneg_int, default=None, help="seed of the targets")
     b.add_argument("--episode-logs", choices=["csv", "none"], default="csv")
@@ -114,7 +121,13 @@ def bench_command(args: argparse.Namespace) -> int:
     from shapeservo.experiments.bench import BenchConfig, run_bench
     from shapeservo.experiments.config import load_config
 
+    scenario = None
+    if args.disturbance:
+        from shapeservo.experiments.scenario import parse_disturbance
+
+        scenario = parse_disturbance(args.disturbance)[1]
     run = load_config(args.config).with_overrides(
+        disturbance=scenario,
         seed=args.target_seed,
         loop_perfect_perception=True if args.perfect_perception else None,
         loop_duration=args.duration,
