@@ -9,7 +9,7 @@ by default. ``name=level`` strings (``--disturbance noise=1``) build the standar
 ``delay=k``     measurements k frames late
 ``failure=p``   perception reports a failure with probability p
 ``occlusion=f`` an object in front of the cable hides about a fraction f of it (images only)
-``camera=deg``  at t = 8 s the camera turns by ``deg`` degrees (pan) and shifts 2 cm; the
+``camera=deg``  at t = 3 s the camera turns by ``deg`` degrees (pan) and shifts 2 cm; the
                 target is re-expressed in the new view, the controller is not told
 ``drift=mm/s``  the clamped far end drifts sideways at this speed (unmodelled)
 ``stiffness=x`` the cable is x times as stiff as the one the initial J_hat came from
@@ -135,7 +135,7 @@ class Scenario:
 
 def _camera(level: float) -> Scenario:
     return Scenario(
-        camera_move_time=8.0,
+        camera_move_time=3.0,
         camera_rotation_deg=(0.0, float(level), 0.0),
         camera_translation=(0.0, 0.02, 0.0),
     )
