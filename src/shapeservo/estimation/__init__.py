@@ -8,6 +8,9 @@
 ``kalman``         Kalman filter on vec(J) with a random-walk model
 ``fixed``          no learning (an oracle or a fixed guess)
 =================  ====================================================================
+
+Every estimator also takes the keyword arguments of :class:`JacobianEstimator`:
+``deadzone`` (rad/s), ``frobenius_cap`` and ``window`` (periods of the difference).
 """
 
 from __future__ import annotations

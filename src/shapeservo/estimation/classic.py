@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,18 +34,9 @@ class Broyden(JacobianEstimator):
         *,
         dt: float,
         alpha: float = 0.5,
-        deadzone: float = 1e-3,
-        frobenius_cap: float = 1e4,
-        window: int = 1,
+        **common: Any,
     ) -> None:
-        super().__init__(
-            n_features,
-            n_joints,
-            dt=dt,
-            deadzone=deadzone,
-            frobenius_cap=frobenius_cap,
-            window=window,
-        )
+        super().__init__(n_features, n_joints, dt=dt, **common)
         alpha = check_positive(alpha, "alpha")
         if alpha > 1.0:
             raise ConfigError(f"alpha must be in (0, 1], got {alpha}")
@@ -67,18 +58,9 @@ class _SharedCovariance(JacobianEstimator):
         *,
         dt: float,
         p0: float,
-        deadzone: float,
-        frobenius_cap: float,
-        window: int = 1,
+        **common: Any,
     ) -> None:
-        super().__init__(
-            n_features,
-            n_joints,
-            dt=dt,
-            deadzone=deadzone,
-            frobenius_cap=frobenius_cap,
-            window=window,
-        )
+        super().__init__(n_features, n_joints, dt=dt, **common)
         self.p0 = check_positive(p0, "p0")
         self.P = self.p0 * np.eye(self.q)
 
@@ -114,19 +96,9 @@ class RLS(_SharedCovariance):
         forgetting: float = 0.98,
         p0: float = 100.0,
         trace_max: float = 1e4,
-        deadzone: float = 1e-3,
-        frobenius_cap: float = 1e4,
-        window: int = 1,
+        **common: Any,
     ) -> None:
-        super().__init__(
-            n_features,
-            n_joints,
-            dt=dt,
-            p0=p0,
-            deadzone=deadzone,
-            frobenius_cap=frobenius_cap,
-            window=window,
-        )
+        super().__init__(n_features, n_joints, dt=dt, p0=p0, **common)
         forgetting = check_positive(forgetting, "forgetting")
         if forgetting > 1.0:
             raise ConfigError(f"forgetting must be in (0, 1], got {forgetting}")
@@ -176,19 +148,9 @@ class Kalman(_SharedCovariance):
         process_var: float = 1e-4,
         meas_var: float = 1e-2,
         p0: float = 10.0,
-        deadzone: float = 1e-3,
-        frobenius_cap: float = 1e4,
-        window: int = 1,
+        **common: Any,
     ) -> None:
-        super().__init__(
-            n_features,
-            n_joints,
-            dt=dt,
-            p0=p0,
-            deadzone=deadzone,
-            frobenius_cap=frobenius_cap,
-            window=window,
-        )
+        super().__init__(n_features, n_joints, dt=dt, p0=p0, **common)
         self.process_var = check_positive(process_var, "process_var", allow_zero=True)
         self.meas_var = check_positive(meas_var, "meas_var")
 

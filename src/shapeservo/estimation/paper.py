@@ -8,7 +8,7 @@ smooth robust term ``rho2 = eta2 phi_eps2(||sigma2||) sigma2`` and an adaptive g
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numba
 import numpy as np
@@ -61,18 +61,9 @@ class PaperDiscrete(JacobianEstimator):
         eps2: float = 0.05,
         gamma2: float = 0.5,
         eta2_max: float = 1.0,
-        deadzone: float = 1e-3,
-        frobenius_cap: float = 1e4,
-        window: int = 1,
+        **common: Any,
     ) -> None:
-        super().__init__(
-            n_features,
-            n_joints,
-            dt=dt,
-            deadzone=deadzone,
-            frobenius_cap=frobenius_cap,
-            window=window,
-        )
+        super().__init__(n_features, n_joints, dt=dt, **common)
         self.lambda2 = check_positive(lambda2, "lambda2", allow_zero=True)
         self.k2 = check_positive(k2, "k2", allow_zero=True)
         self.eps2 = check_positive(eps2, "eps2")
