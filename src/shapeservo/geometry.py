@@ -7,12 +7,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.errors import ShapeError
 
-__all__ = ["arc_length", "resample", "rms_distance"]
+__all__ = ["arc_length", "resample", "resample_unchecked", "rms_distance"]
 
 
 def arc_length(points: ArrayLike) -> NDArray[np.float64]:
     """Cumulative arc length (same units as ``points``) at each vertex of an (N, d) polyline."""
     p = np.asarray(points, dtype=np.float64)
+    if len(p) < 2:
+        return np.zeros(len(p))
     seg = np.sqrt(np.sum(np.diff(p, axis=0) ** 2, axis=1))
     return np.concatenate(([0.0], np.cumsum(seg)))
 
@@ -33,10 +35,15 @@ def resample(points: ArrayLike, n: int) -> NDArray[np.float64]:
         raise ShapeError(f"points must be a finite (N >= 2, d) array, got shape {p.shape}")
     if int(n) < 2:
         raise ShapeError(f"n must be >= 2, got {n}")
+    return resample_unchecked(p, int(n))
+
+
+def resample_unchecked(p: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """:func:`resample` without input validation, for hot paths that own their data."""
     s = arc_length(p)
     if s[-1] <= 0.0:
-        return np.repeat(p[:1], int(n), axis=0)
-    t = np.linspace(0.0, s[-1], int(n))
+        return np.repeat(p[:1], n, axis=0)
+    t = np.linspace(0.0, s[-1], n)
     return np.stack([np.interp(t, s, p[:, k]) for k in range(p.shape[1])], axis=1)
 
 

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.errors import ConfigError, ShapeError
+from shapeservo.geometry import arc_length, resample_unchecked
 from shapeservo.perception import _core
 from shapeservo.perception.types import CentrelineResult, Status, empty_result
 
@@ -139,19 +140,8 @@ DEFAULT_CONFIG = ExtractorConfig()
 
 
 # ----------------------------------------------------------------------------- geometry
-def _arclen(p: NDArray) -> NDArray:
-    if len(p) < 2:
-        return np.zeros(len(p))
-    return np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
-
-
-def resample(p: NDArray, n: int) -> NDArray:
-    """Resample a polyline (M, 2) to ``n`` points equally spaced by arc length."""
-    s = _arclen(p)
-    if s[-1] <= 0:
-        return np.repeat(p[:1], n, 0)
-    t = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
+_arclen = arc_length
+resample = resample_unchecked
 
 
 def _ang(u: NDArray, v: NDArray) -> float:

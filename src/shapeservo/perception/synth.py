@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from shapeservo.errors import ConfigError
+from shapeservo.geometry import arc_length
 
 KINDS = ("smooth", "loop", "shallow", "double")
 
@@ -69,12 +70,6 @@ class SynthCase:
     def n_crossings(self) -> int:
         """Number of self-crossings of the true curve."""
         return len(self.crossing_angles_deg)
-
-
-def arc_length(curve: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Cumulative arc length (px) of a polyline ``(M, 2)``, starting at 0."""
-    d = np.hypot(*np.diff(curve, axis=0).T)
-    return np.concatenate(([0.0], np.cumsum(d)))
 
 
 def _integrate(kappa: NDArray[np.float64], theta0: float) -> NDArray[np.float64]:
