@@ -37,12 +37,14 @@ from shapeservo.geometry import resample, rms_distance
 from shapeservo.lyapunov import LyapunovMonitor
 
 __all__ = [
+    "DepthPerception",
     "Episode",
     "ImagePerception",
     "LoopConfig",
     "Measurement",
     "Perceiver",
     "PerfectPerception",
+    "PerfectPerception3D",
     "initial_jacobian",
     "limit_position",
     "run_episode",
@@ -132,17 +134,30 @@ class Measurement:
 
     Attributes
     ----------
-    centreline : ndarray (N, 2) or None
-        Ordered centreline, px, gripper end first; ``None`` when unusable.
+    centreline : ndarray (N, 2) or (N, 3), or None
+        Ordered centreline, gripper end first: px for 2-D perception, m in the camera frame
+        for 3-D perception; ``None`` when unusable.
     status : str
         ``"ok"`` or the reason it is unusable.
     confidence : float
         In [0, 1].
+    centreline_px : ndarray (N, 2), optional
+        The same centreline in pixels, when ``centreline`` is 3-D.
     """
 
     centreline: NDArray[np.float64] | None
     status: str = "ok"
     confidence: float = 1.0
+    centreline_px: NDArray[np.float64] | None = None
+
+    @property
+    def pixels(self) -> NDArray[np.float64] | None:
+        """The centreline in pixels (the measurement itself for 2-D perception)."""
+        if self.centreline_px is not None:
+            return self.centreline_px
+        if self.centreline is not None and self.centreline.shape[1] == 2:
+            return self.centreline
+        return None
 
 
 class Perceiver(Protocol):
@@ -187,6 +202,64 @@ class ImagePerception:
         if status not in self.usable:
             return Measurement(None, status, float(res.confidence))
         return Measurement(np.asarray(res.points, dtype=np.float64), status, float(res.confidence))
+
+
+def _to_camera(
+    points_world: NDArray[np.float64], T_world_cam: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    return (points_world - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]
+
+
+class PerfectPerception3D:
+    """Ground-truth 3-D centreline in the camera frame (m): the 3-D variant's upper bound."""
+
+    needs_frame = False
+
+    def __init__(self, camera: int | str = 0, n_points: int = 32) -> None:
+        self.camera, self.n_points = camera, n_points
+
+    def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
+        c3 = _to_camera(world.centreline_3d(), world.camera_pose(self.camera))
+        return Measurement(
+            resample(c3, self.n_points),
+            centreline_px=resample(world.centreline_px(self.camera), self.n_points),
+        )
+
+
+class DepthPerception(ImagePerception):
+    """The 3-D variant: the image centreline lifted to 3-D with the depth image (m, camera).
+
+    Lifting needs the depth camera's intrinsics; they stay inside perception (the controller
+    still only sees features). Depth sees the near surface of the cable: each point is pushed
+    back along its viewing ray by the cable ``radius`` (m) to estimate the axis. A centreline
+    with any point lacking a valid depth holds the arm (status ``no_depth``).
+    """
+
+    def __init__(
+        self,
+        n_points: int = 32,
+        start_hint: NDArray[np.float64] | None = None,
+        camera: int | str = 0,
+        radius: float = 0.0,
+    ) -> None:
+        super().__init__(n_points, start_hint)
+        self.camera = camera
+        self.radius = float(radius)
+
+    def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
+        from shapeservo.perception import lift_depth
+
+        m = super().__call__(frame, world)
+        if m.centreline is None:
+            return m
+        depth = world.render_depth(self.camera)
+        pts = lift_depth(m.centreline, depth, world.camera_intrinsics(self.camera))
+        if not np.all(np.isfinite(pts)):
+            return Measurement(None, "no_depth", m.confidence)
+        if self.radius:
+            pts = pts + self.radius * pts / np.linalg.norm(pts, axis=1, keepdims=True)
+        pts = resample(pts, len(pts))  # equal spacing along the 3-D arc, not the image arc
+        return Measurement(pts, m.status, m.confidence, centreline_px=m.centreline)
 
 
 @dataclass
@@ -322,7 +395,8 @@ def run_episode(
     J0: NDArray[np.float64] | None = None,
     progress: Callable[[float, float], None] | None = None,
     disturbance: Any = None,
-    events: Sequence[tuple[float, Callable[[Any], None]]] = (),
+    events: Sequence[tuple[float, Callable[[Any], Any]]] = (),
+    target_measured: NDArray[np.float64] | None = None,
 ) -> Episode:
     """Servo the cable from its current shape to ``target_px``; return the logged episode.
 
@@ -355,7 +429,11 @@ def run_episode(
     events : sequence of ``(t, callable(world))``
         Called once when the servoing time reaches ``t`` s (e.g. move the camera). A
         callable that returns an (N, 2) array gives a new target centreline (px) for the
-        rest of the episode (the controller gets the new ``s_d``; nothing else is reset).
+        rest of the episode, or a pair ``(px, measured)`` for 3-D perception (the controller
+        gets the new ``s_d``; nothing else is reset).
+    target_measured : ndarray (N, 3), optional
+        The target in the perceiver's space when it is not pixels (3-D perception: m,
+        camera frame); the features of the target are computed from it.
 
     Returns
     -------
@@ -386,7 +464,8 @@ def run_episode(
 
         perceiver = DisturbedPerception(perceiver, disturbance)
     needs_frame = bool(getattr(perceiver, "needs_frame", True))
-    s_d = features(target_c)
+    target_m = target_c if target_measured is None else resample(target_measured, n)
+    s_d = features(target_m)
     u_min, u_max = (np.asarray(a, dtype=np.float64) for a in world.velocity_limits())
     if controller.q != u_min.size or controller.p != features.dim:
         raise ConfigError(
@@ -429,7 +508,7 @@ def run_episode(
         raise ShapeServoError(f"perception failed on the first frames: {m.status}")
     s0 = features(m.centreline)
     controller.reset(s0, s_d, J0)
-    start_px = resample(world.centreline_px(cam), n) if has_truth else m.centreline
+    start_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels
     est = controller.estimator
     monitor: LyapunovMonitor | None = None
     if isinstance(controller, IntegralSMC):
@@ -461,8 +540,9 @@ def run_episode(
         while pending and pending[0][0] <= t + 1e-9:
             new_target = pending.pop(0)[1](world)
             if new_target is not None:
-                target_c = resample(np.asarray(new_target, dtype=np.float64), n)
-                s_d = features(target_c)
+                px, measured = new_target if isinstance(new_target, tuple) else (new_target,) * 2
+                target_c = resample(np.asarray(px, dtype=np.float64), n)
+                s_d = features(resample(np.asarray(measured, dtype=np.float64), n))
                 controller.set_target(s_d)
         t0 = pc()
         if k > 0:
@@ -475,6 +555,17 @@ def run_episode(
             s_filt = s_filt + alpha * (s - s_filt)
             s = s_filt.copy()
         t3 = pc()
+        # errors at the instant of the frame (before this period's motion)
+        seen_px = m.pixels
+        rms = rms_distance(seen_px, target_c) if seen_px is not None else math.nan
+        rms_true = rms_mm = math.nan
+        q_now = world.q
+        if has_truth:
+            rms_true = rms_distance(resample(world.centreline_px(cam), n), target_c)
+            if target_3d is not None:
+                c3 = resample(world.centreline_3d(), n)
+                rms_mm = 1000.0 * rms_distance(c3, resample(target_3d, n))
+        tc = pc()
         if s is not None:
             out = controller.step(s, u_applied=u_applied)
             u_cmd, v, e1 = out.u, out.v, out.e1
@@ -499,14 +590,8 @@ def run_episode(
         world.step(u, dt)
         u_applied = u
         t5 = pc()
-        level = np.where(v >= 0, u_max, -u_min)
-        rms = rms_distance(m.centreline, target_c) if m.centreline is not None else math.nan
-        rms_true = rms_mm = math.nan
-        if has_truth:
-            rms_true = rms_distance(resample(world.centreline_px(cam), n), target_c)
-            if target_3d is not None:
-                c3 = resample(world.centreline_3d(), n)
-                rms_mm = 1000.0 * rms_distance(c3, resample(target_3d, n))
+        # "saturated": the designed command reaches a limit (within 0.1 %)
+        saturated = bool(np.any(np.abs(v) >= (1.0 - 1e-3) * np.where(v >= 0, u_max, -u_min)))
         sigma1 = getattr(controller, "sigma1", np.full(controller.p, np.nan))
         sigma2 = getattr(est, "sigma2", np.full(controller.p, np.nan))
         eta1 = float(getattr(controller, "eta1", math.nan))
@@ -527,13 +612,13 @@ def run_episode(
             "cond": cond,
             "eta1": eta1,
             "eta2": eta2,
-            "saturated": bool(np.any(np.abs(v) > level)),
+            "saturated": saturated,
             "violation": violation,
             "position_scaled": position_scaled,
             "ms_render": 1e3 * (t1 - t0),
             "ms_perceive": 1e3 * (t2 - t1),
             "ms_features": 1e3 * (t3 - t2),
-            "ms_control": 1e3 * (t4 - t3),
+            "ms_control": 1e3 * (t4 - tc),
             "ms_physics": 1e3 * (t5 - t4),
         }
         for name, vec in (
@@ -546,12 +631,12 @@ def run_episode(
             ("u", u),
             ("u_min", u_min),
             ("u_max", u_max),
-            ("q", world.q),
+            ("q", q_now),
         ):
             row.update(_columns(name, np.asarray(vec, dtype=np.float64)))
         rows.append(row)
         if cfg.frame_every and frame is not None and k % cfg.frame_every == 0:
-            frames.append((t, frame, m.centreline))
+            frames.append((t, frame, m.pixels))
         err = rms_true if has_truth else rms
         if progress is not None:
             progress(t + dt, err)
@@ -567,7 +652,7 @@ def run_episode(
             break
     wall = time.perf_counter() - wall0
     final_image = world.render(cam) if (needs_frame or cfg.frame_every) else None
-    final_px = resample(world.centreline_px(cam), n) if has_truth else m.centreline
+    final_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels
     log = pd.DataFrame(rows)
     lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None
     summary = _summarise(log, cfg, dt, converged_since, stopped_by, wall, lyap)
@@ -579,6 +664,14 @@ def run_episode(
             "p": controller.p,
             "q": controller.q,
             "explore_s": explore_s,
+            "controller_stats": {
+                k: int(getattr(controller, k))
+                for k in ("n_faults", "n_solver_failures")
+                if hasattr(controller, k)
+            },
+            "estimator_stats": {
+                k: int(getattr(est, k)) for k in ("n_updates", "n_deadzone", "n_rejected")
+            },
             "explore_wall_s": wall_explore,
             "perfect_perception": not needs_frame,
         }

@@ -198,7 +198,8 @@ def test_bench_config_validation() -> None:
         BenchConfig(episode_logs="parquet")
     cfg = BenchConfig(controller_params={"mpc": {"horizon": 15}})
     assert cfg.params_of("mpc") == {"horizon": 15}
-    assert cfg.params_of("smc") == DEFAULT_CONTROLLER_PARAMS
+    assert cfg.params_of("smc") == DEFAULT_CONTROLLER_PARAMS["smc"]
+    assert BenchConfig(reset_noise=0.01).reset_noise == 0.01  # run_configured seeds the reset
     assert cfg.params_of("classic") == {}
     json.dumps(cfg.to_dict())  # JSON-able
 

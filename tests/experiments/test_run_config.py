@@ -36,7 +36,9 @@ perfect_perception = true
     )
     c = load_config(p)
     assert c.seed == 3 and c.controller == "smc-clip" and c.features == "points3"
-    assert c.controller_params["eps1"] == 2.0 and c.controller_params["eta1_max"] == 1.0
+    params = c.resolved_controller_params
+    assert params["eps1"] == 2.0 and params["eta1_max"] == 1.0
+    assert RunConfig(controller="classic").resolved_controller_params == {}
     assert c.world.u_max == (0.1,) * 6
     assert c.loop.duration == 5.0 and c.loop.perfect_perception
     d = c.to_dict()

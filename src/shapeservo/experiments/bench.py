@@ -74,15 +74,9 @@ __all__ = [
 #: Controllers of the benchmark, in table order.
 BENCH_CONTROLLERS = ("smc", "smc-clip", "smc-paper", "classic", "mpc")
 
-#: Default controller parameters per controller (the SMC variants share ``shapeservo run``'s).
+#: Default controller parameters per controller: the same as ``shapeservo run``'s.
 BENCH_CONTROLLER_PARAMS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
-    {
-        "smc": dict(DEFAULT_CONTROLLER_PARAMS),
-        "smc-clip": dict(DEFAULT_CONTROLLER_PARAMS),
-        "smc-paper": dict(DEFAULT_CONTROLLER_PARAMS),
-        "classic": {},
-        "mpc": {},
-    }
+    {name: dict(DEFAULT_CONTROLLER_PARAMS[name]) for name in BENCH_CONTROLLERS}
 )
 
 #: Estimator of each controller (the factory's defaults, spelled out for the record).
@@ -458,7 +452,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
             u_min=tuple(lo),
             u_max=tuple(hi),
             estimator=cfg.estimator_name,
-            controller_params=cfg.controller_params,
+            controller_params=cfg.resolved_controller_params,
             estimator_params=cfg.resolved_estimator_params,
         )
 

@@ -46,7 +46,15 @@ DEFAULT_WORLD = {
     "u_max": [0.06, 0.06, 0.08, 0.12, 0.12, 0.15],
     "u_min": [-0.05, -0.07, -0.06, -0.1, -0.14, -0.12],
 }
-DEFAULT_CONTROLLER_PARAMS = {"eps1": 1.0, "eta1_max": 1.0}
+_SMC_PARAMS = {"eps1": 1.0, "eta1_max": 1.0}
+#: Controller parameters of the default scene, per controller (features in px).
+DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
+    "smc": _SMC_PARAMS,
+    "smc-clip": _SMC_PARAMS,
+    "smc-paper": _SMC_PARAMS,
+    "classic": {},
+    "mpc": {},
+}
 DEFAULT_ESTIMATOR_PARAMS = {
     "paper": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
     "paper-literal": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
@@ -75,7 +83,9 @@ class RunConfig:
         Names (see ``shapeservo.control.CONTROLLERS``, ``shapeservo.estimation.ESTIMATORS``,
         ``shapeservo.features.FEATURES``); ``estimator = None`` takes the controller's.
     controller_params, estimator_params, feature_params : mapping
-        Keyword arguments of each part; estimator parameters default per estimator.
+        Keyword arguments of each part. Controller parameters are added to the defaults of
+        the chosen controller (:data:`DEFAULT_CONTROLLER_PARAMS`); estimator parameters,
+        when given, replace the estimator's defaults.
     seed : int
         Seed of the target draw.
     target_min_rms_px, target_max_rms_px : float
@@ -90,9 +100,7 @@ class RunConfig:
     controller: str = "smc"
     estimator: str | None = None
     features: str = "bezier3"
-    controller_params: Mapping[str, Any] = field(
-        default_factory=lambda: _frozen(DEFAULT_CONTROLLER_PARAMS)
-    )
+    controller_params: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
     estimator_params: Mapping[str, Any] | None = None
     feature_params: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
     seed: int = 0
@@ -139,6 +147,11 @@ class RunConfig:
         return CONTROLLERS[self.controller][1] if self.controller in CONTROLLERS else "broyden"
 
     @property
+    def resolved_controller_params(self) -> dict[str, Any]:
+        """The chosen controller's defaults updated with ``controller_params``."""
+        return {**DEFAULT_CONTROLLER_PARAMS.get(self.controller, {}), **self.controller_params}
+
+    @property
     def resolved_estimator_params(self) -> dict[str, Any]:
         """Estimator parameters: the file's, or the defaults for this estimator."""
         if self.estimator_params is not None:
@@ -161,7 +174,7 @@ class RunConfig:
             "controller": self.controller,
             "estimator": self.estimator_name,
             "features": self.features,
-            "controller_params": dict(self.controller_params),
+            "controller_params": self.resolved_controller_params,
             "estimator_params": self.resolved_estimator_params,
             "feature_params": dict(self.feature_params),
             "target_min_rms_px": self.target_min_rms_px,
@@ -193,10 +206,6 @@ class RunConfig:
             )
         kw["loop"] = LoopConfig(**loop)
         kw["disturbance"] = Scenario.from_dict(dict(kw.pop("disturbance", {}) or {}))
-        if "controller_params" in kw:
-            merged = dict(DEFAULT_CONTROLLER_PARAMS)
-            merged.update(kw["controller_params"] or {})
-            kw["controller_params"] = merged
         try:
             return cls(**kw)
         except TypeError as exc:

@@ -22,12 +22,15 @@ from typing import Any
 import numpy as np
 
 from shapeservo.control import make_controller
+from shapeservo.errors import ShapeServoError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.features import make_features
 from shapeservo.loop import (
+    DepthPerception,
     Episode,
     ImagePerception,
     PerfectPerception,
+    PerfectPerception3D,
     initial_jacobian,
     run_episode,
 )
@@ -39,6 +42,7 @@ def run_configured(
     config: RunConfig,
     target: Any = None,
     progress: Callable[[float, float], None] | None = None,
+    reset_seed: int | None = None,
 ) -> tuple[Episode, Any]:
     """Run the episode described by ``config``; return it and its target.
 
@@ -50,6 +54,9 @@ def run_configured(
         Use this target instead of drawing one from ``config.seed``.
     progress : callable ``(t, rms_px)``, optional
         Per-step callback.
+    reset_seed : int, optional
+        Seed of the world's start perturbation (``world.reset_noise``); the same seed gives
+        the same start.
     """
     from shapeservo.sim import CableWorld
     from shapeservo.sim.camera import project
@@ -95,15 +102,46 @@ def run_configured(
             u_min=tuple(lo),
             u_max=tuple(hi),
             estimator=config.estimator_name,
-            controller_params=config.controller_params,
+            controller_params=config.resolved_controller_params,
             estimator_params=config.resolved_estimator_params,
         )
         n = config.loop.n_points
 
+        three_d = fmap.space_dim == 3
+        cam = config.loop.camera
+
         def perceiver_for() -> Any:
+            hint = np.asarray(target.centreline_px)[0]
+            if three_d:
+                if config.loop.perfect_perception:
+                    return PerfectPerception3D(cam, n)
+                return DepthPerception(
+                    n, start_hint=hint, camera=cam, radius=episode_cfg.cable.radius
+                )
             if config.loop.perfect_perception:
-                return PerfectPerception(config.loop.camera, n)
-            return ImagePerception(n, start_hint=np.asarray(target.centreline_px)[0])
+                return PerfectPerception(cam, n)
+            return ImagePerception(n, start_hint=hint)
+
+        def measured_target(w: Any) -> np.ndarray | None:
+            """The target as the 3-D perception sees it (camera frame, m), else None.
+
+            Depth perception measures the near surface of the cable with a small bias, so
+            its target is measured the same way, as a user records a target with the
+            sensor: a twin world is driven to the target configuration and observed.
+            """
+            if not three_d:
+                return None
+            T = w.camera_pose(cam)
+            if config.loop.perfect_perception:
+                return (np.asarray(target.centreline_3d) - T[:3, 3]) @ T[:3, :3]
+            with CableWorld(target_cfg) as twin:
+                twin.reset()
+                twin.set_camera_pose(cam, T)
+                twin.set_joint_positions(np.asarray(target.q))
+                m = perceiver_for()(twin.render(cam), twin)
+            if m.centreline is None:
+                raise ShapeServoError(f"depth perception could not see the target: {m.status}")
+            return m.centreline
 
         J0 = None
         if sc.cable_changed or any(sc.post_drift):
@@ -111,7 +149,7 @@ def run_configured(
             # drift starts with the servoing
             explore_cfg = replace(nominal, occluders=episode_cfg.occluders)
             with CableWorld(explore_cfg) as nominal_world:
-                nominal_world.reset()
+                nominal_world.reset(seed=reset_seed)
                 J0 = initial_jacobian(
                     nominal_world,
                     perceiver_for(),
@@ -124,15 +162,14 @@ def run_configured(
         events = []
         if sc.camera_move_time is not None:
             target_3d = np.asarray(target.centreline_3d)
-            cam = config.loop.camera
 
-            def move(w: Any) -> np.ndarray:
+            def move(w: Any) -> Any:
                 w.move_camera(cam, sc.camera_translation, sc.camera_rotation_deg)
                 px, _ = project(target_3d, w.camera_intrinsics(cam), w.camera_pose(cam))
-                return px
+                return px if not three_d else (px, measured_target(w))
 
             events.append((sc.camera_move_time, move))
-        world.reset()
+        world.reset(seed=reset_seed)
         ep = run_episode(
             world,
             target.centreline_px,
@@ -145,6 +182,7 @@ def run_configured(
             progress=progress,
             disturbance=sc.measurement,
             events=events,
+            target_measured=measured_target(world),
         )
     finally:
         world.close()

@@ -11,7 +11,8 @@ name                 p       features
 ``bezier3``          6       *reduced*: the first three control points of the least-squares
                              cubic Bezier fit (2-D; the fourth is the far end)
 ``fourier1``         6       *reduced*: mean and first harmonic of x(t), y(t) (t = arc length)
-``points3d``         6       *reduced*, 3-D: the points at 1/3 and 2/3 of the arc length (m)
+``points3d``         6       *reduced*, 3-D: the points at 1/3 and 2/3 of the arc length, in
+                             mm (so the default gains, tuned in px, fit)
 ``points``           2 n     all resampled points (analysis, not for the SMC)
 ``bezier``           2(d+1)  all control points of a degree-d Bezier fit
 ``fourier``          2(2k+1) Fourier descriptors up to order k
@@ -48,11 +49,16 @@ class FeatureMap:
         Points used internally after arc-length resampling.
     space_dim : int
         2 for image centrelines (px), 3 for 3-D centrelines (m).
+    scale : float
+        Factor applied to every feature (e.g. 1000 to express metres as mm).
     """
 
     name: ClassVar[str] = "base"
 
-    def __init__(self, n_samples: int = 64, space_dim: int = 2) -> None:
+    def __init__(self, n_samples: int = 64, space_dim: int = 2, scale: float = 1.0) -> None:
+        if not (np.isfinite(scale) and scale > 0):
+            raise ConfigError(f"scale must be finite and > 0, got {scale!r}")
+        self.scale = float(scale)
         if int(n_samples) < 4:
             raise ConfigError(f"n_samples must be >= 4, got {n_samples}")
         if space_dim not in (2, 3):
@@ -80,7 +86,8 @@ class FeatureMap:
 
     def __call__(self, centreline: ArrayLike) -> NDArray[np.float64]:
         """Features (p,) of an ordered centreline (N, space_dim), gripper end first."""
-        return self._features(self._check(centreline))
+        s = self._features(self._check(centreline))
+        return s * self.scale if self.scale != 1.0 else s
 
     def _features(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
         raise NotImplementedError
@@ -95,9 +102,13 @@ class PointFeatures(FeatureMap):
     name: ClassVar[str] = "points"
 
     def __init__(
-        self, fractions: ArrayLike = (0.25, 0.5, 0.75), n_samples: int = 64, space_dim: int = 2
+        self,
+        fractions: ArrayLike = (0.25, 0.5, 0.75),
+        n_samples: int = 64,
+        space_dim: int = 2,
+        scale: float = 1.0,
     ) -> None:
-        super().__init__(n_samples, space_dim)
+        super().__init__(n_samples, space_dim, scale)
         f = np.asarray(fractions, dtype=np.float64)
         if f.ndim != 1 or f.size == 0 or np.any((f < 0) | (f > 1)):
             raise ConfigError(f"fractions must be numbers in [0, 1], got {fractions!r}")
@@ -190,7 +201,7 @@ FEATURES: dict[str, Any] = {
     "points3": lambda **kw: PointFeatures((0.25, 0.5, 0.75), **kw),
     "bezier3": lambda **kw: BezierFeatures(3, keep=(0, 1, 2), **kw),
     "fourier1": lambda **kw: FourierFeatures(1, **kw),
-    "points3d": lambda **kw: PointFeatures((1 / 3, 2 / 3), space_dim=3, **kw),
+    "points3d": lambda **kw: PointFeatures((1 / 3, 2 / 3), space_dim=3, scale=1000.0, **kw),
     "points": _points_all,
     "bezier": lambda **kw: BezierFeatures(int(kw.pop("degree", 3)), **kw),
     "fourier": lambda **kw: FourierFeatures(int(kw.pop("order", 2)), **kw),
