@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 
-
 _UMASK = os.umask(0)  # read the process umask once (setting it back at once)
 os.umask(_UMASK)
 

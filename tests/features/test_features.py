@@ -38,7 +38,7 @@ def test_independent_of_point_spacing(name: str) -> None:
     c = resample(curve(400, f.space_dim), 400)
     # same curve, sampled unevenly
     idx = np.unique(np.concatenate(([0, 399], np.sort(np.random.default_rng(0).choice(400, 120)))))
-    np.testing.assert_allclose(f(c[idx]), f(c), atol=0.6)
+    np.testing.assert_allclose(f(c[idx]) / f.scale, f(c) / f.scale, atol=0.6)
 
 
 def test_bezier_fit_reproduces_the_curve() -> None:
