@@ -95,7 +95,9 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         "--disturbance",
         default=None,
         metavar="NAME=LEVEL",
-        help="a disturbance scenario for every episode, e.g. noise=1, occlusion=0.2 "
+        help="a disturbance scenario for every episode, e.g. noise=1, occlusion=0.2; a "
+        "comma-separated list (none,noise=1,...) runs one benchmark per entry into "
+        "OUT/<entry>/ and writes the robustness table OUT/robustness.md "
         "(see shapeservo.experiments.scenario); its randomness is seeded by the episode seed",
     )
     b.add_argument("--target-seed", type=_nonneg_int, default=None, help="seed of the targets")
@@ -122,10 +124,11 @@ def bench_command(args: argparse.Namespace) -> int:
     from shapeservo.experiments.config import load_config
 
     scenario = None
-    if args.disturbance:
+    sweep = [d for d in (args.disturbance or "").split(",") if d.strip()]
+    if len(sweep) == 1:
         from shapeservo.experiments.scenario import parse_disturbance
 
-        scenario = parse_disturbance(args.disturbance)[1]
+        scenario = parse_disturbance(sweep[0])[1]
     run = load_config(args.config).with_overrides(
         disturbance=scenario,
         seed=args.target_seed,
@@ -143,13 +146,18 @@ def bench_command(args: argparse.Namespace) -> int:
         episode_logs=args.episode_logs,
         timing_steps=args.timing_steps,
     )
-    res = run_bench(
-        cfg,
-        Path(args.out),
-        executor=args.executor,
-        workers=args.workers,
-        address=args.address,
-        retry_failed=args.retry_failed,
-        verbose=not args.quiet,
-    )
+    run_kw = {
+        "executor": args.executor,
+        "workers": args.workers,
+        "address": args.address,
+        "retry_failed": args.retry_failed,
+        "verbose": not args.quiet,
+    }
+    if len(sweep) > 1:
+        from shapeservo.experiments.robustness import run_robustness
+
+        rows = run_robustness(cfg, sweep, Path(args.out), **run_kw)
+        print((Path(args.out) / "robustness.md").read_text())
+        return 0 if all(r["n"] for r in rows) else 1
+    res = run_bench(cfg, Path(args.out), **run_kw)
     return 0 if res.summary["n_errors"] == 0 else 1
