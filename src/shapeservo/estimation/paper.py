@@ -77,21 +77,15 @@ class PaperDiscrete(JacobianEstimator):
         self.sigma2 = np.zeros(self.p)
         self.eta2 = 0.0
 
+    def _gains(self) -> tuple[float, float, float, float, float, float]:
+        return (self.lambda2, self.k2, self.eps2, self.gamma2, self.dt, self.eta2_max)
+
     def _sliding_step(self, e2: NDArray[np.float64]) -> NDArray[np.float64]:
         """Advance sigma2, I2 and eta2 by one period; return ``lambda2 e2 + k2 sigma2 + rho2``."""
         if self.e2_0 is None:
             self.e2_0 = e2.copy()
         drive, self.sigma2, self.I2, self.eta2 = _sliding_kernel(
-            e2,
-            self.e2_0,
-            self.I2,
-            self.eta2,
-            self.lambda2,
-            self.k2,
-            self.eps2,
-            self.gamma2,
-            self.dt,
-            self.eta2_max,
+            e2, self.e2_0, self.I2, self.eta2, *self._gains()
         )
         return drive
 
@@ -101,18 +95,7 @@ class PaperDiscrete(JacobianEstimator):
         if self.e2_0 is None:
             self.e2_0 = y - self._J @ u
         J, self.sigma2, self.I2, self.eta2 = _paper_update(
-            self._J,
-            y,
-            u,
-            self.e2_0,
-            self.I2,
-            self.eta2,
-            self.lambda2,
-            self.k2,
-            self.eps2,
-            self.gamma2,
-            self.dt,
-            self.eta2_max,
+            self._J, y, u, self.e2_0, self.I2, self.eta2, *self._gains()
         )
         return J
 
