@@ -22,6 +22,11 @@ CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
         "paper",
         {"anti_windup": False},
     ),
+    "smc-scaled": (
+        "the same with direction-preserving scaling instead of erf (not in the paper)",
+        "paper",
+        {"saturation": "scaled"},
+    ),
     "classic": ("v = -lambda J^+ e with Broyden and hard clip", "broyden", {}),
 }
 
@@ -43,7 +48,7 @@ def make_controller(
     Parameters
     ----------
     name : str
-        ``smc``, ``smc-clip``, ``smc-paper``, ``classic`` (``mpc`` from
+        ``smc``, ``smc-clip``, ``smc-paper``, ``smc-scaled``, ``classic`` (``mpc`` from
         :mod:`shapeservo.control.mpc` when available).
     n_features, n_joints : int
         ``p`` and ``q``.

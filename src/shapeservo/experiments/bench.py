@@ -72,7 +72,7 @@ __all__ = [
 ]
 
 #: Controllers of the benchmark, in table order.
-BENCH_CONTROLLERS = ("smc", "smc-clip", "smc-paper", "classic", "mpc")
+BENCH_CONTROLLERS = ("smc", "smc-clip", "smc-paper", "smc-scaled", "classic", "mpc")
 
 #: Default controller parameters per controller: the same as ``shapeservo run``'s.
 BENCH_CONTROLLER_PARAMS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
@@ -85,6 +85,7 @@ BENCH_ESTIMATORS: Mapping[str, str] = MappingProxyType(
         "smc": "paper",
         "smc-clip": "paper",
         "smc-paper": "paper",
+        "smc-scaled": "paper",
         "classic": "broyden",
         "mpc": "broyden",
     }

@@ -7,7 +7,7 @@ from typing import Any
 
 __all__ = ["add_bench_parser", "bench_command"]
 
-_CONTROLLERS = "smc,smc-clip,smc-paper,classic,mpc"
+_CONTROLLERS = "smc,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = bench.BENCH_CONTROLLERS
 
 
 def _positive_int(text: str) -> int:

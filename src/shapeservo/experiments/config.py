@@ -52,6 +52,7 @@ DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
     "smc": _SMC_PARAMS,
     "smc-clip": _SMC_PARAMS,
     "smc-paper": _SMC_PARAMS,
+    "smc-scaled": _SMC_PARAMS,
     "classic": {},
     "mpc": {},
 }
