@@ -583,7 +583,7 @@ def run_episode(
         position_scaled = False
         if q_lim is not None:
             u_pos = limit_position(
-                u, world.q, q_lim[0], q_lim[1], dt, cfg.position_margin, cfg.position_band
+                u, q_now, q_lim[0], q_lim[1], dt, cfg.position_margin, cfg.position_band
             )
             position_scaled = bool(np.any(u_pos != u))
             u = u_pos
