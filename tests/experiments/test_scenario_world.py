@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from shapeservo.experiments.config import RunConfig
+from shapeservo.experiments.config import DEFAULT_ESTIMATOR_PARAMS, RunConfig
 from shapeservo.experiments.episode import run_configured
 from shapeservo.experiments.scenario import parse_disturbance
 
+#: noise-free (perfect) perception: the paper's frame-to-frame pairing (window 1) learns best
+FRAME = {**DEFAULT_ESTIMATOR_PARAMS["paper"], "window": 1}
 
-def configured(text: str, **loop: object) -> RunConfig:
-    return RunConfig().with_overrides(
+
+def configured(text: str, controller: str = "smc", **loop: object) -> RunConfig:
+    return RunConfig(controller=controller).with_overrides(
         disturbance=parse_disturbance(text)[1],
         loop_frame_every=0,
         loop_duration=30.0,
@@ -19,7 +24,8 @@ def configured(text: str, **loop: object) -> RunConfig:
 
 
 def test_camera_moved_mid_run_converges_again() -> None:
-    ep, _ = run_configured(configured("camera=5", perfect_perception=True, hold_s=0.0))
+    cfg = configured("camera=5", perfect_perception=True, hold_s=0.0)
+    ep, _ = run_configured(replace(cfg, estimator_params=FRAME))
     log = ep.log
     s = log[[f"s_{i}" for i in range(6)]].to_numpy()
     k = int(np.searchsorted(log.t.to_numpy(), 3.0))
@@ -45,7 +51,7 @@ def test_occluded_fifth_of_the_cable_converges_from_images() -> None:
 
 
 def test_3d_variant_converges_in_image_and_in_space() -> None:
-    cfg = RunConfig(features="points3d").with_overrides(
+    cfg = RunConfig(features="points3d", estimator_params=FRAME).with_overrides(
         loop_perfect_perception=True, loop_frame_every=0, loop_duration=30.0
     )
     ep, _ = run_configured(cfg)

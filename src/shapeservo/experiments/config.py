@@ -56,12 +56,22 @@ DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
     "classic": {},
     "mpc": {},
 }
+#: Estimator parameters of the default scene. ``window = 5``: the learning laws see the
+#: feature change over 5 frames (1/6 s), which keeps 1 px of image noise from swamping the
+#: frame-to-frame change (see docs/robustness.md); the literal law keeps the paper's pairing.
 DEFAULT_ESTIMATOR_PARAMS = {
-    "paper": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
+    "paper": {
+        "lambda2": 9.0,
+        "k2": 0.0,
+        "eps2": 1.0,
+        "eta2_max": 1.0,
+        "deadzone": 0.003,
+        "window": 5,
+    },
     "paper-literal": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
-    "broyden": {"alpha": 0.3, "deadzone": 0.003},
-    "rls": {"forgetting": 0.98, "deadzone": 0.003},
-    "kalman": {"process_var": 1e-2, "meas_var": 10.0, "deadzone": 0.003},
+    "broyden": {"alpha": 0.3, "deadzone": 0.003, "window": 5},
+    "rls": {"forgetting": 0.98, "deadzone": 0.003, "window": 5},
+    "kalman": {"process_var": 1e-2, "meas_var": 10.0, "deadzone": 0.003, "window": 5},
     "fixed": {},
 }
 
