@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.errors import ShapeError
 
-__all__ = ["arc_length", "resample", "resample_unchecked", "rms_distance"]
+__all__ = ["arc_length", "resample", "resample_unchecked", "rms_distance", "world_to_camera"]
 
 
 def arc_length(points: ArrayLike) -> NDArray[np.float64]:
@@ -54,3 +54,10 @@ def rms_distance(a: ArrayLike, b: ArrayLike) -> float:
     if a.shape != b.shape:
         raise ShapeError(f"polylines must have the same shape, got {a.shape} and {b.shape}")
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
+
+
+def world_to_camera(points: ArrayLike, T_world_cam: ArrayLike) -> NDArray[np.float64]:
+    """Express world points (N, 3, m) in the frame of a camera with pose ``T_world_cam`` (4x4)."""
+    P = np.asarray(points, dtype=np.float64)
+    T = np.asarray(T_world_cam, dtype=np.float64)
+    return (P - T[:3, 3]) @ T[:3, :3]

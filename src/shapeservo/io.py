@@ -50,6 +50,15 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def figure_bytes(fig: Any, fmt: str = "png", dpi: int = 120, **savefig_kw: Any) -> bytes:
+    """A matplotlib figure encoded in memory (``fmt``: png, pdf, svg, ...)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, dpi=dpi, **savefig_kw)
+    return buf.getvalue()
+
+
 def to_json(obj: Any) -> str:
     """Serialise ``obj`` to JSON, converting numpy scalars and arrays."""
     return json.dumps(obj, indent=2, default=_default, allow_nan=True)

@@ -33,7 +33,7 @@ from shapeservo.control.smc import IntegralSMC
 from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.estimation import explore_jacobian
 from shapeservo.features import FeatureMap
-from shapeservo.geometry import resample, rms_distance
+from shapeservo.geometry import resample, rms_distance, world_to_camera
 from shapeservo.lyapunov import LyapunovMonitor
 
 __all__ = [
@@ -204,12 +204,6 @@ class ImagePerception:
         return Measurement(np.asarray(res.points, dtype=np.float64), status, float(res.confidence))
 
 
-def _to_camera(
-    points_world: NDArray[np.float64], T_world_cam: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    return (points_world - T_world_cam[:3, 3]) @ T_world_cam[:3, :3]
-
-
 class PerfectPerception3D:
     """Ground-truth 3-D centreline in the camera frame (m): the 3-D variant's upper bound."""
 
@@ -219,7 +213,7 @@ class PerfectPerception3D:
         self.camera, self.n_points = camera, n_points
 
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
-        c3 = _to_camera(world.centreline_3d(), world.camera_pose(self.camera))
+        c3 = world_to_camera(world.centreline_3d(), world.camera_pose(self.camera))
         return Measurement(
             resample(c3, self.n_points),
             centreline_px=resample(world.centreline_px(self.camera), self.n_points),
@@ -322,25 +316,29 @@ def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
     return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
 
 
-def _valid_features(
+def _next_valid(
     world: Any,
     perceiver: Perceiver,
-    features: FeatureMap,
     cfg: LoopConfig,
     dt: float,
+    keep_frame: bool = False,
     retries: int = 10,
-) -> NDArray[np.float64]:
-    """Features of the next valid frame, holding the arm still while waiting."""
+) -> tuple[NDArray[np.uint8] | None, Measurement]:
+    """The next frame with a usable centreline, holding the arm still between tries.
+
+    Returns the frame (rendered when the perceiver needs it or ``keep_frame``) and its
+    measurement; raises :class:`ShapeServoError` after ``retries`` unusable frames.
+    """
     needs_frame = bool(getattr(perceiver, "needs_frame", True))
     q = world.velocity_limits()[0].size
-    status = ""
-    for _ in range(retries):
-        m = perceiver(world.render(cfg.camera) if needs_frame else None, world)
+    for k in range(retries):
+        if k:
+            world.step(np.zeros(q), dt)
+        frame = world.render(cfg.camera) if (needs_frame or keep_frame) else None
+        m = perceiver(frame if needs_frame else None, world)
         if m.centreline is not None:
-            return features(m.centreline)
-        status = m.status
-        world.step(np.zeros(q), dt)
-    raise ShapeServoError(f"perception failed {retries} frames in a row: {status}")
+            return frame, m
+    raise ShapeServoError(f"perception failed {retries} frames in a row: {m.status}")
 
 
 def initial_jacobian(
@@ -369,10 +367,10 @@ def initial_jacobian(
     def measure() -> NDArray[np.float64]:
         if cfg.explore_settle > 0:
             apply(np.zeros(q), cfg.explore_settle)
-        samples = [_valid_features(world, perceiver, features, cfg, dt)]
+        samples = [features(_next_valid(world, perceiver, cfg, dt)[1].centreline)]
         for _ in range(int(cfg.explore_frames) - 1):
             world.step(np.zeros(q), dt)
-            samples.append(_valid_features(world, perceiver, features, cfg, dt))
+            samples.append(features(_next_valid(world, perceiver, cfg, dt)[1].centreline))
         return np.mean(samples, axis=0)
 
     J0 = explore_jacobian(
@@ -495,17 +493,8 @@ def run_episode(
     wall_explore = time.perf_counter() - t_explore0
 
     # ------------------------------------------------------------------ start
-    frame = render()
+    frame, m = _next_valid(world, perceiver, cfg, dt, keep_frame=bool(cfg.frame_every))
     start_image = frame
-    m = perceiver(frame if needs_frame else None, world)
-    for _ in range(10):
-        if m.centreline is not None:
-            break
-        world.step(np.zeros(u_min.size), dt)
-        frame = render()
-        m = perceiver(frame if needs_frame else None, world)
-    if m.centreline is None:
-        raise ShapeServoError(f"perception failed on the first frames: {m.status}")
     s0 = features(m.centreline)
     controller.reset(s0, s_d, J0)
     start_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels

@@ -29,7 +29,6 @@ step_time_us_median / _p99
 
 from __future__ import annotations
 
-import io
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -37,6 +36,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+
+from shapeservo.io import figure_bytes
 
 __all__ = [
     "SATURATION_TOL",
@@ -260,9 +261,7 @@ def table_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
 
 # -------------------------------------------------------------------------------- plots
 def _png(fig: Any) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
-    return buf.getvalue()
+    return figure_bytes(fig, bbox_inches="tight")
 
 
 def plot_success_vs_time(

@@ -25,6 +25,7 @@ from shapeservo.control import make_controller
 from shapeservo.errors import ShapeServoError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.features import make_features
+from shapeservo.geometry import world_to_camera
 from shapeservo.loop import (
     DepthPerception,
     Episode,
@@ -133,7 +134,7 @@ def run_configured(
                 return None
             T = w.camera_pose(cam)
             if config.loop.perfect_perception:
-                return (np.asarray(target.centreline_3d) - T[:3, 3]) @ T[:3, :3]
+                return world_to_camera(target.centreline_3d, T)
             with CableWorld(target_cfg) as twin:
                 twin.reset()
                 twin.set_camera_pose(cam, T)

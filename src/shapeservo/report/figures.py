@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -11,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from shapeservo.io import atomic_write_bytes
+from shapeservo.io import atomic_write_bytes, figure_bytes
 from shapeservo.saturation import ErfSaturation, HardClip, TanhSaturation
 
 __all__ = ["saturation_figure"]
@@ -56,7 +55,6 @@ def saturation_figure(out: Path, u_max: float = 5.0, u_min: float = -6.0) -> Pat
     ax2.set_title("u = g(v)")
     ax2.grid(alpha=0.3)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format=out.suffix.lstrip(".") or "png", dpi=120)
+    data = figure_bytes(fig, out.suffix.lstrip(".") or "png", dpi=120)
     plt.close(fig)
-    return atomic_write_bytes(out, buf.getvalue())
+    return atomic_write_bytes(out, data)

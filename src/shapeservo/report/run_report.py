@@ -6,7 +6,6 @@ half-written result.
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-from shapeservo.io import atomic_write_bytes, atomic_write_text, write_json
+from shapeservo.io import atomic_write_bytes, atomic_write_text, figure_bytes, write_json
 from shapeservo.loop import Episode
 
 __all__ = ["draw_centrelines", "format_summary", "write_run_report"]
@@ -29,10 +28,9 @@ CURRENT_RGB = (40, 220, 40)
 
 
 def _save(fig: Any, path: Path) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    data = figure_bytes(fig, dpi=110)
     plt.close(fig)
-    return atomic_write_bytes(path, buf.getvalue())
+    return atomic_write_bytes(path, data)
 
 
 def draw_centrelines(

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_matrix
+from shapeservo.geometry import world_to_camera
 
 
 def intrinsics(width: int, height: int, fovy_deg: float) -> NDArray[np.float64]:
@@ -51,7 +52,7 @@ def project(
     P = as_matrix(points, "points", shape=(None, 3))
     Km = as_matrix(K, "K", shape=(3, 3))
     T = as_matrix(T_world_cam, "T_world_cam", shape=(4, 4))
-    Pc = (P - T[:3, 3]) @ T[:3, :3]
+    Pc = world_to_camera(P, T)
     z = Pc[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = (Pc @ Km.T)[:, :2] / z[:, None]

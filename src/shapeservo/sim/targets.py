@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_matrix, as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, ShapeServoError
+from shapeservo.geometry import rms_distance
 from shapeservo.io import atomic_write_bytes, write_json
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.world import CableWorld
@@ -78,8 +79,7 @@ class Target:
 def rms_px(a: ArrayLike, b: ArrayLike) -> float:
     """RMS Euclidean distance (px) between two corresponding point sets (N x 2)."""
     A = as_matrix(a, "a", shape=(None, 2))
-    B = as_matrix(b, "b", shape=A.shape)
-    return float(np.sqrt(np.mean(np.sum((A - B) ** 2, axis=1))))
+    return rms_distance(A, as_matrix(b, "b", shape=A.shape))
 
 
 def inside_image(px: ArrayLike, width: int, height: int, margin: float = 0.0) -> bool:
