@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from shapeservo._validate import check_positive
 from shapeservo.control.base import ControllerConfig, JacobianController, check_p_le_q
+from shapeservo.errors import ConfigError
 from shapeservo.estimation.base import JacobianEstimator
 from shapeservo.robust import adaptive_gain_step, phi
 
@@ -74,7 +75,7 @@ class SMCConfig(ControllerConfig):
             check_positive(getattr(self, name), name, allow_zero=True)
         check_positive(self.eps1, "eps1")
         if self.eta1_0 > self.eta1_max:
-            raise ValueError(f"eta1_0 = {self.eta1_0} exceeds eta1_max = {self.eta1_max}")
+            raise ConfigError(f"eta1_0 = {self.eta1_0} exceeds eta1_max = {self.eta1_max}")
         if self.chattering_number > 1.0:
             warnings.warn(
                 f"dt (k1 + eta1_max / eps1) = {self.chattering_number:.3g} > 1: the discrete "
