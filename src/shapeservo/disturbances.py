@@ -80,6 +80,11 @@ class DisturbedPerception:
         self.rng = np.random.default_rng(disturbance.seed)
         self._queue: deque[Measurement] = deque()
 
+    def roi(self) -> tuple[int, int, int, int] | None:
+        """The inner perceiver's region of interest for the next frame (``None``: all)."""
+        roi_of = getattr(self.inner, "roi", None)
+        return roi_of() if roi_of is not None else None
+
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
         self._queue.append(self.inner(frame, world))
         if len(self._queue) <= self.d.delay_frames:

@@ -17,6 +17,7 @@ Safe behaviour, in order of precedence:
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -33,7 +34,7 @@ from shapeservo.control.smc import IntegralSMC
 from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.estimation import explore_jacobian
 from shapeservo.features import FeatureMap
-from shapeservo.geometry import resample, rms_distance, world_to_camera
+from shapeservo.geometry import black_outside, resample, rms_distance, world_to_camera
 from shapeservo.lyapunov import LyapunovMonitor
 
 __all__ = [
@@ -184,15 +185,40 @@ class ImagePerception:
     A result is used when its status is ``ok`` or ``gap`` (a short occluded stretch bridged
     smoothly between the visible pieces); ``low_confidence``, ``no_object``,
     ``several_objects`` and ``bad_input`` hold the arm.
+
+    The next frame only needs the neighbourhood of the cable: :meth:`roi` is the bounding
+    box of the last usable centreline grown by ``roi_margin_px`` (``0``: always the whole
+    frame), and the loop renders (and perception looks at) only that rectangle. After an
+    unusable frame the whole frame is looked at again.
     """
 
     needs_frame = True
     usable = frozenset({"ok", "gap"})
 
-    def __init__(self, n_points: int = 32, start_hint: NDArray[np.float64] | None = None) -> None:
+    def __init__(
+        self,
+        n_points: int = 32,
+        start_hint: NDArray[np.float64] | None = None,
+        roi_margin_px: float = 48.0,
+    ) -> None:
         from shapeservo.perception import CentrelineTracker
 
+        check_positive(roi_margin_px, "roi_margin_px", allow_zero=True)
         self.tracker = CentrelineTracker(n_points=n_points, start_hint=start_hint)
+        self.roi_margin_px = float(roi_margin_px)
+
+    def roi(self) -> tuple[int, int, int, int] | None:
+        """``(x0, y0, x1, y1)`` (px) the next frame needs, or ``None`` for the whole frame."""
+        last = self.tracker.last
+        if self.roi_margin_px <= 0 or last is None or not last.has_points:
+            return None
+        status = last.status.name.lower() if hasattr(last.status, "name") else str(last.status)
+        if status not in self.usable:
+            return None
+        pts = np.asarray(last.points)
+        lo = np.floor(pts.min(axis=0) - self.roi_margin_px).astype(int)
+        hi = np.ceil(pts.max(axis=0) + self.roi_margin_px).astype(int) + 1
+        return int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])
 
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
         if frame is None:
@@ -316,6 +342,34 @@ def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
     return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
 
 
+def _takes_roi(world: Any) -> bool:
+    """Whether ``world.render`` accepts ``roi=`` (renders only a region of interest)."""
+    try:
+        return "roi" in inspect.signature(world.render).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def _grab(
+    world: Any, perceiver: Perceiver, camera: int | str, keep: bool
+) -> tuple[NDArray[np.uint8] | None, NDArray[np.uint8] | None]:
+    """Render what this period needs: ``(whole frame or None, what perception sees or None)``.
+
+    Perception sees only its region of interest (``perceiver.roi()``, black elsewhere), so it
+    computes the same whether or not the whole frame is also rendered for the report
+    (``keep``); without ``keep`` only that rectangle is rasterised when the world can.
+    """
+    needs = bool(getattr(perceiver, "needs_frame", True))
+    if not (needs or keep):
+        return None, None
+    roi_of = getattr(perceiver, "roi", None)
+    roi = roi_of() if (needs and roi_of is not None) else None
+    if not keep and roi is not None and _takes_roi(world):
+        return None, world.render(camera, roi=roi)
+    full = world.render(camera)
+    return (full if keep else None), (black_outside(full, roi) if needs else None)
+
+
 def _next_valid(
     world: Any,
     perceiver: Perceiver,
@@ -326,16 +380,15 @@ def _next_valid(
 ) -> tuple[NDArray[np.uint8] | None, Measurement]:
     """The next frame with a usable centreline, holding the arm still between tries.
 
-    Returns the frame (rendered when the perceiver needs it or ``keep_frame``) and its
-    measurement; raises :class:`ShapeServoError` after ``retries`` unusable frames.
+    Returns the whole frame (rendered only when ``keep_frame``) and its measurement; raises
+    :class:`ShapeServoError` after ``retries`` unusable frames.
     """
-    needs_frame = bool(getattr(perceiver, "needs_frame", True))
     q = world.velocity_limits()[0].size
     for k in range(retries):
         if k:
             world.step(np.zeros(q), dt)
-        frame = world.render(cfg.camera) if (needs_frame or keep_frame) else None
-        m = perceiver(frame if needs_frame else None, world)
+        frame, seen = _grab(world, perceiver, cfg.camera, keep_frame)
+        m = perceiver(seen, world)
         if m.centreline is not None:
             return frame, m
     raise ShapeServoError(f"perception failed {retries} frames in a row: {m.status}")
@@ -478,9 +531,6 @@ def run_episode(
     q_lim = world.position_limits() if hasattr(world, "position_limits") else None
     pending = sorted(events, key=lambda e: e[0])
 
-    def render() -> NDArray[np.uint8] | None:
-        return world.render(cam) if (needs_frame or cfg.frame_every) else None
-
     # ------------------------------------------------------------ initial estimate
     t_explore0 = time.perf_counter()
     explore_s = 0.0
@@ -535,9 +585,10 @@ def run_episode(
                 controller.set_target(s_d)
         t0 = pc()
         if k > 0:
-            frame = render()
+            keep = bool(cfg.frame_every) and k % cfg.frame_every == 0
+            frame, seen = _grab(world, perceiver, cam, keep)
         t1 = pc()
-        m = perceiver(frame if needs_frame else None, world) if k > 0 else m
+        m = perceiver(seen, world) if k > 0 else m
         t2 = pc()
         s = features(m.centreline) if m.centreline is not None else None
         if s is not None and alpha < 1.0:
@@ -640,7 +691,7 @@ def run_episode(
             stopped_by = "watchdog"
             break
     wall = time.perf_counter() - wall0
-    final_image = world.render(cam) if (needs_frame or cfg.frame_every) else None
+    final_image = world.render(cam) if cfg.frame_every else None
     final_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels
     log = pd.DataFrame(rows)
     lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None

@@ -228,3 +228,22 @@ def test_several_cameras_and_camera_errors() -> None:
             w.centreline_px(2)
     with pytest.raises(SimulationError, match="closed"):
         w.step(np.zeros(6))
+
+
+def test_reach_shortcut_is_exact(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Skipping the per-substep reach check where it cannot trip changes nothing: the same
+    commands give bit-identical states with the check forced on every substep."""
+    from shapeservo.sim import world as world_mod
+
+    rng = np.random.default_rng(3)
+    cmds = [rng.uniform(-0.1, 0.1, size=6) for _ in range(40)]
+
+    def run() -> np.ndarray:
+        with CableWorld() as w:
+            for u in cmds:
+                w.step(u)
+            return np.concatenate([w.q, w.centreline_3d().ravel()])
+
+    fast = run()
+    monkeypatch.setattr(world_mod, "_ARM_REACH", 1e9)  # the bound never clears: always check
+    np.testing.assert_array_equal(fast, run())

@@ -24,10 +24,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
+from shapeservo.geometry import ROI
 from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import UR5E
 from shapeservo.sim import camera as cam
 from shapeservo.sim.config import CameraMoveConfig, WorldConfig
+from shapeservo.sim.render import FrameRenderer
 from shapeservo.sim.rotations import matrix_to_quat, rotvec_deg_to_matrix
 from shapeservo.sim.scene import CABLE_PREFIX, SceneInfo, build_scene, resample_polyline
 
@@ -35,10 +37,15 @@ from shapeservo.sim.scene import CABLE_PREFIX, SceneInfo, build_scene, resample_
 MAX_CABLE_SPEED = 500.0
 
 
-def _close_renderers(renderers: dict[tuple[int, int], mujoco.Renderer]) -> None:
+def _close_renderers(renderers: dict[tuple[int, int], FrameRenderer]) -> None:
     for r in renderers.values():
         r.close()
     renderers.clear()
+
+
+#: Upper bound (m) on the distance from any arm joint axis to the flange: the sum of the
+#: UR5e's link lengths and offsets (the tool point adds ``tool_length``).
+_ARM_REACH = float(sum(abs(v) for v in UR5E.a) + sum(abs(v) for v in UR5E.d))
 
 
 def _tool_position(q: NDArray[np.float64], tool_length: float) -> NDArray[np.float64]:
@@ -126,7 +133,7 @@ class CableWorld:
         self._u_max = np.array(config.u_max)
         self._q_min = np.array(config.q_min)
         self._q_max = np.array(config.q_max)
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._renderers: dict[tuple[int, int], FrameRenderer] = {}
         # Free GL contexts before interpreter teardown even if close() is never called.
         self._finalizer = weakref.finalize(self, _close_renderers, self._renderers)
         self._closed = False
@@ -354,12 +361,24 @@ class CableWorld:
         q = d.qpos[qa].copy()
         drifting = self._active and self._drift is not None
         t0 = self._time
+        # Exact shortcuts: q moves on a straight line, so when its end point is inside the
+        # position limits no substep leaves them; and the tool moves at most
+        # sum_i |u_i| * duration * _ARM_REACH, so far enough inside the reach guard no
+        # substep can trip it. Either way the per-substep checks below would pass.
+        q_end = q + u * duration
+        check_limits = bool(np.any(q_end < self._q_min) or np.any(q_end > self._q_max))
+        check_reach = self._post is not None and (
+            drifting
+            or float(np.linalg.norm(_tool_position(q, self.config.tool_length) - self._post))
+            + float(np.abs(u).sum()) * duration * (_ARM_REACH + self.config.tool_length)
+            >= self._max_reach
+        )
         for i in range(n):
             q_next = q + u * h
-            if np.any(q_next < self._q_min) or np.any(q_next > self._q_max):
+            if check_limits and (np.any(q_next < self._q_min) or np.any(q_next > self._q_max)):
                 q_next = np.clip(q_next, self._q_min, self._q_max)
                 self.n_position_limited += 1
-            if self._post is not None and not self._reach_ok(q, q_next):
+            if check_reach and not self._reach_ok(q, q_next):
                 q_next = q
                 self.n_reach_limited += 1
             v = (q_next - q) / h
@@ -615,42 +634,40 @@ class CableWorld:
         c = self.config.cameras[self.camera_index(camera)]
         return c.width, c.height
 
-    def _renderer(self, camera: int | str) -> tuple[mujoco.Renderer, int]:
+    def _renderer(self, camera: int | str) -> tuple[FrameRenderer, int, tuple[int, int]]:
         self._check_open()
         c = self.config.cameras[self.camera_index(camera)]
-        key = (c.width, c.height)
-        if key not in self._renderers:
+        if not self._renderers:
+            w = max(cc.width for cc in self.config.cameras)
+            h = max(cc.height for cc in self.config.cameras)
             try:
-                r = mujoco.Renderer(self.model, height=c.height, width=c.width)
+                r = FrameRenderer(self.model, w, h)
             except (mujoco.FatalError, RuntimeError, ImportError) as exc:
                 raise SimulationError(
                     "cannot create an offscreen renderer; set MUJOCO_GL=egl (or osmesa) before "
                     f"mujoco is first imported (import shapeservo.sim first): {exc}"
                 ) from exc
-            if not self._renderers:
-                # Runs before mujoco.egl's own exit hook (LIFO), so the contexts are freed
-                # while the EGL display is still alive.
-                atexit.register(_close_renderers, self._renderers)
-            self._renderers[key] = r
-        return self._renderers[key], self._cam_ids[c.name]
+            # Runs before mujoco.egl's own exit hook (LIFO), so the contexts are freed
+            # while the EGL display is still alive.
+            atexit.register(_close_renderers, self._renderers)
+            self._renderers[(w, h)] = r
+        return next(iter(self._renderers.values())), self._cam_ids[c.name], (c.width, c.height)
 
-    def render(self, camera: int | str = 0) -> NDArray[np.uint8]:
-        """Colour image of ``camera``, shape (H, W, 3), RGB uint8 (a new array)."""
-        r, cid = self._renderer(camera)
-        r.disable_depth_rendering()
-        r.update_scene(self.data, camera=cid)
-        return np.asarray(r.render(), dtype=np.uint8).copy()
+    def render(self, camera: int | str = 0, roi: ROI | None = None) -> NDArray[np.uint8]:
+        """Colour image of ``camera``, shape (H, W, 3), RGB uint8 (a new array).
 
-    def render_depth(self, camera: int | str = 0) -> NDArray[np.float32]:
-        """Depth image of ``camera``, shape (H, W), float32, metres along the optical axis."""
-        r, cid = self._renderer(camera)
-        r.enable_depth_rendering()
-        try:
-            r.update_scene(self.data, camera=cid)
-            depth = np.asarray(r.render(), dtype=np.float32).copy()
-        finally:
-            r.disable_depth_rendering()
-        return depth
+        ``roi = (x0, y0, x1, y1)`` (px) rasterises only columns ``x0 <= x < x1`` and rows
+        ``y0 <= y < y1`` (the same pixels as the whole frame there); the rest is black.
+        Much cheaper when perception only needs the neighbourhood of the cable.
+        """
+        r, cid, size = self._renderer(camera)
+        return r.rgb(self.data, cid, size, roi)
+
+    def render_depth(self, camera: int | str = 0, roi: ROI | None = None) -> NDArray[np.float32]:
+        """Depth image of ``camera``, shape (H, W), float32, metres along the optical axis
+        (0 outside ``roi`` when one is given, see :meth:`render`)."""
+        r, cid, size = self._renderer(camera)
+        return r.depth(self.data, cid, size, roi)
 
     # -------------------------------------------------------------- lifecycle
     def _check_open(self) -> None:
