@@ -4,7 +4,7 @@ Subcommands::
 
     shapeservo run        one closed-loop episode on the default scene, with a report
     shapeservo figure     figures of the method (``saturation``: the paper's Fig. 1)
-    shapeservo perf       micro-benchmarks: ``control``, ``world``, ``perception``
+    shapeservo perf       micro-benchmarks: ``control``, ``world``, ``perception``, ``episode``
     shapeservo bench      controllers side by side over many targets
 """
 
@@ -34,6 +34,12 @@ def _perf(args: argparse.Namespace) -> int:
         from shapeservo.perception.perf import perf_perception
 
         runners["perception"] = perf_perception
+    elif args.what == "episode":
+        from shapeservo.experiments.bench import parse_seeds
+        from shapeservo.experiments.episode_perf import perf_episode
+
+        perf_episode(parse_seeds(args.seeds), json_path=json_path)
+        return 0
     runners[args.what](json_path=json_path)
     return 0
 
@@ -57,8 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     fig.set_defaults(func=_figure)
 
     perf = sub.add_parser("perf", help="micro-benchmarks (print a table, optionally write JSON)")
-    perf.add_argument("what", choices=["control", "world", "perception"])
+    perf.add_argument("what", choices=["control", "world", "perception", "episode"])
     perf.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
 
     try:

@@ -497,7 +497,7 @@ def run_episode(
     ``eta1``, ``eta2``, ``saturated``, ``violation``; vectors as ``s_i``, ``s_d_i``,
     ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``;
     stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
-    ``ms_physics``.
+    ``ms_physics``, ``ms_log`` (building this row).
     """
     cfg = config or LoopConfig()
     n = int(cfg.n_points)
@@ -674,6 +674,7 @@ def run_episode(
             ("q", q_now),
         ):
             row.update(_columns(name, np.asarray(vec, dtype=np.float64)))
+        row["ms_log"] = 1e3 * (pc() - t5)
         rows.append(row)
         if cfg.frame_every and frame is not None and k % cfg.frame_every == 0:
             frames.append((t, frame, m.pixels))
@@ -765,7 +766,14 @@ def _summarise(
         "step_time_us_p99": float(1e3 * ctl_ms.quantile(0.99)) if len(ctl_ms) else math.nan,
         "ms_per_step_median": {
             k[3:]: float(log[k].median())
-            for k in ("ms_render", "ms_perceive", "ms_features", "ms_control", "ms_physics")
+            for k in (
+                "ms_render",
+                "ms_perceive",
+                "ms_features",
+                "ms_control",
+                "ms_physics",
+                "ms_log",
+            )
         },
         "lyapunov_bound_holds": None if lyap is None else bool(lyap.holds),
     }
