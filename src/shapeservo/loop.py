@@ -40,12 +40,14 @@ from shapeservo.lyapunov import LyapunovMonitor
 __all__ = [
     "DepthPerception",
     "Episode",
+    "Explored",
     "ImagePerception",
     "LoopConfig",
     "Measurement",
     "Perceiver",
     "PerfectPerception",
     "PerfectPerception3D",
+    "explore",
     "initial_jacobian",
     "limit_position",
     "run_episode",
@@ -434,6 +436,57 @@ def initial_jacobian(
     return J0
 
 
+@dataclass(frozen=True)
+class Explored:
+    """The outcome of the exploratory moves, enough to start an episode without them.
+
+    Attributes
+    ----------
+    J0 : ndarray (p, q)
+        Initial Jacobian estimate (feature units per rad).
+    sim_s : float
+        Simulated (or real) time the exploration took, s.
+    wall_s : float
+        Wall time it took, s.
+    world_state : object or None
+        ``world.snapshot()`` after the exploration (``None`` when the world has none).
+    perceiver : Perceiver
+        The perceiver as the exploration left it (its tracker has seen the last frame).
+    """
+
+    J0: NDArray[np.float64]
+    sim_s: float
+    wall_s: float
+    world_state: Any = field(default=None, repr=False)
+    perceiver: Any = field(default=None, repr=False)
+
+
+def explore(
+    world: Any,
+    perceiver: Perceiver,
+    features: FeatureMap,
+    u_min: NDArray[np.float64],
+    u_max: NDArray[np.float64],
+    config: LoopConfig | None = None,
+    dt: float = 1.0 / 30.0,
+) -> Explored:
+    """Run :func:`initial_jacobian` and keep what an episode needs to start from it.
+
+    The world's state afterwards is kept when it offers ``snapshot()``, so that the same
+    exploration can start other episodes (e.g. other controllers on the same target).
+    """
+    t_world0, t_wall0 = world.time, time.perf_counter()
+    J0 = initial_jacobian(world, perceiver, features, u_min, u_max, config, dt)
+    snap = world.snapshot() if hasattr(world, "snapshot") else None
+    return Explored(
+        J0=J0,
+        sim_s=float(world.time - t_world0),
+        wall_s=time.perf_counter() - t_wall0,
+        world_state=snap,
+        perceiver=perceiver,
+    )
+
+
 def run_episode(
     world: Any,
     target_px: NDArray[np.float64],
@@ -448,6 +501,7 @@ def run_episode(
     disturbance: Any = None,
     events: Sequence[tuple[float, Callable[[Any], Any]]] = (),
     target_measured: NDArray[np.float64] | None = None,
+    explored: Explored | None = None,
 ) -> Episode:
     """Servo the cable from its current shape to ``target_px``; return the logged episode.
 
@@ -485,6 +539,10 @@ def run_episode(
     target_measured : ndarray (N, 3), optional
         The target in the perceiver's space when it is not pixels (3-D perception: m,
         camera frame); the features of the target are computed from it.
+    explored : Explored, optional
+        Start from this exploration (the world and ``perceiver`` already in the state it
+        left them, see :func:`explore`) instead of exploring; its ``J0`` is used and its
+        times are reported. Ignored when ``J0`` is given.
 
     Returns
     -------
@@ -532,15 +590,13 @@ def run_episode(
     pending = sorted(events, key=lambda e: e[0])
 
     # ------------------------------------------------------------ initial estimate
-    t_explore0 = time.perf_counter()
-    explore_s = 0.0
+    explore_s = wall_explore = 0.0
     if J0 is None:
-        if not cfg.explore:
-            raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
-        t_world0 = world.time
-        J0 = initial_jacobian(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
-        explore_s = world.time - t_world0
-    wall_explore = time.perf_counter() - t_explore0
+        if explored is None:
+            if not cfg.explore:
+                raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
+            explored = explore(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
+        J0, explore_s, wall_explore = explored.J0, explored.sim_s, explored.wall_s
 
     # ------------------------------------------------------------------ start
     frame, m = _next_valid(world, perceiver, cfg, dt, keep_frame=bool(cfg.frame_every))

@@ -247,3 +247,26 @@ def test_reach_shortcut_is_exact(monkeypatch: pytest.MonkeyPatch) -> None:
     fast = run()
     monkeypatch.setattr(world_mod, "_ARM_REACH", 1e9)  # the bound never clears: always check
     np.testing.assert_array_equal(fast, run())
+
+
+def test_snapshot_restore_continues_bit_identically() -> None:
+    import pickle
+
+    rng = np.random.default_rng(1)
+    cmds = [rng.uniform(-0.05, 0.05, 6) for _ in range(30)]
+    with CableWorld() as a:
+        for u in cmds[:15]:
+            a.step(u)
+        snap = pickle.loads(pickle.dumps(a.snapshot()))
+        for u in cmds[15:]:
+            a.step(u)
+        ref = (a.q, a.centreline_3d(), a.render(0), a.time)
+    with CableWorld() as b:
+        b.step(np.full(6, 0.05))
+        b.restore(snap)
+        for u in cmds[15:]:
+            b.step(u)
+        assert np.array_equal(ref[0], b.q) and np.array_equal(ref[1], b.centreline_3d())
+        assert np.array_equal(ref[2], b.render(0)) and ref[3] == b.time
+    with CableWorld(WorldConfig(timestep=1 / 300)) as c, pytest.raises(ConfigError):
+        c.restore(snap)

@@ -55,6 +55,7 @@ from shapeservo.experiments.config import (
     DEFAULT_ESTIMATOR_PARAMS,
     RunConfig,
 )
+from shapeservo.experiments.explore_cache import ExploreCache
 from shapeservo.io import atomic_write_bytes, atomic_write_text, format_table, write_json
 
 __all__ = [
@@ -95,6 +96,7 @@ BENCH_ESTIMATORS: Mapping[str, str] = MappingProxyType(
 TIMING_FIELDS = (
     "wall_s",
     "explore_wall_s",
+    "explore_cached",
     "step_time_us_median",
     "step_time_us_p99",
     "ms_per_step_median",
@@ -193,6 +195,10 @@ class BenchConfig:
         ``none``: records only.
     timing_steps : int
         Steps of the side-by-side SMC / MPC micro-benchmark (0 skips it).
+    explore_cache : bool
+        Explore once per target and seed and start every controller's episode from it
+        (``DIR/explore/``, see :mod:`shapeservo.experiments.explore_cache`); the episodes are
+        bit-identical to exploring in each.
     """
 
     n_targets: int = 100
@@ -205,6 +211,7 @@ class BenchConfig:
     )
     episode_logs: str = "csv"
     timing_steps: int = 2000
+    explore_cache: bool = True
 
     def __post_init__(self) -> None:
         n = self.n_targets
@@ -366,6 +373,8 @@ def run_bench_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
 
 
 _WARM: set[tuple[str, str]] = set()
+#: One exploration cache per folder and worker process (its memory outlives an episode).
+_CACHES: dict[str, ExploreCache] = {}
 
 
 def _warm_up(name: str, make: Callable[[], Any], p: int, q: int, dt: float) -> None:
@@ -465,6 +474,9 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
                 "reset_noise > 0 needs run_configured(reset_seed=...); use reset_noise = 0"
             )
         kw["reset_seed"] = int(spec["seed"])
+    folder = spec.get("explore_cache")
+    if folder:
+        kw["explore_cache"] = _CACHES.setdefault(folder, ExploreCache(folder))
     ep, _ = run_configured(cfg, target=target, **kw)
     start_err = rms_distance(ep.start_px, ep.target_px)
     loop = cfg.loop
@@ -487,6 +499,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
             "converge_px": float(loop.converge_px),
             "wall_s": time.perf_counter() - t_wall,
             "explore_wall_s": float(s["explore_wall_s"]),
+            "explore_cached": bool(s.get("explore_cached", False)),
             "ms_per_step_median": dict(s["ms_per_step_median"]),
             "pid": os.getpid(),
             "log": None,
@@ -743,6 +756,9 @@ def run_bench(
     store = EpisodeStore(outp / "episodes.jsonl")
     existing = store.load()
     specs = make_specs(config, targets)
+    if config.explore_cache:
+        for sp in specs:
+            sp["explore_cache"] = str((outp / "explore").resolve())
     wanted = [episode_key(s) for s in specs]
 
     def done(k: EpisodeKey) -> bool:

@@ -109,6 +109,12 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         help="steps of the SMC/MPC step-time micro-benchmark (0: skip)",
     )
     b.add_argument(
+        "--no-explore-cache",
+        action="store_true",
+        help="explore in every episode instead of once per target and seed (same results, "
+        "slower)",
+    )
+    b.add_argument(
         "--retry-failed", action="store_true", help="run again episodes recorded with an error"
     )
     b.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -145,6 +151,7 @@ def bench_command(args: argparse.Namespace) -> int:
         reset_noise=args.reset_noise,
         episode_logs=args.episode_logs,
         timing_steps=args.timing_steps,
+        explore_cache=not args.no_explore_cache,
     )
     run_kw = {
         "executor": args.executor,

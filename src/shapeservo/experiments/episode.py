@@ -22,8 +22,10 @@ from typing import Any
 import numpy as np
 
 from shapeservo.control import make_controller
+from shapeservo.disturbances import DisturbedPerception
 from shapeservo.errors import ShapeServoError
 from shapeservo.experiments.config import RunConfig
+from shapeservo.experiments.explore_cache import ExploreCache, exploration_key
 from shapeservo.features import make_features
 from shapeservo.geometry import world_to_camera
 from shapeservo.loop import (
@@ -32,6 +34,7 @@ from shapeservo.loop import (
     ImagePerception,
     PerfectPerception,
     PerfectPerception3D,
+    explore,
     initial_jacobian,
     run_episode,
 )
@@ -44,6 +47,7 @@ def run_configured(
     target: Any = None,
     progress: Callable[[float, float], None] | None = None,
     reset_seed: int | None = None,
+    explore_cache: ExploreCache | None = None,
 ) -> tuple[Episode, Any]:
     """Run the episode described by ``config``; return it and its target.
 
@@ -58,6 +62,9 @@ def run_configured(
     reset_seed : int, optional
         Seed of the world's start perturbation (``world.reset_noise``); the same seed gives
         the same start.
+    explore_cache : ExploreCache, optional
+        Take the exploration from this cache when it holds it (the episode is then
+        bit-identical to one that explored), else explore and store it there.
     """
     from shapeservo.sim import CableWorld
     from shapeservo.sim.camera import project
@@ -171,20 +178,47 @@ def run_configured(
 
             events.append((sc.camera_move_time, move))
         world.reset(seed=reset_seed)
+        perceiver = perceiver_for()
+        if sc.measurement.active:
+            perceiver = DisturbedPerception(perceiver, sc.measurement)
+        explored, cached = None, False
+        if J0 is None and explore_cache is not None and config.loop.explore:
+            key = exploration_key(
+                world=episode_cfg.to_dict(),
+                loop=config.loop,
+                features=config.features,
+                feature_params=config.feature_params,
+                u_min=ctl.u_min,
+                u_max=ctl.u_max,
+                target_px=target.centreline_px,
+                reset_seed=reset_seed,
+                disturbance=sc.to_dict(),
+            )
+            with explore_cache.locked(key):
+                explored = explore_cache.get(key)
+                if explored is None:
+                    explored = explore(
+                        world, perceiver, fmap, ctl.u_min, ctl.u_max, config.loop, episode_cfg.dt
+                    )
+                    explore_cache.put(key, explored)
+                else:
+                    world.restore(explored.world_state)
+                    perceiver, cached = explored.perceiver, True
         ep = run_episode(
             world,
             target.centreline_px,
             ctl,
             fmap,
             config.loop,
-            perceiver_for(),
+            perceiver,
             target_3d=target.centreline_3d,
             J0=J0,
             progress=progress,
-            disturbance=sc.measurement,
             events=events,
             target_measured=measured_target(world),
+            explored=explored,
         )
+        ep.summary["explore_cached"] = cached
     finally:
         world.close()
     ep.summary["target_seed"] = config.seed

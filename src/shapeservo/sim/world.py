@@ -14,6 +14,8 @@ can hide part of the cable (``WorldConfig.occluders``). ``reset()`` undoes the f
 from __future__ import annotations
 
 import atexit
+import hashlib
+import json
 import weakref
 from types import TracebackType
 from typing import Any, Literal
@@ -46,6 +48,20 @@ def _close_renderers(renderers: dict[tuple[int, int], FrameRenderer]) -> None:
 #: Upper bound (m) on the distance from any arm joint axis to the flange: the sum of the
 #: UR5e's link lengths and offsets (the tool point adds ``tool_length``).
 _ARM_REACH = float(sum(abs(v) for v in UR5E.a) + sum(abs(v) for v in UR5E.d))
+
+
+#: Python-side state that :meth:`CableWorld.snapshot` keeps beside MuJoCo's state.
+_SNAPSHOT_ATTRS = (
+    "_time",
+    "_active",
+    "_next_move",
+    "n_clipped_steps",
+    "clip_counts",
+    "n_position_limited",
+    "n_reach_limited",
+    "n_drift_limited",
+    "n_camera_moves",
+)
 
 
 def _tool_position(q: NDArray[np.float64], tool_length: float) -> NDArray[np.float64]:
@@ -137,6 +153,7 @@ class CableWorld:
         # Free GL contexts before interpreter teardown even if close() is never called.
         self._finalizer = weakref.finalize(self, _close_renderers, self._renderers)
         self._closed = False
+        self._digest: str | None = None
         self._home_state: NDArray[np.float64] | None = None
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._time = 0.0
@@ -260,6 +277,59 @@ class CableWorld:
             self.clip_counts += over
             uv = np.clip(uv, self._u_min, self._u_max)
         self._advance(uv, duration)
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything the simulation's future depends on, as plain picklable values.
+
+        :meth:`restore` of a snapshot into a world of the same configuration continues
+        bit-identically to the world it was taken from (physics state, time, counters,
+        camera poses, the drifting post, the random generator).
+        """
+        self._check_open()
+        state = np.empty(mujoco.mj_stateSize(self.model, self._state_spec))
+        mujoco.mj_getState(self.model, self.data, state, self._state_spec)
+        return {
+            "config_hash": self._config_digest(),
+            "mj_state": state,
+            "cam_pos": self.model.cam_pos.copy(),
+            "cam_quat": self.model.cam_quat.copy(),
+            "rng": self.rng.bit_generator.state,
+            "post": None if self._post is None else self._post.copy(),
+            "py": {
+                k: getattr(self, k).copy()
+                if isinstance(getattr(self, k), np.ndarray)
+                else getattr(self, k)
+                for k in _SNAPSHOT_ATTRS
+            },
+        }
+
+    def _config_digest(self) -> str:
+        if self._digest is None:
+            text = json.dumps(self.config.to_dict(), sort_keys=True, default=str)
+            self._digest = hashlib.sha256(text.encode()).hexdigest()
+        return self._digest
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        """Put the world in the state of :meth:`snapshot` (taken from the same configuration).
+
+        Raises
+        ------
+        ConfigError
+            If the snapshot comes from a world of another configuration.
+        """
+        self._check_open()
+        if snapshot.get("config_hash") != self._config_digest():
+            raise ConfigError("the snapshot was taken from a world of another configuration")
+        m, d = self.model, self.data
+        mujoco.mj_setState(m, d, np.asarray(snapshot["mj_state"]), self._state_spec)
+        m.cam_pos[:] = snapshot["cam_pos"]
+        m.cam_quat[:] = snapshot["cam_quat"]
+        self.rng.bit_generator.state = snapshot["rng"]
+        self._post = None if snapshot["post"] is None else np.array(snapshot["post"])
+        for k, v in snapshot["py"].items():
+            setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
 
     def settle(self, seconds: float) -> None:
         """Hold the arm still for ``seconds`` of simulated time (the cable relaxes)."""
