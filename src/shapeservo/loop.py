@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from shapeservo._validate import check_positive
 from shapeservo.control.base import JacobianController
 from shapeservo.control.smc import IntegralSMC
+from shapeservo.convergence import held
 from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.estimation import explore_jacobian
 from shapeservo.features import FeatureMap
@@ -60,9 +61,15 @@ class LoopConfig:
     duration : float
         Time budget of the servoing phase, s (simulated or real).
     converge_px : float
-        The episode has converged once the RMS centreline error is at most this (px).
+        2-D runs have converged once the RMS centreline error in the image is at most this
+        (px).
+    converge_mm : float
+        3-D runs (features of the 3-D shape, :attr:`FeatureMap.three_d`) have converged once
+        the whole-centreline 3-D RMS error is at most this (mm).
     hold_s : float
-        Stop early after staying converged this long (s); ``0`` runs the whole budget.
+        Converged means under the threshold for this long (s), at an early stop and at the
+        end of the budget alike; the episode stops early once it has held; ``0``: under the
+        threshold at the last step, and the whole budget runs.
     n_points : int
         Points of the resampled centreline used for errors and features.
     camera : int or str
@@ -94,6 +101,7 @@ class LoopConfig:
 
     duration: float = 30.0
     converge_px: float = 2.0
+    converge_mm: float = 5.0
     hold_s: float = 1.0
     n_points: int = 32
     camera: int | str = 0
@@ -112,6 +120,7 @@ class LoopConfig:
     def __post_init__(self) -> None:
         check_positive(self.duration, "loop.duration")
         check_positive(self.converge_px, "loop.converge_px")
+        check_positive(self.converge_mm, "loop.converge_mm")
         check_positive(self.hold_s, "loop.hold_s", allow_zero=True)
         check_positive(self.explore_fraction, "loop.explore_fraction")
         check_positive(self.explore_duration, "loop.explore_duration")
@@ -265,8 +274,10 @@ class Episode:
     log : pandas.DataFrame
         One row per control step (see :func:`run_episode` for the columns).
     summary : dict
-        Scalars: ``converged``, ``final_rms_px``, ``time_to_converge_s``,
-        ``max_limit_violation``, ``saturated_fraction`` and more.
+        Scalars: ``converged`` (under the threshold of ``success_metric``, px or mm, for
+        ``hold_s``), ``final_rms_px``, ``final_rms_mm``, ``within_mm``, ``in_3d`` (what the
+        result means in 3-D, in words), ``time_to_converge_s``, ``max_limit_violation``,
+        ``saturated_fraction`` and more.
     frames : list of (t, image, measured centreline or None)
         Every ``frame_every``-th camera frame.
     start_image, final_image : ndarray or None
@@ -440,7 +451,8 @@ def run_episode(
     Log columns
     -----------
     ``t`` (s), ``rms_px`` (perceived), ``rms_px_true`` / ``rms_mm_true`` (ground truth, NaN
-    without), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
+    without; mm: whole-centreline 3-D RMS error), ``rms_mm`` (perceived, 3-D perception
+    only), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
     ``eta1``, ``eta2``, ``saturated``, ``violation``; vectors as ``s_i``, ``s_d_i``,
     ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``;
     stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
@@ -475,6 +487,9 @@ def run_episode(
         raise ConfigError("the controller's limits are wider than the arm's velocity limits")
     dt = float(controller.dt)
     has_truth = hasattr(world, "centreline_px")
+    # 3-D runs are judged in mm (ground truth when known, else the perceived 3-D centreline)
+    in_mm = bool(getattr(features, "three_d", False))
+    thr = float(cfg.converge_mm if in_mm else cfg.converge_px)
     q_lim = world.position_limits() if hasattr(world, "position_limits") else None
     pending = sorted(events, key=lambda e: e[0])
 
@@ -531,7 +546,8 @@ def run_episode(
             if new_target is not None:
                 px, measured = new_target if isinstance(new_target, tuple) else (new_target,) * 2
                 target_c = resample(np.asarray(px, dtype=np.float64), n)
-                s_d = features(resample(np.asarray(measured, dtype=np.float64), n))
+                target_m = resample(np.asarray(measured, dtype=np.float64), n)
+                s_d = features(target_m)
                 controller.set_target(s_d)
         t0 = pc()
         if k > 0:
@@ -547,13 +563,19 @@ def run_episode(
         # errors at the instant of the frame (before this period's motion)
         seen_px = m.pixels
         rms = rms_distance(seen_px, target_c) if seen_px is not None else math.nan
-        rms_true = rms_mm = math.nan
+        rms_true = rms_mm_true = math.nan
         q_now = world.q
         if has_truth:
             rms_true = rms_distance(resample(world.centreline_px(cam), n), target_c)
             if target_3d is not None:
                 c3 = resample(world.centreline_3d(), n)
-                rms_mm = 1000.0 * rms_distance(c3, resample(target_3d, n))
+                rms_mm_true = 1000.0 * rms_distance(c3, resample(target_3d, n))
+        c_seen = m.centreline
+        rms_mm = (
+            1000.0 * rms_distance(resample(c_seen, n), target_m)
+            if c_seen is not None and c_seen.shape[1] == 3 and target_m.shape[1] == 3
+            else math.nan
+        )
         tc = pc()
         if s is not None:
             out = controller.step(s, u_applied=u_applied)
@@ -591,7 +613,8 @@ def run_episode(
             "t": t,
             "rms_px": rms,
             "rms_px_true": rms_true,
-            "rms_mm_true": rms_mm,
+            "rms_mm": rms_mm,
+            "rms_mm_true": rms_mm_true,
             "status": m.status,
             "valid": s is not None,
             "confidence": m.confidence,
@@ -626,10 +649,10 @@ def run_episode(
         rows.append(row)
         if cfg.frame_every and frame is not None and k % cfg.frame_every == 0:
             frames.append((t, frame, m.pixels))
-        err = rms_true if has_truth else rms
+        err = _judged(in_mm, rms_true, rms, rms_mm_true, rms_mm)
         if progress is not None:
-            progress(t + dt, err)
-        if err <= cfg.converge_px:
+            progress(t + dt, rms_true if has_truth else rms)
+        if err <= thr:
             converged_since = t if converged_since is None else converged_since
             if cfg.hold_s > 0 and t + dt - converged_since >= cfg.hold_s:
                 stopped_by = "converged"
@@ -644,7 +667,7 @@ def run_episode(
     final_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels
     log = pd.DataFrame(rows)
     lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None
-    summary = _summarise(log, cfg, dt, converged_since, stopped_by, wall, lyap)
+    summary = _summarise(log, cfg, dt, stopped_by, wall, lyap, in_mm)
     summary.update(
         {
             "controller": controller.name,
@@ -678,28 +701,72 @@ def run_episode(
     )
 
 
+def _judged(in_mm: bool, px_true: float, px: float, mm_true: float, mm: float) -> float:
+    """The error a run is judged by: mm for 3-D runs, px otherwise; ground truth first."""
+    if in_mm:
+        return mm_true if math.isfinite(mm_true) else mm
+    return px_true if math.isfinite(px_true) else px
+
+
+def _truth_or_seen(log: pd.DataFrame, truth: str, seen: str) -> pd.Series:
+    return log[truth] if log[truth].notna().any() else log[seen]
+
+
+def describe_3d(summary: dict[str, Any], converge_px: float, converge_mm: float) -> str:
+    """In words: what the run's final error means for the cable's shape in 3-D."""
+    px, mm = summary["final_rms_px"], summary["final_rms_mm"]
+    mm_txt = f"{mm:.1f} mm" if math.isfinite(mm) else "an unknown distance"
+    if summary["success_metric"] == "mm":
+        verdict = "matched" if summary["converged"] else "not matched"
+        return (
+            f"3-D run, judged in 3-D: the cable's whole centreline is {mm_txt} RMS from the "
+            f"target shape ({verdict} at <= {converge_mm:g} mm held {summary['hold_s']:g} s); "
+            f"{px:.2f} px in the image"
+        )
+    if not math.isfinite(mm):
+        return (
+            "2-D run: an image match fixes what one camera sees, not the shape along its "
+            "viewing rays; no 3-D ground truth here to say how far the shape is"
+        )
+    if not summary["converged"]:
+        return f"not matched in the image ({px:.2f} px > {converge_px:g} px); {mm_txt} in 3-D"
+    if mm <= converge_mm:
+        return f"matched in the image ({px:.2f} px) and in 3-D ({mm_txt} <= {converge_mm:g} mm)"
+    return (
+        f"matched in the image only: {px:.2f} px, but the cable's whole centreline is "
+        f"{mm_txt} RMS from the target shape in 3-D. One camera's features pin the image, "
+        "not the depth along its viewing rays; servo with --features points3d (depth) or "
+        "--perception stereo (two cameras) for a 3-D match"
+    )
+
+
 def _summarise(
     log: pd.DataFrame,
     cfg: LoopConfig,
     dt: float,
-    converged_since: float | None,
     stopped_by: str,
     wall: float,
     lyap: Any,
+    in_mm: bool = False,
 ) -> dict[str, Any]:
-    err = log["rms_px_true"] if log["rms_px_true"].notna().any() else log["rms_px"]
-    final = float(err.iloc[-1])
-    converged = bool(final <= cfg.converge_px)
+    px = _truth_or_seen(log, "rms_px_true", "rms_px")
+    mm = _truth_or_seen(log, "rms_mm_true", "rms_mm")
+    err, thr = (mm, cfg.converge_mm) if in_mm else (px, cfg.converge_px)
+    converged, since = held(err.to_numpy(), thr, dt, cfg.hold_s)
+    final_mm = float(mm.iloc[-1])
     ok = log["valid"]
     ctl_ms = log.loc[ok, "ms_control"]
-    return {
+    summary = {
         "converged": converged,
-        "final_rms_px": final,
-        "initial_rms_px": float(err.iloc[0]),
-        "final_rms_mm": float(log["rms_mm_true"].iloc[-1]),
-        "time_to_converge_s": float(converged_since)
-        if converged and converged_since is not None
-        else None,
+        "success_metric": "mm" if in_mm else "px",
+        "converge_threshold": float(thr),
+        "hold_s": float(cfg.hold_s),
+        "final_rms_px": float(px.iloc[-1]),
+        "initial_rms_px": float(px.iloc[0]),
+        "final_rms_mm": final_mm,
+        "initial_rms_mm": float(mm.iloc[0]),
+        "within_mm": bool(held(mm.to_numpy(), cfg.converge_mm, dt, cfg.hold_s)[0]),
+        "time_to_converge_s": float(since * dt) if since is not None else None,
         "max_limit_violation": float(log["violation"].max()),
         "saturated_fraction": float(log["saturated"].mean()),
         "steps": len(log),
@@ -718,3 +785,5 @@ def _summarise(
         },
         "lyapunov_bound_holds": None if lyap is None else bool(lyap.holds),
     }
+    summary["in_3d"] = describe_3d(summary, cfg.converge_px, cfg.converge_mm)
+    return summary

@@ -267,3 +267,23 @@ def test_cli_unknown_controller_is_a_clear_error(capsys, tmp_path) -> None:
     err = capsys.readouterr().err
     assert "unknown controller(s) ['pid']" in err and "smc-clip" in err
     assert not (tmp_path / "b").exists()  # failed before touching the disk
+
+
+def test_episode_metrics_honour_the_hold_and_judge_3d_runs_in_mm() -> None:
+    # an excursion to 91 px, then the very last step under 2 px: not a success with a hold
+    err = [30.0, 1.0, 1.0, 1.0, 91.0, 1.5]
+    v = u = np.zeros((len(err), 2))
+    log = fake_log(err, v, u)
+    assert episode_metrics(log, 40.0, 0.1, 2.0)["success"] is True  # no hold: last step
+    m = episode_metrics(log, 40.0, 0.1, 2.0, hold_s=0.3)
+    assert m["success"] is False and m["success_px"] is False
+    assert m["time_to_converge_s"] is None
+    ok = episode_metrics(fake_log([30.0, 1.0, 1.0, 1.0], v[:4], u[:4]), 40.0, 0.1, 2.0, hold_s=0.3)
+    assert ok["success"] is True and ok["time_to_converge_s"] == pytest.approx(0.2)
+    # fake_log's mm error is twice the px error: 2 mm at the end is under 5 mm, 20 px is not 2
+    log3 = fake_log([30.0, 10.0, 1.0, 1.0, 1.0], np.zeros((5, 2)), np.zeros((5, 2)))
+    m3 = episode_metrics(log3, 40.0, 0.1, 0.5, hold_s=0.2, converge_mm=5.0, metric="mm")
+    assert m3["success"] is True and m3["success_mm"] is True and m3["success_px"] is False
+    assert m3["success_metric"] == "mm" and m3["initial_rms_mm"] == pytest.approx(60.0)
+    with pytest.raises(ValueError, match="metric"):
+        episode_metrics(log3, 40.0, 0.1, 0.5, metric="cm")

@@ -56,6 +56,24 @@ def test_converges_with_limits_held(name: str) -> None:
     assert ep.frames and ep.start_image is not None
 
 
+def test_the_hold_is_honoured_when_the_budget_ends() -> None:
+    w = FakeWorld()
+    target = w.shape(Q_GOAL)
+    base = LoopConfig(duration=25.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
+    first = run_episode(w, target, build(w), make_features("bezier3"), base).summary
+    t_in = first["time_to_converge_s"]
+    assert first["converged"] and t_in is not None
+    # the same run, its budget ending 0.5 s after it entered the band: not held 1 s
+    w = FakeWorld()
+    short = LoopConfig(
+        duration=t_in + 0.5, perfect_perception=True, frame_every=0, explore_settle=0.0
+    )
+    s = run_episode(w, target, build(w), make_features("bezier3"), short).summary
+    assert s["final_rms_px"] <= 2.0 and s["stopped_by"] == "time"
+    assert not s["converged"] and s["time_to_converge_s"] is None, s
+    assert s["success_metric"] == "px" and "image" in s["in_3d"]
+
+
 class Flaky:
     """Perfect perception that fails on chosen steps."""
 

@@ -307,8 +307,12 @@ def _base_record(spec: Mapping[str, Any]) -> dict[str, Any]:
 #: Metric fields of a record (null in an error record).
 METRIC_FIELDS = (
     "success",
+    "success_metric",
+    "success_px",
+    "success_mm",
     "initial_rms_px",
     "final_rms_px",
+    "initial_rms_mm",
     "final_rms_mm",
     "time_to_converge_s",
     "overshoot_px",
@@ -468,8 +472,16 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
     ep, _ = run_configured(cfg, target=target, **kw)
     start_err = rms_distance(ep.start_px, ep.target_px)
     loop = cfg.loop
-    m = episode_metrics(ep.log, start_err, float(cfg.world.dt), float(loop.converge_px))
     s = ep.summary
+    m = episode_metrics(
+        ep.log,
+        start_err,
+        float(cfg.world.dt),
+        float(loop.converge_px),
+        hold_s=float(loop.hold_s),
+        converge_mm=float(loop.converge_mm),
+        metric=s.get("success_metric", "px"),
+    )
     rec = _base_record(spec)
     rec.update(m)
     rec.update(
@@ -844,7 +856,9 @@ def _write_summary(
     head = (
         f"# Benchmark summary{' (partial)' if partial else ''}\n\n"
         f"{len(records)} of {summary['n_expected']} episodes, {summary['n_errors']} error(s); "
-        f"success = final RMS error <= {loop.converge_px} px within {loop.duration} s; "
+        f"success = RMS error <= {loop.converge_px} px (2-D runs) or <= {loop.converge_mm} mm "
+        f"in 3-D (3-D runs), held for the last {loop.hold_s} s of a {loop.duration} s budget; "
+        f"'within mm' = <= {loop.converge_mm} mm held, for every run; "
         f"{'perfect' if loop.perfect_perception else 'image'} perception.\n\n"
     )
     foot = ""

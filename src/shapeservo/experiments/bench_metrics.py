@@ -2,14 +2,21 @@
 
 Definitions (also in docs/benchmark.md). ``E_k`` is the ground-truth RMS distance (px) between
 the cable's projected centreline and the target, ``E_0`` before the first command and ``E_k``
-after the ``k``-th control step, at time ``t_k = k dt``; ``thr`` is ``converge_px``.
+after the ``k``-th control step, at time ``t_k = k dt``; ``thr`` is ``converge_px``. ``M_k``
+is the same in 3-D: the whole-centreline RMS distance (mm) to the target shape.
 
 success
-    ``E_final <= thr``: the episode ended (budget spent, or early stop after holding the
-    target ``hold_s``) with the error under the threshold.
+    The run's own criterion (``success_metric``): for 2-D runs ``success_px``, for 3-D runs
+    (3-D features) ``success_mm``.
+success_px
+    The episode ended (budget spent, or early stop) with ``E_k <= thr`` over its last
+    ``hold_s`` (see :mod:`shapeservo.convergence`): a last step that dips under the
+    threshold after an excursion does not count.
+success_mm
+    The same with ``M_k <= converge_mm`` (5 mm), for every run that knows its 3-D error.
 time_to_converge_s
-    Smallest ``t_j`` with ``E_k <= thr`` for every ``k >= j`` (entered the band for good);
-    ``None`` unless successful.
+    Smallest ``t_j`` with the run's error under its threshold for every ``k >= j`` (entered
+    the band for good); ``None`` unless successful.
 overshoot_px
     Largest rise of the error above its running minimum, ``max_k (E_k - min_{j<=k} E_j)``
     (0 for a monotone decrease); ``overshoot_pct`` is the same in % of ``E_0``.
@@ -37,6 +44,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from shapeservo.convergence import held
 from shapeservo.io import figure_bytes
 
 __all__ = [
@@ -61,7 +69,14 @@ def _cols(log: pd.DataFrame, prefix: str) -> NDArray[np.float64]:
 
 
 def episode_metrics(
-    log: pd.DataFrame, start_error_px: float, dt: float, converge_px: float
+    log: pd.DataFrame,
+    start_error_px: float,
+    dt: float,
+    converge_px: float,
+    *,
+    hold_s: float = 0.0,
+    converge_mm: float = 5.0,
+    metric: str = "px",
 ) -> dict[str, Any]:
     """Metrics of one episode from its step log (see the module docstring).
 
@@ -74,23 +89,34 @@ def episode_metrics(
     dt : float
         Control period, s.
     converge_px : float
-        Success threshold, px.
+        Success threshold of 2-D runs, px.
+    hold_s : float
+        Time the error must stay under the threshold at the end, s.
+    converge_mm : float
+        Success threshold in 3-D, mm.
+    metric : {"px", "mm"}
+        Which criterion is the run's ``success`` (``"mm"`` for 3-D runs).
 
     Returns
     -------
     dict
         Flat, JSON-able (``None`` where undefined).
     """
+    if metric not in ("px", "mm"):
+        raise ValueError(f"metric must be 'px' or 'mm', got {metric!r}")
     err = log["rms_px_true"] if log["rms_px_true"].notna().any() else log["rms_px"]
     E = np.concatenate([[float(start_error_px)], err.to_numpy(dtype=np.float64)])
     n = len(log)
     final = float(E[-1])
-    success = bool(np.isfinite(final) and final <= converge_px)
-    ttc: float | None = None
-    if success:
-        above = np.flatnonzero(~(E <= converge_px))
-        j = 0 if above.size == 0 else int(above[-1]) + 1
-        ttc = j * dt
+    mm_col = log["rms_mm_true"]
+    if not mm_col.notna().any() and "rms_mm" in log:
+        mm_col = log["rms_mm"]
+    mm = mm_col.to_numpy(dtype=np.float64)
+    success_px, k_px = held(E[1:], converge_px, dt, hold_s)
+    success_mm, k_mm = held(mm, converge_mm, dt, hold_s)
+    success, k = (success_mm, k_mm) if metric == "mm" else (success_px, k_px)
+    # E has E_0 in front of the log's rows: row k is E_{k+1}, at t_{k+1}
+    ttc: float | None = None if k is None else (k + 1) * dt
     finite = np.where(np.isfinite(E), E, np.inf)
     run_min = np.minimum.accumulate(finite)
     rise = np.where(np.isfinite(E), E - run_min, 0.0)
@@ -104,13 +130,16 @@ def episode_metrics(
     excess = np.maximum(u - hi, lo - u).max(axis=1) if n else np.zeros(0)
     viol = log["violation"].to_numpy(dtype=np.float64)
     per_step = np.maximum(viol, np.maximum(excess, 0.0))
-    mm = log["rms_mm_true"].to_numpy(dtype=np.float64)
     ok = (log["status"] == "ok").to_numpy()
     ctl_us = 1e3 * log.loc[ok, "ms_control"].to_numpy(dtype=np.float64)
     return {
         "success": success,
+        "success_metric": metric,
+        "success_px": success_px,
+        "success_mm": success_mm,
         "initial_rms_px": float(E[0]),
         "final_rms_px": final,
+        "initial_rms_mm": float(mm[0]) if n and np.isfinite(mm[0]) else None,
         "final_rms_mm": float(mm[-1]) if n and np.isfinite(mm[-1]) else None,
         "time_to_converge_s": ttc,
         "overshoot_px": overshoot,
@@ -178,7 +207,9 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
     list of dict
         ``controller``, ``n``, ``n_error``, ``success_rate`` with ``success_ci_low/high``
         (95 % Wilson), ``final_rms_px_mean`` with ``_ci_low/high`` (95 % t) and
-        ``final_rms_px_median``, ``final_rms_mm_mean`` with its interval,
+        ``final_rms_px_median``, ``final_rms_mm_mean`` with its interval and
+        ``final_rms_mm_median``, ``success_mm_rate`` with ``success_mm_ci_low/high`` (under
+        ``converge_mm`` held ``hold_s``, whatever the run's own criterion),
         ``time_to_converge_s_median`` (successful episodes), ``overshoot_px_mean``,
         ``saturated_fraction_mean``, ``chattering_mean``, ``limit_violations_total``,
         ``max_limit_violation``, ``step_time_us_median`` (median over episodes of their
@@ -191,6 +222,8 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
         n = len(recs)
         k = sum(1 for r in ran if r.get("success"))
         lo, hi = wilson_interval(k, n)
+        k_mm = sum(1 for r in ran if r.get("success_mm"))
+        mm_lo, mm_hi_ci = wilson_interval(k_mm, n)
         px = _vals(ran, "final_rms_px")
         mm = _vals(ran, "final_rms_mm")
         px_lo, px_hi = t_interval(px)
@@ -212,6 +245,10 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
                 "final_rms_mm_mean": _mean(mm),
                 "final_rms_mm_ci_low": mm_lo,
                 "final_rms_mm_ci_high": mm_hi,
+                "final_rms_mm_median": _median(mm),
+                "success_mm_rate": k_mm / n if n else None,
+                "success_mm_ci_low": mm_lo,
+                "success_mm_ci_high": mm_hi_ci,
                 "time_to_converge_s_median": _median(_vals(ran, "time_to_converge_s")),
                 "overshoot_px_mean": _mean(_vals(ran, "overshoot_px")),
                 "saturated_fraction_mean": _mean(_vals(ran, "saturated_fraction")),
@@ -247,6 +284,10 @@ def table_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
                 f"{_fmt(r['final_rms_px_ci_high'], '.2f')}]",
                 "final px median": _fmt(r["final_rms_px_median"], ".2f"),
                 "final mm mean": _fmt(r["final_rms_mm_mean"], ".2f"),
+                "final mm median": _fmt(r.get("final_rms_mm_median"), ".2f"),
+                "within mm [95% CI]": f"{_fmt(r.get('success_mm_rate'), '.2f')} "
+                f"[{_fmt(r.get('success_mm_ci_low'), '.2f')}, "
+                f"{_fmt(r.get('success_mm_ci_high'), '.2f')}]",
                 "t conv median s": _fmt(r["time_to_converge_s_median"], ".2f"),
                 "overshoot px": _fmt(r["overshoot_px_mean"], ".2f"),
                 "saturated": _fmt(r["saturated_fraction_mean"], ".2f"),

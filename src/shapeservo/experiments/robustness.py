@@ -28,6 +28,8 @@ ROBUSTNESS_FIELDS = (
     "final_rms_px_mean",
     "final_rms_px_median",
     "final_rms_mm_mean",
+    "final_rms_mm_median",
+    "success_mm_rate",
     "time_to_converge_s_median",
     "limit_violations_total",
 )
@@ -96,6 +98,8 @@ def _write(out: Path, rows: list[dict[str, Any]], labels: list[str]) -> None:
             "final px mean": fmt(r["final_rms_px_mean"]),
             "final px median": fmt(r["final_rms_px_median"]),
             "final mm mean": fmt(r["final_rms_mm_mean"]),
+            "final mm median": fmt(r["final_rms_mm_median"]),
+            "within mm": fmt(r["success_mm_rate"]),
             "t conv median s": fmt(r["time_to_converge_s_median"]),
             "violations": r["limit_violations_total"],
         }

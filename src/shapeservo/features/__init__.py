@@ -74,6 +74,11 @@ class FeatureMap:
         """Number of features ``p``."""
         raise NotImplementedError
 
+    @property
+    def three_d(self) -> bool:
+        """Whether the features describe the 3-D shape (such runs are judged in mm)."""
+        return self.space_dim == 3
+
     def _check(self, centreline: ArrayLike) -> NDArray[np.float64]:
         c = np.asarray(centreline, dtype=np.float64)
         if c.ndim != 2 or c.shape[1] != self.space_dim or c.shape[0] < 2:

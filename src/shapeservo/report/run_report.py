@@ -85,7 +85,15 @@ def _error(ep: Episode, path: Path, converge_px: float) -> Path:
     ax.set_xlabel("t [s]")
     ax.set_ylabel("RMS centreline error [px]")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    handles, labels = ax.get_legend_handles_labels()
+    mm = log["rms_mm_true"] if log["rms_mm_true"].notna().any() else log.get("rms_mm")
+    if mm is not None and mm.notna().any():
+        ax2 = ax.twinx()
+        ax2.semilogy(log.t, mm, color="C3", lw=1.2, label="3-D error (whole centreline)")
+        ax2.set_ylabel("3-D RMS error [mm]", color="C3")
+        h2, l2 = ax2.get_legend_handles_labels()
+        handles, labels = handles + h2, labels + l2
+    ax.legend(handles, labels, fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -128,10 +136,16 @@ def _animation(ep: Episode, path: Path, fps: float) -> Path | None:
 def format_summary(summary: dict[str, Any]) -> str:
     """Short human-readable summary of an episode."""
     ttc = summary.get("time_to_converge_s")
+    unit = summary.get("success_metric", "px")
+    thr = summary.get("converge_threshold")
+    rule = "" if thr is None else f", <= {thr:g} {unit} held {summary.get('hold_s', 0):g} s"
     lines = [
-        f"converged:            {summary['converged']} (stopped by {summary['stopped_by']})",
+        f"converged:            {summary['converged']} (stopped by {summary['stopped_by']}{rule})",
         f"RMS centreline error: {summary['initial_rms_px']:.2f} px -> "
-        f"{summary['final_rms_px']:.2f} px ({summary['final_rms_mm']:.1f} mm in 3-D)",
+        f"{summary['final_rms_px']:.2f} px in the image",
+        f"3-D RMS error:        {summary.get('initial_rms_mm', float('nan')):.1f} mm -> "
+        f"{summary['final_rms_mm']:.1f} mm (whole centreline)",
+        f"in 3-D:               {summary.get('in_3d', '-')}",
         f"time to converge:     {'-' if ttc is None else f'{ttc:.2f} s'}",
         f"saturated:            {100 * summary['saturated_fraction']:.1f} % of the steps",
         f"max limit violation:  {summary['max_limit_violation']:.3g} rad/s",
