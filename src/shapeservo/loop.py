@@ -179,26 +179,54 @@ class PerfectPerception:
 
 
 class ImagePerception:
-    """Colour segmentation + the ordered-centreline tracker on each rendered frame.
+    """Segmentation + the ordered-centreline tracker on each rendered frame.
 
     A result is used when its status is ``ok`` or ``gap`` (a short occluded stretch bridged
-    smoothly between the visible pieces); ``low_confidence``, ``no_object``,
-    ``several_objects`` and ``bad_input`` hold the arm.
+    smoothly between the visible pieces, at or above the confidence threshold);
+    ``low_confidence``, ``no_object``, ``several_objects`` and ``bad_input`` hold the arm.
+    Any exception raised while perceiving a frame is reported as ``bad_input`` (the arm is
+    held), never propagated.
+
+    Parameters
+    ----------
+    n_points : int
+        Points per centreline.
+    start_hint : (2,) px, optional
+        Pixel of the gripper end (orients the first frame).
+    perception : PerceptionConfig, optional
+        Segmenter, extractor and tracker settings (the run configuration's
+        ``[perception]`` section); default: the simulated orange cable's colour range.
+    segmenter : Segmenter, optional
+        Overrides the configuration's segmenter: any callable ``rgb -> mask``.
     """
 
     needs_frame = True
     usable = frozenset({"ok", "gap"})
 
-    def __init__(self, n_points: int = 32, start_hint: NDArray[np.float64] | None = None) -> None:
-        from shapeservo.perception import CentrelineTracker
+    def __init__(
+        self,
+        n_points: int = 32,
+        start_hint: NDArray[np.float64] | None = None,
+        perception: Any = None,
+        segmenter: Any = None,
+    ) -> None:
+        from shapeservo.perception.config import PerceptionConfig
 
-        self.tracker = CentrelineTracker(n_points=n_points, start_hint=start_hint)
+        cfg = perception if perception is not None else PerceptionConfig()
+        self.tracker = cfg.make_tracker(n_points, start_hint)
+        if segmenter is not None:
+            if not callable(segmenter):
+                raise ConfigError(f"segmenter must be callable rgb -> mask, got {segmenter!r}")
+            self.tracker.segmenter = segmenter
 
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
         if frame is None:
             return Measurement(None, "no frame", 0.0)
-        res = self.tracker.update(frame)
-        status = res.status.name.lower() if hasattr(res.status, "name") else str(res.status)
+        try:
+            res = self.tracker.update(frame)
+        except Exception:  # a bad frame holds the arm, it never ends the episode
+            return Measurement(None, "bad_input", 0.0)
+        status = res.status.value
         if status not in self.usable:
             return Measurement(None, status, float(res.confidence))
         return Measurement(np.asarray(res.points, dtype=np.float64), status, float(res.confidence))
@@ -235,8 +263,10 @@ class DepthPerception(ImagePerception):
         start_hint: NDArray[np.float64] | None = None,
         camera: int | str = 0,
         radius: float = 0.0,
+        perception: Any = None,
+        segmenter: Any = None,
     ) -> None:
-        super().__init__(n_points, start_hint)
+        super().__init__(n_points, start_hint, perception, segmenter)
         self.camera = camera
         self.radius = float(radius)
 

@@ -21,6 +21,11 @@ Example file::
 
     [disturbance]               # see shapeservo.experiments.scenario
     noise_px = 1.0
+
+    [perception]                # see shapeservo.perception.config
+    segmenter = "hsv"
+    lower = [170, 110, 50]
+    upper = [22, 255, 255]
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
+from shapeservo.perception.config import PerceptionConfig
 from shapeservo.sim.config import WorldConfig
 
 __all__ = ["DEFAULT_WORLD", "RunConfig", "load_config"]
@@ -104,6 +110,9 @@ class RunConfig:
     disturbance : Scenario
         What goes wrong in the episode (nothing by default); see
         :mod:`shapeservo.experiments.scenario`.
+    perception : PerceptionConfig
+        Segmentation, extraction and tracking of the camera image (``[perception]``); see
+        :mod:`shapeservo.perception.config`.
     """
 
     world: WorldConfig = field(default_factory=lambda: WorldConfig.from_dict(DEFAULT_WORLD))
@@ -118,6 +127,7 @@ class RunConfig:
     target_min_rms_px: float = 20.0
     target_max_rms_px: float = 60.0
     disturbance: Scenario = field(default_factory=Scenario)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
     def __post_init__(self) -> None:
         from shapeservo.control import CONTROLLERS
@@ -143,6 +153,8 @@ class RunConfig:
         check_positive(self.target_max_rms_px, "target_max_rms_px")
         if self.target_max_rms_px <= self.target_min_rms_px:
             raise ConfigError("target_max_rms_px must exceed target_min_rms_px")
+        if not isinstance(self.perception, PerceptionConfig):
+            raise ConfigError(f"perception must be a PerceptionConfig, got {self.perception!r}")
         object.__setattr__(self, "controller_params", _frozen(self.controller_params))
         object.__setattr__(self, "feature_params", _frozen(self.feature_params))
         if self.estimator_params is not None:
@@ -192,6 +204,7 @@ class RunConfig:
             "target_max_rms_px": self.target_max_rms_px,
             "loop": asdict(self.loop),
             "disturbance": self.disturbance.to_dict(),
+            "perception": self.perception.to_dict(),
             "world": self.world.to_dict(),
         }
 
@@ -217,6 +230,7 @@ class RunConfig:
             )
         kw["loop"] = LoopConfig(**loop)
         kw["disturbance"] = Scenario.from_dict(dict(kw.pop("disturbance", {}) or {}))
+        kw["perception"] = PerceptionConfig.from_dict(kw.pop("perception", None))
         try:
             return cls(**kw)
         except TypeError as exc:

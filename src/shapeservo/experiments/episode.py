@@ -117,11 +117,15 @@ def run_configured(
                 if config.loop.perfect_perception:
                     return PerfectPerception3D(cam, n)
                 return DepthPerception(
-                    n, start_hint=hint, camera=cam, radius=episode_cfg.cable.radius
+                    n,
+                    start_hint=hint,
+                    camera=cam,
+                    radius=episode_cfg.cable.radius,
+                    perception=config.perception,
                 )
             if config.loop.perfect_perception:
                 return PerfectPerception(cam, n)
-            return ImagePerception(n, start_hint=hint)
+            return ImagePerception(n, start_hint=hint, perception=config.perception)
 
         def measured_target(w: Any) -> np.ndarray | None:
             """The target as the 3-D perception sees it (camera frame, m), else None.

@@ -109,6 +109,22 @@ class ExtractorConfig:
     denoise : bool
         Thin a 3 x 3 majority-filtered copy of the mask unless the cable is very thin
         (ragged edges otherwise grow spurs); the subpixel step always uses the mask itself.
+    min_length_px : float
+        A path shorter than this (px) is ``LOW_CONFIDENCE`` (0: no minimum).
+    max_turn_deg : float
+        Largest turn of the path (deg) over one cable width of arc on either side of a
+        point (chords of ``max(w, 5)`` px); a sharper bend (a kink, or two cables' ends
+        meeting) is ``LOW_CONFIDENCE``. 70 deg admits bend radii down to ~0.9 cable widths.
+    max_crossing_turn_deg : float
+        A path that turns by more than this (deg) through a crossing region while leaving
+        two or more of its arms off the path (it turned onto another strand) is
+        ``LOW_CONFIDENCE``.
+    drop_far_blobs : bool
+        Pieces much smaller than the largest one (< ``far_blob_fraction`` of its area) and
+        farther than ``max_gap_px`` from every larger piece are dropped as clutter instead
+        of making the frame ``SEVERAL_OBJECTS``.
+    far_blob_fraction : float
+        See ``drop_far_blobs``.
     """
 
     min_blob_px: int = 30
@@ -120,20 +136,31 @@ class ExtractorConfig:
     max_foreground_fraction: float = 0.5
     smooth_px: float = 6.0
     denoise: bool = True
+    min_length_px: float = 0.0
+    max_turn_deg: float = 70.0
+    max_crossing_turn_deg: float = 45.0
+    drop_far_blobs: bool = True
+    far_blob_fraction: float = 0.25
 
     def __post_init__(self) -> None:
         for name in ("min_blob_px", "max_hole_px", "max_components"):
             v = getattr(self, name)
             if not isinstance(v, int | np.integer) or v < 0:
                 raise ConfigError(f"{name} must be an integer >= 0, got {v!r}")
-        for name in ("max_gap_px", "max_gap_bend_rad", "smooth_px"):
+        for name in ("max_gap_px", "max_gap_bend_rad", "smooth_px", "min_length_px"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
-        for name in ("min_confidence", "max_foreground_fraction"):
+        for name in ("min_confidence", "max_foreground_fraction", "far_blob_fraction"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
                 raise ConfigError(f"{name} must be in [0, 1], got {v!r}")
+        for name in ("max_turn_deg", "max_crossing_turn_deg"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0.0 < v <= 180.0):
+                raise ConfigError(f"{name} must be in (0, 180] degrees, got {v!r}")
+        if not isinstance(self.denoise, bool) or not isinstance(self.drop_far_blobs, bool):
+            raise ConfigError("denoise and drop_far_blobs must be true or false")
 
 
 DEFAULT_CONFIG = ExtractorConfig()
@@ -489,6 +516,35 @@ class _Regions:
         walks.sort(key=lambda wk: wk.cost)
         return walks
 
+    def transitions(self, walk: _Walk) -> list[tuple[int, int]]:
+        """(entering branch, leaving branch) at each region the walk passes through."""
+        out = []
+        for (e, d), (e2, d2) in itertools.pairwise(walk.steps):
+            bi = self.edge_branch.get((e, 1 if d == 0 else 0), -1)
+            bo = self.edge_branch.get((e2, 0 if d2 == 0 else 1), -1)
+            if bi >= 0 and bo >= 0:
+                out.append((bi, bo))
+        return out
+
+    def sharp_crossings(self, walk: _Walk, max_rad: float) -> list[float]:
+        """Turns (rad) above ``max_rad`` through a region where the walk leaves >= 2 arms unused.
+
+        A straight pass through a crossing costs ~0; a walk that turns onto another strand
+        at a crossing and leaves both remaining arms off the path is a wrong pairing (two
+        cables crossing, or a cable end touching another cable).
+        """
+        used = {e for e, _ in walk.steps}
+        out = []
+        for bi, bo in self.transitions(walk):
+            c = self.pair_cost(bi, bo)
+            if c <= max_rad:
+                continue
+            r = self.branches[bi].region
+            unused = sum(self.branches[b].edge not in used for b in self.region_branches[r])
+            if unused >= 2:
+                out.append(c)
+        return out
+
     def crossings(self, walk: _Walk) -> int:
         """Crossings passed by a walk: a region with 2k branches holds k - 1 of them."""
         seen = set()
@@ -595,6 +651,7 @@ class _Piece:
     total: float
     n_cross: int
     ambiguity: float  # cost gap to the best different walk (rad); inf if unique
+    walk: _Walk | None = None
 
 
 def _piece_ends(p: NDArray, w: float) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -690,7 +747,56 @@ def extract_centreline(
     prev = _as_points(previous, "previous", 2)
     if not isinstance(config, ExtractorConfig):
         raise ConfigError(f"config must be an ExtractorConfig, got {type(config).__name__}")
+    try:
+        return _extract(m8, n_points, hint, prev, config, t_start)
+    except Exception as exc:  # a frame never ends the episode: it is bad input
+        return empty_result(
+            n_points,
+            Status.BAD_INPUT,
+            f"perception failed on this mask ({type(exc).__name__}: {exc})",
+            (time.perf_counter() - t_start) * 1e3,
+        )
 
+
+def _turns(pts: NDArray, k: int) -> NDArray:
+    """Turn (rad) between the chords ``p[i-k] -> p[i]`` and ``p[i] -> p[i+k]`` at each i."""
+    if len(pts) < 2 * k + 1:
+        return np.zeros(0)
+    a = pts[k:-k] - pts[: -2 * k]
+    b = pts[2 * k :] - pts[k:-k]
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    dot = (a * b).sum(1)
+    return np.abs(np.arctan2(cross, dot))
+
+
+def _drop_far_blobs(keep: NDArray, areas: NDArray, labels: NDArray, boxes: NDArray, cfg):
+    """Drop pieces much smaller than the largest and farther than ``max_gap_px`` from all
+    larger pieces (clutter of the cable's colour elsewhere in the frame)."""
+    a = areas[keep]
+    big = a >= cfg.far_blob_fraction * a.max()
+    if big.all():
+        return keep
+    bk = keep[big]
+    x0, y0 = int(boxes[bk, 0].min()), int(boxes[bk, 1].min())
+    x1, y1 = int(boxes[bk, 2].max()), int(boxes[bk, 3].max())
+    lut = np.zeros(len(areas), bool)
+    lut[bk] = True
+    ys, xs = np.nonzero(lut[labels[y0:y1, x0:x1]])
+    step = max(1, len(xs) // 4000)
+    bxy = np.column_stack([xs[::step] + x0, ys[::step] + y0]).astype(np.float64)
+    out = list(keep[big])
+    for k in keep[~big]:
+        ks = np.nonzero(labels[boxes[k, 1] : boxes[k, 3], boxes[k, 0] : boxes[k, 2]] == k)
+        c = np.array([ks[1].mean() + boxes[k, 0], ks[0].mean() + boxes[k, 1]])
+        if float(np.min(np.hypot(*(bxy - c).T))) <= cfg.max_gap_px:
+            out.append(k)
+    return np.sort(np.array(out, dtype=keep.dtype))
+
+
+_MAX_EDGES = 300  # more skeleton branches than this: noise, not a cable (and an unbounded walk)
+
+
+def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
     def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
         return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
 
@@ -711,6 +817,11 @@ def extract_centreline(
     keep = keep[keep > 0]
     if len(keep) == 0:
         return done(Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask")
+    n_dropped = 0
+    if config.drop_far_blobs and 1 < len(keep) <= 64:
+        kept = _drop_far_blobs(keep, areas_all, labels, boxes, config)
+        n_dropped = len(keep) - len(kept)
+        keep = kept
     if len(keep) > config.max_components:
         return done(
             Status.SEVERAL_OBJECTS,
@@ -744,6 +855,12 @@ def extract_centreline(
     if n_sk < 2:
         return done(Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep))
     g = _Graph(img, origin, 1.0)
+    if len(g.eu) > _MAX_EDGES:
+        return done(
+            Status.BAD_INPUT,
+            f"the skeleton has {len(g.eu)} branches (> {_MAX_EDGES}): not a cable (noise?)",
+            len(keep),
+        )
     total_len = float(sum(g.length))
     width = max(1.0, area / max(total_len, 1.0))
     if total_len < 3.0 * width:
@@ -774,6 +891,7 @@ def extract_centreline(
         pieces.append(
             _Piece(pts, fixed, ends, walks, best.covered, total, reg.crossings(best), amb)
         )
+        pieces[-1].walk = best
     # several pieces with many real ends, that the best walk leaves largely unexplained
     n_real_ends = int(
         np.sum(g.kind[np.unique(np.array([[g.eu[e], g.ev[e]] for e in reg.edges]))] == _END)
@@ -793,7 +911,7 @@ def extract_centreline(
             j = int(np.argmin(scores))
             if j != 0:
                 pts, fixed, ends = reg.polyline(cands[j])
-                p0.pts, p0.fixed, p0.ends = pts, fixed, ends
+                p0.pts, p0.fixed, p0.ends, p0.walk = pts, fixed, ends, cands[j]
                 p0.covered, p0.n_cross = cands[j].covered, reg.crossings(cands[j])
             srt = sorted(scores)
             # the previous frame disambiguates when the chosen walk is clearly closer
@@ -891,11 +1009,38 @@ def extract_centreline(
             f"skeleton has {n_real_ends} ends and one path explains {cov:.0%} of it",
             len(keep),
         )
+    doubts = []
+    sharp = [
+        a
+        for p in pieces
+        if p.walk is not None
+        for a in reg.sharp_crossings(p.walk, math.radians(config.max_crossing_turn_deg))
+    ]
+    if sharp:
+        doubts.append(
+            f"turns {math.degrees(max(sharp)):.0f} deg through a crossing, leaving two arms "
+            "off the path (onto another strand?)"
+        )
+    turn = _turns(pts, max(5, round(w_est if math.isfinite(w_est) else width)))
+    if len(turn) and float(turn.max()) > math.radians(config.max_turn_deg):
+        doubts.append(
+            f"bends {math.degrees(float(turn.max())):.0f} deg within one cable width "
+            f"(> {config.max_turn_deg:g}): a kink, or two cables meeting"
+        )
+    if length < config.min_length_px:
+        doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
+    if n_dropped:
+        msgs.append(f"{n_dropped} small piece(s) far from the cable dropped")
     if len(pieces) > 1:
-        status = Status.GAP
         msgs.insert(0, f"{len(pieces)} pieces chained, {gap_px:.0f} px bridged")
-    elif conf < config.min_confidence:
+    if doubts or conf < config.min_confidence:
         status = Status.LOW_CONFIDENCE
+        if conf < config.min_confidence:
+            doubts.append(f"confidence {conf:.2f} < {config.min_confidence:g}")
+        msgs = doubts + msgs
+        conf = min(conf, 0.99 * config.min_confidence) if doubts else conf
+    elif len(pieces) > 1:
+        status = Status.GAP
     else:
         status = Status.OK
     return CentrelineResult(

@@ -194,7 +194,11 @@ def perf_perception(
     acc = [
         evaluate(r.points, c.centreline, c.width) for r, (_, c) in zip(results, cases, strict=True)
     ]
-    b_acc = [evaluate(p, c.centreline, c.width) for p, (_, c) in zip(b_points, cases, strict=True)]
+    b_acc = (
+        [evaluate(p, c.centreline, c.width) for p, (_, c) in zip(b_points, cases, strict=True)]
+        if baseline
+        else []
+    )
 
     def summarise(sel: list[int], name: str) -> dict[str, Any]:
         keys = [name] if name != "all" else list(times)

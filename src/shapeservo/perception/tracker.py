@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -15,8 +16,8 @@ from shapeservo.perception.centreline import (
     _as_points,
     extract_centreline,
 )
-from shapeservo.perception.segment import HSVSegmenter, Segmenter
-from shapeservo.perception.types import CentrelineResult, Status
+from shapeservo.perception.segment import HSVSegmenter, Segmenter, segment_region
+from shapeservo.perception.types import CentrelineResult, Status, empty_result
 
 
 def _arclen(p: NDArray) -> NDArray:
@@ -34,18 +35,15 @@ def slide_along(points: NDArray, previous: NDArray) -> float:
     a, b = previous[:-1], previous[1:]
     d = b - a
     dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
-    shifts = np.empty(len(points))
-    for i, q in enumerate(points):
-        t = np.clip(((q - a) * d).sum(1) / dd, 0.0, 1.0)
-        foot = a + t[:, None] * d
-        # nearest foot within a window around the expected index (crossings make it ambiguous)
-        dist = np.hypot(*(q - foot).T)
-        k = int(
-            np.argmin(
-                dist + 0.05 * np.abs(np.arange(len(a)) - i * (len(a) / max(len(points) - 1, 1)))
-            )
-        )
-        shifts[i] = s_prev[k] + t[k] * math.sqrt(dd[k]) - s_prev[min(i, len(s_prev) - 1)]
+    q = np.asarray(points, np.float64)
+    t = np.clip(np.einsum("nij,ij->ni", q[:, None, :] - a[None], d) / dd, 0.0, 1.0)
+    foot = a[None] + t[..., None] * d[None]
+    dist = np.hypot(*np.moveaxis(q[:, None, :] - foot, -1, 0))
+    # nearest foot within a window around the expected index (crossings make it ambiguous)
+    i = np.arange(len(q))
+    expect = i * (len(a) / max(len(q) - 1, 1))
+    k = np.argmin(dist + 0.05 * np.abs(np.arange(len(a))[None] - expect[:, None]), axis=1)
+    shifts = s_prev[k] + t[i, k] * np.sqrt(dd[k]) - s_prev[np.minimum(i, len(s_prev) - 1)]
     return float(np.median(shifts))
 
 
@@ -58,7 +56,9 @@ class CentrelineTracker:
 
     * flip: the reversed order fits the previous points better than the given order;
     * jump: the points slid along the cable by more than ``max_slide_px``;
-    * motion: the mean displacement exceeds ``max_motion_px``.
+    * motion: the mean displacement exceeds ``max_motion_px``;
+    * length: the path is shorter than ``min_length_fraction`` of the previous one (a
+      fragment of the cable, e.g. the rest hidden or out of the segmentation).
 
     Any of these turns an ``OK`` result into ``LOW_CONFIDENCE`` (the message says which);
     the last good result is kept as reference until ``max_misses`` bad frames in a row,
@@ -77,6 +77,14 @@ class CentrelineTracker:
         Jump and motion thresholds, px.
     max_misses : int
         Bad frames in a row before the reference is dropped.
+    min_length_fraction : float
+        In [0, 1]; see the length check above (0: off).
+    roi_margin_px : float
+        With a reference, only the previous centreline's bounding box grown by this margin
+        plus two cable widths is segmented and searched (a pixelwise segmenter sees only
+        that region, see :func:`~shapeservo.perception.segment.segment_region`); the whole
+        frame is used when the cable touches the region's border or the result there is not
+        ``OK``/``GAP``. 0: always the whole frame.
     config : ExtractorConfig
         Passed to :func:`extract_centreline`.
     """
@@ -90,6 +98,8 @@ class CentrelineTracker:
         max_motion_px: float = 60.0,
         max_misses: int = 5,
         config: ExtractorConfig = DEFAULT_CONFIG,
+        min_length_fraction: float = 0.5,
+        roi_margin_px: float = 30.0,
     ) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 2:
             raise ConfigError(f"n_points must be an integer >= 2, got {n_points!r}")
@@ -98,14 +108,23 @@ class CentrelineTracker:
                 raise ConfigError(f"{name} must be a finite number > 0, got {v!r}")
         if not isinstance(max_misses, int) or max_misses < 1:
             raise ConfigError(f"max_misses must be an integer >= 1, got {max_misses!r}")
+        if not (isinstance(min_length_fraction, int | float) and 0 <= min_length_fraction <= 1):
+            raise ConfigError(f"min_length_fraction must be in [0, 1], got {min_length_fraction!r}")
+        if not (isinstance(roi_margin_px, int | float) and 0 <= roi_margin_px < math.inf):
+            raise ConfigError(f"roi_margin_px must be a finite number >= 0, got {roi_margin_px!r}")
         if segmenter is not None and not callable(segmenter):
             raise ConfigError(f"segmenter must be callable rgb -> mask, got {segmenter!r}")
         self.n_points = n_points
-        self.segmenter: Segmenter = segmenter if segmenter is not None else HSVSegmenter()
+        # raw threshold: the extractor removes specks and fills holes itself
+        self.segmenter: Segmenter = (
+            segmenter if segmenter is not None else HSVSegmenter(min_blob_px=0, max_hole_px=0)
+        )
         self.start_hint = _as_points(start_hint, "start_hint")
         self.max_slide_px = float(max_slide_px)
         self.max_motion_px = float(max_motion_px)
         self.max_misses = max_misses
+        self.min_length_fraction = float(min_length_fraction)
+        self.roi_margin_px = float(roi_margin_px)
         self.config = config
         self.last_good: CentrelineResult | None = None
         self.last: CentrelineResult | None = None
@@ -126,16 +145,27 @@ class CentrelineTracker:
             raise ShapeError(f"frame must be a numpy array, got {type(frame).__name__}")
         if start_hint is not None:
             self.start_hint = _as_points(start_hint, "start_hint")
-        if frame.ndim == 3:
-            mask = self.segmenter(frame)
-        elif frame.ndim == 2:
-            mask = frame
-        else:
+        if frame.ndim not in (2, 3):
             raise ShapeError(f"frame must be (H, W, 3) RGB or (H, W) mask, got shape {frame.shape}")
         prev = self.last_good.points if self.last_good is not None else None
-        res = extract_centreline(mask, self.n_points, self.start_hint, prev, self.config)
+        t0 = time.perf_counter()
+        try:
+            res = None
+            box = self._roi(frame.shape[:2]) if prev is not None else None
+            if box is not None:
+                res = self._extract_roi(frame, box, prev)
+            if res is None:
+                mask = self.segmenter(frame) if frame.ndim == 3 else frame
+                res = extract_centreline(mask, self.n_points, self.start_hint, prev, self.config)
+        except Exception as exc:  # a bad frame holds the arm, never crashes
+            res = empty_result(
+                self.n_points,
+                Status.BAD_INPUT,
+                f"perception failed on this frame ({type(exc).__name__}: {exc})",
+            )
+        res = replace(res, time_ms=(time.perf_counter() - t0) * 1e3)
         if res.has_points and prev is not None:
-            res = self._check(res, prev)
+            res = self._check(res, prev, self.last_good.length_px)
         self.last = res
         if res.status in (Status.OK, Status.GAP):
             self.last_good = res
@@ -146,7 +176,48 @@ class CentrelineTracker:
                 self.last_good = None
         return res
 
-    def _check(self, res: CentrelineResult, prev: NDArray) -> CentrelineResult:
+    def _roi(self, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
+        """The region of interest (x0, y0, x1, y1) around the reference, or None."""
+        if self.roi_margin_px <= 0 or self.last_good is None:
+            return None
+        p = self.last_good.points
+        w = self.last_good.width_px
+        m = self.roi_margin_px + 2.0 * (w if math.isfinite(w) else 10.0)
+        h, wd = shape
+        x0, y0 = max(0, int(p[:, 0].min() - m)), max(0, int(p[:, 1].min() - m))
+        x1, y1 = min(wd, int(p[:, 0].max() + m) + 1), min(h, int(p[:, 1].max() + m) + 1)
+        if (x1 - x0) * (y1 - y0) > 0.6 * h * wd or x1 - x0 < 8 or y1 - y0 < 8:
+            return None
+        return x0, y0, x1, y1
+
+    def _extract_roi(
+        self, frame: NDArray, box: tuple[int, int, int, int], prev: NDArray
+    ) -> CentrelineResult | None:
+        """The result within ``box`` in frame pixels, or None when the whole frame is needed."""
+        x0, y0, x1, y1 = box
+        if frame.ndim == 3:
+            mask = np.asarray(segment_region(self.segmenter, frame, box))
+        else:
+            mask = frame[y0:y1, x0:x1]
+        h, w = frame.shape[:2]
+        # the cable leaves the region: it may continue outside
+        if (
+            (y0 > 0 and mask[0].any())
+            or (y1 < h and mask[-1].any())
+            or (x0 > 0 and mask[:, 0].any())
+            or (x1 < w and mask[:, -1].any())
+        ):
+            return None
+        off = np.array([x0, y0], np.float64)
+        hint = None if self.start_hint is None else self.start_hint - off
+        res = extract_centreline(mask, self.n_points, hint, prev - off, self.config)
+        if res.status not in (Status.OK, Status.GAP):
+            return None
+        pts = res.points + off
+        pts.flags.writeable = False
+        return replace(res, points=pts)
+
+    def _check(self, res: CentrelineResult, prev: NDArray, prev_len: float) -> CentrelineResult:
         pts = res.points
         d_f = float(np.mean(np.hypot(*(pts - prev).T)))
         d_r = float(np.mean(np.hypot(*(pts[::-1] - prev).T)))
@@ -158,6 +229,11 @@ class CentrelineTracker:
         slide = slide_along(pts, prev)
         if abs(slide) > self.max_slide_px:
             problems.append(f"slid {slide:+.0f} px along the cable (> {self.max_slide_px:g})")
+        if res.length_px < self.min_length_fraction * prev_len:
+            problems.append(
+                f"length {res.length_px:.0f} px < {self.min_length_fraction:g} x the previous "
+                f"{prev_len:.0f} px"
+            )
         if not problems:
             return res
         msg = "; ".join(problems) + ("" if res.message == "ok" else "; " + res.message)

@@ -1,0 +1,125 @@
+"""Hostile masks and frames: never a silent wrong answer, never an exception out of a frame."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from shapeservo.perception import (
+    CentrelineTracker,
+    ExtractorConfig,
+    Status,
+    extract_centreline,
+    synth,
+)
+from shapeservo.perception.metrics import evaluate
+
+USABLE = (Status.OK, Status.GAP)
+
+
+def _well_formed(r, n: int) -> None:
+    assert r.points.shape == (n, 2)
+    if r.has_points:
+        assert np.isfinite(r.points).all()
+    else:
+        assert np.isnan(r.points).all() and r.confidence == 0.0
+    if r.status in USABLE:  # the threshold applies to every usable status
+        assert r.confidence >= ExtractorConfig().min_confidence
+
+
+@pytest.mark.parametrize("fraction", [0.5, 0.3, 0.2, 0.1])
+@pytest.mark.parametrize("seed", [2, 3])
+def test_random_noise_is_never_usable(fraction: float, seed: int) -> None:
+    m = np.random.default_rng(seed).random((480, 640)) < fraction
+    r = extract_centreline(m, 32)
+    _well_formed(r, 32)
+    assert r.status not in USABLE, r.message
+
+
+def test_issue_noise_mask_is_bad_input() -> None:
+    r = extract_centreline(np.random.default_rng(2).random((480, 640)) < 0.5)
+    assert r.status is Status.BAD_INPUT and "branches" in r.message
+
+
+def test_chain_of_specks_is_not_a_gap() -> None:
+    m = np.zeros((480, 640), np.uint8)
+    for k in range(4):  # four 20 px dashes, 30 px apart: chained, mostly bridged
+        x = 100 + 50 * k
+        cv2.line(m, (x, 200 + 4 * k), (x + 20, 202 + 4 * k), 1, 5)
+    r = extract_centreline(m, 16)
+    _well_formed(r, 16)
+    assert r.status is Status.LOW_CONFIDENCE and "pieces chained" in r.message
+
+
+def test_two_ends_meeting_at_right_angles_is_low_confidence() -> None:
+    m = np.zeros((480, 640), np.uint8)
+    cv2.line(m, (100, 300), (300, 300), 1, 8)
+    cv2.line(m, (300, 300), (300, 100), 1, 8)
+    r = extract_centreline(m, 32)
+    assert r.status is Status.LOW_CONFIDENCE and "bends" in r.message
+    assert r.confidence < ExtractorConfig().min_confidence
+
+
+def test_tight_but_possible_bends_stay_ok() -> None:
+    # a U-turn of radius 2.5 widths
+    t = np.linspace(0, np.pi, 200)
+    arc = np.column_stack([320 + 20 * np.cos(t), 200 + 20 * np.sin(t)])
+    left = np.column_stack([np.full(100, 340.0), np.linspace(100, 200, 100)])
+    right = np.column_stack([np.full(100, 300.0), np.linspace(200, 100, 100)])
+    curve = np.vstack([left[:-1], arc, right[1:]])
+    r = extract_centreline(synth.render_tube(curve, 8.0), 32, start_hint=curve[0])
+    assert r.ok, r.message
+    assert evaluate(r.points, curve, 8.0).ordered
+
+
+@pytest.mark.parametrize("stub", [18, 30, 45])
+def test_turning_onto_another_cable_at_a_crossing_is_not_ok(stub: int) -> None:
+    # cable A from the left ends shortly after crossing cable B, which runs top to bottom
+    # with a short upper arm: the best single walk turns from A onto B
+    m = np.zeros((480, 640), np.uint8)
+    cv2.line(m, (60, 250), (300 + stub, 250), 1, 7)
+    cv2.line(m, (300, 250 - stub), (300, 460), 1, 7)
+    r = extract_centreline(m, 32)
+    _well_formed(r, 32)
+    assert r.status not in USABLE, (stub, r.status, r.confidence, r.message)
+
+
+def test_minimum_length_from_the_config() -> None:
+    c = synth.make_case(np.random.default_rng(5), "smooth", 6.0)
+    s = synth.arc_length(c.centreline)
+    frag = synth.render_tube(c.centreline[s < 60.0], 6.0)
+    assert extract_centreline(frag).ok
+    r = extract_centreline(frag, config=ExtractorConfig(min_length_px=150.0))
+    assert r.status is Status.LOW_CONFIDENCE and "min_length_px" in r.message
+
+
+def test_minimum_length_from_the_previous_frame() -> None:
+    c = synth.make_case(np.random.default_rng(6), "smooth", 6.0)
+    tr = CentrelineTracker(32, start_hint=c.centreline[0], max_slide_px=1e3, max_motion_px=1e3)
+    assert tr.update(c.mask).ok
+    s = synth.arc_length(c.centreline)
+    r = tr.update(synth.render_tube(c.centreline[s < 0.3 * s[-1]], 6.0))
+    assert r.status is Status.LOW_CONFIDENCE and "previous" in r.message
+
+
+def test_far_small_blobs_are_dropped_not_refused() -> None:
+    c = synth.make_case(np.random.default_rng(7), "smooth", 7.0)
+    m = c.mask.copy()
+    corners = [(10, 10), (620, 10), (10, 460), (620, 460)]
+    far = [p for p in corners if np.min(np.hypot(*(c.centreline - p).T)) > 150]
+    for x, y in far:
+        m[y : y + 8, x : x + 7] = True  # 56 px red specks in the corners
+    r = extract_centreline(m, 32, start_hint=c.centreline[0])
+    assert r.ok, r.message
+    assert "dropped" in r.message
+    assert evaluate(r.points, c.centreline, 7.0).ordered
+
+
+def test_failing_segmenter_is_bad_input_not_a_crash() -> None:
+    def broken(rgb):
+        raise RuntimeError("camera driver hiccup")
+
+    tr = CentrelineTracker(8, segmenter=broken)
+    r = tr.update(np.zeros((40, 50, 3), np.uint8))
+    assert r.status is Status.BAD_INPUT and "hiccup" in r.message
