@@ -191,16 +191,33 @@ class PerfectPerception:
 
 
 class ImagePerception:
-    """Colour segmentation + the ordered-centreline tracker on each rendered frame.
+    """Segmentation + the ordered-centreline tracker on each rendered frame.
 
     A result is used when its status is ``ok`` or ``gap`` (a short occluded stretch bridged
-    smoothly between the visible pieces); ``low_confidence``, ``no_object``,
-    ``several_objects`` and ``bad_input`` hold the arm.
+    smoothly between the visible pieces, at or above the confidence threshold);
+    ``low_confidence``, ``no_object``, ``several_objects`` and ``bad_input`` hold the arm.
+    Any exception raised while perceiving a frame is reported as ``bad_input`` (the arm is
+    held), never propagated.
 
-    The next frame only needs the neighbourhood of the cable: :meth:`roi` is the bounding
-    box of the last usable centreline grown by ``roi_margin_px`` (``0``: always the whole
-    frame), and the loop renders (and perception looks at) only that rectangle. After an
-    unusable frame the whole frame is looked at again.
+    The next frame only needs the neighbourhood of the cable: :meth:`roi` is the tracker's
+    region of interest (the last centreline's bounding box with a margin) grown by
+    ``render_margin_px``, and the loop renders only that rectangle (black elsewhere). When
+    the tracker would need the rest of the frame (the cable leaves its region) such a frame
+    is ``low_confidence`` and the next one is rendered whole.
+
+    Parameters
+    ----------
+    n_points : int
+        Points per centreline.
+    start_hint : (2,) px, optional
+        Pixel of the gripper end (orients the first frame).
+    perception : PerceptionConfig, optional
+        Segmenter, extractor and tracker settings (the run configuration's
+        ``[perception]`` section); default: the simulated orange cable's colour range.
+    segmenter : Segmenter, optional
+        Overrides the configuration's segmenter: any callable ``rgb -> mask``.
+    render_margin_px : float
+        Extra margin (px) of the rendered region around the tracker's region of interest.
     """
 
     needs_frame = True
@@ -210,32 +227,49 @@ class ImagePerception:
         self,
         n_points: int = 32,
         start_hint: NDArray[np.float64] | None = None,
-        roi_margin_px: float = 48.0,
+        perception: Any = None,
+        segmenter: Any = None,
+        render_margin_px: float = 16.0,
     ) -> None:
-        from shapeservo.perception import CentrelineTracker
+        from shapeservo.perception.config import PerceptionConfig
 
-        check_positive(roi_margin_px, "roi_margin_px", allow_zero=True)
-        self.tracker = CentrelineTracker(n_points=n_points, start_hint=start_hint)
-        self.roi_margin_px = float(roi_margin_px)
+        check_positive(render_margin_px, "render_margin_px", allow_zero=True)
+        cfg = perception if perception is not None else PerceptionConfig()
+        self.tracker = cfg.make_tracker(n_points, start_hint)
+        if segmenter is not None:
+            if not callable(segmenter):
+                raise ConfigError(f"segmenter must be callable rgb -> mask, got {segmenter!r}")
+            self.tracker.segmenter = segmenter
+        self.render_margin_px = float(render_margin_px)
+        self._shape: tuple[int, int] | None = None  # (H, W) of the last frame
+        self._valid: tuple[int, int, int, int] | None = None  # what the next frame holds
 
     def roi(self) -> tuple[int, int, int, int] | None:
-        """``(x0, y0, x1, y1)`` (px) the next frame needs, or ``None`` for the whole frame."""
+        """``(x0, y0, x1, y1)`` (px) the next frame needs, or ``None`` for the whole frame.
+
+        The caller promises that the next frame holds real pixels at least there.
+        """
         last = self.tracker.last
-        if self.roi_margin_px <= 0 or last is None or not last.has_points:
+        self._valid = None
+        if self._shape is None or last is None or last.status.value not in self.usable:
             return None
-        status = last.status.name.lower() if hasattr(last.status, "name") else str(last.status)
-        if status not in self.usable:
+        box = self.tracker.roi(self._shape)
+        if box is None:
             return None
-        pts = np.asarray(last.points)
-        lo = np.floor(pts.min(axis=0) - self.roi_margin_px).astype(int)
-        hi = np.ceil(pts.max(axis=0) + self.roi_margin_px).astype(int) + 1
-        return int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])
+        m = math.ceil(self.render_margin_px)
+        self._valid = (box[0] - m, box[1] - m, box[2] + m, box[3] + m)
+        return self._valid
 
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
         if frame is None:
             return Measurement(None, "no frame", 0.0)
-        res = self.tracker.update(frame)
-        status = res.status.name.lower() if hasattr(res.status, "name") else str(res.status)
+        valid, self._valid = self._valid, None
+        self._shape = frame.shape[:2]
+        try:
+            res = self.tracker.update(frame, valid=valid)
+        except Exception:  # a bad frame holds the arm, it never ends the episode
+            return Measurement(None, "bad_input", 0.0)
+        status = res.status.value
         if status not in self.usable:
             return Measurement(None, status, float(res.confidence))
         return Measurement(np.asarray(res.points, dtype=np.float64), status, float(res.confidence))
@@ -272,8 +306,10 @@ class DepthPerception(ImagePerception):
         start_hint: NDArray[np.float64] | None = None,
         camera: int | str = 0,
         radius: float = 0.0,
+        perception: Any = None,
+        segmenter: Any = None,
     ) -> None:
-        super().__init__(n_points, start_hint)
+        super().__init__(n_points, start_hint, perception, segmenter)
         self.camera = camera
         self.radius = float(radius)
 

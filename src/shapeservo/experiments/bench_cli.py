@@ -111,8 +111,7 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
     b.add_argument(
         "--no-explore-cache",
         action="store_true",
-        help="explore in every episode instead of once per target and seed (same results, "
-        "slower)",
+        help="explore in every episode instead of once per target and seed (same results, slower)",
     )
     b.add_argument(
         "--retry-failed", action="store_true", help="run again episodes recorded with an error"
