@@ -43,6 +43,30 @@ def erf_saturate(
 
 
 @numba.njit(cache=True)
+def vector_erf_saturate(
+    v: np.ndarray, u_min: np.ndarray, u_max: np.ndarray
+) -> np.ndarray:  # pragma: no cover
+    r = 0.0
+    for i in range(v.size):
+        if v[i] != 0.0:
+            m = u_max[i] if v[i] >= 0.0 else -u_min[i]
+            a = abs(v[i]) / m
+            if not a <= r:  # also propagates NaN
+                r = a
+    if r < 1e-6:
+        f = 1.0 - (math.pi / 12.0) * r * r
+    elif math.isinf(r):
+        f = 0.0
+    else:
+        f = math.erf(_SQRT_PI_2 * r) / r
+    out = np.empty_like(v)
+    for i in range(v.size):  # the clip only removes the last-ulp rounding of v_i f
+        x = v[i] * f
+        out[i] = u_min[i] if x < u_min[i] else (u_max[i] if x > u_max[i] else x)
+    return out
+
+
+@numba.njit(cache=True)
 def tanh_saturate(
     v: np.ndarray, u_min: np.ndarray, u_max: np.ndarray
 ) -> np.ndarray:  # pragma: no cover

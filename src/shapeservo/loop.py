@@ -8,9 +8,13 @@ Safe behaviour, in order of precedence:
    velocity is applied and the controller is told so (the estimator learns nothing from it);
 2. when no valid frame has arrived for ``watchdog_s`` the episode stops (``stopped_by =
    "watchdog"``);
-3. near a joint position limit the command towards it is scaled down linearly over the last
-   ``position_band`` rad and stops ``position_margin`` rad before the limit (a world without
-   ``position_limits()`` skips this);
+3. near a joint position limit the speed towards it is capped at the velocity limit times
+   ``clip((d - margin) / band, 0, 1)`` and stops ``position_margin`` rad before the limit
+   (:func:`shapeservo.joint_limits.position_box`; a world without ``position_limits()``
+   skips this). The controller is given the same limits and the joint positions, so it
+   plans inside this box (keeping the direction of its command) and the rule only acts as a
+   safety net; whatever was executed is reported back to the controller (``u_applied``), so
+   its estimator and its anti-windup integral see the executed input;
 4. the command is clipped to the world's velocity limits before it is applied, whatever the
    controller returned; the violation (should be 0) is logged.
 """
@@ -34,6 +38,7 @@ from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.estimation import explore_jacobian
 from shapeservo.features import FeatureMap
 from shapeservo.geometry import resample, rms_distance, world_to_camera
+from shapeservo.joint_limits import PositionLimits, position_box
 from shapeservo.lyapunov import LyapunovMonitor
 
 __all__ = [
@@ -90,6 +95,10 @@ class LoopConfig:
     feature_tau : float
         Time constant of a first-order low-pass filter on the measured features, s
         (0: off). Trades a lag of about ``feature_tau`` for less pixel noise.
+    stall_s : float
+        A *stall at a limit* is logged (an event, see :func:`run_episode`) when for this long
+        a joint's designed command pushed into a position limit it had reached and the error
+        did not fall by 5 %, s.
     """
 
     duration: float = 30.0
@@ -108,6 +117,7 @@ class LoopConfig:
     position_margin: float = 0.02
     position_band: float = 0.15
     feature_tau: float = 0.0
+    stall_s: float = 3.0
 
     def __post_init__(self) -> None:
         check_positive(self.duration, "loop.duration")
@@ -120,6 +130,7 @@ class LoopConfig:
         check_positive(self.position_margin, "loop.position_margin", allow_zero=True)
         check_positive(self.position_band, "loop.position_band")
         check_positive(self.feature_tau, "loop.feature_tau", allow_zero=True)
+        check_positive(self.stall_s, "loop.stall_s")
         if int(self.n_points) < 4:
             raise ConfigError(f"loop.n_points must be >= 4, got {self.n_points}")
         if int(self.explore_frames) < 1:
@@ -298,18 +309,30 @@ def limit_position(
     dt: float,
     margin: float,
     band: float,
+    u_min: NDArray[np.float64] | None = None,
+    u_max: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Scale joint velocities ``u`` (rad/s) down near the position limits ``q_min, q_max`` (rad).
+    """Cap joint velocities ``u`` (rad/s) near the position limits ``q_min, q_max`` (rad).
 
-    Motion towards a limit is multiplied by ``clip((d - margin) / band, 0, 1)``, ``d`` the
-    distance to that limit, and capped so that one period of length ``dt`` never crosses
-    ``limit -+ margin``. Motion away from a limit is untouched; ``|result| <= |u|``.
+    The speed towards a limit is at most ``level * clip((d - margin) / band, 0, 1)``, ``d``
+    the distance to that limit, and one period of length ``dt`` never crosses
+    ``limit -+ margin``; ``level`` is the velocity limit in that direction (``u_min``,
+    ``u_max``), or the speed ``|u_i|`` itself when they are not given (then motion towards a
+    limit is scaled down linearly). Motion away from a limit is untouched;
+    ``|result| <= |u|``. The rule is :func:`shapeservo.joint_limits.position_box`.
     """
-    towards_max = u > 0.0
-    dist = np.where(towards_max, q_max - q, q - q_min) - margin
-    scaled = u * np.clip(dist / band, 0.0, 1.0)
-    cap = np.maximum(dist, 0.0) / dt
-    return np.sign(scaled) * np.minimum(np.abs(scaled), cap)
+    a = np.abs(u)
+    lo, hi, _, _ = position_box(
+        q,
+        q_min,
+        q_max,
+        a if u_min is None else -np.asarray(u_min),
+        a if u_max is None else np.asarray(u_max),
+        dt,
+        margin,
+        band,
+    )
+    return np.minimum(np.maximum(u, lo), hi)
 
 
 def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
@@ -441,8 +464,12 @@ def run_episode(
     -----------
     ``t`` (s), ``rms_px`` (perceived), ``rms_px_true`` / ``rms_mm_true`` (ground truth, NaN
     without), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
-    ``eta1``, ``eta2``, ``saturated``, ``violation``; vectors as ``s_i``, ``s_d_i``,
-    ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``;
+    ``eta1``, ``eta2``, ``saturated``, ``violation``, ``position_scaled`` (the loop's rule
+    changed the controller's output), ``at_limit`` (joints whose design pushes into a
+    reached position limit), ``event`` (``stall_at_limit`` when such a push has not reduced
+    the error by 5 % for ``stall_s``; also listed in ``summary["events"]``); vectors as
+    ``s_i``, ``s_d_i``, ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``,
+    ``u_max_j``, ``q_j``;
     stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
     ``ms_physics``.
     """
@@ -476,6 +503,10 @@ def run_episode(
     dt = float(controller.dt)
     has_truth = hasattr(world, "centreline_px")
     q_lim = world.position_limits() if hasattr(world, "position_limits") else None
+    if q_lim is not None:
+        controller.set_position_limits(
+            PositionLimits.of(q_lim[0], q_lim[1], cfg.position_margin, cfg.position_band)
+        )
     pending = sorted(events, key=lambda e: e[0])
 
     def render() -> NDArray[np.uint8] | None:
@@ -518,6 +549,10 @@ def run_episode(
     rows: list[dict[str, Any]] = []
     frames: list[tuple[float, NDArray[np.uint8], NDArray[np.float64] | None]] = []
     u_applied = np.zeros(u_min.size)
+    push_since: float | None = None
+    push_err = math.inf
+    stall_open = False
+    stall_events: list[dict[str, Any]] = []
     last_valid_t = 0.0
     converged_since: float | None = None
     stopped_by = "time"
@@ -556,7 +591,7 @@ def run_episode(
                 rms_mm = 1000.0 * rms_distance(c3, resample(target_3d, n))
         tc = pc()
         if s is not None:
-            out = controller.step(s, u_applied=u_applied)
+            out = controller.step(s, u_applied=u_applied, q=q_now)
             u_cmd, v, e1 = out.u, out.v, out.e1
             fault, reason, est_reason, cond = out.fault, out.reason, out.estimator, out.cond
             last_valid_t = t
@@ -572,9 +607,18 @@ def run_episode(
         position_scaled = False
         if q_lim is not None:
             u_pos = limit_position(
-                u, q_now, q_lim[0], q_lim[1], dt, cfg.position_margin, cfg.position_band
+                u,
+                q_now,
+                q_lim[0],
+                q_lim[1],
+                dt,
+                cfg.position_margin,
+                cfg.position_band,
+                u_min,
+                u_max,
             )
-            position_scaled = bool(np.any(u_pos != u))
+            # the controller planned inside the same box: only a rounding-level difference
+            position_scaled = bool(np.any(np.abs(u_pos - u) > 1e-12))
             u = u_pos
         world.step(u, dt)
         u_applied = u
@@ -627,6 +671,35 @@ def run_episode(
         if cfg.frame_every and frame is not None and k % cfg.frame_every == 0:
             frames.append((t, frame, m.pixels))
         err = rms_true if has_truth else rms
+        # stall at a limit: a joint's design pushes into a reached position limit while the
+        # error does not fall (an event; the controller has already left that joint out)
+        pushing: list[int] = []
+        if q_lim is not None and s is not None and not fault:
+            _, _, h_lo, h_hi = position_box(
+                q_now,
+                q_lim[0],
+                q_lim[1],
+                -u_min,
+                u_max,
+                dt,
+                cfg.position_margin,
+                cfg.position_band,
+            )
+            h_v = np.where(v >= 0.0, h_hi, h_lo)
+            pushing = [int(j) for j in np.flatnonzero((h_v < 0.1) & (v != 0.0))]
+        rows[-1]["at_limit"] = len(pushing)
+        rows[-1]["event"] = ""
+        if pushing and math.isfinite(err):
+            if push_since is None or err < 0.95 * push_err:
+                push_since, push_err = t, err
+            elif not stall_open and t - push_since >= cfg.stall_s and err > cfg.converge_px:
+                stall_open = True
+                rows[-1]["event"] = "stall_at_limit"
+                stall_events.append(
+                    {"t": t, "event": "stall_at_limit", "joints": pushing, "rms_px": err}
+                )
+        else:
+            push_since, stall_open = None, False
         if progress is not None:
             progress(t + dt, err)
         if err <= cfg.converge_px:
@@ -647,7 +720,9 @@ def run_episode(
     summary = _summarise(log, cfg, dt, converged_since, stopped_by, wall, lyap)
     summary.update(
         {
-            "controller": controller.name,
+            "controller": getattr(controller, "label", controller.name),
+            "events": stall_events,
+            "stall_events": len(stall_events),
             "estimator_name": est.name,
             "features": getattr(features, "label", features.name),
             "p": controller.p,

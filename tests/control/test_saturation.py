@@ -17,6 +17,7 @@ from shapeservo.saturation import (
     HardClip,
     ScaledClip,
     TanhSaturation,
+    VectorErf,
     make_saturation,
 )
 
@@ -119,3 +120,64 @@ def test_bad_limits_rejected(lo: list[float], hi: list[float]) -> None:
 def test_unknown_name() -> None:
     with pytest.raises(ValueError, match="unknown saturation 'cubic'"):
         make_saturation("cubic", LO, HI)
+
+
+# ------------------------------------------------------ direction-preserving erf (eq. 23)
+def _cos(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=arrays(np.float64, 3, elements=finite))
+def test_vector_erf_keeps_the_direction(v: np.ndarray) -> None:
+    u = VectorErf(LO, HI)(v)
+    if np.any(v != 0.0):
+        c = np.abs(u).sum() / np.abs(v).sum()
+        assert 0.0 <= c <= 1.0
+        np.testing.assert_allclose(u, c * v, rtol=1e-12, atol=1e-300)
+
+
+def test_per_joint_models_bend_the_direction_vector_erf_does_not() -> None:
+    v = np.array([30.0, 0.25, -0.5])  # joint 0 far beyond its limit, the others inside
+    for name in ("erf", "clip", "tanh"):
+        assert _cos(make_saturation(name, LO, HI)(v), v) < 0.999
+    assert _cos(VectorErf(LO, HI)(v), v) == pytest.approx(1.0, abs=1e-15)
+    assert _cos(ScaledClip(LO, HI)(v), v) == pytest.approx(1.0, abs=1e-15)
+
+
+def test_vector_erf_is_eq23_for_one_joint_and_identity_at_zero() -> None:
+    g1, g = ErfSaturation([-6.0], [5.0]), VectorErf([-6.0], [5.0])
+    for x in np.linspace(-40, 40, 401):
+        assert g(np.array([x]))[0] == pytest.approx(g1(np.array([x]))[0], rel=1e-13, abs=1e-15)
+    np.testing.assert_array_equal(g(np.zeros(1)), np.zeros(1))
+    np.testing.assert_allclose(g.jacobian(np.zeros(3)), np.eye(3))
+    # the binding joint sees the same 0.79 compression at r = 1
+    v = np.array([5.0, 0.1, 0.2])
+    assert VectorErf(LO, HI)(v)[0] == pytest.approx(5.0 * math.erf(math.sqrt(math.pi) / 2))
+
+
+def test_vector_erf_numpy_matches_kernel_and_jacobian_matches_fd() -> None:
+    g = VectorErf(LO, HI)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        v = rng.normal(size=3) * 3
+        np.testing.assert_allclose(g._numpy(v), g(v), rtol=1e-13)
+        h = 1e-6
+        fd = np.stack([(g(v + h * e) - g(v - h * e)) / (2 * h) for e in np.eye(3)], axis=1)
+        np.testing.assert_allclose(g.jacobian(v), fd, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", sorted(SATURATIONS))
+@settings(max_examples=100, deadline=None)
+@given(
+    v=arrays(np.float64, 3, elements=finite),
+    f_lo=arrays(np.float64, 3, elements=st.floats(0, 1)),
+    f_hi=arrays(np.float64, 3, elements=st.floats(0, 1)),
+)
+def test_within_a_narrower_box_never_leaves_it(
+    name: str, v: np.ndarray, f_lo: np.ndarray, f_hi: np.ndarray
+) -> None:
+    lo, hi = LO * f_lo, HI * f_hi  # may touch 0: a joint that must not move that way
+    u = make_saturation(name, LO, HI).within(v, lo, hi)
+    assert np.all(np.isfinite(u))
+    assert np.all(u >= lo) and np.all(u <= hi)

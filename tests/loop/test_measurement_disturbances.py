@@ -99,7 +99,13 @@ def test_loop_respects_position_limits() -> None:
     ep = run_episode(w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg)
     q = ep.log[[f"q_{j}" for j in range(6)]].to_numpy()
     assert np.all(np.abs(q) <= 0.3 - 0.02 + 1e-9)
-    assert ep.summary["position_scaled_fraction"] > 0.0  # the goal lies beyond the limits
+    # the goal lies beyond the limits: the controller plans inside the position box, so the
+    # loop's rule has nothing left to change, and the stall is an event
+    assert ep.log["at_limit"].sum() > 0
+    assert ep.summary["position_scaled_fraction"] == 0.0
+    assert ep.summary["stall_events"] >= 1
+    assert ep.summary["events"][0]["event"] == "stall_at_limit"
+    assert (ep.log["event"] == "stall_at_limit").sum() == ep.summary["stall_events"]
 
 
 def test_loop_converges_with_noise_and_drops() -> None:

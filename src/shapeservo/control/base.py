@@ -20,6 +20,7 @@ from shapeservo._kernels import all_finite, clip, damped_pinv_kernel
 from shapeservo._validate import as_matrix, as_vector, check_limits, check_positive
 from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.estimation.base import JacobianEstimator
+from shapeservo.joint_limits import PositionLimits, position_box
 from shapeservo.saturation import SATURATIONS, Saturation, make_saturation
 
 __all__ = ["ControlOutput", "ControllerConfig", "JacobianController"]
@@ -40,13 +41,25 @@ class ControllerConfig:
         ``scaled``. A hard clip to the limits always follows as a safety net.
     pinv_threshold : float
         Relative singular-value floor below which the pseudo-inverse is damped.
+    limit_avoidance : bool
+        Once position limits are known (:meth:`~JacobianController.set_position_limits`) and
+        the box binds: also try fixing the joints that leave the box at their bound and
+        solving the same feature rate with the others, and keep whichever output makes more
+        progress along the designed feature rate (see ``JacobianController._in_box``).
+        ``False``: the saturation model inside the box alone (it slows the whole vector
+        down near a limit).
+    null_gain : float
+        Gain (1/s, times the velocity limit) of the null-space term that moves the joints the
+        task does not need towards the middle of their position range (only when ``p < q``).
     """
 
     u_min: tuple[float, ...]
     u_max: tuple[float, ...]
     dt: float = 1.0 / 30.0
-    saturation: str = "erf"
+    saturation: str = "erf-vector"
     pinv_threshold: float = 1e-2
+    limit_avoidance: bool = True
+    null_gain: float = 0.5
 
     def __post_init__(self) -> None:
         lo, hi = check_limits(self.u_min, self.u_max)
@@ -59,6 +72,7 @@ class ControllerConfig:
             )
         if not 0.0 < float(self.pinv_threshold) < 1.0:
             raise ConfigError(f"pinv_threshold must be in (0, 1), got {self.pinv_threshold}")
+        check_positive(self.null_gain, "null_gain", allow_zero=True)
 
     @property
     def n_joints(self) -> int:
@@ -108,6 +122,8 @@ class JacobianController(ABC):
     """
 
     name: ClassVar[str] = "base"
+    #: whether ``v`` is ``J_hat^+`` of a feature rate (then limit avoidance re-solves it)
+    _pinv_law: ClassVar[bool] = True
 
     def __init__(self, config: ControllerConfig, estimator: JacobianEstimator) -> None:
         if estimator.q != config.n_joints:
@@ -129,6 +145,32 @@ class JacobianController(ABC):
         self._zero_p.setflags(write=False)
         self.n_faults = 0
         self._ready = False
+        self.position_limits: PositionLimits | None = None
+        #: the name it was asked for (``make_controller`` sets the variant, e.g. smc-scaled)
+        self.label: str = self.name
+        #: the input the law's state was last brought up to date with (rad/s): the executed
+        #: one once the caller reported it through ``u_applied``
+        self.u_executed = np.zeros(self.q)
+        #: steps whose output was shaped by the joint-position box / limit avoidance
+        self.n_position_limited = 0
+
+    def set_position_limits(self, limits: PositionLimits | None) -> None:
+        """Plan inside the joint-position limits (``None``: velocity limits only).
+
+        Then :meth:`step` needs the joint positions ``q``; the speed towards a limit is capped
+        by :func:`shapeservo.joint_limits.position_box`, and the direction is kept by the
+        saturation model applied inside that box (see ``limit_weight``).
+        """
+        if limits is not None and limits.n_joints != self.q:
+            raise ConfigError(
+                f"position limits name {limits.n_joints} joints, the controller has {self.q}"
+            )
+        self.position_limits = limits
+        if limits is not None:
+            self._q_lo = np.asarray(limits.q_min)
+            self._q_hi = np.asarray(limits.q_max)
+            self._q_mid = 0.5 * (self._q_lo + self._q_hi)
+            self._q_half = 0.5 * (self._q_hi - self._q_lo)
 
     # ---------------------------------------------------------------- episode
     def reset(self, s0: ArrayLike, s_d: ArrayLike, J0: ArrayLike) -> None:
@@ -143,7 +185,9 @@ class JacobianController(ABC):
         self.k = 0
         self.u_prev = np.zeros(self.q)
         self.v_prev = np.zeros(self.q)
+        self.u_executed = np.zeros(self.q)
         self.n_faults = 0
+        self.n_position_limited = 0
         self.s_last = s0
         self._reset_law(s0)
         self._ready = True
@@ -174,6 +218,15 @@ class JacobianController(ABC):
     ) -> None:
         """Hook: update the law's state once ``u`` (applied) and ``v`` are known."""
 
+    def _executed(  # noqa: B027 - optional hook
+        self, u_returned: NDArray[np.float64], u_executed: NDArray[np.float64]
+    ) -> None:
+        """Hook: the last period executed ``u_executed`` instead of the ``u_returned`` output.
+
+        Called before the estimator sees the new features, so ``J_hat`` is still the one the
+        last :meth:`_after` used.
+        """
+
     # ------------------------------------------------------------------- step
     def _fault(self, reason: str, e1: NDArray[np.float64] | None = None) -> ControlOutput:
         self.n_faults += 1
@@ -193,6 +246,7 @@ class JacobianController(ABC):
         s: ArrayLike,
         s_d_dot: ArrayLike | None = None,
         u_applied: ArrayLike | None = None,
+        q: ArrayLike | None = None,
     ) -> ControlOutput:
         """One control period: update ``J_hat``, compute ``v``, saturate to ``u``.
 
@@ -203,8 +257,12 @@ class JacobianController(ABC):
         s_d_dot : array_like, shape (p,), optional
             Target velocity (feature units / s); zero for a fixed target.
         u_applied : array_like, shape (q,), optional
-            What the arm really executed over the last period (rad/s), when it differs from
-            the last returned ``u``; the estimator must be fed the applied input.
+            What the arm really executed over the last period (rad/s), after every safety
+            rule, when it differs from the last returned ``u``: the estimator and the law's
+            anti-windup are both brought up to date with it.
+        q : array_like, shape (q,), optional
+            Joint positions now (rad); used with :meth:`set_position_limits`. Without them
+            (or when unusable) only the velocity limits shape the output.
 
         Returns
         -------
@@ -237,7 +295,10 @@ class JacobianController(ABC):
             except (TypeError, ValueError):
                 ua = u_prev  # unusable report of the applied input: keep our own
             if ua.shape == (self.q,) and all_finite(ua):
+                if self.k > 0 and not np.array_equal(ua, u_prev):
+                    self._executed(u_prev, ua)
                 u_prev = ua
+        self.u_executed = u_prev
         info = self.estimator.update(
             s, u_prev if self.k > 0 else None, self.v_prev if self.k > 0 else None
         )
@@ -248,13 +309,111 @@ class JacobianController(ABC):
         v = self._command(e1, sd_dot, pinv)
         if not all_finite(v):
             return self._fault("non-finite command", e1)
-        u = clip(self.saturation(v), self.u_min, self.u_max)  # safety net
+        u_box = self._in_box(q, v) if self.position_limits is not None else None
+        if u_box is None:
+            u = clip(self.saturation(v), self.u_min, self.u_max)  # safety net
+        else:
+            u = clip(u_box, self.u_min, self.u_max)
+            self.n_position_limited += 1
         if not all_finite(u):
             return self._fault("non-finite saturated command", e1)
         self._after(e1, u, v)
         self.u_prev, self.v_prev = u, v
         self.k += 1
         return ControlOutput(u=u, v=v, e1=e1, estimator=info.reason, cond=cond)
+
+    # ------------------------------------------------------- position limits
+    def _in_box(self, q: ArrayLike | None, v: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """The output inside the joint-position box, or ``None`` when the box does not bind.
+
+        With ``lo <= u <= hi`` the box of :func:`~shapeservo.joint_limits.position_box`:
+
+        1. ``u_plain = g(v)``, the saturation model with the velocity limits alone, and its
+           feature rate ``w = J_hat u_plain``. If ``u_plain`` is inside the box it is the
+           output.
+        2. Candidate A: the saturation model applied inside the box, ``g_box(v)``: for the
+           direction-preserving models the same direction, scaled down.
+        3. Candidate B (``limit_avoidance``): the joints that leave the box are fixed at their
+           bound, one at a time (the worst first), and the others solve ``J_hat u = w`` in
+           least squares: the direction closest to ``w`` that the box allows (a joint at its
+           margin stays there, the others take over).
+        4. The candidate with the larger progress along ``w``, ``w^T J_hat u / ||w||^2``.
+
+        For ``p < q`` a null-space term first moves the joints the task does not need
+        towards the middle of their range (``null_gain``).
+        """
+        if q is None:
+            return None
+        try:
+            qa = np.asarray(q, dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        if qa.shape != (self.q,) or not all_finite(qa):
+            return None
+        c = self.config
+        pl = self.position_limits
+        assert pl is not None
+        J = self.estimator._J
+        if self.p < self.q and c.null_gain > 0.0 and self._pinv_law:
+            v = v + self._null_term(qa, J)
+        lo, hi, _, _ = position_box(
+            qa, self._q_lo, self._q_hi, -self.u_min, self.u_max, self.dt, pl.margin, pl.band
+        )
+        u_plain = clip(self.saturation(v), self.u_min, self.u_max)
+        if not all_finite(u_plain):
+            return None
+        if np.all(u_plain >= lo) and np.all(u_plain <= hi):
+            return u_plain if self.p < self.q else None
+        u_a = self.saturation.within(v, lo, hi)
+        if not (c.limit_avoidance and self._pinv_law):
+            return u_a
+        w = J @ u_plain
+        ww = float(w @ w)
+        if ww <= 0.0:
+            return u_a
+        u_b = self._clamped_lstsq(J, w, lo, hi)
+        if u_b is None:
+            return u_a
+        if float(w @ (J @ u_b)) > float(w @ (J @ u_a)):
+            return u_b
+        return u_a
+
+    def _clamped_lstsq(
+        self,
+        J: NDArray[np.float64],
+        w: NDArray[np.float64],
+        lo: NDArray[np.float64],
+        hi: NDArray[np.float64],
+    ) -> NDArray[np.float64] | None:
+        """Least-squares ``J u = w`` inside ``lo <= u <= hi`` by fixing violators at bounds."""
+        q = self.q
+        free = np.ones(q, dtype=bool)
+        fixed = np.zeros(q)
+        u = np.zeros(q)
+        for _ in range(q):
+            rhs = w - J @ fixed
+            sol = np.linalg.lstsq(J[:, free], rhs, rcond=self.config.pinv_threshold)[0]
+            u = fixed.copy()
+            u[free] = sol
+            if not all_finite(u):
+                return None
+            over = np.where(u > hi, (u - hi), np.where(u < lo, (lo - u), 0.0))
+            over[~free] = 0.0
+            if not np.any(over > 1e-15):
+                return u
+            j = int(np.argmax(over / np.maximum(np.where(u > hi, hi, -lo), 1e-12)))
+            free[j] = False
+            fixed[j] = hi[j] if u[j] > hi[j] else lo[j]
+            if not np.any(free):
+                return fixed
+        return np.minimum(np.maximum(u, lo), hi)
+
+    def _null_term(self, q: NDArray[np.float64], J: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``(I - J^+ J) z``, ``z`` towards the middle of the position range (rad/s)."""
+        pinv = np.linalg.pinv(J, rcond=self.config.pinv_threshold)
+        level = np.minimum(self.u_max, -self.u_min)
+        z = -self.config.null_gain * level * (q - self._q_mid) / self._q_half
+        return z - pinv @ (J @ z)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(p={self.p}, q={self.q}, estimator={self.estimator!r})"

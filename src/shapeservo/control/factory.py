@@ -15,12 +15,22 @@ __all__ = ["CONTROLLERS", "make_controller"]
 
 #: name -> (description, default estimator, config overrides)
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
-    "smc": ("the paper's integral SMC, erf saturation, anti-windup (default)", "paper", {}),
+    "smc": (
+        "the paper's integral SMC, anti-windup, eq. 23 applied to the whole vector "
+        "(direction-preserving erf saturation; default)",
+        "paper",
+        {},
+    ),
+    "smc-erf-joint": (
+        "the same with the paper's per-joint erf saturation (eq. 23 per joint)",
+        "paper",
+        {"saturation": "erf"},
+    ),
     "smc-clip": ("the same with hard clipping", "paper", {"saturation": "clip"}),
     "smc-paper": (
-        "the paper's form: erf saturation, no anti-windup",
+        "the paper's form: per-joint erf saturation, no anti-windup",
         "paper",
-        {"anti_windup": False},
+        {"saturation": "erf", "anti_windup": False},
     ),
     "smc-scaled": (
         "the same with direction-preserving scaling instead of erf (not in the paper)",
@@ -48,7 +58,8 @@ def make_controller(
     Parameters
     ----------
     name : str
-        ``smc``, ``smc-clip``, ``smc-paper``, ``smc-scaled``, ``classic`` (``mpc`` from
+        ``smc``, ``smc-erf-joint``, ``smc-clip``, ``smc-paper``, ``smc-scaled``, ``classic``
+        (``mpc`` from
         :mod:`shapeservo.control.mpc` when available).
     n_features, n_joints : int
         ``p`` and ``q``.
@@ -72,7 +83,9 @@ def make_controller(
             mcfg = MPCConfig(u_min=tuple(u_min), u_max=tuple(u_max), dt=dt, **cparams)
         except TypeError as exc:
             raise ConfigError(f"bad parameters for controller 'mpc': {exc}") from None
-        return MPCController(mcfg, est)
+        ctl: JacobianController = MPCController(mcfg, est)
+        ctl.label = name
+        return ctl
     if name not in CONTROLLERS:
         known = [*sorted(CONTROLLERS), "mpc"]
         raise ConfigError(f"unknown controller {name!r}; expected one of {known}")
@@ -81,7 +94,10 @@ def make_controller(
     kwargs = {"u_min": tuple(u_min), "u_max": tuple(u_max), "dt": dt, **overrides, **cparams}
     try:
         if name == "classic":
-            return JacobianPController(ClassicConfig(**kwargs), est)
-        return IntegralSMC(SMCConfig(**kwargs), est)
+            ctl = JacobianPController(ClassicConfig(**kwargs), est)
+        else:
+            ctl = IntegralSMC(SMCConfig(**kwargs), est)
     except TypeError as exc:
         raise ConfigError(f"bad parameters for controller {name!r}: {exc}") from None
+    ctl.label = name
+    return ctl

@@ -114,6 +114,8 @@ class MPCController(JacobianController):
 
     name: ClassVar[str] = "mpc"
     config: MPCConfig
+    # the plan is not J_hat^+ of a feature rate: near a position limit the box alone applies
+    _pinv_law: ClassVar[bool] = False
 
     def __init__(self, config: MPCConfig, estimator: JacobianEstimator) -> None:
         super().__init__(config, estimator)

@@ -11,6 +11,10 @@ One step, in order (see docs/paper-notes.md, section 7)::
     u      = g(v), clipped again to the limits     (u = 0 and a fault if not finite)
     eta1  <- exact leaky step, capped at eta1_max
     I1    <- I1 + dt (lambda1 e1 - a J_hat (u - v))  (a = 1: anti-windup, a = 0: the paper)
+
+``u`` in the anti-windup term is the input really executed: when the caller reports (through
+``step(..., u_applied=...)``) that a safety rule changed the last output, the last integral
+step is corrected to the executed input before anything else happens.
 """
 
 from __future__ import annotations
@@ -149,6 +153,14 @@ class IntegralSMC(JacobianController):
         c = self.config
         self.eta1 = adaptive_gain_step(self.eta1, self._r, c.gamma1, c.eps1, c.dt, c.eta1_max)
         self.I1 = _smc_integral(self.I1, e1, u, v, self.estimator._J, c.lambda1, self._a, c.dt)
+
+    def _executed(self, u_returned: NDArray[np.float64], u_executed: NDArray[np.float64]) -> None:
+        # the last integral step used the returned u; the anti-windup term must see the
+        # executed one: I1 += -a dt J_hat (u_executed - u_returned)
+        if self._a != 0.0:
+            self.I1 = self.I1 - (self._a * self.dt) * (
+                self.estimator._J @ (u_executed - u_returned)
+            )
 
 
 @numba.njit(cache=True)

@@ -50,6 +50,7 @@ _SMC_PARAMS = {"eps1": 1.0, "eta1_max": 1.0}
 #: Controller parameters of the default scene, per controller (features in px).
 DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
     "smc": _SMC_PARAMS,
+    "smc-erf-joint": _SMC_PARAMS,
     "smc-clip": _SMC_PARAMS,
     "smc-paper": _SMC_PARAMS,
     "smc-scaled": _SMC_PARAMS,
