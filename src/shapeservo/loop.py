@@ -44,12 +44,14 @@ from shapeservo.lyapunov import LyapunovMonitor
 __all__ = [
     "DepthPerception",
     "Episode",
+    "Exploration",
     "ImagePerception",
     "LoopConfig",
     "Measurement",
     "Perceiver",
     "PerfectPerception",
     "PerfectPerception3D",
+    "explore",
     "initial_jacobian",
     "limit_position",
     "run_episode",
@@ -83,7 +85,12 @@ class LoopConfig:
     explore_settle : float
         Zero-velocity wait before each exploratory measurement, s.
     explore_frames : int
-        Frames averaged (arm still) for each exploratory measurement, against noise.
+        Frames averaged (arm still) for each exploratory measurement, against noise; their
+        spread is the feature noise given to the estimator.
+    explore_target : float
+        Wanted feature response of each exploratory move (feature units, ~px for the
+        image features); the step adapts to it (see :func:`explore`). 0: fixed steps. The
+        default 6 leaves the default scene's steps as they are (responses 3-11 px).
     watchdog_s : float
         Stop when no valid frame arrived for this long, s.
     frame_every : int
@@ -112,6 +119,7 @@ class LoopConfig:
     explore_duration: float = 0.3
     explore_settle: float = 0.3
     explore_frames: int = 5
+    explore_target: float = 6.0
     watchdog_s: float = 0.5
     frame_every: int = 3
     position_margin: float = 0.02
@@ -127,6 +135,7 @@ class LoopConfig:
         check_positive(self.explore_duration, "loop.explore_duration")
         check_positive(self.explore_settle, "loop.explore_settle", allow_zero=True)
         check_positive(self.watchdog_s, "loop.watchdog_s")
+        check_positive(self.explore_target, "loop.explore_target", allow_zero=True)
         check_positive(self.position_margin, "loop.position_margin", allow_zero=True)
         check_positive(self.position_band, "loop.position_band")
         check_positive(self.feature_tau, "loop.feature_tau", allow_zero=True)
@@ -364,7 +373,25 @@ def _next_valid(
     raise ShapeServoError(f"perception failed {retries} frames in a row: {m.status}")
 
 
-def initial_jacobian(
+@dataclass(frozen=True)
+class Exploration:
+    """What the exploratory moves measured.
+
+    Attributes
+    ----------
+    J0 : ndarray (p, q)
+        Initial Jacobian estimate (feature units per rad).
+    feature_noise : ndarray (p,)
+        Standard deviation of each feature over the still frames of the measurements
+        (pooled within each group of ``explore_frames`` frames; feature units); zeros with
+        one frame per measurement.
+    """
+
+    J0: NDArray[np.float64]
+    feature_noise: NDArray[np.float64]
+
+
+def explore(
     world: Any,
     perceiver: Perceiver,
     features: FeatureMap,
@@ -372,16 +399,20 @@ def initial_jacobian(
     u_max: NDArray[np.float64],
     config: LoopConfig | None = None,
     dt: float = 1.0 / 30.0,
-) -> NDArray[np.float64]:
-    """Initial ``J_hat`` (p x q) by exploratory moves of each joint through ``world``.
+) -> Exploration:
+    """Initial ``J_hat`` and the feature noise, by exploratory moves of each joint.
 
     Each joint moves forth and back at ``explore_fraction`` of its smaller limit (see
     :func:`~shapeservo.estimation.explore_jacobian`); every measurement waits
-    ``explore_settle`` s with the arm still and averages ``explore_frames`` frames. The arm
-    ends where it started.
+    ``explore_settle`` s with the arm still and averages ``explore_frames`` frames, whose
+    spread gives the feature noise. With ``explore_target > 0`` a joint whose features moved
+    by less than half (or more than 4 times) that is moved again with an adapted speed, so
+    every column is measured with a similar signal whatever the view. The arm ends where it
+    started.
     """
     cfg = config or LoopConfig()
     q = np.asarray(u_min).size
+    spreads: list[NDArray[np.float64]] = []
 
     def apply(u: NDArray[np.float64], seconds: float) -> None:
         for _ in range(max(1, round(seconds / dt))):
@@ -394,14 +425,37 @@ def initial_jacobian(
         for _ in range(int(cfg.explore_frames) - 1):
             world.step(np.zeros(q), dt)
             samples.append(features(_next_valid(world, perceiver, cfg, dt)[1].centreline))
+        if len(samples) > 1:
+            spreads.append(np.var(samples, axis=0, ddof=1))
         return np.mean(samples, axis=0)
 
     J0 = explore_jacobian(
-        apply, measure, u_min, u_max, fraction=cfg.explore_fraction, duration=cfg.explore_duration
+        apply,
+        measure,
+        u_min,
+        u_max,
+        fraction=cfg.explore_fraction,
+        duration=cfg.explore_duration,
+        target_response=cfg.explore_target if cfg.explore_target > 0 else None,
     )
     if cfg.explore_settle > 0:
         apply(np.zeros(q), cfg.explore_settle)
-    return J0
+    p = J0.shape[0]
+    noise = np.sqrt(np.mean(spreads, axis=0)) if spreads else np.zeros(p)
+    return Exploration(J0=J0, feature_noise=noise)
+
+
+def initial_jacobian(
+    world: Any,
+    perceiver: Perceiver,
+    features: FeatureMap,
+    u_min: NDArray[np.float64],
+    u_max: NDArray[np.float64],
+    config: LoopConfig | None = None,
+    dt: float = 1.0 / 30.0,
+) -> NDArray[np.float64]:
+    """Initial ``J_hat`` (p x q) by exploratory moves: :func:`explore`'s ``J0``."""
+    return explore(world, perceiver, features, u_min, u_max, config, dt).J0
 
 
 def run_episode(
@@ -418,6 +472,7 @@ def run_episode(
     disturbance: Any = None,
     events: Sequence[tuple[float, Callable[[Any], Any]]] = (),
     target_measured: NDArray[np.float64] | None = None,
+    feature_noise: NDArray[np.float64] | None = None,
 ) -> Episode:
     """Servo the cable from its current shape to ``target_px``; return the logged episode.
 
@@ -455,6 +510,10 @@ def run_episode(
     target_measured : ndarray (N, 3), optional
         The target in the perceiver's space when it is not pixels (3-D perception: m,
         camera frame); the features of the target are computed from it.
+    feature_noise : ndarray (p,), optional
+        Standard deviation of the feature noise (feature units), given to the estimator
+        unless it was configured with its own; measured by the exploration when ``J0`` is
+        explored here (:class:`Exploration`).
 
     Returns
     -------
@@ -467,7 +526,8 @@ def run_episode(
     ``eta1``, ``eta2``, ``saturated``, ``violation``, ``position_scaled`` (the loop's rule
     changed the controller's output), ``at_limit`` (joints whose design pushes into a
     reached position limit), ``event`` (``stall_at_limit`` when such a push has not reduced
-    the error by 5 % for ``stall_s``; also listed in ``summary["events"]``); vectors as
+    the error by 5 % for ``stall_s``; ``cond_guard`` when the conditioning guard starts to
+    act; both also listed in ``summary["events"]``); vectors as
     ``s_i``, ``s_d_i``, ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``,
     ``u_max_j``, ``q_j``;
     stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
@@ -519,7 +579,10 @@ def run_episode(
         if not cfg.explore:
             raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
         t_world0 = world.time
-        J0 = initial_jacobian(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
+        found = explore(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
+        J0 = found.J0
+        if feature_noise is None:
+            feature_noise = found.feature_noise
         explore_s = world.time - t_world0
     wall_explore = time.perf_counter() - t_explore0
 
@@ -527,9 +590,11 @@ def run_episode(
     frame, m = _next_valid(world, perceiver, cfg, dt, keep_frame=bool(cfg.frame_every))
     start_image = frame
     s0 = features(m.centreline)
+    est = controller.estimator
+    if feature_noise is not None and not np.any(est.feature_noise):
+        est.set_feature_noise(feature_noise)
     controller.reset(s0, s_d, J0)
     start_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels
-    est = controller.estimator
     monitor: LyapunovMonitor | None = None
     if isinstance(controller, IntegralSMC):
         c = controller.config
@@ -552,7 +617,8 @@ def run_episode(
     push_since: float | None = None
     push_err = math.inf
     stall_open = False
-    stall_events: list[dict[str, Any]] = []
+    events_log: list[dict[str, Any]] = []
+    floored_before = False
     last_valid_t = 0.0
     converged_since: float | None = None
     stopped_by = "time"
@@ -695,11 +761,16 @@ def run_episode(
             elif not stall_open and t - push_since >= cfg.stall_s and err > cfg.converge_px:
                 stall_open = True
                 rows[-1]["event"] = "stall_at_limit"
-                stall_events.append(
+                events_log.append(
                     {"t": t, "event": "stall_at_limit", "joints": pushing, "rms_px": err}
                 )
         else:
             push_since, stall_open = None, False
+        floored = est_reason == "floored"
+        if floored and not floored_before:
+            rows[-1]["event"] = (rows[-1]["event"] + " cond_guard").strip()
+            events_log.append({"t": t, "event": "cond_guard", "cond": cond, "rms_px": err})
+        floored_before = floored
         if progress is not None:
             progress(t + dt, err)
         if err <= cfg.converge_px:
@@ -721,8 +792,9 @@ def run_episode(
     summary.update(
         {
             "controller": getattr(controller, "label", controller.name),
-            "events": stall_events,
-            "stall_events": len(stall_events),
+            "events": events_log,
+            "stall_events": sum(e["event"] == "stall_at_limit" for e in events_log),
+            "cond_guard_events": sum(e["event"] == "cond_guard" for e in events_log),
             "estimator_name": est.name,
             "features": getattr(features, "label", features.name),
             "p": controller.p,
@@ -734,8 +806,10 @@ def run_episode(
                 if hasattr(controller, k)
             },
             "estimator_stats": {
-                k: int(getattr(est, k)) for k in ("n_updates", "n_deadzone", "n_rejected")
+                k: int(getattr(est, k))
+                for k in ("n_updates", "n_deadzone", "n_rejected", "n_noise", "n_floored")
             },
+            "feature_noise": [float(x) for x in est.feature_noise],
             "explore_wall_s": wall_explore,
             "perfect_perception": not needs_frame,
         }

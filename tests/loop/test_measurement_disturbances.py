@@ -104,8 +104,9 @@ def test_loop_respects_position_limits() -> None:
     assert ep.log["at_limit"].sum() > 0
     assert ep.summary["position_scaled_fraction"] == 0.0
     assert ep.summary["stall_events"] >= 1
-    assert ep.summary["events"][0]["event"] == "stall_at_limit"
-    assert (ep.log["event"] == "stall_at_limit").sum() == ep.summary["stall_events"]
+    stalls = [e for e in ep.summary["events"] if e["event"] == "stall_at_limit"]
+    assert len(stalls) == ep.summary["stall_events"] and stalls[0]["joints"]
+    assert ep.log["event"].str.contains("stall_at_limit").sum() == ep.summary["stall_events"]
 
 
 def test_loop_converges_with_noise_and_drops() -> None:

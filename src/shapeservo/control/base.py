@@ -96,9 +96,11 @@ class ControlOutput(NamedTuple):
     reason : str
         ``"ok"`` or why the step faulted.
     estimator : str
-        What the estimator did this step (see :class:`~shapeservo.estimation.UpdateInfo`).
+        What the estimator did this step (see :class:`~shapeservo.estimation.UpdateInfo`),
+        or ``"floored"`` when the conditioning guard lifted the singular values of ``J_hat``
+        (its condition number exceeded the estimator's ``cond_max``).
     cond : float
-        Condition number of ``J_hat``.
+        Condition number of the ``J_hat`` used this step (after the guard).
     """
 
     u: NDArray[np.float64]
@@ -306,6 +308,11 @@ class JacobianController(ABC):
         e1 = s - self.s_d
         # the estimator guarantees a finite, contiguous J_hat: call the kernel directly
         pinv, cond = damped_pinv_kernel(self.estimator._J, self.config.pinv_threshold)
+        est_reason = info.reason
+        if not cond <= self.estimator.cond_max:  # conditioning guard (also catches NaN/inf)
+            self.estimator.floor_singular_values()
+            pinv, cond = damped_pinv_kernel(self.estimator._J, self.config.pinv_threshold)
+            est_reason = "floored"
         v = self._command(e1, sd_dot, pinv)
         if not all_finite(v):
             return self._fault("non-finite command", e1)
@@ -320,7 +327,7 @@ class JacobianController(ABC):
         self._after(e1, u, v)
         self.u_prev, self.v_prev = u, v
         self.k += 1
-        return ControlOutput(u=u, v=v, e1=e1, estimator=info.reason, cond=cond)
+        return ControlOutput(u=u, v=v, e1=e1, estimator=est_reason, cond=cond)
 
     # ------------------------------------------------------- position limits
     def _in_box(self, q: ArrayLike | None, v: NDArray[np.float64]) -> NDArray[np.float64] | None:

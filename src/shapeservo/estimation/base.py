@@ -13,6 +13,17 @@ The base class handles the bookkeeping common to all laws:
   last ``m`` periods, ``y = (s_k - s_{k-m}) / (m dt)``, with the mean applied input over the
   same periods. Pixel noise on ``s`` then weighs ``m`` times less against the motion; ``m = 1``
   is the paper's frame-to-frame pairing.
+- feature noise (:meth:`JacobianEstimator.set_feature_noise`, e.g. measured from the still
+  frames of the exploration): with a per-feature standard deviation ``sigma`` the noise on
+  ``y`` is ``sigma_y = sqrt(2) sigma / (m dt)``; with the signal ``S^2 = max(||J_hat u||^2,
+  ||y||^2 - ||sigma_y||^2)`` and ``snr^2 = S^2 / ||sigma_y||^2``, the law is fed the shrunk
+  innovation ``y_eff = J_hat u + snr^2 / (1 + snr^2) (y - J_hat u)`` (a Kalman-like gain:
+  a move buried in the noise teaches little), and an update with ``snr < noise_snr`` is
+  skipped (a noise dead-zone, reason ``"noise"``; off by default: on the fake world and the
+  linear plant the shrunk update alone learnt better than skipping);
+- a conditioning guard (:meth:`JacobianEstimator.floor_singular_values`): the controller
+  lifts the singular values of ``J_hat`` to ``s_max / cond_max`` when its condition number
+  runs past ``cond_max`` (counted in ``n_floored``).
 """
 
 from __future__ import annotations
@@ -52,6 +63,7 @@ class UpdateInfo:
 _FIRST = UpdateInfo(False, "first")
 _REJECTED = UpdateInfo(False, "rejected")
 _DEADZONE = UpdateInfo(False, "deadzone")
+_NOISE = UpdateInfo(False, "noise")
 _UPDATED = UpdateInfo(True, "updated")
 _CAPPED = UpdateInfo(True, "capped")
 
@@ -74,6 +86,15 @@ class JacobianEstimator(ABC):
         Upper bound on ``||J_hat||_F`` (feature units per rad).
     window : int
         Number of periods ``m`` of the difference fed to the law (see the module doc).
+    feature_noise : float or array_like (p,)
+        Standard deviation of the feature noise (feature units); 0 = unknown (no noise
+        weighting). Usually set from the exploration with :meth:`set_feature_noise`.
+    noise_snr : float
+        Updates whose signal-to-noise ratio is below this are skipped (see the module doc);
+        0 (default): none, the shrunk innovation alone sizes the update.
+    cond_max : float
+        Condition number beyond which the controller floors the singular values of
+        ``J_hat`` (see :meth:`floor_singular_values`).
     """
 
     name: ClassVar[str] = "base"
@@ -89,6 +110,9 @@ class JacobianEstimator(ABC):
         deadzone: float = 1e-3,
         frobenius_cap: float = 1e4,
         window: int = 1,
+        feature_noise: float | ArrayLike = 0.0,
+        noise_snr: float = 0.0,
+        cond_max: float = 1e3,
     ) -> None:
         if isinstance(window, bool) or int(window) != window or window < 1:
             raise ConfigError(f"window must be an integer >= 1, got {window!r}")
@@ -102,6 +126,13 @@ class JacobianEstimator(ABC):
         self.dt = check_positive(dt, "dt")
         self.deadzone = check_positive(deadzone, "deadzone", allow_zero=True)
         self.frobenius_cap = check_positive(frobenius_cap, "frobenius_cap")
+        self.noise_snr = check_positive(noise_snr, "noise_snr", allow_zero=True)
+        self.cond_max = check_positive(cond_max, "cond_max")
+        if self.cond_max < 1.0:
+            raise ConfigError(f"cond_max must be >= 1, got {cond_max}")
+        self.set_feature_noise(feature_noise)
+        self.n_floored = 0
+        self.n_noise = 0
         self._J = np.zeros((self.p, self.q))
         self._s_prev: NDArray[np.float64] | None = None
         self._s_hist: deque[NDArray[np.float64]] = deque(maxlen=self.window + 1)
@@ -109,6 +140,38 @@ class JacobianEstimator(ABC):
         self.n_updates = 0
         self.n_rejected = 0
         self.n_deadzone = 0
+
+    # ------------------------------------------------------------------ noise
+    def set_feature_noise(self, sigma: float | ArrayLike) -> None:
+        """Standard deviation of the feature noise, scalar or per feature (feature units).
+
+        0 (everywhere) turns the noise weighting off. Raises :class:`ConfigError` on
+        negative, non-finite or wrongly sized values.
+        """
+        arr = np.asarray(sigma, dtype=np.float64)
+        if arr.ndim == 0:
+            arr = np.full(self.p, float(arr))
+        if arr.shape != (self.p,) or not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
+            raise ConfigError(
+                f"feature_noise must be a finite value >= 0 or {self.p} of them, got {sigma!r}"
+            )
+        self.feature_noise = arr
+        self._noise2 = float(arr @ arr)
+
+    def floor_singular_values(self) -> float:
+        """Lift the singular values of ``J_hat`` to ``s_max / cond_max``; return the old cond.
+
+        Keeps the singular vectors (what the estimate knows about the directions) and only
+        bounds how weak a direction it may claim, so ``J_hat^+`` cannot amplify noise and
+        model error by more than ``cond_max / s_max``.
+        """
+        U, s, Vt = np.linalg.svd(self._J, full_matrices=False)
+        if s.size == 0 or not s[0] > 0.0:
+            return float("inf")
+        old = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+        self._J = (U * np.maximum(s, s[0] / self.cond_max)) @ Vt
+        self.n_floored += 1
+        return old
 
     # ------------------------------------------------------------------ state
     @property
@@ -126,6 +189,7 @@ class JacobianEstimator(ABC):
         self._s_hist.clear()
         self._u_hist.clear()
         self.n_updates = self.n_rejected = self.n_deadzone = 0
+        self.n_floored = self.n_noise = 0
         self._reset_law()
 
     def _reset_law(self) -> None:  # noqa: B027 - optional hook
@@ -181,6 +245,17 @@ class JacobianEstimator(ABC):
             self.n_deadzone += 1
             self._skip(y)
             return _DEADZONE
+        if self._noise2 > 0.0:
+            n = 1 if self.window == 1 else len(self._u_hist)
+            noise2 = 2.0 * self._noise2 / (n * self.dt) ** 2
+            pred = self._J @ u
+            signal2 = max(float(pred @ pred), float(y @ y) - noise2)
+            snr2 = signal2 / noise2
+            if snr2 < self.noise_snr * self.noise_snr:
+                self.n_noise += 1
+                self._skip(y)
+                return _NOISE
+            y = pred + (snr2 / (1.0 + snr2)) * (y - pred)
         if not self.needs_command:
             v_prev = None
         elif v_prev is not None:

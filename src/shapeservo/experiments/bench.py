@@ -72,7 +72,15 @@ __all__ = [
 ]
 
 #: Controllers of the benchmark, in table order.
-BENCH_CONTROLLERS = ("smc", "smc-clip", "smc-paper", "smc-scaled", "classic", "mpc")
+BENCH_CONTROLLERS = (
+    "smc",
+    "smc-erf-joint",
+    "smc-clip",
+    "smc-paper",
+    "smc-scaled",
+    "classic",
+    "mpc",
+)
 
 #: Default controller parameters per controller: the same as ``shapeservo run``'s.
 BENCH_CONTROLLER_PARAMS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
@@ -83,6 +91,7 @@ BENCH_CONTROLLER_PARAMS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
 BENCH_ESTIMATORS: Mapping[str, str] = MappingProxyType(
     {
         "smc": "paper",
+        "smc-erf-joint": "paper",
         "smc-clip": "paper",
         "smc-paper": "paper",
         "smc-scaled": "paper",

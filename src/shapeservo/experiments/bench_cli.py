@@ -7,7 +7,9 @@ from typing import Any
 
 __all__ = ["add_bench_parser", "bench_command"]
 
-_CONTROLLERS = "smc,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = bench.BENCH_CONTROLLERS
+_CONTROLLERS = (
+    "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = bench.BENCH_CONTROLLERS
+)
 
 
 def _int_at_least(lo: int) -> Any:
