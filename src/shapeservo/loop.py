@@ -8,9 +8,13 @@ Safe behaviour, in order of precedence:
    velocity is applied and the controller is told so (the estimator learns nothing from it);
 2. when no valid frame has arrived for ``watchdog_s`` the episode stops (``stopped_by =
    "watchdog"``);
-3. near a joint position limit the command towards it is scaled down linearly over the last
-   ``position_band`` rad and stops ``position_margin`` rad before the limit (a world without
-   ``position_limits()`` skips this);
+3. near a joint position limit the speed towards it is capped at the velocity limit times
+   ``clip((d - margin) / band, 0, 1)`` and stops ``position_margin`` rad before the limit
+   (:func:`shapeservo.joint_limits.position_box`; a world without ``position_limits()``
+   skips this). The controller is given the same limits and the joint positions, so it
+   plans inside this box (keeping the direction of its command) and the rule only acts as a
+   safety net; whatever was executed is reported back to the controller (``u_applied``), so
+   its estimator and its anti-windup integral see the executed input;
 4. the command is clipped to the world's velocity limits before it is applied, whatever the
    controller returned; the violation (should be 0) is logged.
 """
@@ -36,12 +40,13 @@ from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.estimation import explore_jacobian
 from shapeservo.features import FeatureMap
 from shapeservo.geometry import black_outside, resample, rms_distance, world_to_camera
+from shapeservo.joint_limits import PositionLimits, position_box
 from shapeservo.lyapunov import LyapunovMonitor
 
 __all__ = [
     "DepthPerception",
     "Episode",
-    "Explored",
+    "Exploration",
     "ImagePerception",
     "LoopConfig",
     "Measurement",
@@ -88,7 +93,12 @@ class LoopConfig:
     explore_settle : float
         Zero-velocity wait before each exploratory measurement, s.
     explore_frames : int
-        Frames averaged (arm still) for each exploratory measurement, against noise.
+        Frames averaged (arm still) for each exploratory measurement, against noise; their
+        spread is the feature noise given to the estimator.
+    explore_target : float
+        Wanted feature response of each exploratory move (feature units, ~px for the
+        image features); the step adapts to it (see :func:`explore`). 0: fixed steps. The
+        default 6 leaves the default scene's steps as they are (responses 3-11 px).
     watchdog_s : float
         Stop when no valid frame arrived for this long, s.
     frame_every : int
@@ -100,6 +110,10 @@ class LoopConfig:
     feature_tau : float
         Time constant of a first-order low-pass filter on the measured features, s
         (0: off). Trades a lag of about ``feature_tau`` for less pixel noise.
+    stall_s : float
+        A *stall at a limit* is logged (an event, see :func:`run_episode`) when for this long
+        a joint's designed command pushed into a position limit it had reached and the error
+        did not fall by 5 %, s.
     """
 
     duration: float = 30.0
@@ -114,11 +128,13 @@ class LoopConfig:
     explore_duration: float = 0.3
     explore_settle: float = 0.3
     explore_frames: int = 5
+    explore_target: float = 6.0
     watchdog_s: float = 0.5
     frame_every: int = 3
     position_margin: float = 0.02
     position_band: float = 0.15
     feature_tau: float = 0.0
+    stall_s: float = 3.0
 
     def __post_init__(self) -> None:
         check_positive(self.duration, "loop.duration")
@@ -129,9 +145,11 @@ class LoopConfig:
         check_positive(self.explore_duration, "loop.explore_duration")
         check_positive(self.explore_settle, "loop.explore_settle", allow_zero=True)
         check_positive(self.watchdog_s, "loop.watchdog_s")
+        check_positive(self.explore_target, "loop.explore_target", allow_zero=True)
         check_positive(self.position_margin, "loop.position_margin", allow_zero=True)
         check_positive(self.position_band, "loop.position_band")
         check_positive(self.feature_tau, "loop.feature_tau", allow_zero=True)
+        check_positive(self.stall_s, "loop.stall_s")
         if int(self.n_points) < 4:
             raise ConfigError(f"loop.n_points must be >= 4, got {self.n_points}")
         if int(self.explore_frames) < 1:
@@ -373,18 +391,30 @@ def limit_position(
     dt: float,
     margin: float,
     band: float,
+    u_min: NDArray[np.float64] | None = None,
+    u_max: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Scale joint velocities ``u`` (rad/s) down near the position limits ``q_min, q_max`` (rad).
+    """Cap joint velocities ``u`` (rad/s) near the position limits ``q_min, q_max`` (rad).
 
-    Motion towards a limit is multiplied by ``clip((d - margin) / band, 0, 1)``, ``d`` the
-    distance to that limit, and capped so that one period of length ``dt`` never crosses
-    ``limit -+ margin``. Motion away from a limit is untouched; ``|result| <= |u|``.
+    The speed towards a limit is at most ``level * clip((d - margin) / band, 0, 1)``, ``d``
+    the distance to that limit, and one period of length ``dt`` never crosses
+    ``limit -+ margin``; ``level`` is the velocity limit in that direction (``u_min``,
+    ``u_max``), or the speed ``|u_i|`` itself when they are not given (then motion towards a
+    limit is scaled down linearly). Motion away from a limit is untouched;
+    ``|result| <= |u|``. The rule is :func:`shapeservo.joint_limits.position_box`.
     """
-    towards_max = u > 0.0
-    dist = np.where(towards_max, q_max - q, q - q_min) - margin
-    scaled = u * np.clip(dist / band, 0.0, 1.0)
-    cap = np.maximum(dist, 0.0) / dt
-    return np.sign(scaled) * np.minimum(np.abs(scaled), cap)
+    a = np.abs(u)
+    lo, hi, _, _ = position_box(
+        q,
+        q_min,
+        q_max,
+        a if u_min is None else -np.asarray(u_min),
+        a if u_max is None else np.asarray(u_max),
+        dt,
+        margin,
+        band,
+    )
+    return np.minimum(np.maximum(u, lo), hi)
 
 
 def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
@@ -443,67 +473,34 @@ def _next_valid(
     raise ShapeServoError(f"perception failed {retries} frames in a row: {m.status}")
 
 
-def initial_jacobian(
-    world: Any,
-    perceiver: Perceiver,
-    features: FeatureMap,
-    u_min: NDArray[np.float64],
-    u_max: NDArray[np.float64],
-    config: LoopConfig | None = None,
-    dt: float = 1.0 / 30.0,
-) -> NDArray[np.float64]:
-    """Initial ``J_hat`` (p x q) by exploratory moves of each joint through ``world``.
-
-    Each joint moves forth and back at ``explore_fraction`` of its smaller limit (see
-    :func:`~shapeservo.estimation.explore_jacobian`); every measurement waits
-    ``explore_settle`` s with the arm still and averages ``explore_frames`` frames. The arm
-    ends where it started.
-    """
-    cfg = config or LoopConfig()
-    q = np.asarray(u_min).size
-
-    def apply(u: NDArray[np.float64], seconds: float) -> None:
-        for _ in range(max(1, round(seconds / dt))):
-            world.step(u, dt)
-
-    def measure() -> NDArray[np.float64]:
-        if cfg.explore_settle > 0:
-            apply(np.zeros(q), cfg.explore_settle)
-        samples = [features(_next_valid(world, perceiver, cfg, dt)[1].centreline)]
-        for _ in range(int(cfg.explore_frames) - 1):
-            world.step(np.zeros(q), dt)
-            samples.append(features(_next_valid(world, perceiver, cfg, dt)[1].centreline))
-        return np.mean(samples, axis=0)
-
-    J0 = explore_jacobian(
-        apply, measure, u_min, u_max, fraction=cfg.explore_fraction, duration=cfg.explore_duration
-    )
-    if cfg.explore_settle > 0:
-        apply(np.zeros(q), cfg.explore_settle)
-    return J0
-
-
 @dataclass(frozen=True)
-class Explored:
-    """The outcome of the exploratory moves, enough to start an episode without them.
+class Exploration:
+    """What the exploratory moves measured.
 
     Attributes
     ----------
     J0 : ndarray (p, q)
         Initial Jacobian estimate (feature units per rad).
+    feature_noise : ndarray (p,)
+        Standard deviation of each feature over the still frames of the measurements
+        (pooled within each group of ``explore_frames`` frames; feature units); zeros with
+        one frame per measurement.
     sim_s : float
         Simulated (or real) time the exploration took, s.
     wall_s : float
         Wall time it took, s.
     world_state : object or None
-        ``world.snapshot()`` after the exploration (``None`` when the world has none).
-    perceiver : Perceiver
+        ``world.snapshot()`` after the exploration (``None`` when the world has none): with
+        it and ``perceiver`` the same exploration can start other episodes (e.g. other
+        controllers on the same target; see :mod:`shapeservo.experiments.explore_cache`).
+    perceiver : Perceiver or None
         The perceiver as the exploration left it (its tracker has seen the last frame).
     """
 
     J0: NDArray[np.float64]
-    sim_s: float
-    wall_s: float
+    feature_noise: NDArray[np.float64]
+    sim_s: float = 0.0
+    wall_s: float = 0.0
     world_state: Any = field(default=None, repr=False)
     perceiver: Any = field(default=None, repr=False)
 
@@ -516,22 +513,71 @@ def explore(
     u_max: NDArray[np.float64],
     config: LoopConfig | None = None,
     dt: float = 1.0 / 30.0,
-) -> Explored:
-    """Run :func:`initial_jacobian` and keep what an episode needs to start from it.
+) -> Exploration:
+    """Initial ``J_hat`` and the feature noise, by exploratory moves of each joint.
 
-    The world's state afterwards is kept when it offers ``snapshot()``, so that the same
-    exploration can start other episodes (e.g. other controllers on the same target).
+    Each joint moves forth and back at ``explore_fraction`` of its smaller limit (see
+    :func:`~shapeservo.estimation.explore_jacobian`); every measurement waits
+    ``explore_settle`` s with the arm still and averages ``explore_frames`` frames, whose
+    spread gives the feature noise. With ``explore_target > 0`` a joint whose features moved
+    by less than half (or more than 4 times) that is moved again with an adapted speed, so
+    every column is measured with a similar signal whatever the view. The arm ends where it
+    started.
     """
+    cfg = config or LoopConfig()
+    q = np.asarray(u_min).size
+    spreads: list[NDArray[np.float64]] = []
     t_world0, t_wall0 = world.time, time.perf_counter()
-    J0 = initial_jacobian(world, perceiver, features, u_min, u_max, config, dt)
-    snap = world.snapshot() if hasattr(world, "snapshot") else None
-    return Explored(
+
+    def apply(u: NDArray[np.float64], seconds: float) -> None:
+        for _ in range(max(1, round(seconds / dt))):
+            world.step(u, dt)
+
+    def measure() -> NDArray[np.float64]:
+        if cfg.explore_settle > 0:
+            apply(np.zeros(q), cfg.explore_settle)
+        samples = [features(_next_valid(world, perceiver, cfg, dt)[1].centreline)]
+        for _ in range(int(cfg.explore_frames) - 1):
+            world.step(np.zeros(q), dt)
+            samples.append(features(_next_valid(world, perceiver, cfg, dt)[1].centreline))
+        if len(samples) > 1:
+            spreads.append(np.var(samples, axis=0, ddof=1))
+        return np.mean(samples, axis=0)
+
+    J0 = explore_jacobian(
+        apply,
+        measure,
+        u_min,
+        u_max,
+        fraction=cfg.explore_fraction,
+        duration=cfg.explore_duration,
+        target_response=cfg.explore_target if cfg.explore_target > 0 else None,
+    )
+    if cfg.explore_settle > 0:
+        apply(np.zeros(q), cfg.explore_settle)
+    p = J0.shape[0]
+    noise = np.sqrt(np.mean(spreads, axis=0)) if spreads else np.zeros(p)
+    return Exploration(
         J0=J0,
+        feature_noise=noise,
         sim_s=float(world.time - t_world0),
         wall_s=time.perf_counter() - t_wall0,
-        world_state=snap,
+        world_state=world.snapshot() if hasattr(world, "snapshot") else None,
         perceiver=perceiver,
     )
+
+
+def initial_jacobian(
+    world: Any,
+    perceiver: Perceiver,
+    features: FeatureMap,
+    u_min: NDArray[np.float64],
+    u_max: NDArray[np.float64],
+    config: LoopConfig | None = None,
+    dt: float = 1.0 / 30.0,
+) -> NDArray[np.float64]:
+    """Initial ``J_hat`` (p x q) by exploratory moves: :func:`explore`'s ``J0``."""
+    return explore(world, perceiver, features, u_min, u_max, config, dt).J0
 
 
 def run_episode(
@@ -548,7 +594,8 @@ def run_episode(
     disturbance: Any = None,
     events: Sequence[tuple[float, Callable[[Any], Any]]] = (),
     target_measured: NDArray[np.float64] | None = None,
-    explored: Explored | None = None,
+    feature_noise: NDArray[np.float64] | None = None,
+    explored: Exploration | None = None,
 ) -> Episode:
     """Servo the cable from its current shape to ``target_px``; return the logged episode.
 
@@ -586,10 +633,14 @@ def run_episode(
     target_measured : ndarray (N, 3), optional
         The target in the perceiver's space when it is not pixels (3-D perception: m,
         camera frame); the features of the target are computed from it.
-    explored : Explored, optional
+    feature_noise : ndarray (p,), optional
+        Standard deviation of the feature noise (feature units), given to the estimator
+        unless it was configured with its own; measured by the exploration when ``J0`` is
+        explored here (:class:`Exploration`).
+    explored : Exploration, optional
         Start from this exploration (the world and ``perceiver`` already in the state it
-        left them, see :func:`explore`) instead of exploring; its ``J0`` is used and its
-        times are reported. Ignored when ``J0`` is given.
+        left them, see :func:`explore`) instead of exploring; its ``J0`` and feature noise
+        are used and its times are reported. Ignored when ``J0`` is given.
 
     Returns
     -------
@@ -600,8 +651,13 @@ def run_episode(
     ``t`` (s), ``rms_px`` (perceived), ``rms_px_true`` / ``rms_mm_true`` (ground truth, NaN
     without; mm: whole-centreline 3-D RMS error), ``rms_mm`` (perceived, 3-D perception
     only), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
-    ``eta1``, ``eta2``, ``saturated``, ``violation``; vectors as ``s_i``, ``s_d_i``,
-    ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``;
+    ``eta1``, ``eta2``, ``saturated``, ``violation``, ``position_scaled`` (the loop's rule
+    changed the controller's output), ``at_limit`` (joints whose design pushes into a
+    reached position limit), ``event`` (``stall_at_limit`` when such a push has not reduced
+    the error by 5 % for ``stall_s``; ``cond_guard`` when the conditioning guard starts to
+    act; both also listed in ``summary["events"]``); vectors as
+    ``s_i``, ``s_d_i``, ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``,
+    ``u_max_j``, ``q_j``;
     stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
     ``ms_physics``, ``ms_log`` (building this row).
     """
@@ -638,6 +694,10 @@ def run_episode(
     in_mm = bool(getattr(features, "three_d", False))
     thr = float(cfg.converge_mm if in_mm else cfg.converge_px)
     q_lim = world.position_limits() if hasattr(world, "position_limits") else None
+    if q_lim is not None:
+        controller.set_position_limits(
+            PositionLimits.of(q_lim[0], q_lim[1], cfg.position_margin, cfg.position_band)
+        )
     pending = sorted(events, key=lambda e: e[0])
 
     # ------------------------------------------------------------ initial estimate
@@ -648,14 +708,18 @@ def run_episode(
                 raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
             explored = explore(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
         J0, explore_s, wall_explore = explored.J0, explored.sim_s, explored.wall_s
+        if feature_noise is None:
+            feature_noise = explored.feature_noise
 
     # ------------------------------------------------------------------ start
     frame, m = _next_valid(world, perceiver, cfg, dt, keep_frame=bool(cfg.frame_every))
     start_image = frame
     s0 = features(m.centreline)
+    est = controller.estimator
+    if feature_noise is not None and not np.any(est.feature_noise):
+        est.set_feature_noise(feature_noise)
     controller.reset(s0, s_d, J0)
     start_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels
-    est = controller.estimator
     monitor: LyapunovMonitor | None = None
     if isinstance(controller, IntegralSMC):
         c = controller.config
@@ -675,6 +739,11 @@ def run_episode(
     rows: list[dict[str, Any]] = []
     frames: list[tuple[float, NDArray[np.uint8], NDArray[np.float64] | None]] = []
     u_applied = np.zeros(u_min.size)
+    push_since: float | None = None
+    push_err = math.inf
+    stall_open = False
+    events_log: list[dict[str, Any]] = []
+    floored_before = False
     last_valid_t = 0.0
     converged_since: float | None = None
     stopped_by = "time"
@@ -721,7 +790,7 @@ def run_episode(
         )
         tc = pc()
         if s is not None:
-            out = controller.step(s, u_applied=u_applied)
+            out = controller.step(s, u_applied=u_applied, q=q_now)
             u_cmd, v, e1 = out.u, out.v, out.e1
             fault, reason, est_reason, cond = out.fault, out.reason, out.estimator, out.cond
             last_valid_t = t
@@ -737,9 +806,18 @@ def run_episode(
         position_scaled = False
         if q_lim is not None:
             u_pos = limit_position(
-                u, q_now, q_lim[0], q_lim[1], dt, cfg.position_margin, cfg.position_band
+                u,
+                q_now,
+                q_lim[0],
+                q_lim[1],
+                dt,
+                cfg.position_margin,
+                cfg.position_band,
+                u_min,
+                u_max,
             )
-            position_scaled = bool(np.any(u_pos != u))
+            # the controller planned inside the same box: only a rounding-level difference
+            position_scaled = bool(np.any(np.abs(u_pos - u) > 1e-12))
             u = u_pos
         world.step(u, dt)
         u_applied = u
@@ -794,6 +872,40 @@ def run_episode(
         if cfg.frame_every and frame is not None and k % cfg.frame_every == 0:
             frames.append((t, frame, m.pixels))
         err = _judged(in_mm, rms_true, rms, rms_mm_true, rms_mm)
+        # stall at a limit: a joint's design pushes into a reached position limit while the
+        # error does not fall (an event; the controller has already left that joint out)
+        pushing: list[int] = []
+        if q_lim is not None and s is not None and not fault:
+            _, _, h_lo, h_hi = position_box(
+                q_now,
+                q_lim[0],
+                q_lim[1],
+                -u_min,
+                u_max,
+                dt,
+                cfg.position_margin,
+                cfg.position_band,
+            )
+            h_v = np.where(v >= 0.0, h_hi, h_lo)
+            pushing = [int(j) for j in np.flatnonzero((h_v < 0.1) & (v != 0.0))]
+        rows[-1]["at_limit"] = len(pushing)
+        rows[-1]["event"] = ""
+        if pushing and math.isfinite(err):
+            if push_since is None or err < 0.95 * push_err:
+                push_since, push_err = t, err
+            elif not stall_open and t - push_since >= cfg.stall_s and err > thr:
+                stall_open = True
+                rows[-1]["event"] = "stall_at_limit"
+                events_log.append(
+                    {"t": t, "event": "stall_at_limit", "joints": pushing, "rms_px": err}
+                )
+        else:
+            push_since, stall_open = None, False
+        floored = est_reason == "floored"
+        if floored and not floored_before:
+            rows[-1]["event"] = (rows[-1]["event"] + " cond_guard").strip()
+            events_log.append({"t": t, "event": "cond_guard", "cond": cond, "rms_px": err})
+        floored_before = floored
         if progress is not None:
             progress(t + dt, rms_true if has_truth else rms)
         if err <= thr:
@@ -814,7 +926,10 @@ def run_episode(
     summary = _summarise(log, cfg, dt, stopped_by, wall, lyap, in_mm)
     summary.update(
         {
-            "controller": controller.name,
+            "controller": getattr(controller, "label", controller.name),
+            "events": events_log,
+            "stall_events": sum(e["event"] == "stall_at_limit" for e in events_log),
+            "cond_guard_events": sum(e["event"] == "cond_guard" for e in events_log),
             "estimator_name": est.name,
             "features": getattr(features, "label", features.name),
             "p": controller.p,
@@ -826,8 +941,10 @@ def run_episode(
                 if hasattr(controller, k)
             },
             "estimator_stats": {
-                k: int(getattr(est, k)) for k in ("n_updates", "n_deadzone", "n_rejected")
+                k: int(getattr(est, k))
+                for k in ("n_updates", "n_deadzone", "n_rejected", "n_noise", "n_floored")
             },
+            "feature_noise": [float(x) for x in est.feature_noise],
             "explore_wall_s": wall_explore,
             "perfect_perception": not needs_frame,
         }

@@ -2,7 +2,7 @@
 
 The exploratory moves that give the initial Jacobian do not depend on the controller, so
 the benchmark runs them once per (scene, target, start state, perception, disturbance) and
-starts every controller's episode from the same :class:`~shapeservo.loop.Explored`: the
+starts every controller's episode from the same :class:`~shapeservo.loop.Exploration`: the
 initial Jacobian, the world's state after the moves and the perceiver as they left it. An
 episode started from the cache is bit-identical to one that explored by itself.
 
