@@ -6,6 +6,11 @@ Subcommands::
     shapeservo figure     figures of the method (``saturation``: the paper's Fig. 1)
     shapeservo perf       micro-benchmarks: ``control``, ``world``, ``perception``
     shapeservo bench      controllers side by side over many targets
+    shapeservo config     the run configuration: a commented template or the key reference
+
+Every bad input (an unknown option value, a bad configuration file, an output path that
+cannot be written, ...) is one ``shapeservo: error: ...`` line on stderr and exit status 2,
+reported before any work starts.
 """
 
 from __future__ import annotations
@@ -13,14 +18,16 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
-from shapeservo.errors import ShapeServoError
+from shapeservo import __version__
+from shapeservo.errors import ConfigError, ShapeServoError
 
 
 def _perf(args: argparse.Namespace) -> int:
-    json_path = Path(args.json) if args.json else None
+    from shapeservo.io import check_out_file
+
+    json_path = None if args.json is None else check_out_file(args.json, "--json")
     runners: dict[str, Callable[..., Any]] = {}
     if args.what == "control":
         from shapeservo.perf import perf_control
@@ -39,21 +46,39 @@ def _perf(args: argparse.Namespace) -> int:
 
 
 def _figure(args: argparse.Namespace) -> int:
+    from shapeservo.io import check_out_file
+
+    out = check_out_file(args.out, "--out")
+    fmt = out.suffix.lower().lstrip(".")
+    if fmt not in FIGURE_FORMATS:
+        raise ConfigError(
+            f"--out {args.out!r}: the file must end in one of "
+            f"{', '.join('.' + f for f in FIGURE_FORMATS)}"
+        )
     from shapeservo.report.figures import saturation_figure
 
-    out = saturation_figure(Path(args.out))
+    out = saturation_figure(out)
     print(f"wrote {out}")
     return 0
 
 
+#: Image formats of ``shapeservo figure`` (by the file's suffix).
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """Return the argument parser of the ``shapeservo`` command."""
+    """Return the argument parser of the ``shapeservo`` command.
+
+    Each subcommand registers itself on ``sub`` with ``set_defaults(func=handler)``; the
+    handler takes the parsed arguments and returns the exit status.
+    """
     parser = argparse.ArgumentParser(prog="shapeservo", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"shapeservo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     fig = sub.add_parser("figure", help="draw a figure of the method")
     fig.add_argument("name", choices=["saturation"], help="which figure")
-    fig.add_argument("--out", required=True, help="output image file (PNG, PDF, SVG)")
+    fig.add_argument("--out", required=True, help="output image file (.png, .pdf, .svg)")
     fig.set_defaults(func=_figure)
 
     perf = sub.add_parser("perf", help="micro-benchmarks (print a table, optionally write JSON)")
@@ -70,15 +95,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _os_message(exc: OSError) -> str:
+    where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+    why = exc.strerror or str(exc)
+    return f"{where}: {why}" if where else why
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``shapeservo`` console script; returns the exit status."""
+    """Entry point of the ``shapeservo`` console script; returns the exit status.
+
+    0: done; 1: done, but some episodes failed (``bench``); 2: bad input or a file that
+    could not be read or written (one ``shapeservo: error: ...`` line, no traceback);
+    130: interrupted (Ctrl-C).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
     except ShapeServoError as exc:
-        print(f"shapeservo: error: {exc}", file=sys.stderr)
-        return 2
+        msg = str(exc)
+    except UnicodeError as exc:
+        msg = f"cannot decode a file as text: {exc}"
+    except OSError as exc:
+        msg = _os_message(exc)
+    except KeyboardInterrupt:
+        print("shapeservo: interrupted", file=sys.stderr)
+        return 130
+    print(f"shapeservo: error: {msg}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,18 +1,115 @@
-"""Atomic file writes and plain-text tables, shared by the CLI, the benchmarks and reports."""
+"""Results on disk: checked output paths, a folder lock, atomic writes, plain-text tables.
+
+Shared by the CLI, the benchmarks and the reports. Output paths are checked *before* any work
+(:func:`prepare_out_dir`, :func:`check_out_file`) so that a bad ``--out`` fails at once with
+one clear line instead of a traceback after the whole run.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import socket
 import tempfile
-from collections.abc import Mapping, Sequence
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from shapeservo.errors import ConfigError, ShapeServoError
+
 _UMASK = os.umask(0)  # read the process umask once (setting it back at once)
 os.umask(_UMASK)
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def prepare_out_dir(path: str | os.PathLike[str], what: str = "--out") -> Path:
+    """Make sure ``path`` is a folder this process can write into; create it if missing.
+
+    Raises :class:`~shapeservo.errors.ConfigError` (naming ``what`` and the path) when the
+    path is empty, exists and is not a folder, cannot be created, or is not writable (a
+    read-only or immutable folder, ``/proc``, ...). Nothing else is written.
+    """
+    if not str(path).strip():
+        raise ConfigError(f"{what} is empty; name a results folder, e.g. {what} results/run")
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"{what} {str(p)!r} exists and is not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{what} {str(p)!r}: cannot create the folder: {_why(exc)}") from None
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=p)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(f"{what} {str(p)!r} is not writable: {_why(exc)}") from None
+    return p
+
+
+def check_out_file(path: str | os.PathLike[str], what: str = "--json") -> Path:
+    """Make sure the file ``path`` can be written (its folder is made if missing).
+
+    Raises :class:`~shapeservo.errors.ConfigError` when the path is empty or a folder, or
+    when its folder cannot be made or written into. The file itself is not touched.
+    """
+    if not str(path).strip():
+        raise ConfigError(f"{what} is empty; name a file, e.g. {what} out.json")
+    p = Path(path)
+    if p.is_dir() or str(path).endswith(os.sep):
+        raise ConfigError(f"{what} {str(p)!r} is a folder; name a file in it")
+    prepare_out_dir(p.parent, what=f"the folder of {what} {str(p)!r}")
+    return p
+
+
+#: Name of the lock file of a results folder (see :func:`folder_lock`).
+LOCK_NAME = ".shapeservo.lock"
+
+
+@contextmanager
+def folder_lock(folder: str | os.PathLike[str], purpose: str = "shapeservo") -> Iterator[Path]:
+    """Hold an exclusive lock on a results folder for the duration of the ``with`` block.
+
+    A second holder (another process, on this host or, on a file system with working
+    ``flock``, another one) is refused at once with a
+    :class:`~shapeservo.errors.ShapeServoError` naming the current holder (pid, host, start
+    time, purpose). The lock is the kernel's (``fcntl.flock`` on ``FOLDER/.shapeservo.lock``):
+    it goes away with its process, however that process ends, so there are no stale locks.
+    Without ``fcntl`` (not POSIX) the folder is not locked.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield Path(folder) / LOCK_NAME
+        return
+    path = Path(folder) / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip() or "unknown"
+            raise ShapeServoError(
+                f"{folder} is in use by another {purpose} ({holder}); wait for it to finish "
+                "or use another --out"
+            ) from None
+        stamp = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+        info = f"pid {os.getpid()} on host {socket.gethostname()}, since {stamp}, {purpose}"
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, info.encode("utf-8"), 0)
+        try:
+            yield path
+        finally:
+            os.ftruncate(fd, 0)
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def _default(obj: Any) -> Any:

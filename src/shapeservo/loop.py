@@ -120,12 +120,15 @@ class LoopConfig:
         check_positive(self.position_margin, "loop.position_margin", allow_zero=True)
         check_positive(self.position_band, "loop.position_band")
         check_positive(self.feature_tau, "loop.feature_tau", allow_zero=True)
-        if int(self.n_points) < 4:
-            raise ConfigError(f"loop.n_points must be >= 4, got {self.n_points}")
-        if int(self.explore_frames) < 1:
-            raise ConfigError(f"loop.explore_frames must be >= 1, got {self.explore_frames}")
-        if int(self.frame_every) < 0:
-            raise ConfigError(f"loop.frame_every must be >= 0, got {self.frame_every}")
+        for name, lo, hi in (
+            ("n_points", 4, 1000),
+            ("explore_frames", 1, 1000),
+            ("frame_every", 0, 10**6),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
+                raise ConfigError(f"loop.{name} must be an integer in [{lo}, {hi}], got {v!r}")
+            object.__setattr__(self, name, int(v))
 
 
 @dataclass(frozen=True)

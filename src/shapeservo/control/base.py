@@ -139,7 +139,14 @@ class JacobianController(ABC):
         """
         s0 = as_vector(s0, "s0", self.p)
         self.s_d = as_vector(s_d, "s_d", self.p)
-        self.estimator.reset(as_matrix(J0, "J0", (self.p, self.q)))
+        J0 = as_matrix(J0, "J0", (self.p, self.q))
+        if not np.any(J0):
+            raise ShapeError(
+                "J0 is all zeros: its pseudo-inverse is zero, so the controller would command "
+                "u = 0 forever; pass a nonzero initial Jacobian estimate (e.g. from "
+                "shapeservo.estimation.explore_jacobian)"
+            )
+        self.estimator.reset(J0)
         self.k = 0
         self.u_prev = np.zeros(self.q)
         self.v_prev = np.zeros(self.q)

@@ -27,6 +27,7 @@ import os
 import sys
 import time
 import traceback
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -34,6 +35,7 @@ from types import MappingProxyType
 from typing import Any
 
 import shapeservo.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
+from shapeservo._jit import warm_up_controller
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.experiments.bench_exec import EXECUTORS, run_local, run_ray
@@ -101,6 +103,11 @@ TIMING_FIELDS = (
     "pid",
 )
 
+#: Bounds of one benchmark (a mistyped size fails at once instead of after hours).
+MAX_TARGETS = 10_000
+MAX_SEEDS = 10_000
+MAX_EPISODES = 200_000
+
 FORMAT = "shapeservo-bench"
 VERSION = 1
 EPISODE_LOGS = ("csv", "none")
@@ -126,7 +133,8 @@ def parse_controllers(text: str | Sequence[str]) -> tuple[str, ...]:
 def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
     """``"0,1,5-7"`` -> ``(0, 1, 5, 6, 7)`` (ranges inclusive); an int or a sequence passes.
 
-    Seeds are non-negative integers, each named once.
+    Seeds are non-negative integers, each named once, at most :data:`MAX_SEEDS` of them
+    (a range is sized before it is expanded).
     """
     parts: list[Any] = (
         [text]
@@ -138,29 +146,34 @@ def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
         if isinstance(part, bool):
             raise ConfigError(f"seeds must be integers, got {part!r}")
         if isinstance(part, int):
-            out.append(part)
-            continue
-        p = str(part).strip()
-        if not p:
-            continue
-        try:
-            a, _, b = p.partition("-")
-            lo, hi = (int(a), int(b)) if "-" in p else (int(p), int(p))
-        except ValueError:
+            lo = hi = part
+        else:
+            p = str(part).strip()
+            if not p:
+                continue
+            try:
+                a, _, b = p.partition("-")
+                lo, hi = (int(a), int(b)) if "-" in p else (int(p), int(p))
+            except ValueError:
+                raise ConfigError(
+                    f"bad seed {p!r} in {text!r}; expected non-negative integers or ranges like 0-9"
+                ) from None
+            if hi < lo:
+                raise ConfigError(f"empty seed range {p!r} in {text!r}")
+        if len(out) + (hi - lo + 1) > MAX_SEEDS:
             raise ConfigError(
-                f"bad seed {p!r} in {text!r}; expected non-negative integers or ranges like 0-9"
-            ) from None
-        if hi < lo:
-            raise ConfigError(f"empty seed range {p!r} in {text!r}")
+                f"too many seeds in {str(text)[:60]!r}: at most {MAX_SEEDS} per benchmark "
+                f"(got at least {len(out) + hi - lo + 1})"
+            )
         out.extend(range(lo, hi + 1))
     if not out:
         raise ConfigError(f"no seed in {text!r}")
     neg = [s for s in out if s < 0]
     if neg:
-        raise ConfigError(f"seeds must be >= 0, got {neg}")
-    dup = sorted({s for s in out if out.count(s) > 1})
+        raise ConfigError(f"seeds must be >= 0, got {neg[:10]}")
+    dup = sorted(s for s, k in Counter(out).items() if k > 1)
     if dup:
-        raise ConfigError(f"seed(s) {dup} named twice in {text!r}")
+        raise ConfigError(f"seed(s) {dup[:10]} named twice in {text!r}")
     return tuple(out)
 
 
@@ -208,10 +221,16 @@ class BenchConfig:
 
     def __post_init__(self) -> None:
         n = self.n_targets
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ConfigError(f"n_targets must be a positive integer, got {n!r}")
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_TARGETS:
+            raise ConfigError(f"n_targets must be an integer in [1, {MAX_TARGETS}], got {n!r}")
         object.__setattr__(self, "controllers", parse_controllers(self.controllers))
         object.__setattr__(self, "seeds", parse_seeds(self.seeds))
+        total = n * len(self.seeds) * len(self.controllers)
+        if total > MAX_EPISODES:
+            raise ConfigError(
+                f"{n} targets x {len(self.seeds)} seeds x {len(self.controllers)} controllers = "
+                f"{total} episodes; at most {MAX_EPISODES} per benchmark"
+            )
         if not isinstance(self.run, RunConfig):
             raise ConfigError(f"run must be a RunConfig, got {type(self.run).__name__}")
         check_positive(self.reset_noise, "reset_noise", allow_zero=True)
@@ -365,29 +384,6 @@ def run_bench_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
         return error_record(spec, msg)
 
 
-_WARM: set[tuple[str, str]] = set()
-
-
-def _warm_up(name: str, make: Callable[[], Any], p: int, q: int, dt: float) -> None:
-    """Step a throw-away controller once per process so that JIT compilation and cache
-    loading do not land in the first timed steps. Touches no state the episode uses."""
-    import numpy as np
-
-    from shapeservo.plants import LinearPlant
-
-    ctl = make()
-    key = (name, type(ctl.estimator).__name__)
-    if key in _WARM:
-        return
-    J = np.eye(p, q) * 50.0
-    plant = LinearPlant(J, np.linspace(-5.0, 5.0, p), dt)
-    s = plant.reset()
-    ctl.reset(s, np.zeros(p), J)
-    for _ in range(30):
-        s = plant.step(ctl.step(s).u)
-    _WARM.add(key)
-
-
 def supports_reset_seed() -> bool:
     """Whether :func:`~shapeservo.experiments.episode.run_configured` takes ``reset_seed``
     (needed for a seeded start perturbation, ``reset_noise > 0``)."""
@@ -457,7 +453,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
             estimator_params=cfg.resolved_estimator_params,
         )
 
-    _warm_up(name, make, fmap.dim, len(lo), cfg.world.dt)
+    warm_up_controller(name, make, fmap.dim, len(lo), cfg.world.dt)
     kw: dict[str, Any] = {}
     if cfg.world.reset_noise > 0:
         if not supports_reset_seed():
@@ -713,7 +709,9 @@ def run_bench(
     config : BenchConfig
         What to run.
     out : path-like
-        Results folder; an existing one with the same episode settings is resumed.
+        Results folder; an existing one with the same episode settings is resumed. Checked
+        (it can be made and written) and locked before any work: a second benchmark on the
+        same folder is refused at once, naming the process that holds it.
     executor : str
         ``local`` (process pool) or ``ray``.
     workers : int, optional
@@ -730,6 +728,36 @@ def run_bench(
     on_record : callable, optional
         Called with each new record after it is on disk.
     """
+    from shapeservo.io import folder_lock, prepare_out_dir
+
+    outp = prepare_out_dir(out, "the results folder")
+    with folder_lock(outp, "shapeservo bench"):
+        return _run_bench(
+            config,
+            outp,
+            executor=executor,
+            workers=workers,
+            address=address,
+            retry_failed=retry_failed,
+            verbose=verbose,
+            summary_every=summary_every,
+            on_record=on_record,
+        )
+
+
+def _run_bench(
+    config: BenchConfig,
+    out: str | os.PathLike[str],
+    *,
+    executor: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    retry_failed: bool = False,
+    verbose: bool = True,
+    summary_every: int = 25,
+    on_record: Callable[[dict[str, Any]], None] | None = None,
+) -> BenchResult:
+    """:func:`run_bench` in a checked and locked folder."""
     if executor not in EXECUTORS:
         raise ConfigError(f"executor must be one of {list(EXECUTORS)}, got {executor!r}")
     if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
@@ -756,6 +784,8 @@ def run_bench(
         f"{len(config.controllers)} controller(s) = {len(specs)} episodes; {n_skipped} already "
         f"in {store.path.name}, {len(todo)} to run ({executor})"
     )
+    if todo:
+        _compile_phase(config, say)
     if executor == "local":
         stream = run_local(todo, run_bench_episode, error_record, workers=workers)
     else:
@@ -798,6 +828,30 @@ def run_bench(
         say(f"mpc_over_smc_step_time = {ratio:.2f} ({summary['mpc_over_smc_step_time_source']})")
     say(f"results in {outp}/ ({wall:.1f} s)")
     return BenchResult(outp, records, summary, n_skipped, n_run, wall)
+
+
+def _compile_phase(config: BenchConfig, say: Callable[[str], None]) -> None:
+    """Compile (or load) the kernels of every benchmarked controller in this process, so
+    that the workers load them from numba's cache instead of each compiling them, silently,
+    on a first run."""
+    from shapeservo import _jit
+
+    t0 = time.perf_counter()
+    cold = _jit.uncached_modules()
+    if cold:
+        say("compiling the numba kernels (first run only: cached on disk afterwards) ...")
+    for c in config.controllers:
+        est = BENCH_ESTIMATORS[c]
+        run = replace(
+            config.run,
+            controller=c,
+            estimator=est,
+            controller_params=config.params_of(c),
+            estimator_params=DEFAULT_ESTIMATOR_PARAMS.get(est, {}),
+        )
+        _jit.warm_up(run)
+    if cold:
+        say(f"  compiled in {time.perf_counter() - t0:.1f} s")
 
 
 def _write_summary(

@@ -8,29 +8,30 @@ from typing import Any
 __all__ = ["add_bench_parser", "bench_command"]
 
 _CONTROLLERS = "smc,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = bench.BENCH_CONTROLLERS
+MAX_TARGETS = 10_000  # = bench.MAX_TARGETS
+MAX_SEEDS = 10_000  # = bench.MAX_SEEDS
+MAX_WORKERS = 1024
+MAX_TIMING_STEPS = 1_000_000
 
 
-def _int_at_least(lo: int) -> Any:
-    """An argparse type: an integer >= ``lo``."""
-    want = "a positive integer" if lo == 1 else f"an integer >= {lo}"
+def _int_in(lo: int, hi: int) -> Any:
+    """An argparse type: an integer in ``[lo, hi]``."""
+    want = f"an integer in [{lo}, {hi}]"
 
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}") from None
-        if v < lo:
+        if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}")
         return v
 
     return parse
 
 
-_positive_int = _int_at_least(1)
-_nonneg_int = _int_at_least(0)
-
-
-def _positive_float(text: str) -> float:
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
     try:
         v = float(text)
     except ValueError:
@@ -58,28 +59,41 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         description="Benchmark controllers over seeded reachable targets; resumable. "
         "See docs/benchmark.md.",
     )
-    b.add_argument("--targets", type=_positive_int, default=100, help="targets (default 100)")
+    b.add_argument(
+        "--targets",
+        type=_int_in(1, MAX_TARGETS),
+        default=100,
+        help=f"targets (default 100, at most {MAX_TARGETS})",
+    )
     b.add_argument(
         "--controllers",
         default=_CONTROLLERS,
         help=f"comma-separated controllers (default {_CONTROLLERS})",
     )
     b.add_argument(
-        "--seeds", default="0", help="episode seeds: list and ranges, e.g. 0,1,5-9 (default 0)"
+        "--seeds",
+        default="0",
+        help=f"episode seeds: list and ranges, e.g. 0,1,5-9 (default 0, at most {MAX_SEEDS})",
     )
     b.add_argument("--executor", choices=["local", "ray"], default="local")
     b.add_argument(
-        "--address", default=None, help="Ray cluster address (default RAY_ADDRESS, else local)"
+        "--address",
+        default=None,
+        help="Ray cluster address host:port or ray://host:port (default RAY_ADDRESS, else a "
+        "local instance); checked with a connect timeout before any work",
     )
     b.add_argument(
-        "--workers", type=_positive_int, default=None, help="parallel episodes (default: CPUs)"
+        "--workers",
+        type=_int_in(1, MAX_WORKERS),
+        default=None,
+        help="parallel episodes (default: CPUs)",
     )
     b.add_argument("--out", default="results/bench", help="results folder (default results/bench)")
-    b.add_argument("--config", default=None, help="TOML or YAML run configuration (scene, loop)")
-    b.add_argument("--duration", type=_positive_float, default=None, help="time budget, s")
     b.add_argument(
-        "--converge-px", type=_positive_float, default=None, help="success threshold, px"
+        "--config", default=None, help="TOML, YAML or JSON run configuration (scene, loop)"
     )
+    b.add_argument("--duration", type=positive_float, default=None, help="time budget, s")
+    b.add_argument("--converge-px", type=positive_float, default=None, help="success threshold, px")
     b.add_argument(
         "--perfect-perception",
         action="store_true",
@@ -100,11 +114,13 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         "OUT/<entry>/ and writes the robustness table OUT/robustness.md "
         "(see shapeservo.experiments.scenario); its randomness is seeded by the episode seed",
     )
-    b.add_argument("--target-seed", type=_nonneg_int, default=None, help="seed of the targets")
+    b.add_argument(
+        "--target-seed", type=_int_in(0, 2**63 - 1), default=None, help="seed of the targets"
+    )
     b.add_argument("--episode-logs", choices=["csv", "none"], default="csv")
     b.add_argument(
         "--timing-steps",
-        type=_nonneg_int,
+        type=_int_in(0, MAX_TIMING_STEPS),
         default=2000,
         help="steps of the SMC/MPC step-time micro-benchmark (0: skip)",
     )
@@ -121,7 +137,9 @@ def bench_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from shapeservo.experiments.bench import BenchConfig, run_bench
+    from shapeservo.experiments.bench_exec import check_ray
     from shapeservo.experiments.config import load_config
+    from shapeservo.io import prepare_out_dir
 
     scenario = None
     sweep = [d for d in (args.disturbance or "").split(",") if d.strip()]
@@ -146,6 +164,9 @@ def bench_command(args: argparse.Namespace) -> int:
         episode_logs=args.episode_logs,
         timing_steps=args.timing_steps,
     )
+    prepare_out_dir(args.out, "--out")  # before any work
+    if args.executor == "ray":
+        check_ray(args.address)
     run_kw = {
         "executor": args.executor,
         "workers": args.workers,

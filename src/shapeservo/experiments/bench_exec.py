@@ -5,12 +5,23 @@ Both take the episode specs and a picklable top-level worker ``spec -> result`` 
 raise (it records its own exceptions); what can still go wrong here is the worker process
 dying (a segfault, the OOM killer): such an episode is reported through ``on_crash`` as an
 error result, never dropped.
+
+Local workers end with their parent, however it ends (even ``SIGKILL``): on Linux the kernel
+kills them when the parent dies (``PR_SET_PDEATHSIG``), and everywhere each worker watches
+its parent's pid and exits when it changes. Ray is optional (``pip install
+"shapeservo[ray]"``); :func:`check_ray` says so, and checks that a cluster address answers
+within a timeout, before any work.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
+import socket
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -28,6 +39,81 @@ OnCrash = Callable[[Spec, str], dict[str, Any]]
 
 #: A spec in flight when the pool broke this many times is recorded as an error.
 MAX_ATTEMPTS = 2
+
+
+#: Seconds to wait for a Ray cluster address to accept a TCP connection.
+RAY_CONNECT_TIMEOUT_S = 10.0
+RAY_MISSING = (
+    '--executor ray needs Ray, which is not installed: pip install "shapeservo[ray]" '
+    '(or pip install "ray[default]"); or use --executor local'
+)
+
+
+def _die_with_parent(parent: int, poll_s: float = 0.5) -> None:
+    """Initializer of a pool worker: end this process when ``parent`` is gone."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # pragma: no cover - no prctl
+            pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _ray_host_port(address: str) -> tuple[str, int] | None:
+    """``host:port`` or ``ray://host:port`` -> (host, port); ``auto``/``local`` -> None."""
+    a = address.strip()
+    if a in ("auto", "local"):
+        return None
+    scheme, sep, rest = a.partition("://")
+    if sep and scheme != "ray":
+        raise ConfigError(
+            f"Ray address {address!r}: expected host:port or ray://host:port, or auto"
+        )
+    hostport = rest if sep else a
+    host, colon, port = hostport.rpartition(":")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ConfigError(
+            f"Ray address {address!r}: expected host:port (e.g. 10.0.0.5:6379) or "
+            "ray://host:port, or auto"
+        )
+    return host.strip("[]"), int(port)
+
+
+def check_ray(address: str | None = None, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Raise :class:`~shapeservo.errors.ConfigError` unless Ray can be used: it is installed
+    and the cluster at ``address`` (else ``RAY_ADDRESS``) accepts a connection within
+    ``timeout_s``. Without an address nothing is probed (a local instance will start)."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise ConfigError(RAY_MISSING) from None
+    addr = address or os.environ.get("RAY_ADDRESS") or None
+    if not addr:
+        return
+    hp = _ray_host_port(addr)
+    if hp is None:
+        return
+    try:
+        with socket.create_connection(hp, timeout=timeout_s):
+            pass
+    except OSError as exc:
+        why = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise ConfigError(
+            f"cannot reach the Ray cluster at {addr!r} within {timeout_s:g} s: {why}; check "
+            "--address (or RAY_ADDRESS) and that the head node is up"
+        ) from None
 
 
 def _n_workers(workers: int | None) -> int:
@@ -69,7 +155,12 @@ def run_local(
     pending = list(range(len(todo)))
     ctx = multiprocessing.get_context(start_method)
     while pending:
-        pool = ProcessPoolExecutor(max_workers=min(n, len(pending)), mp_context=ctx)
+        pool = ProcessPoolExecutor(
+            max_workers=min(n, len(pending)),
+            mp_context=ctx,
+            initializer=_die_with_parent,
+            initargs=(os.getpid(),),
+        )
         futs: dict[Future[dict[str, Any]], int] = {}
         broken = False
         try:
@@ -114,10 +205,9 @@ def run_ray(
     local Ray instance with ``workers`` CPUs (default ``os.cpu_count()``) and shuts it down
     afterwards. A Ray instance already initialised in this process is used as it is.
     """
-    try:
-        import ray
-    except ImportError:  # pragma: no cover - ray is a dependency of the benchmark
-        raise ConfigError("--executor ray needs Ray: pip install 'ray[default]'") from None
+    check_ray(address)
+    import ray
+
     todo = list(specs)
     started = False
     if not ray.is_initialized():

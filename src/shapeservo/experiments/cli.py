@@ -1,10 +1,13 @@
-"""Subcommands of ``shapeservo`` built on the experiments package (``run``, ``bench``)."""
+"""Subcommands of ``shapeservo`` built on the experiments package (``run``, ``bench``,
+``config``). Each ``add_*_parser`` registers one subcommand; handlers import the heavy parts
+only when they run."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
+
+from shapeservo.experiments.bench_cli import add_bench_parser, positive_float
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -24,24 +27,41 @@ def _run(args: argparse.Namespace) -> int:
         loop_perfect_perception=True if args.perfect_perception else None,
         loop_duration=args.duration,
     )
-    run(cfg, Path(args.out), progress=not args.no_progress)
+    # run() checks and claims --out before any work
+    run(cfg, args.out, progress=not args.no_progress, overwrite=args.overwrite)
     return 0
 
 
-def add_subcommands(sub: Any) -> None:
-    """Register ``run`` (and ``bench`` when available) on the CLI's subparsers."""
+def add_run_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``run`` on the CLI's subparsers; returns its parser."""
     from shapeservo.control import CONTROLLERS
     from shapeservo.estimation import ESTIMATORS
     from shapeservo.features import FEATURES
 
-    p = sub.add_parser("run", help="one closed-loop episode on the default scene, with a report")
-    p.add_argument("--config", default=None, help="TOML or YAML run configuration")
+    p = sub.add_parser(
+        "run",
+        help="one closed-loop episode on the default scene, with a report",
+        description="One closed-loop episode on the default scene: draw a reachable target, "
+        "servo the cable to it, write plots, overlays, an animation and the log into --out. "
+        "See docs/closed-loop.md and, for --config, docs/config.md.",
+    )
+    p.add_argument(
+        "--config",
+        default=None,
+        help="TOML, YAML or JSON run configuration (a run's config.json replays it; "
+        "template: shapeservo config template)",
+    )
     p.add_argument("--out", default="results/run", help="results folder (default results/run)")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the previous run's files in --out (without it, a non-empty --out is refused)",
+    )
     p.add_argument("--seed", type=int, default=None, help="seed of the target")
     p.add_argument("--controller", choices=[*sorted(CONTROLLERS), "mpc"], default=None)
     p.add_argument("--estimator", choices=sorted(ESTIMATORS), default=None)
     p.add_argument("--features", choices=sorted(FEATURES), default=None)
-    p.add_argument("--duration", type=float, default=None, help="time budget, s")
+    p.add_argument("--duration", type=positive_float, default=None, help="time budget, s")
     p.add_argument(
         "--perfect-perception",
         action="store_true",
@@ -56,7 +76,39 @@ def add_subcommands(sub: Any) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
+    return p
 
-    from shapeservo.experiments.bench_cli import add_bench_parser
 
+def _config(args: argparse.Namespace) -> int:
+    from shapeservo.experiments.config_doc import reference_markdown, template_toml
+
+    text = template_toml() if args.what == "template" else reference_markdown()
+    if args.out is None:
+        print(text, end="")
+        return 0
+    from shapeservo.io import atomic_write_text, check_out_file
+
+    path = atomic_write_text(check_out_file(args.out, "--out"), text)
+    print(f"wrote {path}")
+    return 0
+
+
+def add_config_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``config`` on the CLI's subparsers; returns its parser."""
+    p = sub.add_parser(
+        "config",
+        help="print the run configuration's commented template or its key reference",
+        description="template: a TOML file with every key at its default, commented "
+        "(examples/run.toml); reference: the markdown key reference (docs/config.md).",
+    )
+    p.add_argument("what", choices=["template", "reference"])
+    p.add_argument("--out", default=None, help="write to this file instead of printing")
+    p.set_defaults(func=_config)
+    return p
+
+
+def add_subcommands(sub: Any) -> None:
+    """Register ``run``, ``bench`` and ``config`` on the CLI's subparsers."""
+    add_run_parser(sub)
     add_bench_parser(sub)
+    add_config_parser(sub)

@@ -90,17 +90,24 @@ class RunConfig:
         The scene.
     loop : LoopConfig
         Episode settings.
-    controller, estimator, features : str
-        Names (see ``shapeservo.control.CONTROLLERS``, ``shapeservo.estimation.ESTIMATORS``,
-        ``shapeservo.features.FEATURES``); ``estimator = None`` takes the controller's.
+    controller : str
+        The controller: smc, smc-clip, smc-paper, smc-scaled, classic or mpc (see
+        ``shapeservo.control.CONTROLLERS``).
+    estimator : str or None
+        The Jacobian estimator: paper, paper-literal, broyden, rls, kalman or fixed (see
+        ``shapeservo.estimation.ESTIMATORS``); ``None`` takes the controller's.
+    features : str
+        The feature map, e.g. bezier3 or points3 (see ``shapeservo.features.FEATURES``).
     controller_params, estimator_params, feature_params : mapping
         Keyword arguments of each part. Controller parameters are added to the defaults of
         the chosen controller (:data:`DEFAULT_CONTROLLER_PARAMS`); estimator parameters,
         when given, replace the estimator's defaults.
     seed : int
         Seed of the target draw.
-    target_min_rms_px, target_max_rms_px : float
-        Range of the target's RMS distance from the start shape (px).
+    target_min_rms_px : float
+        Smallest RMS distance of the drawn target from the start shape, px.
+    target_max_rms_px : float
+        Largest RMS distance of the drawn target from the start shape, px.
     disturbance : Scenario
         What goes wrong in the episode (nothing by default); see
         :mod:`shapeservo.experiments.scenario`.
@@ -223,25 +230,64 @@ class RunConfig:
             raise ConfigError(f"bad run configuration: {exc}") from None
 
 
+#: Suffixes of configuration files and their formats.
+CONFIG_SUFFIXES = {".toml": "TOML", ".yaml": "YAML", ".yml": "YAML", ".json": "JSON"}
+
+
 def load_config(path: str | Path | None) -> RunConfig:
-    """Read a TOML (``.toml``) or YAML (``.yaml``/``.yml``) run configuration; None = defaults."""
+    """Read a run configuration; ``None`` gives the defaults.
+
+    TOML (``.toml``), YAML (``.yaml``/``.yml``, needs PyYAML) or JSON (``.json``; the
+    ``config.json`` that ``shapeservo run`` writes replays that run). Every problem (a
+    missing, unreadable or binary file, a syntax error, a bad key or value) is a
+    :class:`~shapeservo.errors.ConfigError` naming the file.
+    """
     if path is None:
         return RunConfig()
+    if not str(path).strip():
+        raise ConfigError("--config is empty; name a .toml, .yaml or .json file")
     p = Path(path)
-    if not p.is_file():
+    kind = CONFIG_SUFFIXES.get(p.suffix.lower())
+    if kind is None:
+        raise ConfigError(
+            f"configuration file must end in .toml, .yaml, .yml or .json, got {p.name!r}"
+        )
+    if not p.exists():
         raise ConfigError(f"configuration file {str(p)!r} does not exist")
-    text = p.read_text()
-    if p.suffix.lower() in (".yaml", ".yml"):
+    if not p.is_file():
+        raise ConfigError(f"configuration file {str(p)!r} is not a file")
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read {str(p)!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not a text file (not UTF-8); expected {kind}") from None
+    if "\x00" in text:
+        raise ConfigError(f"{p}: not a text file (holds NUL bytes); expected {kind}")
+    data: Any
+    if kind == "YAML":
         try:
             import yaml  # type: ignore[import-untyped]
         except ImportError:
             raise ConfigError("YAML configuration needs PyYAML: pip install pyyaml") from None
-        data = yaml.safe_load(text) or {}
-    elif p.suffix.lower() == ".toml":
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{p}: invalid YAML: {' '.join(str(exc).split())}") from None
+        data = {} if data is None else data
+    elif kind == "JSON":
+        import json
+
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ConfigError(f"{p}: invalid JSON: {exc}") from None
+    else:
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: invalid TOML: {exc}") from None
-    else:
-        raise ConfigError(f"configuration file must end in .toml, .yaml or .yml, got {p.name!r}")
-    return RunConfig.from_dict(data)
+    try:
+        return RunConfig.from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None

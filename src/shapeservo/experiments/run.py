@@ -1,22 +1,95 @@
-"""``shapeservo run``: one closed-loop episode on a scene, with its results folder."""
+"""``shapeservo run``: one closed-loop episode on a scene, with its results folder.
+
+Before any work the results folder is checked (it can be made and written) and claimed: a
+run owns its folder, so a folder that holds anything but a previous run's files is refused,
+and a previous run's files are replaced only with ``overwrite``; the folder is locked while
+the run writes into it. On the first run after an installation (or a source change) the
+compiled kernels are built in a phase of their own, announced as such, before the progress
+bar starts; the bar's ETA then counts simulated servoing time only.
+"""
 
 from __future__ import annotations
 
+import sys
 import time
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
+from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.experiments.episode import run_configured
+from shapeservo.io import LOCK_NAME, folder_lock, prepare_out_dir
 from shapeservo.loop import Episode
 
-__all__ = ["run"]
+__all__ = ["claim_run_folder", "compile_phase", "run"]
+
+
+def claim_run_folder(out: str | Path, overwrite: bool = False, what: str = "--out") -> Path:
+    """Check that ``out`` can hold this run's results; return it as a Path (created).
+
+    Raises :class:`~shapeservo.errors.ConfigError` when the folder cannot be made or written,
+    when it holds files that are not a run's (nothing is ever deleted there), or when it
+    holds a previous run's files and ``overwrite`` is false.
+    """
+    from shapeservo.report.run_report import RUN_FILES
+
+    p = prepare_out_dir(out, what)
+    names = sorted(x.name for x in p.iterdir() if x.name != LOCK_NAME)
+    foreign = [n for n in names if n not in RUN_FILES]
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+        raise ConfigError(
+            f"{what} {str(p)!r} holds files that are not a run's ({shown}); a run owns its "
+            "folder: choose an empty or new one"
+        )
+    if names and not overwrite:
+        raise ConfigError(
+            f"{what} {str(p)!r} holds a previous run ({len(names)} files: "
+            f"{', '.join(names[:4])}{', ...' if len(names) > 4 else ''}); pass --overwrite "
+            "to replace it, or choose another folder"
+        )
+    return p
+
+
+def compile_phase(config: RunConfig, say: Any = print) -> float:
+    """Compile (or load from numba's cache) every kernel an episode of ``config`` calls.
+
+    Announces the compilation when it is the first run (nothing cached yet); returns the
+    wall time spent, s.
+    """
+    from shapeservo import _jit
+
+    t0 = time.perf_counter()
+    cold = _jit.uncached_modules()
+    if cold:
+        say(
+            "compiling the numba kernels (first run only: they are cached on disk "
+            "afterwards; about 10-40 s) ..."
+        )
+    _jit.warm_up(config)
+    dt = time.perf_counter() - t0
+    if cold:
+        say(f"  compiled in {dt:.1f} s")
+    return dt
+
+
+def _files_to_open(files: dict[str, Path]) -> str:
+    from shapeservo.report.run_report import RUN_FILES
+
+    order = {n: i for i, n in enumerate(RUN_FILES)}
+    paths = sorted(files.values(), key=lambda f: order.get(f.name, len(order)))
+    return "\n".join(f"  {f}" for f in paths)
 
 
 def run(
-    config: RunConfig, out: Path | None = None, progress: bool = True, verbose: bool = True
+    config: RunConfig,
+    out: Path | str | None = None,
+    progress: bool = True,
+    verbose: bool = True,
+    overwrite: bool = False,
 ) -> Episode:
     """Draw a reachable target, servo the cable to it, write the report to ``out``.
 
@@ -24,41 +97,60 @@ def run(
     ----------
     config : RunConfig
         The run (scene, loop, controller, estimator, features, disturbance, seed).
-    out : Path, optional
-        Results folder; nothing is written when ``None``.
+    out : path, optional
+        Results folder; nothing is written when ``None``. Checked and claimed before any
+        work (see :func:`claim_run_folder`) and locked while the run lasts.
     progress : bool
         Show a progress bar on stderr.
     verbose : bool
-        Print what happens and the summary.
+        Print what happens, the summary and the files to open.
+    overwrite : bool
+        Replace a previous run's files in ``out``.
     """
     from shapeservo.report.run_report import format_summary, write_run_report
 
     say = print if verbose else (lambda *a, **k: None)
     wall0 = time.perf_counter()
-    say(
-        f"controller {config.controller}, estimator {config.estimator_name}, features "
-        f"{config.features}, target seed {config.seed}"
-        + (f", disturbance {config.disturbance.to_dict()}" if config.disturbance.active else "")
-    )
-    bar: Any = None
-    if progress:
-        bar = tqdm(total=round(config.loop.duration, 2), unit="s", desc="servoing", leave=False)
+    outp = None if out is None else claim_run_folder(out, overwrite)
+    lock = nullcontext() if outp is None else folder_lock(outp, "shapeservo run")
+    with lock:
+        say(
+            f"controller {config.controller}, estimator {config.estimator_name}, features "
+            f"{config.features}, target seed {config.seed}"
+            + (f", disturbance {config.disturbance.to_dict()}" if config.disturbance.active else "")
+        )
+        compile_phase(config, say)
+        say("drawing a reachable target and exploring the initial Jacobian ...")
+        bar: Any = None
+        budget = round(config.loop.duration, 2)
 
-    def tick(t: float, err: float) -> None:
-        if bar is not None:
+        def tick(t: float, err: float) -> None:
+            nonlocal bar
+            if not progress:
+                return
+            if bar is None:  # the servoing starts: the ETA counts from here
+                bar = tqdm(
+                    total=budget,
+                    unit="s",
+                    desc="servoing (simulated s)",
+                    leave=False,
+                    file=sys.stderr,
+                    bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s [{elapsed}<{remaining}"
+                    "{postfix}]",
+                )
             bar.n = round(min(t, config.loop.duration), 2)
             bar.set_postfix_str(f"rms {err:6.2f} px", refresh=False)
             bar.refresh()
 
-    try:
-        ep, _ = run_configured(config, progress=tick)
-    finally:
-        if bar is not None:
-            bar.close()
-    ep.summary["total_wall_s"] = time.perf_counter() - wall0
-    say(f"target: {ep.summary['target_rms_px_from_start']:.1f} px RMS from the start shape")
-    if out is not None:
-        write_run_report(ep, out, config.to_dict(), config.loop.converge_px)
-        say(f"results in {out}/")
-    say(format_summary(ep.summary))
+        try:
+            ep, _ = run_configured(config, progress=tick)
+        finally:
+            if bar is not None:
+                bar.close()
+        ep.summary["total_wall_s"] = time.perf_counter() - wall0
+        say(f"target: {ep.summary['target_rms_px_from_start']:.1f} px RMS from the start shape")
+        say(format_summary(ep.summary))
+        if outp is not None:
+            files = write_run_report(ep, outp, config.to_dict(), config.loop.converge_px)
+            say(f"results in {outp}/; open:\n{_files_to_open(files)}")
     return ep

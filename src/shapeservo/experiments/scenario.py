@@ -133,6 +133,13 @@ class Scenario:
         return cls(**d)
 
 
+def _whole(level: float, name: str) -> int:
+    """``level`` as an int when it is a whole number (``delay=2.7`` is an error, not 2)."""
+    if not float(level).is_integer():
+        raise ConfigError(f"{name}=LEVEL counts frames: a whole number, got {level:g}")
+    return int(level)
+
+
 def _camera(level: float) -> Scenario:
     return Scenario(
         camera_move_time=3.0,
@@ -145,7 +152,7 @@ DISTURBANCES: dict[str, Any] = {
     "none": lambda level: Scenario(),
     "noise": lambda level: Scenario(noise_px=float(level)),
     "drop": lambda level: Scenario(drop_prob=float(level)),
-    "delay": lambda level: Scenario(delay_frames=int(level)),
+    "delay": lambda level: Scenario(delay_frames=_whole(level, "delay")),
     "failure": lambda level: Scenario(failure_prob=float(level)),
     "occlusion": lambda level: Scenario(occlusion=float(level)),
     "camera": _camera,

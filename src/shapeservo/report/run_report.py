@@ -1,11 +1,15 @@
 """The results folder of one episode: plots, overlays, an animation, the log and summary.json.
 
 Every file is written atomically (temporary file + rename), so a killed run never leaves a
-half-written result.
+half-written result. The files a report can write are :data:`RUN_FILES`; a report removes
+those of a previous run that it does not write again (an old ``animation.gif`` beside a run
+without frames), and nothing else.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import math
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +25,25 @@ from numpy.typing import NDArray
 from shapeservo.io import atomic_write_bytes, atomic_write_text, figure_bytes, write_json
 from shapeservo.loop import Episode
 
-__all__ = ["draw_centrelines", "format_summary", "write_run_report"]
+__all__ = ["RUN_FILES", "draw_centrelines", "format_summary", "write_run_report"]
 
 TARGET_RGB = (0, 200, 255)
 CURRENT_RGB = (40, 220, 40)
+
+#: Every file a run report may write, in the order a reader would open them.
+RUN_FILES = (
+    "summary.txt",
+    "error.png",
+    "start.png",
+    "end.png",
+    "animation.mp4",
+    "animation.gif",
+    "joints.png",
+    "gains_lyapunov.png",
+    "log.csv",
+    "summary.json",
+    "config.json",
+)
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -33,26 +52,63 @@ def _save(fig: Any, path: Path) -> Path:
     return atomic_write_bytes(path, data)
 
 
+def _text(img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float) -> None:
+    """White text with a dark outline, readable on any background."""
+    font, thick = cv2.FONT_HERSHEY_SIMPLEX, max(1, round(scale * 1.6))
+    cv2.putText(img, text, org, font, scale, (0, 0, 0), thick + 2, cv2.LINE_AA)
+    cv2.putText(img, text, org, font, scale, (255, 255, 255), thick, cv2.LINE_AA)
+
+
 def draw_centrelines(
     image: NDArray[np.uint8],
     target: NDArray[np.float64] | None,
     current: NDArray[np.float64] | None,
     text: str = "",
+    error_px: float | None = None,
+    current_label: str = "cable",
 ) -> NDArray[np.uint8]:
-    """A copy of ``image`` (H, W, 3 RGB) with the target (cyan) and current (green) curves."""
+    """A copy of ``image`` (H, W, 3 RGB) with the target and current curves and a legend.
+
+    The target is drawn in cyan, the current centreline in green, each with a dot at its
+    gripper end; the legend in the top-left corner names both colours, followed by ``text``
+    (e.g. the time) and the RMS error ``error_px`` between the two, px, when given.
+    """
     out = np.ascontiguousarray(image.copy())
+    h = out.shape[0]
+    scale = max(0.45, h / 800.0)
+    lw = max(2, round(h / 240))
     for curve, colour in ((target, TARGET_RGB), (current, CURRENT_RGB)):
         if curve is None or not np.all(np.isfinite(curve)):
             continue
         pts = np.round(np.asarray(curve) * 4).astype(np.int32).reshape(-1, 1, 2)
-        cv2.polylines(out, [pts], False, colour, 2, cv2.LINE_AA, shift=2)
-        cv2.circle(out, tuple(int(v) for v in np.round(curve[0])), 5, colour, -1, cv2.LINE_AA)
-    if text:
-        cv2.putText(
-            out, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA
-        )
-        cv2.putText(out, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.polylines(out, [pts], False, colour, lw, cv2.LINE_AA, shift=2)
+        cv2.circle(out, tuple(int(v) for v in np.round(curve[0])), 2 * lw + 1, colour, -1)
+    line = round(30 * scale / 0.6)
+    x0, y = 10, 10 + line - round(8 * scale)
+    head = "  ".join(
+        t for t in (text, "" if error_px is None else f"error {error_px:.2f} px RMS") if t
+    )
+    rows: list[tuple[str, tuple[int, int, int] | None]] = [(head, None)] if head else []
+    rows += [("target", TARGET_RGB), (current_label, CURRENT_RGB)]
+    width = max(cv2.getTextSize(r, cv2.FONT_HERSHEY_SIMPLEX, scale, 2)[0][0] for r, _ in rows)
+    box = out[0 : 14 + line * len(rows), 0 : 2 * x0 + width + 40]
+    box[:] = (0.45 * box).astype(np.uint8)  # darken behind the legend
+    for label, colour in rows:
+        tx = x0
+        if colour is not None:
+            yy = y - round(6 * scale)
+            cv2.line(out, (x0, yy), (x0 + 28, yy), colour, lw + 1, cv2.LINE_AA)
+            tx = x0 + 36
+        _text(out, label, (tx, y), scale)
+        y += line
     return out
+
+
+def _rms(a: NDArray[np.float64] | None, b: NDArray[np.float64] | None) -> float | None:
+    if a is None or b is None or np.shape(a) != np.shape(b):
+        return None
+    d = float(np.sqrt(np.mean(np.sum((np.asarray(a) - np.asarray(b)) ** 2, axis=1))))
+    return d if math.isfinite(d) else None
 
 
 def _joints(ep: Episode, path: Path) -> Path:
@@ -77,11 +133,12 @@ def _joints(ep: Episode, path: Path) -> Path:
 
 def _error(ep: Episode, path: Path, converge_px: float) -> Path:
     log = ep.log
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = plt.subplots(figsize=(8, 3.8))
     if log.rms_px_true.notna().any():
         ax.semilogy(log.t, log.rms_px_true, label="true centreline (ground truth)")
     ax.semilogy(log.t, log.rms_px, lw=1, alpha=0.7, label="perceived centreline")
-    ax.axhline(converge_px, color="k", ls="--", lw=0.8, label=f"{converge_px:g} px")
+    ax.axhline(converge_px, color="k", ls="--", lw=0.8, label=f"success {converge_px:g} px")
+    ax.set_title("RMS distance between the cable's centreline and the target", fontsize=10)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("RMS centreline error [px]")
     ax.grid(alpha=0.3, which="both")
@@ -90,39 +147,93 @@ def _error(ep: Episode, path: Path, converge_px: float) -> Path:
     return _save(fig, path)
 
 
-def _gains(ep: Episode, path: Path) -> Path:
+def _at_cap(eta: Any, cap: float | None) -> str:
+    """``" at its cap 1 from t = 0.4 s (98 % of the run)"`` or ``""``."""
+    x = np.asarray(eta, dtype=np.float64)
+    if cap is None or not np.isfinite(cap) or cap <= 0 or not np.isfinite(x).any():
+        return ""
+    at = x >= (1.0 - 1e-3) * cap
+    if not at.any():
+        return f"; below its cap {cap:g}"
+    return f"; at its cap {cap:g} {100.0 * at.mean():.0f} % of the run"
+
+
+def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
     log = ep.log
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.5))
-    a1.plot(log.t, log.eta1, label="eta1 (controller)")
-    if log.eta2.notna().any():
-        a1.plot(log.t, log.eta2, label="eta2 (Jacobian law)")
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    names = []
+    for key, what in (("eta1", "controller"), ("eta2", "Jacobian law")):
+        if not log[key].notna().any():
+            continue
+        (line,) = a1.plot(log.t, log[key], label=f"{key} ({what})")
+        cap = caps.get(key)
+        if cap is not None and np.isfinite(cap):
+            a1.axhline(cap, color=line.get_color(), ls=":", lw=1, label=f"{key} cap = {cap:g}")
+        names.append(f"{key}{_at_cap(log[key], cap)}")
     a1.set_xlabel("t [s]")
-    a1.set_ylabel("adaptive gain")
-    a1.legend(fontsize=8)
+    a1.set_ylabel("adaptive gain eta_hat (1)")
+    a1.set_title("adaptive gains\n" + "\n".join(names), fontsize=9)
+    if names:
+        a1.legend(fontsize=8, loc="lower right")
     a1.grid(alpha=0.3)
     ly = ep.lyapunov
     if ly is not None:
-        a2.semilogy(ly.t, np.maximum(ly.V, 1e-12), label="V(t)")
-        a2.semilogy(ly.t, np.maximum(ly.bound, 1e-12), "--", label="bound (section 6)")
-        a2.set_title(f"Lyapunov bound {'holds' if ly.holds else 'VIOLATED'}", fontsize=9)
+        a2.semilogy(ly.t, np.maximum(ly.V, 1e-12), label="V(t), logged")
+        a2.semilogy(ly.t, np.maximum(ly.bound, 1e-12), "--", label="bound of section 6")
+        ratio = float(np.median(ly.bound / np.maximum(ly.V, 1e-300)))
+        verdict = "V <= bound at every step" if ly.holds else "bound VIOLATED"
+        a2.set_title(
+            f"Lyapunov check: {verdict}\nthe bound is loose: median bound / V = {ratio:.1f}; "
+            "a consistency check, not a rate",
+            fontsize=9,
+        )
+        a2.set_ylabel("V (feature units^2)")
         a2.legend(fontsize=8)
     else:
         a2.text(0.5, 0.5, "no sliding variables (baseline)", ha="center", transform=a2.transAxes)
+        a2.set_title("Lyapunov check: not applicable", fontsize=9)
     a2.set_xlabel("t [s]")
     a2.grid(alpha=0.3, which="both")
     fig.tight_layout()
     return _save(fig, path)
 
 
-def _animation(ep: Episode, path: Path, fps: float) -> Path | None:
+def video_format() -> str:
+    """``"mp4"`` when imageio can write MP4 (PyAV or imageio-ffmpeg installed), else ``"gif"``."""
+    if importlib.util.find_spec("av") or importlib.util.find_spec("imageio_ffmpeg"):
+        return "mp4"
+    return "gif"
+
+
+def _frame_error(log: Any, t: float) -> float | None:
+    col = log.rms_px_true if log.rms_px_true.notna().any() else log.rms_px
+    ok = col.notna().to_numpy()
+    if not ok.any():
+        return None
+    return float(np.interp(t, log.t.to_numpy()[ok], col.to_numpy()[ok]))
+
+
+def _animation(ep: Episode, out: Path, fps: float) -> Path | None:
+    """Full-size animation of the kept frames: ``animation.mp4`` or ``animation.gif``."""
     if not ep.frames:
         return None
-    imgs = [
-        draw_centrelines(img, ep.target_px, c, f"t = {t:5.2f} s")[::2, ::2]
-        for t, img, c in ep.frames
-    ]
-    buf = iio.imwrite("<bytes>", np.stack(imgs), extension=".gif", duration=1000.0 / fps, loop=0)
-    return atomic_write_bytes(path, buf)
+    imgs = np.stack(
+        [
+            draw_centrelines(
+                img, ep.target_px, c, f"t = {t:5.2f} s", _frame_error(ep.log, t), "perceived"
+            )
+            for t, img, c in ep.frames
+        ]
+    )
+    fmt = video_format()
+    if fmt == "mp4":
+        try:
+            buf = iio.imwrite("<bytes>", imgs, extension=".mp4", fps=fps)
+            return atomic_write_bytes(out / "animation.mp4", buf)
+        except Exception:  # a broken video writer: fall back to a GIF
+            pass
+    buf = iio.imwrite("<bytes>", imgs, extension=".gif", duration=1000.0 / fps, loop=0)
+    return atomic_write_bytes(out / "animation.gif", buf)
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -145,31 +256,42 @@ def format_summary(summary: dict[str, Any]) -> str:
 def write_run_report(
     ep: Episode, out: Path, config: dict[str, Any] | None = None, converge_px: float = 2.0
 ) -> dict[str, Path]:
-    """Write the results folder of ``ep`` into ``out``; return the files by role."""
+    """Write the results folder of ``ep`` into ``out``; return the files by role.
+
+    Files of :data:`RUN_FILES` left by an earlier run that this report does not write are
+    removed; no other file is touched.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files: dict[str, Path] = {}
-    files["log"] = atomic_write_text(out / "log.csv", ep.log.to_csv(index=False))
+    files["summary"] = write_json(out / "summary.json", ep.summary)
+    files["text"] = atomic_write_text(out / "summary.txt", format_summary(ep.summary) + "\n")
     files["error"] = _error(ep, out / "error.png", converge_px)
-    files["joints"] = _joints(ep, out / "joints.png")
-    files["gains"] = _gains(ep, out / "gains_lyapunov.png")
-    if ep.start_image is not None:
-        img = draw_centrelines(ep.start_image, ep.target_px, ep.start_px, "start")
-        files["start"] = atomic_write_bytes(
-            out / "start.png", iio.imwrite("<bytes>", img, extension=".png")
-        )
-    if ep.final_image is not None:
-        img = draw_centrelines(ep.final_image, ep.target_px, ep.final_px, "end")
-        files["end"] = atomic_write_bytes(
-            out / "end.png", iio.imwrite("<bytes>", img, extension=".png")
-        )
+    for role, image, curve in (
+        ("start", ep.start_image, ep.start_px),
+        ("end", ep.final_image, ep.final_px),
+    ):
+        if image is not None:
+            img = draw_centrelines(image, ep.target_px, curve, role, _rms(curve, ep.target_px))
+            files[role] = atomic_write_bytes(
+                out / f"{role}.png", iio.imwrite("<bytes>", img, extension=".png")
+            )
     dt = float(ep.log.t.iloc[1] - ep.log.t.iloc[0]) if len(ep.log) > 1 else 1 / 30
     every = max(1, round((ep.frames[1][0] - ep.frames[0][0]) / dt)) if len(ep.frames) > 1 else 1
-    anim = _animation(ep, out / "animation.gif", fps=min(30.0, 1.0 / (dt * every)))
+    anim = _animation(ep, out, fps=min(30.0, 1.0 / (dt * every)))
     if anim is not None:
         files["animation"] = anim
+    files["joints"] = _joints(ep, out / "joints.png")
+    params = dict((config or {}).get("controller_params", {}))
+    est_params = dict((config or {}).get("estimator_params", {}))
+    caps = {"eta1": params.get("eta1_max"), "eta2": est_params.get("eta2_max")}
+    files["gains"] = _gains(ep, out / "gains_lyapunov.png", caps)
+    files["log"] = atomic_write_text(out / "log.csv", ep.log.to_csv(index=False))
     if config is not None:
         files["config"] = write_json(out / "config.json", config)
-    files["summary"] = write_json(out / "summary.json", ep.summary)
-    atomic_write_text(out / "summary.txt", format_summary(ep.summary) + "\n")
+    written = {p.name for p in files.values()}
+    for name in RUN_FILES:
+        stale = out / name
+        if name not in written and stale.is_file():
+            stale.unlink()
     return files
