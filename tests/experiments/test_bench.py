@@ -21,9 +21,9 @@ from shapeservo.experiments.bench import (
     run_bench_episode,
 )
 from shapeservo.experiments.bench_metrics import (
+    bootstrap_interval,
     episode_metrics,
     summarise,
-    t_interval,
     wilson_interval,
 )
 from shapeservo.experiments.bench_store import EpisodeStore
@@ -146,13 +146,21 @@ def test_wilson_interval_reference_values() -> None:
     assert all(math.isnan(x) for x in wilson_interval(0, 0))
 
 
-def test_t_interval_matches_scipy() -> None:
-    x = np.array([1.0, 2.0, 4.0, 7.0, None, float("nan")], dtype=object)
-    lo, hi = t_interval(list(x))
-    a = np.array([1.0, 2.0, 4.0, 7.0])
-    ref = stats.t.interval(0.95, 3, loc=a.mean(), scale=stats.sem(a))
-    assert (lo, hi) == pytest.approx(ref)
-    assert all(math.isnan(v) for v in t_interval([1.0]))
+def test_bootstrap_interval_respects_the_range() -> None:
+    # a skewed, small sample of errors: a t interval would dip below 0
+    x = [0.1, 0.2, 0.15, 0.3, 9.0, None, float("nan")]
+    a = np.array([0.1, 0.2, 0.15, 0.3, 9.0])
+    t_lo, _ = stats.t.interval(0.95, a.size - 1, loc=a.mean(), scale=stats.sem(a))
+    assert t_lo < 0.0
+    lo, hi = bootstrap_interval(x)
+    assert a.min() <= lo < a.mean() < hi <= a.max()
+    assert bootstrap_interval(x) == (lo, hi)  # deterministic
+    assert all(math.isnan(v) for v in bootstrap_interval([1.0]))
+    # on a large sample it agrees with the normal approximation
+    big = np.random.default_rng(1).normal(10.0, 1.0, 400)
+    lo, hi = bootstrap_interval(big)
+    half = 1.96 * big.std(ddof=1) / np.sqrt(big.size)
+    assert (lo, hi) == pytest.approx((big.mean() - half, big.mean() + half), abs=0.03)
 
 
 def test_summary_counts_errors_as_failures() -> None:
@@ -248,8 +256,10 @@ def test_worker_records_an_exception_and_never_raises() -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--targets", "0"], "positive integer"),
-        (["--targets", "ten"], "positive integer"),
+        (["--targets", "0"], "an integer in [1, 10000]"),
+        (["--targets", "ten"], "an integer in [1, 10000]"),
+        (["--targets", "100000000"], "an integer in [1, 10000]"),
+        (["--workers", "0"], "an integer in [1, 1024]"),
         (["--executor", "dask"], "invalid choice"),
         (["--duration", "-1"], "positive number"),
     ],

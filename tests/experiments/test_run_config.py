@@ -73,5 +73,5 @@ def test_missing_and_wrong_suffix(tmp_path: Path) -> None:
         load_config(tmp_path / "nope.toml")
     p = tmp_path / "run.ini"
     p.write_text("")
-    with pytest.raises(ConfigError, match=r"\.toml, \.yaml or \.yml"):
+    with pytest.raises(ConfigError, match=r"\.toml, \.yaml, \.yml or \.json"):
         load_config(p)

@@ -44,8 +44,8 @@ __all__ = [
     "episode_metrics",
     "plot_error_distributions",
     "plot_success_vs_time",
+    "bootstrap_interval",
     "summarise",
-    "t_interval",
     "wilson_interval",
 ]
 
@@ -138,18 +138,27 @@ def wilson_interval(k: int, n: int, z: float = _Z95) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def t_interval(
-    x: Sequence[float] | NDArray[np.float64], level: float = 0.95
+def bootstrap_interval(
+    x: Sequence[float] | NDArray[np.float64],
+    level: float = 0.95,
+    n_resamples: int = 4000,
+    seed: int = 0,
 ) -> tuple[float, float]:
-    """Student-t confidence interval of the mean (NaN for fewer than 2 values)."""
-    a = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=np.float64)
+    """Percentile-bootstrap confidence interval of the mean (NaN for fewer than 2 values).
+
+    The resampled means lie between the smallest and the largest value, so the interval
+    respects the range of what it bounds (never below 0 for an error), unlike a Student-t
+    interval on a small, skewed sample. Deterministic (fixed ``seed``).
+    """
+    a = np.asarray(
+        [v for v in x if v is not None and math.isfinite(v)], dtype=np.float64
+    )
     if a.size < 2:
         return (math.nan, math.nan)
-    from scipy import stats
-
-    m = float(a.mean())
-    h = float(stats.t.ppf(0.5 + level / 2, a.size - 1) * a.std(ddof=1) / math.sqrt(a.size))
-    return (m - h, m + h)
+    rng = np.random.default_rng(seed)
+    means = a[rng.integers(0, a.size, size=(n_resamples, a.size))].mean(axis=1)
+    lo, hi = np.quantile(means, [0.5 - level / 2, 0.5 + level / 2])
+    return (float(lo), float(hi))
 
 
 def _vals(recs: Sequence[Mapping[str, Any]], key: str) -> NDArray[np.float64]:
@@ -177,7 +186,8 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
     -------
     list of dict
         ``controller``, ``n``, ``n_error``, ``success_rate`` with ``success_ci_low/high``
-        (95 % Wilson), ``final_rms_px_mean`` with ``_ci_low/high`` (95 % t) and
+        (95 % Wilson), ``final_rms_px_mean`` with ``_ci_low/high`` (95 % percentile
+        bootstrap of the mean, :func:`bootstrap_interval`) and
         ``final_rms_px_median``, ``final_rms_mm_mean`` with its interval,
         ``time_to_converge_s_median`` (successful episodes), ``overshoot_px_mean``,
         ``saturated_fraction_mean``, ``chattering_mean``, ``limit_violations_total``,
@@ -193,8 +203,8 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
         lo, hi = wilson_interval(k, n)
         px = _vals(ran, "final_rms_px")
         mm = _vals(ran, "final_rms_mm")
-        px_lo, px_hi = t_interval(px)
-        mm_lo, mm_hi = t_interval(mm)
+        px_lo, px_hi = bootstrap_interval(px)
+        mm_lo, mm_hi = bootstrap_interval(mm)
         viol = _vals(ran, "limit_violations")
         maxv = _vals(ran, "max_limit_violation")
         rows.append(
@@ -305,7 +315,7 @@ def plot_error_distributions(
     """PNG: box plots of the final error (px and mm) per controller, the threshold dashed."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(10.0, 4.0))
+    fig = Figure(figsize=(11.0, 4.4), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, key, unit in ((axes[0], "final_rms_px", "px"), (axes[1], "final_rms_mm", "mm")):
         data, labels = [], []
@@ -317,12 +327,12 @@ def plot_error_distributions(
                 labels.append(c)
         if data:
             ax.boxplot(data, showfliers=True)
-            ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20)
+            ax.set_xticks(range(1, len(labels) + 1), labels, rotation=25, ha="right")
             ax.set_yscale("log")
         if unit == "px":
             ax.axhline(converge_px, ls="--", color="0.4", lw=1, label=f"threshold {converge_px} px")
             ax.legend(fontsize=8)
         ax.set_ylabel(f"final RMS error ({unit})")
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle("final error distributions")
+    fig.suptitle("final RMS error per controller (episodes that ran; box: quartiles)")
     return _png(fig)
