@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -32,6 +32,7 @@ values = st.one_of(
 )
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_step_is_total(name: str, J0: np.ndarray, seq: list) -> None:
+    assume(np.any(J0))  # an all-zero J0 is refused by reset() (test_smc)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ctl = make_controller(name, n_features=6, n_joints=6, dt=1 / 30, u_min=U_MIN, u_max=U_MAX)

@@ -42,6 +42,13 @@ def test_linear_plant_known_jacobian_is_exact() -> None:
     np.testing.assert_allclose(e, s0 * (1 - DT) ** k, atol=1e-13)
 
 
+def test_zero_initial_jacobian_is_refused() -> None:
+    # J0 = 0 has a zero pseudo-inverse: u = 0 forever, without any fault; refuse it
+    ctl = make_smc()
+    with pytest.raises(ShapeError, match="J0 is all zeros"):
+        ctl.reset(np.ones(6), np.zeros(6), np.zeros((6, 6)))
+
+
 def test_p_smaller_than_q() -> None:
     J = well_conditioned(3, 6, seed=2)
     s0 = np.array([1.0, -2.0, 0.5])

@@ -34,7 +34,8 @@ def test_parse(text: str, field: str, value: object) -> None:
 def test_none_and_every_name_builds() -> None:
     assert not parse_disturbance("none")[1].active
     for name in DISTURBANCES:
-        parse_disturbance(name if name == "none" else f"{name}=0.5")
+        level = "2" if name == "delay" else "0.5"  # delay counts frames
+        parse_disturbance(name if name == "none" else f"{name}={level}")
 
 
 @pytest.mark.parametrize(
@@ -47,6 +48,7 @@ def test_none_and_every_name_builds() -> None:
         ("occlusion=0.9", r"occlusion must be in \[0, 0.8\)"),
         ("stiffness=0", "stiffness_scale must be finite and > 0"),
         ("length=20", r"length_scale must be in \[0.1, 10\]"),
+        ("delay=2.7", "counts frames: a whole number, got 2.7"),  # not silently 2
     ],
 )
 def test_bad(text: str, msg: str) -> None:

@@ -135,3 +135,7 @@ def test_bad_loop_config() -> None:
         LoopConfig(duration=-1.0)
     with pytest.raises(ConfigError, match="n_points"):
         LoopConfig(n_points=2)
+    for name in ("n_points", "explore_frames", "frame_every"):  # never silently truncated
+        with pytest.raises(ConfigError, match=rf"loop\.{name} must be an integer .* got 4\.9"):
+            LoopConfig(**{name: 4.9})
+    assert LoopConfig(n_points=np.int64(8)).n_points == 8
