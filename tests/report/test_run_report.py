@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "loop"))
-from fake_world import FakeWorld  # noqa: E402
+from fake_world import FakeWorld
 
-from shapeservo.control import make_controller  # noqa: E402
-from shapeservo.errors import ConfigError  # noqa: E402
-from shapeservo.features import make_features  # noqa: E402
-from shapeservo.loop import LoopConfig, run_episode  # noqa: E402
-from shapeservo.report import run_report  # noqa: E402
-from shapeservo.report.run_report import (  # noqa: E402
+from shapeservo.control import make_controller
+from shapeservo.errors import ConfigError
+from shapeservo.features import make_features
+from shapeservo.loop import LoopConfig, run_episode
+from shapeservo.report import run_report
+from shapeservo.report.run_report import (
     CURRENT_RGB,
     RUN_FILES,
     TARGET_RGB,

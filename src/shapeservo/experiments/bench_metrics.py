@@ -41,10 +41,10 @@ from shapeservo.io import figure_bytes
 
 __all__ = [
     "SATURATION_TOL",
+    "bootstrap_interval",
     "episode_metrics",
     "plot_error_distributions",
     "plot_success_vs_time",
-    "bootstrap_interval",
     "summarise",
     "wilson_interval",
 ]
@@ -150,9 +150,7 @@ def bootstrap_interval(
     respects the range of what it bounds (never below 0 for an error), unlike a Student-t
     interval on a small, skewed sample. Deterministic (fixed ``seed``).
     """
-    a = np.asarray(
-        [v for v in x if v is not None and math.isfinite(v)], dtype=np.float64
-    )
+    a = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=np.float64)
     if a.size < 2:
         return (math.nan, math.nan)
     rng = np.random.default_rng(seed)
