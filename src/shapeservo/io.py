@@ -65,7 +65,7 @@ def check_out_file(path: str | os.PathLike[str], what: str = "--json") -> Path:
     p = Path(path)
     if p.is_dir() or str(path).endswith(os.sep):
         raise ConfigError(f"{what} {str(p)!r} is a folder; name a file in it")
-    prepare_out_dir(p.parent, what=f"the folder of {what} {str(p)!r}")
+    prepare_out_dir(p.parent, what=f"{what} {str(p)!r}: the folder")
     return p
 
 

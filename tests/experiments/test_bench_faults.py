@@ -178,3 +178,28 @@ def test_cli_seed_bound_is_one_line(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert "too many seeds" in err and "Traceback" not in err
     assert not (tmp_path / "b").exists()
+
+
+def test_ray_init_that_hangs_is_given_up_after_a_timeout() -> None:
+    import threading
+
+    release = threading.Event()
+
+    class HangingRay:
+        @staticmethod
+        def init(**kw: object) -> None:
+            release.wait(30)  # like ray.init against something that is not a Ray head
+
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match=r"within 0.5 s .*check --address"):
+        bench_exec._ray_connect(HangingRay, "10.0.0.1:6379", timeout_s=0.5)
+    assert time.monotonic() - t0 < 10
+    release.set()
+
+    class FailingRay:
+        @staticmethod
+        def init(**kw: object) -> None:
+            raise ConnectionError("no GCS")
+
+    with pytest.raises(ConfigError, match="no GCS"):
+        bench_exec._ray_connect(FailingRay, "10.0.0.1:6379", timeout_s=5)

@@ -91,9 +91,9 @@ def test_report_files_full_size_animation_and_stale_files(episode, tmp_path: Pat
 
 def test_gain_titles_say_when_a_gain_sits_at_its_cap() -> None:
     eta = np.r_[np.linspace(0.0, 1.0, 10), np.ones(90)]
-    assert run_report._at_cap(eta, 1.0) == "; at its cap 1 91 % of the run"
-    assert run_report._at_cap(eta * 0.5, 1.0) == "; below its cap 1"
-    assert run_report._at_cap(eta, None) == ""
+    assert run_report._at_cap("eta1", eta, 1.0) == "eta1 at its cap 1 for 91 % of the run"
+    assert run_report._at_cap("eta1", eta * 0.5, 1.0) == "eta1 below its cap 1 throughout"
+    assert run_report._at_cap("eta1", eta, None) == "eta1"
 
 
 def test_video_format_follows_the_installed_writers(monkeypatch) -> None:

@@ -165,8 +165,8 @@ def bench_command(args: argparse.Namespace) -> int:
         timing_steps=args.timing_steps,
     )
     prepare_out_dir(args.out, "--out")  # before any work
-    if args.executor == "ray":
-        check_ray(args.address)
+    if args.executor == "ray":  # installed, and the cluster answers, before any work
+        check_ray(args.address, connect=True)
     run_kw = {
         "executor": args.executor,
         "workers": args.workers,

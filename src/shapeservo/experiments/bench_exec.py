@@ -43,6 +43,8 @@ MAX_ATTEMPTS = 2
 
 #: Seconds to wait for a Ray cluster address to accept a TCP connection.
 RAY_CONNECT_TIMEOUT_S = 10.0
+#: Seconds to wait for ``ray.init(address=...)`` to connect to a cluster.
+RAY_INIT_TIMEOUT_S = 30.0
 RAY_MISSING = (
     '--executor ray needs Ray, which is not installed: pip install "shapeservo[ray]" '
     '(or pip install "ray[default]"); or use --executor local'
@@ -91,12 +93,17 @@ def _ray_host_port(address: str) -> tuple[str, int] | None:
     return host.strip("[]"), int(port)
 
 
-def check_ray(address: str | None = None, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+def check_ray(
+    address: str | None = None, timeout_s: float = RAY_CONNECT_TIMEOUT_S, connect: bool = False
+) -> None:
     """Raise :class:`~shapeservo.errors.ConfigError` unless Ray can be used: it is installed
-    and the cluster at ``address`` (else ``RAY_ADDRESS``) accepts a connection within
-    ``timeout_s``. Without an address nothing is probed (a local instance will start)."""
+    and the cluster at ``address`` (else ``RAY_ADDRESS``) accepts a TCP connection within
+    ``timeout_s``. Without an address nothing is probed (a local instance will start).
+
+    With ``connect``, also connect this process to the cluster (``ray.init``, given up after
+    :data:`RAY_INIT_TIMEOUT_S`); :func:`run_ray` then uses that connection."""
     try:
-        import ray  # noqa: F401
+        import ray
     except ImportError:
         raise ConfigError(RAY_MISSING) from None
     addr = address or os.environ.get("RAY_ADDRESS") or None
@@ -114,6 +121,37 @@ def check_ray(address: str | None = None, timeout_s: float = RAY_CONNECT_TIMEOUT
             f"cannot reach the Ray cluster at {addr!r} within {timeout_s:g} s: {why}; check "
             "--address (or RAY_ADDRESS) and that the head node is up"
         ) from None
+    if connect:
+        if not ray.is_initialized():
+            _ray_connect(ray, addr)
+
+
+def _ray_connect(ray: Any, address: str, timeout_s: float = RAY_INIT_TIMEOUT_S) -> None:
+    """``ray.init(address=address)``, given up with a ConfigError after ``timeout_s``.
+
+    ``ray.init`` retries for minutes when something that is not a Ray head answers at the
+    address; it runs in a daemon thread so that the command can stop with a clear message.
+    """
+    out: dict[str, BaseException] = {}
+
+    def target() -> None:
+        try:
+            ray.init(address=address, log_to_driver=False)
+        except BaseException as exc:
+            out["error"] = exc
+
+    th = threading.Thread(target=target, name="ray-connect", daemon=True)
+    th.start()
+    th.join(timeout_s)
+    if th.is_alive():
+        raise ConfigError(
+            f"could not connect to the Ray cluster at {address!r} within {timeout_s:g} s "
+            "(something answers there, but not a Ray head node?); check --address (or "
+            "RAY_ADDRESS)"
+        )
+    if "error" in out:
+        exc = out["error"]
+        raise ConfigError(f"could not connect to the Ray cluster at {address!r}: {exc}") from exc
 
 
 def _n_workers(workers: int | None) -> int:
@@ -213,7 +251,7 @@ def run_ray(
     if not ray.is_initialized():
         addr = address or os.environ.get("RAY_ADDRESS") or None
         if addr:
-            ray.init(address=addr)
+            _ray_connect(ray, addr)
         else:
             ray.init(num_cpus=_n_workers(workers), include_dashboard=False)
         started = True

@@ -273,7 +273,10 @@ def load_config(path: str | Path | None) -> RunConfig:
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
-            raise ConfigError(f"{p}: invalid YAML: {' '.join(str(exc).split())}") from None
+            mark = getattr(exc, "problem_mark", None)
+            where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+            why = getattr(exc, "problem", None) or " ".join(str(exc).split())
+            raise ConfigError(f"{p}: invalid YAML: {where}{why}") from None
         data = {} if data is None else data
     elif kind == "JSON":
         import json

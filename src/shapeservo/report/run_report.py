@@ -53,10 +53,11 @@ def _save(fig: Any, path: Path) -> Path:
 
 
 def _text(img: NDArray[np.uint8], text: str, org: tuple[int, int], scale: float) -> None:
-    """White text with a dark outline, readable on any background."""
-    font, thick = cv2.FONT_HERSHEY_SIMPLEX, max(1, round(scale * 1.6))
-    cv2.putText(img, text, org, font, scale, (0, 0, 0), thick + 2, cv2.LINE_AA)
-    cv2.putText(img, text, org, font, scale, (255, 255, 255), thick, cv2.LINE_AA)
+    """White text (drawn on the legend's darkened box)."""
+    thick = max(1, round(scale * 1.6))
+    cv2.putText(
+        img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), thick, cv2.LINE_AA
+    )
 
 
 def draw_centrelines(
@@ -147,15 +148,15 @@ def _error(ep: Episode, path: Path, converge_px: float) -> Path:
     return _save(fig, path)
 
 
-def _at_cap(eta: Any, cap: float | None) -> str:
-    """``" at its cap 1 from t = 0.4 s (98 % of the run)"`` or ``""``."""
+def _at_cap(name: str, eta: Any, cap: float | None) -> str:
+    """``"eta1 at its cap 1 for 98 % of the run"``, ``"eta1 below its cap 1"`` or ``name``."""
     x = np.asarray(eta, dtype=np.float64)
     if cap is None or not np.isfinite(cap) or cap <= 0 or not np.isfinite(x).any():
-        return ""
+        return name
     at = x >= (1.0 - 1e-3) * cap
     if not at.any():
-        return f"; below its cap {cap:g}"
-    return f"; at its cap {cap:g} {100.0 * at.mean():.0f} % of the run"
+        return f"{name} below its cap {cap:g} throughout"
+    return f"{name} at its cap {cap:g} for {100.0 * at.mean():.0f} % of the run"
 
 
 def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
@@ -169,7 +170,7 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
         cap = caps.get(key)
         if cap is not None and np.isfinite(cap):
             a1.axhline(cap, color=line.get_color(), ls=":", lw=1, label=f"{key} cap = {cap:g}")
-        names.append(f"{key}{_at_cap(log[key], cap)}")
+        names.append(_at_cap(key, log[key], cap))
     a1.set_xlabel("t [s]")
     a1.set_ylabel("adaptive gain eta_hat (1)")
     a1.set_title("adaptive gains\n" + "\n".join(names), fontsize=9)
