@@ -66,7 +66,9 @@ def test_check_out_file(tmp_path: Path) -> None:
 # ------------------------------------------------------------------------ folder lock
 def test_folder_lock_refuses_a_second_holder(tmp_path: Path) -> None:
     with io.folder_lock(tmp_path, "shapeservo bench"):
-        with pytest.raises(ShapeServoError, match=rf"in use by another x \(pid {os.getpid()} on"):
+        with pytest.raises(
+            ShapeServoError, match=rf"in use by shapeservo bench, pid {os.getpid()} on host"
+        ):
             with io.folder_lock(tmp_path, "x"):
                 pass
     with io.folder_lock(tmp_path, "again"):  # released at the end of the block

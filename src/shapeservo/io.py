@@ -97,11 +97,10 @@ def folder_lock(folder: str | os.PathLike[str], purpose: str = "shapeservo") -> 
         except OSError:
             holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip() or "unknown"
             raise ShapeServoError(
-                f"{folder} is in use by another {purpose} ({holder}); wait for it to finish "
-                "or use another --out"
+                f"{folder} is in use by {holder}; wait for it to finish or use another --out"
             ) from None
         stamp = time.strftime("%Y-%m-%d %H:%M:%S %Z")
-        info = f"pid {os.getpid()} on host {socket.gethostname()}, since {stamp}, {purpose}"
+        info = f"{purpose}, pid {os.getpid()} on host {socket.gethostname()} since {stamp}"
         os.ftruncate(fd, 0)
         os.pwrite(fd, info.encode("utf-8"), 0)
         try:

@@ -123,7 +123,7 @@ def test_second_bench_on_a_folder_is_refused_at_once(tmp_path: Path, capsys) -> 
         args = ["bench", "--out", str(tmp_path), "--targets", "1", "--controllers", "smc"]
         assert main([*args, "--perfect-perception", "--quiet"]) == 2
         err = capsys.readouterr().err
-        assert f"in use by another shapeservo bench (pid {proc.pid} on host" in err
+        assert f"in use by shapeservo bench, pid {proc.pid} on host" in err
         assert not (tmp_path / "episodes.jsonl").exists() and not (tmp_path / "bench.json").exists()
     finally:
         proc.kill()
