@@ -75,3 +75,11 @@ def test_missing_and_wrong_suffix(tmp_path: Path) -> None:
     p.write_text("")
     with pytest.raises(ConfigError, match=r"\.toml, \.yaml, \.yml or \.json"):
         load_config(p)
+
+
+def test_animation_frames_must_fit_in_memory() -> None:
+    # 20 min at 30 Hz, every 3rd 640x480 frame: 11 GiB of frames -> refused up front
+    with pytest.raises(ConfigError, match=r"loop.frame_every >= \d+ \(or 0: no animation\)"):
+        RunConfig().with_overrides(loop_duration=1200.0)
+    assert RunConfig().with_overrides(loop_duration=1200.0, loop_frame_every=0)
+    assert RunConfig().with_overrides(loop_duration=1200.0, loop_frame_every=20)

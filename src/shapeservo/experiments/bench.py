@@ -826,7 +826,10 @@ def _run_bench(
     ratio = summary.get("mpc_over_smc_step_time")
     if ratio is not None:
         say(f"mpc_over_smc_step_time = {ratio:.2f} ({summary['mpc_over_smc_step_time_source']})")
-    say(f"results in {outp}/ ({wall:.1f} s)")
+    say(
+        f"results in {outp}/ ({wall:.1f} s); open: summary.md, success_vs_time.png, "
+        "error_distributions.png (episodes.jsonl: one record per episode)"
+    )
     return BenchResult(outp, records, summary, n_skipped, n_run, wall)
 
 

@@ -25,6 +25,7 @@ Example file::
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -74,6 +75,10 @@ DEFAULT_ESTIMATOR_PARAMS = {
     "kalman": {"process_var": 1e-2, "meas_var": 10.0, "deadzone": 0.003, "window": 5},
     "fixed": {},
 }
+
+
+#: Largest memory the frames kept for a run's animation may take, bytes.
+MAX_FRAME_BYTES = 2 * 2**30
 
 
 def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -150,10 +155,30 @@ class RunConfig:
         check_positive(self.target_max_rms_px, "target_max_rms_px")
         if self.target_max_rms_px <= self.target_min_rms_px:
             raise ConfigError("target_max_rms_px must exceed target_min_rms_px")
+        self._check_frames_fit()
         object.__setattr__(self, "controller_params", _frozen(self.controller_params))
         object.__setattr__(self, "feature_params", _frozen(self.feature_params))
         if self.estimator_params is not None:
             object.__setattr__(self, "estimator_params", _frozen(self.estimator_params))
+
+    def _check_frames_fit(self) -> None:
+        """The frames kept for the animation must fit in memory (:data:`MAX_FRAME_BYTES`)."""
+        every = int(self.loop.frame_every)
+        if every == 0:
+            return
+        cams = {i: c for i, c in enumerate(self.world.cameras)}
+        cams.update({c.name: c for c in self.world.cameras})
+        cam = cams.get(self.loop.camera, self.world.cameras[0])
+        n = math.ceil(self.loop.duration / (self.world.dt * every)) + 1
+        size = n * cam.width * cam.height * 3
+        if size > MAX_FRAME_BYTES:
+            need = math.ceil(every * size / MAX_FRAME_BYTES)
+            raise ConfigError(
+                f"loop.duration = {self.loop.duration:g} s keeps {n} camera frames of "
+                f"{cam.width}x{cam.height} for the animation ({size / 2**30:.1f} GiB, more "
+                f"than {MAX_FRAME_BYTES / 2**30:.0f} GiB); set loop.frame_every >= {need} "
+                "(or 0: no animation), or a shorter duration"
+            )
 
     @property
     def estimator_name(self) -> str:

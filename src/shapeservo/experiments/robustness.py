@@ -64,21 +64,24 @@ def run_robustness(
     labels = [label for label, _ in parsed]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"disturbances repeat: {labels}")
-    out = Path(out)
+    from shapeservo.io import folder_lock, prepare_out_dir
+
+    out = prepare_out_dir(out, "the results folder")
     rows: list[dict[str, Any]] = []
-    for label, scenario in parsed:
-        cfg = replace(config, run=replace(config.run, disturbance=scenario))
-        res = run_bench(cfg, out / _folder(label), **run_kw)
-        for c in res.summary["controllers"]:
-            rows.append(
-                {
-                    "disturbance": label,
-                    "controller": c["controller"],
-                    "n": c["n"],
-                    **{k: c.get(k) for k in ROBUSTNESS_FIELDS},
-                }
-            )
-        _write(out, rows, labels)
+    with folder_lock(out, "shapeservo bench (robustness sweep)"):
+        for label, scenario in parsed:
+            cfg = replace(config, run=replace(config.run, disturbance=scenario))
+            res = run_bench(cfg, out / _folder(label), **run_kw)
+            for c in res.summary["controllers"]:
+                rows.append(
+                    {
+                        "disturbance": label,
+                        "controller": c["controller"],
+                        "n": c["n"],
+                        **{k: c.get(k) for k in ROBUSTNESS_FIELDS},
+                    }
+                )
+            _write(out, rows, labels)
     return rows
 
 
