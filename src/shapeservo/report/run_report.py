@@ -221,7 +221,12 @@ def _animation(ep: Episode, out: Path, fps: float) -> Path | None:
     imgs = np.stack(
         [
             draw_centrelines(
-                img, ep.target_px, c, f"t = {t:5.2f} s", _frame_error(ep.log, t), "perceived"
+                img,
+                ep.target_px,
+                c,
+                f"t = {t:5.2f} s",
+                _frame_error(ep.log, t),
+                "cable (perceived)",
             )
             for t, img, c in ep.frames
         ]
