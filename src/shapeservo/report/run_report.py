@@ -9,6 +9,7 @@ without frames), and nothing else.
 from __future__ import annotations
 
 import importlib.util
+import io
 import math
 from pathlib import Path
 from typing import Any
@@ -246,8 +247,33 @@ def _animation(ep: Episode, out: Path, fps: float) -> Path | None:
             return atomic_write_bytes(out / "animation.mp4", buf)
         except Exception:  # a broken video writer: fall back to a GIF
             pass
-    buf = iio.imwrite("<bytes>", imgs, extension=".gif", duration=1000.0 / fps, loop=0)
-    return atomic_write_bytes(out / "animation.gif", buf)
+    return atomic_write_bytes(out / "animation.gif", gif_bytes(imgs, fps))
+
+
+def gif_bytes(frames: NDArray[np.uint8], fps: float) -> bytes:
+    """An animated GIF of ``frames`` (K, H, W, 3) RGB uint8 at ``fps`` frames per second.
+
+    One 256-colour palette, made once from the first, middle and last frames, serves every
+    frame (the scene barely changes its colours), which is ~20 times faster than quantising
+    each frame on its own.
+    """
+    from PIL import Image
+
+    k = len(frames)
+    sample = np.concatenate([frames[0], frames[k // 2], frames[-1]], axis=0)
+    palette = Image.fromarray(sample).quantize(256, method=Image.Quantize.MEDIANCUT)
+    pics = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    buf = io.BytesIO()
+    pics[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=pics[1:],
+        duration=round(1000.0 / fps),
+        loop=0,
+        optimize=False,
+    )
+    return buf.getvalue()
 
 
 def format_summary(summary: dict[str, Any]) -> str:
