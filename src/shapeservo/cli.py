@@ -6,6 +6,8 @@ Subcommands::
     shapeservo figure     figures of the method (``saturation``: the paper's Fig. 1)
     shapeservo perf       micro-benchmarks: ``control``, ``world``, ``perception``
     shapeservo bench      controllers side by side over many targets
+    shapeservo perception calibrate   learn the cable's colour range from a sample image
+    shapeservo track      the centreline of every frame of a video, image folder or camera
 """
 
 from __future__ import annotations
@@ -30,6 +32,10 @@ def _perf(args: argparse.Namespace) -> int:
         from shapeservo.sim.perf import perf_world
 
         runners["world"] = perf_world
+    elif args.what == "perception" and getattr(args, "frame", False):
+        from shapeservo.perception.perf_frame import perf_frame
+
+        runners["perception"] = perf_frame
     elif args.what == "perception":
         from shapeservo.perception.perf import perf_perception
 
@@ -59,7 +65,16 @@ def build_parser() -> argparse.ArgumentParser:
     perf = sub.add_parser("perf", help="micro-benchmarks (print a table, optionally write JSON)")
     perf.add_argument("what", choices=["control", "world", "perception"])
     perf.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    perf.add_argument(
+        "--frame",
+        action="store_true",
+        help="perception: whole RGB frames as the loop perceives them, beside the mask alone",
+    )
     perf.set_defaults(func=_perf)
+
+    from shapeservo.perception.cli import add_subcommands as add_perception_subcommands
+
+    add_perception_subcommands(sub)
 
     try:
         from shapeservo.experiments.cli import add_subcommands

@@ -322,7 +322,7 @@ def learn_colour_range(
         score = (sel & border).sum() / border.sum() / p_all
         if score < best_score:
             best, best_score = k, score
-    if best < 0 or best_score > 0.5:
+    if best < 0 or best_score > 0.8:  # a cable crossing the region scores ~0.5, background ~1
         raise ConfigError(
             "no colour in the region stands out from its border: draw the region around a "
             "stretch of the cable with background on every side"

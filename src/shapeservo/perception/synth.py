@@ -384,3 +384,28 @@ def random_mask(
     """Shortcut for :func:`make_case` returning ``(mask, true_centreline)``."""
     case = make_case(rng, kind, width, **kw)  # type: ignore[arg-type]
     return case.mask, case.centreline
+
+
+def rgb_scene(
+    curve: NDArray[np.float64],
+    width: float,
+    colour: tuple[int, int, int],
+    seed: int = 0,
+    background: tuple[int, int, int] = (150, 140, 125),
+    shape: tuple[int, int] = (480, 640),
+) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
+    """RGB image of a tube of ``colour`` (shaded left to right) on a textured table; its mask.
+
+    The table is ``background`` with a wood-like sinusoidal texture (+-12) and pixel noise
+    (sigma 3); the cable's brightness falls off to 75 % towards the left.
+    """
+    rng = np.random.default_rng(seed)
+    mask = render_tube(curve, width, shape)
+    img = np.empty((*shape, 3), np.float64)
+    img[:] = background
+    yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]]
+    img += (12 * np.sin(xx / 9.0) * np.cos(yy / 13.0))[..., None]
+    shade = 0.75 + 0.25 * np.linspace(0, 1, shape[1])[None, :, None]
+    img[mask] = (np.asarray(colour, np.float64) * shade * np.ones((shape[0], 1, 1)))[mask]
+    img += rng.normal(0, 3, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8), mask

@@ -1,0 +1,139 @@
+"""Subcommands ``shapeservo perception calibrate`` and ``shapeservo track``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from shapeservo.errors import ConfigError
+
+
+def _ints(text: str, n: int, what: str) -> tuple[int, ...]:
+    try:
+        v = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != n:
+        raise argparse.ArgumentTypeError(f"{what} must be {n} integers separated by commas")
+    return v
+
+
+def _perception_from(path: str | None) -> Any:
+    """The ``[perception]`` section of a run configuration file (defaults without a file)."""
+    from shapeservo.perception.config import PerceptionConfig
+
+    if path is None:
+        return PerceptionConfig()
+    from shapeservo.experiments.config import load_config
+
+    return load_config(path).perception
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from shapeservo.io import atomic_write_text
+    from shapeservo.perception.config import learn_colour_range, read_image
+
+    img = read_image(args.image)
+    lower, upper, rep = learn_colour_range(img, args.roi, args.space)
+    cfg = _perception_from(None).with_colour(args.space, lower, upper)
+    out = Path(args.out)
+    if out.suffix.lower() != ".toml":
+        raise ConfigError(f"--out must be a .toml file, got {out.name!r}")
+    header = (
+        f"# learned by `shapeservo perception calibrate {args.image} --roi "
+        f"{','.join(map(str, args.roi))} --space {args.space}`\n"
+    )
+    atomic_write_text(out, header + cfg.to_toml())
+    print(f"{args.space} range: lower {list(lower)}, upper {list(upper)}")
+    print(
+        f"cable is {100 * rep['cable_fraction']:.1f} % of the region; {100 * rep['recall']:.1f} "
+        f"% of it inside the range; {100 * rep['image_fraction']:.2f} % of the whole image "
+        "inside the range"
+    )
+    if args.preview:
+        import cv2
+        import numpy as np
+
+        from shapeservo.io import atomic_write_bytes
+
+        m = cfg.make_segmenter()(img)
+        vis = img[..., ::-1].copy()
+        vis[m] = (0.4 * vis[m] + 0.6 * np.array([255, 0, 255])).astype(np.uint8)
+        x, y, w, h = args.roi
+        cv2.rectangle(vis, (x, y), (x + w - 1, y + h - 1), (255, 255, 0), 1)
+        ok, png = cv2.imencode(".png", vis)
+        if ok:
+            atomic_write_bytes(Path(args.preview), png.tobytes())
+            print(f"wrote {args.preview} (mask in magenta)")
+    print(f"wrote {out} (use it with --config)")
+    return 0
+
+
+def _track(args: argparse.Namespace) -> int:
+    from shapeservo.perception.track import track
+
+    table = track(
+        args.source,
+        Path(args.out),
+        _perception_from(args.config),
+        n_points=args.n_points,
+        start_hint=args.start_hint,
+        max_frames=args.max_frames,
+        fps=args.fps,
+        overlay=not args.no_overlay,
+        progress=not args.no_progress,
+    )
+    n = len(table)
+    counts = table["status"].value_counts().to_dict() if n else {}
+    usable = int(table["usable"].sum()) if n else 0
+    print(
+        f"{n} frames, {usable} usable by the controller ({100 * usable / max(n, 1):.0f} %); "
+        + ", ".join(f"{k} {v}" for k, v in counts.items())
+    )
+    if n:
+        print(f"perception time median {table['ms'].median():.2f} ms per frame")
+    print(f"results in {args.out}/ (track.csv, centrelines.npz, overlay video)")
+    return 0
+
+
+def add_subcommands(sub: Any) -> None:
+    """Register ``perception`` (``calibrate``) and ``track`` on the CLI's subparsers."""
+    p = sub.add_parser("perception", help="set up the camera perception (calibrate colours)")
+    psub = p.add_subparsers(dest="perception_command", required=True)
+    c = psub.add_parser(
+        "calibrate",
+        help="learn the cable's colour range from a sample image and a region around the cable",
+    )
+    c.add_argument("image", help="sample image (PNG, JPEG, ...) with the cable in view")
+    c.add_argument(
+        "--roi",
+        required=True,
+        type=lambda s: _ints(s, 4, "--roi"),
+        metavar="X,Y,W,H",
+        help="region (px) holding a stretch of the cable, background on every side",
+    )
+    c.add_argument("--out", required=True, help="configuration file to write (.toml)")
+    c.add_argument("--space", choices=["hsv", "lab"], default="hsv", help="colour space")
+    c.add_argument("--preview", default=None, help="also write the image with the mask (PNG)")
+    c.set_defaults(func=_calibrate)
+
+    t = sub.add_parser(
+        "track", help="the ordered centreline of every frame of a video, image folder or camera"
+    )
+    t.add_argument("source", help="video file, folder of images, or camera index (0, 1, ...)")
+    t.add_argument("--config", default=None, help="run configuration with a [perception] section")
+    t.add_argument("--out", required=True, help="results folder")
+    t.add_argument("--n-points", type=int, default=32, help="points per centreline")
+    t.add_argument(
+        "--start-hint",
+        type=lambda s: _ints(s, 2, "--start-hint"),
+        default=None,
+        metavar="X,Y",
+        help="pixel near the gripper end (orients the first frame)",
+    )
+    t.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
+    t.add_argument("--fps", type=float, default=30.0, help="frame rate of an image folder")
+    t.add_argument("--no-overlay", action="store_true", help="do not write the overlay video")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(func=_track)

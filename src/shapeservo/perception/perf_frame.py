@@ -1,0 +1,191 @@
+"""``shapeservo perf perception --frame``: the whole frame, as the control loop perceives it.
+
+A sequence of 640 x 480 RGB frames rendered from the default scene while the arm moves
+(:class:`~shapeservo.sim.motion.RandomMotion`), then, in one process pinned to one core
+with OpenCV and numba on one thread, per frame (median and p90 over the sequence and the
+repeats, after a warm-up pass):
+
+* ``mask only``: :func:`~shapeservo.perception.extract_centreline` on the frame's
+  full-frame mask with the previous frame's points (the extractor alone);
+* ``frame``: :meth:`CentrelineTracker.update` on the RGB frame as the loop calls it
+  (segmentation of the region of interest around the last centreline, extraction,
+  tracking checks), with the default :class:`~shapeservo.perception.config.PerceptionConfig`;
+* ``frame, whole image``: the same with ``roi_margin_px = 0`` and the segmenter's own
+  clean-up on (how frames were perceived before the region of interest: the reference).
+
+The centrelines of ``frame`` are compared with those of ``frame, whole image`` (mean
+point distance, px) and with the simulator's projected ground truth.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from shapeservo.io import format_table, write_json
+from shapeservo.perception.centreline import extract_centreline, resample
+from shapeservo.perception.config import PerceptionConfig
+from shapeservo.perception.perf import _single_core, _stats
+from shapeservo.perception.segment import HSVSegmenter
+
+GOAL_FRAME_MS = 3.0
+
+
+def render_sequence(n_frames: int = 150, seed: int = 0) -> tuple[list[np.ndarray], list]:
+    """RGB frames of the default scene with the arm moving, and the true centrelines (px)."""
+    from shapeservo.experiments.config import DEFAULT_WORLD
+    from shapeservo.sim.config import WorldConfig
+    from shapeservo.sim.motion import RandomMotion
+    from shapeservo.sim.world import CableWorld
+
+    frames, truth = [], []
+    with CableWorld(WorldConfig.from_dict(DEFAULT_WORLD)) as world:
+        world.reset()
+        lo, hi = world.velocity_limits()
+        q_lo, q_hi = world.position_limits()
+        motion = RandomMotion(lo, hi, q_lo, q_hi, seed=seed)
+        for _ in range(n_frames):
+            world.step(motion(world.time, world.q))
+            frames.append(world.render(0))
+            truth.append(world.centreline_px(0))
+    return frames, truth
+
+
+def perf_frame(
+    json_path: Path | None = None,
+    n_frames: int = 150,
+    repeats: int = 3,
+    seed: int = 0,
+    n_points: int = 32,
+    verbose: bool = True,
+) -> dict[str, Any]:
+    """Time the whole-frame perception; print a table, optionally write JSON; return it."""
+    t_all = time.perf_counter()
+    frames, truth = render_sequence(n_frames, seed)
+    hint = truth[0][0]
+    seg_mask = HSVSegmenter()  # the mask-only reference: clean mask of the whole frame
+    masks = [seg_mask(f) for f in frames]
+    fast_cfg = PerceptionConfig()
+    ref_cfg = PerceptionConfig(roi_margin_px=0.0)
+
+    def ref_tracker() -> Any:
+        tr = ref_cfg.make_tracker(n_points, hint)
+        tr.segmenter = HSVSegmenter()  # with its own clean-up, as before
+        return tr
+
+    prev_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        import numba
+
+        prev_numba = numba.get_num_threads()
+        numba.set_num_threads(1)
+    except (ImportError, ValueError):  # pragma: no cover
+        numba, prev_numba = None, None
+    prev_aff, pin_note = _single_core()
+    times: dict[str, list[float]] = {"mask only": [], "frame": [], "frame, whole image": []}
+    pts: dict[str, list[np.ndarray]] = {"frame": [], "frame, whole image": []}
+    statuses: dict[str, dict[str, int]] = {"frame": {}, "frame, whole image": {}}
+    try:
+        for rep in range(repeats + 1):  # the first pass warms up
+            prev = None
+            for m in masks:
+                t0 = time.perf_counter()
+                r = extract_centreline(m, n_points, hint, prev)
+                dt = (time.perf_counter() - t0) * 1e3
+                prev = r.points if r.has_points else None
+                if rep:
+                    times["mask only"].append(dt)
+            for name, make in (
+                ("frame", lambda: fast_cfg.make_tracker(n_points, hint)),
+                ("frame, whole image", ref_tracker),
+            ):
+                tr = make()
+                for f in frames:
+                    t0 = time.perf_counter()
+                    r = tr.update(f)
+                    dt = (time.perf_counter() - t0) * 1e3
+                    if rep:
+                        times[name].append(dt)
+                    if rep == 1:
+                        pts[name].append(np.asarray(r.points))
+                        st = statuses[name]
+                        st[r.status.value] = st.get(r.status.value, 0) + 1
+    finally:
+        cv2.setNumThreads(prev_threads)
+        if numba is not None and prev_numba is not None:
+            numba.set_num_threads(prev_numba)
+        if prev_aff is not None:
+            os.sched_setaffinity(0, prev_aff)
+
+    def err_truth(name: str) -> float:
+        e = [
+            float(np.mean(np.hypot(*(p - resample(t, n_points)).T)))
+            for p, t in zip(pts[name], truth, strict=True)
+            if np.isfinite(p).all()
+        ]
+        return float(np.median(e)) if e else float("nan")
+
+    both = [
+        float(np.mean(np.hypot(*(a - b).T)))
+        for a, b in zip(pts["frame"], pts["frame, whole image"], strict=True)
+        if np.isfinite(a).all() and np.isfinite(b).all()
+    ]
+    rows = []
+    out: dict[str, Any] = {"per_pipeline": {}}
+    for name, ts in times.items():
+        med, p90 = _stats(ts)
+        row = {"pipeline": name, "median ms": med, "p90 ms": p90}
+        row["error vs truth px"] = err_truth(name) if name in pts else float("nan")
+        row["statuses"] = (
+            ", ".join(f"{k} {v}" for k, v in sorted(statuses[name].items())) if name in pts else ""
+        )
+        rows.append(row)
+        out["per_pipeline"][name] = {
+            "median_ms": med,
+            "p90_ms": p90,
+            **(
+                {"statuses": statuses[name], "error_vs_truth_px": err_truth(name)}
+                if name in pts
+                else {}
+            ),
+        }
+    out.update(
+        frame_median_ms=out["per_pipeline"]["frame"]["median_ms"],
+        mask_only_median_ms=out["per_pipeline"]["mask only"]["median_ms"],
+        whole_image_median_ms=out["per_pipeline"]["frame, whole image"]["median_ms"],
+        roi_vs_whole_image_max_px=float(np.max(both)) if both else float("nan"),
+        goal_frame_median_ms=GOAL_FRAME_MS,
+        goal_met=out["per_pipeline"]["frame"]["median_ms"] <= GOAL_FRAME_MS,
+        settings={
+            "frames": n_frames,
+            "repeats": repeats,
+            "seed": seed,
+            "n_points": n_points,
+            "frame": list(frames[0].shape),
+            "threads": "cv2 1, numba 1",
+            "cpu": pin_note,
+            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+            "machine": platform.processor() or platform.machine(),
+            "total_s": time.perf_counter() - t_all,
+        },
+    )
+    if verbose:
+        print(f"perception of whole 640x480 RGB frames ({n_frames} rendered, arm moving), one core")
+        print(format_table(rows, floatfmt=".3g"))
+        print(
+            f"goal <= {GOAL_FRAME_MS} ms median per frame: "
+            f"{'met' if out['goal_met'] else 'NOT met'}; region-of-interest centrelines within "
+            f"{out['roi_vs_whole_image_max_px']:.2f} px of the whole-image ones"
+        )
+    if json_path is not None:
+        write_json(json_path, out)
+        if verbose:
+            print(f"wrote {json_path}")
+    return out
