@@ -17,6 +17,7 @@ Safe behaviour, in order of precedence:
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -30,21 +31,24 @@ from numpy.typing import NDArray
 from shapeservo._validate import check_positive
 from shapeservo.control.base import JacobianController
 from shapeservo.control.smc import IntegralSMC
+from shapeservo.convergence import held
 from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.estimation import explore_jacobian
 from shapeservo.features import FeatureMap
-from shapeservo.geometry import resample, rms_distance, world_to_camera
+from shapeservo.geometry import black_outside, resample, rms_distance, world_to_camera
 from shapeservo.lyapunov import LyapunovMonitor
 
 __all__ = [
     "DepthPerception",
     "Episode",
+    "Explored",
     "ImagePerception",
     "LoopConfig",
     "Measurement",
     "Perceiver",
     "PerfectPerception",
     "PerfectPerception3D",
+    "explore",
     "initial_jacobian",
     "limit_position",
     "run_episode",
@@ -60,9 +64,15 @@ class LoopConfig:
     duration : float
         Time budget of the servoing phase, s (simulated or real).
     converge_px : float
-        The episode has converged once the RMS centreline error is at most this (px).
+        2-D runs have converged once the RMS centreline error in the image is at most this
+        (px).
+    converge_mm : float
+        3-D runs (features of the 3-D shape, :attr:`FeatureMap.three_d`) have converged once
+        the whole-centreline 3-D RMS error is at most this (mm).
     hold_s : float
-        Stop early after staying converged this long (s); ``0`` runs the whole budget.
+        Converged means under the threshold for this long (s), at an early stop and at the
+        end of the budget alike; the episode stops early once it has held; ``0``: under the
+        threshold at the last step, and the whole budget runs.
     n_points : int
         Points of the resampled centreline used for errors and features.
     camera : int or str
@@ -94,6 +104,7 @@ class LoopConfig:
 
     duration: float = 30.0
     converge_px: float = 2.0
+    converge_mm: float = 5.0
     hold_s: float = 1.0
     n_points: int = 32
     camera: int | str = 0
@@ -112,6 +123,7 @@ class LoopConfig:
     def __post_init__(self) -> None:
         check_positive(self.duration, "loop.duration")
         check_positive(self.converge_px, "loop.converge_px")
+        check_positive(self.converge_mm, "loop.converge_mm")
         check_positive(self.hold_s, "loop.hold_s", allow_zero=True)
         check_positive(self.explore_fraction, "loop.explore_fraction")
         check_positive(self.explore_duration, "loop.explore_duration")
@@ -187,12 +199,19 @@ class ImagePerception:
     Any exception raised while perceiving a frame is reported as ``bad_input`` (the arm is
     held), never propagated.
 
+    The next frame only needs the neighbourhood of the cable: :meth:`roi` is the bounding
+    box of the last usable centreline grown by ``roi_margin_px`` (``0``: always the whole
+    frame), and the loop renders (and perception looks at) only that rectangle. After an
+    unusable frame the whole frame is looked at again.
+
     Parameters
     ----------
     n_points : int
         Points per centreline.
     start_hint : (2,) px, optional
         Pixel of the gripper end (orients the first frame).
+    roi_margin_px : float
+        Margin of the rendered region of interest, px.
     perception : PerceptionConfig, optional
         Segmenter, extractor and tracker settings (the run configuration's
         ``[perception]`` section); default: the simulated orange cable's colour range.
@@ -207,17 +226,32 @@ class ImagePerception:
         self,
         n_points: int = 32,
         start_hint: NDArray[np.float64] | None = None,
+        roi_margin_px: float = 48.0,
         perception: Any = None,
         segmenter: Any = None,
     ) -> None:
         from shapeservo.perception.config import PerceptionConfig
 
+        check_positive(roi_margin_px, "roi_margin_px", allow_zero=True)
         cfg = perception if perception is not None else PerceptionConfig()
         self.tracker = cfg.make_tracker(n_points, start_hint)
         if segmenter is not None:
             if not callable(segmenter):
                 raise ConfigError(f"segmenter must be callable rgb -> mask, got {segmenter!r}")
             self.tracker.segmenter = segmenter
+        self.roi_margin_px = float(roi_margin_px)
+
+    def roi(self) -> tuple[int, int, int, int] | None:
+        """``(x0, y0, x1, y1)`` (px) the next frame needs, or ``None`` for the whole frame."""
+        last = self.tracker.last
+        if self.roi_margin_px <= 0 or last is None or not last.has_points:
+            return None
+        if last.status.value not in self.usable:
+            return None
+        pts = np.asarray(last.points)
+        lo = np.floor(pts.min(axis=0) - self.roi_margin_px).astype(int)
+        hi = np.ceil(pts.max(axis=0) + self.roi_margin_px).astype(int) + 1
+        return int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])
 
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
         if frame is None:
@@ -266,7 +300,7 @@ class DepthPerception(ImagePerception):
         perception: Any = None,
         segmenter: Any = None,
     ) -> None:
-        super().__init__(n_points, start_hint, perception, segmenter)
+        super().__init__(n_points, start_hint, perception=perception, segmenter=segmenter)
         self.camera = camera
         self.radius = float(radius)
 
@@ -295,8 +329,10 @@ class Episode:
     log : pandas.DataFrame
         One row per control step (see :func:`run_episode` for the columns).
     summary : dict
-        Scalars: ``converged``, ``final_rms_px``, ``time_to_converge_s``,
-        ``max_limit_violation``, ``saturated_fraction`` and more.
+        Scalars: ``converged`` (under the threshold of ``success_metric``, px or mm, for
+        ``hold_s``), ``final_rms_px``, ``final_rms_mm``, ``within_mm``, ``in_3d`` (what the
+        result means in 3-D, in words), ``time_to_converge_s``, ``max_limit_violation``,
+        ``saturated_fraction`` and more.
     frames : list of (t, image, measured centreline or None)
         Every ``frame_every``-th camera frame.
     start_image, final_image : ndarray or None
@@ -346,6 +382,34 @@ def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
     return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
 
 
+def _takes_roi(world: Any) -> bool:
+    """Whether ``world.render`` accepts ``roi=`` (renders only a region of interest)."""
+    try:
+        return "roi" in inspect.signature(world.render).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def _grab(
+    world: Any, perceiver: Perceiver, camera: int | str, keep: bool
+) -> tuple[NDArray[np.uint8] | None, NDArray[np.uint8] | None]:
+    """Render what this period needs: ``(whole frame or None, what perception sees or None)``.
+
+    Perception sees only its region of interest (``perceiver.roi()``, black elsewhere), so it
+    computes the same whether or not the whole frame is also rendered for the report
+    (``keep``); without ``keep`` only that rectangle is rasterised when the world can.
+    """
+    needs = bool(getattr(perceiver, "needs_frame", True))
+    if not (needs or keep):
+        return None, None
+    roi_of = getattr(perceiver, "roi", None)
+    roi = roi_of() if (needs and roi_of is not None) else None
+    if not keep and roi is not None and _takes_roi(world):
+        return None, world.render(camera, roi=roi)
+    full = world.render(camera)
+    return (full if keep else None), (black_outside(full, roi) if needs else None)
+
+
 def _next_valid(
     world: Any,
     perceiver: Perceiver,
@@ -356,16 +420,15 @@ def _next_valid(
 ) -> tuple[NDArray[np.uint8] | None, Measurement]:
     """The next frame with a usable centreline, holding the arm still between tries.
 
-    Returns the frame (rendered when the perceiver needs it or ``keep_frame``) and its
-    measurement; raises :class:`ShapeServoError` after ``retries`` unusable frames.
+    Returns the whole frame (rendered only when ``keep_frame``) and its measurement; raises
+    :class:`ShapeServoError` after ``retries`` unusable frames.
     """
-    needs_frame = bool(getattr(perceiver, "needs_frame", True))
     q = world.velocity_limits()[0].size
     for k in range(retries):
         if k:
             world.step(np.zeros(q), dt)
-        frame = world.render(cfg.camera) if (needs_frame or keep_frame) else None
-        m = perceiver(frame if needs_frame else None, world)
+        frame, seen = _grab(world, perceiver, cfg.camera, keep_frame)
+        m = perceiver(seen, world)
         if m.centreline is not None:
             return frame, m
     raise ShapeServoError(f"perception failed {retries} frames in a row: {m.status}")
@@ -411,6 +474,57 @@ def initial_jacobian(
     return J0
 
 
+@dataclass(frozen=True)
+class Explored:
+    """The outcome of the exploratory moves, enough to start an episode without them.
+
+    Attributes
+    ----------
+    J0 : ndarray (p, q)
+        Initial Jacobian estimate (feature units per rad).
+    sim_s : float
+        Simulated (or real) time the exploration took, s.
+    wall_s : float
+        Wall time it took, s.
+    world_state : object or None
+        ``world.snapshot()`` after the exploration (``None`` when the world has none).
+    perceiver : Perceiver
+        The perceiver as the exploration left it (its tracker has seen the last frame).
+    """
+
+    J0: NDArray[np.float64]
+    sim_s: float
+    wall_s: float
+    world_state: Any = field(default=None, repr=False)
+    perceiver: Any = field(default=None, repr=False)
+
+
+def explore(
+    world: Any,
+    perceiver: Perceiver,
+    features: FeatureMap,
+    u_min: NDArray[np.float64],
+    u_max: NDArray[np.float64],
+    config: LoopConfig | None = None,
+    dt: float = 1.0 / 30.0,
+) -> Explored:
+    """Run :func:`initial_jacobian` and keep what an episode needs to start from it.
+
+    The world's state afterwards is kept when it offers ``snapshot()``, so that the same
+    exploration can start other episodes (e.g. other controllers on the same target).
+    """
+    t_world0, t_wall0 = world.time, time.perf_counter()
+    J0 = initial_jacobian(world, perceiver, features, u_min, u_max, config, dt)
+    snap = world.snapshot() if hasattr(world, "snapshot") else None
+    return Explored(
+        J0=J0,
+        sim_s=float(world.time - t_world0),
+        wall_s=time.perf_counter() - t_wall0,
+        world_state=snap,
+        perceiver=perceiver,
+    )
+
+
 def run_episode(
     world: Any,
     target_px: NDArray[np.float64],
@@ -425,6 +539,7 @@ def run_episode(
     disturbance: Any = None,
     events: Sequence[tuple[float, Callable[[Any], Any]]] = (),
     target_measured: NDArray[np.float64] | None = None,
+    explored: Explored | None = None,
 ) -> Episode:
     """Servo the cable from its current shape to ``target_px``; return the logged episode.
 
@@ -462,6 +577,10 @@ def run_episode(
     target_measured : ndarray (N, 3), optional
         The target in the perceiver's space when it is not pixels (3-D perception: m,
         camera frame); the features of the target are computed from it.
+    explored : Explored, optional
+        Start from this exploration (the world and ``perceiver`` already in the state it
+        left them, see :func:`explore`) instead of exploring; its ``J0`` is used and its
+        times are reported. Ignored when ``J0`` is given.
 
     Returns
     -------
@@ -470,11 +589,12 @@ def run_episode(
     Log columns
     -----------
     ``t`` (s), ``rms_px`` (perceived), ``rms_px_true`` / ``rms_mm_true`` (ground truth, NaN
-    without), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
+    without; mm: whole-centreline 3-D RMS error), ``rms_mm`` (perceived, 3-D perception
+    only), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
     ``eta1``, ``eta2``, ``saturated``, ``violation``; vectors as ``s_i``, ``s_d_i``,
     ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``;
     stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
-    ``ms_physics``.
+    ``ms_physics``, ``ms_log`` (building this row).
     """
     cfg = config or LoopConfig()
     n = int(cfg.n_points)
@@ -505,22 +625,20 @@ def run_episode(
         raise ConfigError("the controller's limits are wider than the arm's velocity limits")
     dt = float(controller.dt)
     has_truth = hasattr(world, "centreline_px")
+    # 3-D runs are judged in mm (ground truth when known, else the perceived 3-D centreline)
+    in_mm = bool(getattr(features, "three_d", False))
+    thr = float(cfg.converge_mm if in_mm else cfg.converge_px)
     q_lim = world.position_limits() if hasattr(world, "position_limits") else None
     pending = sorted(events, key=lambda e: e[0])
 
-    def render() -> NDArray[np.uint8] | None:
-        return world.render(cam) if (needs_frame or cfg.frame_every) else None
-
     # ------------------------------------------------------------ initial estimate
-    t_explore0 = time.perf_counter()
-    explore_s = 0.0
+    explore_s = wall_explore = 0.0
     if J0 is None:
-        if not cfg.explore:
-            raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
-        t_world0 = world.time
-        J0 = initial_jacobian(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
-        explore_s = world.time - t_world0
-    wall_explore = time.perf_counter() - t_explore0
+        if explored is None:
+            if not cfg.explore:
+                raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
+            explored = explore(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
+        J0, explore_s, wall_explore = explored.J0, explored.sim_s, explored.wall_s
 
     # ------------------------------------------------------------------ start
     frame, m = _next_valid(world, perceiver, cfg, dt, keep_frame=bool(cfg.frame_every))
@@ -561,13 +679,15 @@ def run_episode(
             if new_target is not None:
                 px, measured = new_target if isinstance(new_target, tuple) else (new_target,) * 2
                 target_c = resample(np.asarray(px, dtype=np.float64), n)
-                s_d = features(resample(np.asarray(measured, dtype=np.float64), n))
+                target_m = resample(np.asarray(measured, dtype=np.float64), n)
+                s_d = features(target_m)
                 controller.set_target(s_d)
         t0 = pc()
         if k > 0:
-            frame = render()
+            keep = bool(cfg.frame_every) and k % cfg.frame_every == 0
+            frame, seen = _grab(world, perceiver, cam, keep)
         t1 = pc()
-        m = perceiver(frame if needs_frame else None, world) if k > 0 else m
+        m = perceiver(seen, world) if k > 0 else m
         t2 = pc()
         s = features(m.centreline) if m.centreline is not None else None
         if s is not None and alpha < 1.0:
@@ -577,13 +697,19 @@ def run_episode(
         # errors at the instant of the frame (before this period's motion)
         seen_px = m.pixels
         rms = rms_distance(seen_px, target_c) if seen_px is not None else math.nan
-        rms_true = rms_mm = math.nan
+        rms_true = rms_mm_true = math.nan
         q_now = world.q
         if has_truth:
             rms_true = rms_distance(resample(world.centreline_px(cam), n), target_c)
             if target_3d is not None:
                 c3 = resample(world.centreline_3d(), n)
-                rms_mm = 1000.0 * rms_distance(c3, resample(target_3d, n))
+                rms_mm_true = 1000.0 * rms_distance(c3, resample(target_3d, n))
+        c_seen = m.centreline
+        rms_mm = (
+            1000.0 * rms_distance(resample(c_seen, n), target_m)
+            if c_seen is not None and c_seen.shape[1] == 3 and target_m.shape[1] == 3
+            else math.nan
+        )
         tc = pc()
         if s is not None:
             out = controller.step(s, u_applied=u_applied)
@@ -621,7 +747,8 @@ def run_episode(
             "t": t,
             "rms_px": rms,
             "rms_px_true": rms_true,
-            "rms_mm_true": rms_mm,
+            "rms_mm": rms_mm,
+            "rms_mm_true": rms_mm_true,
             "status": m.status,
             "valid": s is not None,
             "confidence": m.confidence,
@@ -653,13 +780,14 @@ def run_episode(
             ("q", q_now),
         ):
             row.update(_columns(name, np.asarray(vec, dtype=np.float64)))
+        row["ms_log"] = 1e3 * (pc() - t5)
         rows.append(row)
         if cfg.frame_every and frame is not None and k % cfg.frame_every == 0:
             frames.append((t, frame, m.pixels))
-        err = rms_true if has_truth else rms
+        err = _judged(in_mm, rms_true, rms, rms_mm_true, rms_mm)
         if progress is not None:
-            progress(t + dt, err)
-        if err <= cfg.converge_px:
+            progress(t + dt, rms_true if has_truth else rms)
+        if err <= thr:
             converged_since = t if converged_since is None else converged_since
             if cfg.hold_s > 0 and t + dt - converged_since >= cfg.hold_s:
                 stopped_by = "converged"
@@ -670,11 +798,11 @@ def run_episode(
             stopped_by = "watchdog"
             break
     wall = time.perf_counter() - wall0
-    final_image = world.render(cam) if (needs_frame or cfg.frame_every) else None
+    final_image = world.render(cam) if cfg.frame_every else None
     final_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels
     log = pd.DataFrame(rows)
     lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None
-    summary = _summarise(log, cfg, dt, converged_since, stopped_by, wall, lyap)
+    summary = _summarise(log, cfg, dt, stopped_by, wall, lyap, in_mm)
     summary.update(
         {
             "controller": controller.name,
@@ -708,28 +836,72 @@ def run_episode(
     )
 
 
+def _judged(in_mm: bool, px_true: float, px: float, mm_true: float, mm: float) -> float:
+    """The error a run is judged by: mm for 3-D runs, px otherwise; ground truth first."""
+    if in_mm:
+        return mm_true if math.isfinite(mm_true) else mm
+    return px_true if math.isfinite(px_true) else px
+
+
+def _truth_or_seen(log: pd.DataFrame, truth: str, seen: str) -> pd.Series:
+    return log[truth] if log[truth].notna().any() else log[seen]
+
+
+def describe_3d(summary: dict[str, Any], converge_px: float, converge_mm: float) -> str:
+    """In words: what the run's final error means for the cable's shape in 3-D."""
+    px, mm = summary["final_rms_px"], summary["final_rms_mm"]
+    mm_txt = f"{mm:.1f} mm" if math.isfinite(mm) else "an unknown distance"
+    if summary["success_metric"] == "mm":
+        verdict = "matched" if summary["converged"] else "not matched"
+        return (
+            f"3-D run, judged in 3-D: the cable's whole centreline is {mm_txt} RMS from the "
+            f"target shape ({verdict} at <= {converge_mm:g} mm held {summary['hold_s']:g} s); "
+            f"{px:.2f} px in the image"
+        )
+    if not math.isfinite(mm):
+        return (
+            "2-D run: an image match fixes what one camera sees, not the shape along its "
+            "viewing rays; no 3-D ground truth here to say how far the shape is"
+        )
+    if not summary["converged"]:
+        return f"not matched in the image ({px:.2f} px > {converge_px:g} px); {mm_txt} in 3-D"
+    if mm <= converge_mm:
+        return f"matched in the image ({px:.2f} px) and in 3-D ({mm_txt} <= {converge_mm:g} mm)"
+    return (
+        f"matched in the image only: {px:.2f} px, but the cable's whole centreline is "
+        f"{mm_txt} RMS from the target shape in 3-D. One camera's features pin the image, "
+        "not the depth along its viewing rays; servo with --features points3d (depth) or "
+        "--perception stereo (two cameras) for a 3-D match"
+    )
+
+
 def _summarise(
     log: pd.DataFrame,
     cfg: LoopConfig,
     dt: float,
-    converged_since: float | None,
     stopped_by: str,
     wall: float,
     lyap: Any,
+    in_mm: bool = False,
 ) -> dict[str, Any]:
-    err = log["rms_px_true"] if log["rms_px_true"].notna().any() else log["rms_px"]
-    final = float(err.iloc[-1])
-    converged = bool(final <= cfg.converge_px)
+    px = _truth_or_seen(log, "rms_px_true", "rms_px")
+    mm = _truth_or_seen(log, "rms_mm_true", "rms_mm")
+    err, thr = (mm, cfg.converge_mm) if in_mm else (px, cfg.converge_px)
+    converged, since = held(err.to_numpy(), thr, dt, cfg.hold_s)
+    final_mm = float(mm.iloc[-1])
     ok = log["valid"]
     ctl_ms = log.loc[ok, "ms_control"]
-    return {
+    summary = {
         "converged": converged,
-        "final_rms_px": final,
-        "initial_rms_px": float(err.iloc[0]),
-        "final_rms_mm": float(log["rms_mm_true"].iloc[-1]),
-        "time_to_converge_s": float(converged_since)
-        if converged and converged_since is not None
-        else None,
+        "success_metric": "mm" if in_mm else "px",
+        "converge_threshold": float(thr),
+        "hold_s": float(cfg.hold_s),
+        "final_rms_px": float(px.iloc[-1]),
+        "initial_rms_px": float(px.iloc[0]),
+        "final_rms_mm": final_mm,
+        "initial_rms_mm": float(mm.iloc[0]),
+        "within_mm": bool(held(mm.to_numpy(), cfg.converge_mm, dt, cfg.hold_s)[0]),
+        "time_to_converge_s": float(since * dt) if since is not None else None,
         "max_limit_violation": float(log["violation"].max()),
         "saturated_fraction": float(log["saturated"].mean()),
         "steps": len(log),
@@ -744,7 +916,16 @@ def _summarise(
         "step_time_us_p99": float(1e3 * ctl_ms.quantile(0.99)) if len(ctl_ms) else math.nan,
         "ms_per_step_median": {
             k[3:]: float(log[k].median())
-            for k in ("ms_render", "ms_perceive", "ms_features", "ms_control", "ms_physics")
+            for k in (
+                "ms_render",
+                "ms_perceive",
+                "ms_features",
+                "ms_control",
+                "ms_physics",
+                "ms_log",
+            )
         },
         "lyapunov_bound_holds": None if lyap is None else bool(lyap.holds),
     }
+    summary["in_3d"] = describe_3d(summary, cfg.converge_px, cfg.converge_mm)
+    return summary

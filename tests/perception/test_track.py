@@ -89,7 +89,7 @@ def test_region_of_interest_matches_the_whole_frame_and_falls_back() -> None:
     for rgb, _ in frames:
         a, b = fast.update(rgb), whole.update(rgb)
         assert a.ok and b.ok
-        assert np.max(np.hypot(*(a.points - b.points).T)) < 1e-6
+        assert np.array_equal(a.points, b.points)  # bit-identical
     # the cable jumps far out of the region: the whole frame is searched again
     rgb = frames[0][0]
     shifted = np.roll(rgb, 120, axis=0)

@@ -706,6 +706,8 @@ def extract_centreline(
     start_hint: ArrayLike | None = None,
     previous: ArrayLike | None = None,
     config: ExtractorConfig = DEFAULT_CONFIG,
+    *,
+    offset: tuple[int, int] = (0, 0),
 ) -> CentrelineResult:
     """Ordered, subpixel centreline of the single cable in a binary mask.
 
@@ -724,6 +726,10 @@ def extract_centreline(
         over ``start_hint``.
     config : ExtractorConfig
         Thresholds.
+    offset : (int, int)
+        Pixel ``(x, y)`` of the mask's top-left pixel in the frame when the mask is a window
+        of a larger image: the hints and the result are in frame pixels, exactly as if the
+        whole frame had been given.
 
     Returns
     -------
@@ -748,7 +754,11 @@ def extract_centreline(
     if not isinstance(config, ExtractorConfig):
         raise ConfigError(f"config must be an ExtractorConfig, got {type(config).__name__}")
     try:
-        return _extract(m8, n_points, hint, prev, config, t_start)
+        ox, oy = (int(v) for v in offset)
+    except (TypeError, ValueError):
+        raise ShapeError(f"offset must be two integers (x, y) px, got {offset!r}") from None
+    try:
+        return _extract(m8, n_points, hint, prev, config, t_start, (ox, oy))
     except Exception as exc:  # a frame never ends the episode: it is bad input
         return empty_result(
             n_points,
@@ -796,7 +806,7 @@ def _drop_far_blobs(keep: NDArray, areas: NDArray, labels: NDArray, boxes: NDArr
 _MAX_EDGES = 300  # more skeleton branches than this: noise, not a cable (and an unbounded walk)
 
 
-def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
+def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineResult:
     def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
         return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
 
@@ -851,7 +861,7 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
     else:
         img = crop.copy()
     n_sk = _core.thin(img)
-    origin = np.array([x0 - _PAD, y0 - _PAD], np.float64)
+    origin = np.array([x0 - _PAD + offset[0], y0 - _PAD + offset[1]], np.float64)
     if n_sk < 2:
         return done(Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep))
     g = _Graph(img, origin, 1.0)

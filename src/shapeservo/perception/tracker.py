@@ -208,14 +208,10 @@ class CentrelineTracker:
             or (x1 < w and mask[:, -1].any())
         ):
             return None
-        off = np.array([x0, y0], np.float64)
-        hint = None if self.start_hint is None else self.start_hint - off
-        res = extract_centreline(mask, self.n_points, hint, prev - off, self.config)
-        if res.status not in (Status.OK, Status.GAP):
-            return None
-        pts = res.points + off
-        pts.flags.writeable = False
-        return replace(res, points=pts)
+        res = extract_centreline(
+            mask, self.n_points, self.start_hint, prev, self.config, offset=(x0, y0)
+        )
+        return res if res.status in (Status.OK, Status.GAP) else None
 
     def _check(self, res: CentrelineResult, prev: NDArray, prev_len: float) -> CentrelineResult:
         pts = res.points
