@@ -8,8 +8,11 @@ target, applies the disturbance scenario and runs :func:`shapeservo.loop.run_epi
 - a drifting clamp: the initial Jacobian is explored on the still scene and the drift starts
   with the servoing;
 - an occluder or a drifting clamp: present while servoing, absent when the target is made;
+- the target the controller servos to is measured through the episode's own perception
+  (a twin world at the target configuration, observed; ground truth with perfect
+  perception), so the perception's bias cancels; the ground truth scores the episode;
 - a camera move: at the scenario's time the camera moves and the target centreline is
-  re-expressed in the new view (the projection of the same 3-D target shape); the
+  re-expressed in the new view (the same 3-D target shape, observed again); the
   controller is not told about the move.
 """
 
@@ -135,24 +138,24 @@ def run_configured(
             return ImagePerception(n, start_hint=hint, perception=config.perception)
 
         def measured_target(w: Any) -> np.ndarray | None:
-            """The target as the 3-D perception sees it (camera frame, m), else None.
+            """The target as the episode's own perception sees it, or None (ground truth).
 
-            Depth perception measures the near surface of the cable with a small bias, so
-            its target is measured the same way, as a user records a target with the
-            sensor: a twin world is driven to the target configuration and observed.
+            Perception measures with a bias (depth sees the near surface of the cable; the
+            image centreline is shorter where the post hides the cable's end), so the
+            target is measured the same way, as a user records a target with the sensor: a
+            twin world is driven to the target configuration and observed (camera frame, m,
+            in 3-D; px in 2-D). Ground truth stays for scoring only.
             """
-            if not three_d:
-                return None
             T = w.camera_pose(cam)
             if config.loop.perfect_perception:
-                return world_to_camera(target.centreline_3d, T)
+                return world_to_camera(target.centreline_3d, T) if three_d else None
             with CableWorld(target_cfg) as twin:
                 twin.reset()
                 twin.set_camera_pose(cam, T)
                 twin.set_joint_positions(np.asarray(target.q))
                 m = perceiver_for()(twin.render(cam), twin)
             if m.centreline is None:
-                raise ShapeServoError(f"depth perception could not see the target: {m.status}")
+                raise ShapeServoError(f"perception could not see the target: {m.status}")
             return m.centreline
 
         J0 = None
@@ -178,7 +181,8 @@ def run_configured(
             def move(w: Any) -> Any:
                 w.move_camera(cam, sc.camera_translation, sc.camera_rotation_deg)
                 px, _ = project(target_3d, w.camera_intrinsics(cam), w.camera_pose(cam))
-                return px if not three_d else (px, measured_target(w))
+                seen = measured_target(w)
+                return px if seen is None else (px, seen)
 
             events.append((sc.camera_move_time, move))
         world.reset(seed=reset_seed)
