@@ -32,6 +32,10 @@ def _perf(args: argparse.Namespace) -> int:
         from shapeservo.sim.perf import perf_world
 
         runners["world"] = perf_world
+    elif args.what == "perception" and getattr(args, "multi", False):
+        from shapeservo.perception.perf_multi import perf_multi
+
+        runners["perception"] = perf_multi
     elif args.what == "perception" and getattr(args, "frame", False):
         from shapeservo.perception.perf_frame import perf_frame
 
@@ -75,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--frame",
         action="store_true",
         help="perception: whole RGB frames as the loop perceives them, beside the mask alone",
+    )
+    perf.add_argument(
+        "--multi", action="store_true", help="perception: masks of 2-6 cables crossing each other"
     )
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)

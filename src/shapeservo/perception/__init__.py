@@ -5,8 +5,12 @@ Main entry points
 :func:`extract_centreline`
     binary mask (H, W) -> :class:`CentrelineResult` (N ordered subpixel points, status,
     confidence). A plain function: any image source can use it.
-:func:`segment_hsv`, :class:`HSVSegmenter`, :class:`Segmenter`
-    RGB -> mask (default: the simulated orange-red cable); plug in any other segmenter.
+:func:`extract_centrelines`, :func:`pick_cable`
+    several cables in one mask: each one's ordered centreline; the manipulated one.
+:func:`segment_hsv`, :class:`HSVSegmenter`, :class:`LabSegmenter`,
+:class:`BackgroundSegmenter`, :func:`load_segmenter`, :class:`Segmenter`
+    RGB -> mask (default: the simulated orange-red cable); plug in any other segmenter;
+    :mod:`shapeservo.perception.config` holds the ``[perception]`` settings.
 :class:`CentrelineTracker`
     frame after frame, keeps the orientation and rejects flips and jumps.
 :func:`lift_depth`, :func:`triangulate`, :func:`match_epipolar`
@@ -32,12 +36,17 @@ from shapeservo.perception.geometry import (
     project,
     triangulate,
 )
+from shapeservo.perception.multi import CablesResult, extract_centrelines, pick_cable
 from shapeservo.perception.segment import (
     DEFAULT_LOWER,
     DEFAULT_UPPER,
+    BackgroundSegmenter,
+    FunctionSegmenter,
     HSVSegmenter,
+    LabSegmenter,
     Segmenter,
     clean_mask,
+    load_segmenter,
     segment_hsv,
 )
 from shapeservo.perception.tracker import CentrelineTracker
@@ -48,17 +57,24 @@ __all__ = [
     "DEFAULT_LOWER",
     "DEFAULT_UPPER",
     "WITH_POINTS",
+    "BackgroundSegmenter",
+    "CablesResult",
     "CentrelineResult",
     "CentrelineTracker",
     "ExtractorConfig",
+    "FunctionSegmenter",
     "HSVSegmenter",
+    "LabSegmenter",
     "Segmenter",
     "Status",
     "clean_mask",
     "extract_centreline",
+    "extract_centrelines",
     "fundamental_from_projections",
     "lift_depth",
+    "load_segmenter",
     "match_epipolar",
+    "pick_cable",
     "project",
     "resample",
     "segment_hsv",

@@ -806,19 +806,37 @@ def _drop_far_blobs(keep: NDArray, areas: NDArray, labels: NDArray, boxes: NDArr
 _MAX_EDGES = 300  # more skeleton branches than this: noise, not a cable (and an unbounded walk)
 
 
-def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineResult:
-    def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
-        return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
+@dataclass
+class _Prepared:
+    """A mask turned into a pruned skeleton graph with its crossing regions."""
 
+    crop: NDArray[np.uint8]  # the kept pieces, holes filled, with a _PAD border
+    origin: NDArray  # frame pixel (x, y) of crop[0, 0]
+    g: _Graph
+    reg: _Regions
+    width: float
+    n_kept: int
+    n_dropped: int
+
+
+def _prepare(
+    m8: NDArray[np.uint8],
+    config: ExtractorConfig,
+    offset: tuple[int, int],
+    max_components: int,
+    drop_far: bool,
+) -> _Prepared | tuple[Status, str, int]:
+    """Steps 1-4 of the pipeline, or ``(status, message, n_pieces)`` when the mask is unusable."""
     h, w_img = m8.shape
     n_fg = cv2.countNonZero(m8)
     if n_fg == 0:
-        return done(Status.NO_OBJECT, "the mask is empty")
+        return Status.NO_OBJECT, "the mask is empty", 0
     if n_fg > config.max_foreground_fraction * h * w_img:
-        return done(
+        return (
             Status.BAD_INPUT,
             f"{n_fg / (h * w_img):.0%} of the frame is foreground "
             f"(> {config.max_foreground_fraction:.0%}): not a cable",
+            0,
         )
     bx, by, bw, bh = cv2.boundingRect(m8)
     ncc, labels = cv2.connectedComponents(m8, connectivity=8, ltype=cv2.CV_32S)
@@ -826,16 +844,16 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
     keep = np.nonzero(areas_all >= max(1, config.min_blob_px))[0]
     keep = keep[keep > 0]
     if len(keep) == 0:
-        return done(Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask")
+        return Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask", 0
     n_dropped = 0
-    if config.drop_far_blobs and 1 < len(keep) <= 64:
+    if drop_far and 1 < len(keep) <= 64:
         kept = _drop_far_blobs(keep, areas_all, labels, boxes, config)
         n_dropped = len(keep) - len(kept)
         keep = kept
-    if len(keep) > config.max_components:
-        return done(
+    if len(keep) > max_components:
+        return (
             Status.SEVERAL_OBJECTS,
-            f"{len(keep)} pieces (> max_components={config.max_components})",
+            f"{len(keep)} pieces (> max_components={max_components})",
             len(keep),
         )
     x0, y0 = int(boxes[keep, 0].min()), int(boxes[keep, 1].min())
@@ -863,10 +881,10 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
     n_sk = _core.thin(img)
     origin = np.array([x0 - _PAD + offset[0], y0 - _PAD + offset[1]], np.float64)
     if n_sk < 2:
-        return done(Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep))
+        return Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep)
     g = _Graph(img, origin, 1.0)
     if len(g.eu) > _MAX_EDGES:
-        return done(
+        return (
             Status.BAD_INPUT,
             f"the skeleton has {len(g.eu)} branches (> {_MAX_EDGES}): not a cable (noise?)",
             len(keep),
@@ -874,26 +892,38 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
     total_len = float(sum(g.length))
     width = max(1.0, area / max(total_len, 1.0))
     if total_len < 3.0 * width:
-        return done(
+        return (
             Status.BAD_INPUT,
             f"blob of width ~{width:.0f} px and length ~{total_len:.0f} px: not a cable",
             len(keep),
         )
     g.w = width
     g.prune_spurs(1.0 * width + 3.0, 3.0 * width + 3.0)
-    reg = _Regions(g)
+    return _Prepared(crop, origin, g, _Regions(g), width, len(keep), n_dropped)
+
+
+def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineResult:
+    def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
+        return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
+
+    prep = _prepare(m8, config, offset, config.max_components, config.drop_far_blobs)
+    if isinstance(prep, tuple):
+        return done(*prep)
+    crop, origin, g, reg, width = prep.crop, prep.origin, prep.g, prep.reg, prep.width
+    n_kept = prep.n_kept
+    n_dropped = prep.n_dropped
     groups = reg.pieces()
     # drop tiny skeleton pieces (left-overs of specks kept by min_blob_px)
     groups = [es for es in groups if sum(g.length[e] for e in es) >= 2.0 * width]
     if not groups:
-        return done(Status.BAD_INPUT, "no piece longer than two widths", len(keep))
+        return done(Status.BAD_INPUT, "no piece longer than two widths", n_kept)
     if len(groups) > config.max_components:
-        return done(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces", len(keep))
+        return done(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces", n_kept)
     pieces: list[_Piece] = []
     for es in groups:
         walks = reg.search(es)
         if not walks:
-            return done(Status.LOW_CONFIDENCE, "no walk found through the skeleton", len(keep))
+            return done(Status.LOW_CONFIDENCE, "no walk found through the skeleton", n_kept)
         best = walks[0]
         total = sum(g.length[e] for e in es)
         amb = walks[1].cost - best.cost if len(walks) > 1 else math.inf
@@ -938,7 +968,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
                 Status.SEVERAL_OBJECTS,
                 f"{len(pieces)} pieces that do not line up as one cable "
                 f"(gap > {config.max_gap_px:g} px or bend > {config.max_gap_bend_rad:g} rad)",
-                len(keep),
+                n_kept,
             )
         _, order, flips, gaps = ch
         parts, fl = [], []
@@ -988,7 +1018,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
     # ------------------------------------------------------------------ subpixel
     pts, local_w, n_meas = _refine(crop, pts, fixed, ends, origin, width, config)
     if len(pts) < 2:
-        return done(Status.BAD_INPUT, "degenerate path", len(keep))
+        return done(Status.BAD_INPUT, "degenerate path", n_kept)
     out = resample(pts, n_points)
     out.flags.writeable = False
     length = float(_arclen(pts)[-1])
@@ -1017,7 +1047,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
         return done(
             Status.SEVERAL_OBJECTS,
             f"skeleton has {n_real_ends} ends and one path explains {cov:.0%} of it",
-            len(keep),
+            n_kept,
         )
     doubts = []
     sharp = [
@@ -1059,7 +1089,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
         confidence=conf,
         length_px=length,
         width_px=w_est,
-        n_components=len(keep),
+        n_components=n_kept,
         n_crossings=n_cross,
         gap_px=gap_px,
         time_ms=(time.perf_counter() - t_start) * 1e3,

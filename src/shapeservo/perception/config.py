@@ -97,6 +97,9 @@ class PerceptionConfig:
         box's border, when the result there is not usable, or when 0.
     max_slide_px, max_motion_px, max_misses, min_length_fraction
         :class:`~shapeservo.perception.CentrelineTracker` checks against the last frame.
+    several_cables : bool
+        Several cables in view: separate them and follow the manipulated one (picked by
+        the gripper-end hint, then by the previous frame).
     extractor : ExtractorConfig
         Centreline extraction settings; in a file, its fields are written directly in the
         ``[perception]`` table (``min_confidence``, ``min_length_px``, ``max_components``...).
@@ -114,6 +117,7 @@ class PerceptionConfig:
     max_motion_px: float = 60.0
     max_misses: int = 5
     min_length_fraction: float = 0.5
+    several_cables: bool = True
     extractor: ExtractorConfig = field(default_factory=lambda: DEFAULT_CONFIG)
 
     def __post_init__(self) -> None:
@@ -154,6 +158,10 @@ class PerceptionConfig:
         if self.min_length_fraction > 1:
             raise ConfigError(
                 f"perception.min_length_fraction must be in [0, 1], got {self.min_length_fraction}"
+            )
+        if not isinstance(self.several_cables, bool):
+            raise ConfigError(
+                f"perception.several_cables must be true or false, got {self.several_cables!r}"
             )
         if not isinstance(self.extractor, ExtractorConfig):
             raise ConfigError(
@@ -204,6 +212,7 @@ class PerceptionConfig:
             config=self.extractor,
             min_length_fraction=self.min_length_fraction,
             roi_margin_px=self.roi_margin_px,
+            several_cables=self.several_cables,
         )
 
     # ------------------------------------------------------------------ files

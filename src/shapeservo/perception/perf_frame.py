@@ -90,29 +90,36 @@ def perf_frame(
         numba, prev_numba = None, None
     prev_aff, pin_note = _single_core()
     times: dict[str, list[float]] = {"mask only": [], "frame": [], "frame, whole image": []}
+    cpu: dict[str, list[float]] = {k: [] for k in times}
     pts: dict[str, list[np.ndarray]] = {"frame": [], "frame, whole image": []}
     statuses: dict[str, dict[str, int]] = {"frame": {}, "frame, whole image": {}}
     try:
         for rep in range(repeats + 1):  # the first pass warms up
             prev = None
             for m in masks:
+                c0 = time.thread_time()
                 t0 = time.perf_counter()
                 r = extract_centreline(m, n_points, hint, prev)
                 dt = (time.perf_counter() - t0) * 1e3
+                dc = (time.thread_time() - c0) * 1e3
                 prev = r.points if r.has_points else None
                 if rep:
                     times["mask only"].append(dt)
+                    cpu["mask only"].append(dc)
             for name, make in (
                 ("frame", lambda: fast_cfg.make_tracker(n_points, hint)),
                 ("frame, whole image", ref_tracker),
             ):
                 tr = make()
                 for f in frames:
+                    c0 = time.thread_time()
                     t0 = time.perf_counter()
                     r = tr.update(f)
                     dt = (time.perf_counter() - t0) * 1e3
+                    dc = (time.thread_time() - c0) * 1e3
                     if rep:
                         times[name].append(dt)
+                        cpu[name].append(dc)
                     if rep == 1:
                         pts[name].append(np.asarray(r.points))
                         st = statuses[name]
@@ -141,7 +148,8 @@ def perf_frame(
     out: dict[str, Any] = {"per_pipeline": {}}
     for name, ts in times.items():
         med, p90 = _stats(ts)
-        row = {"pipeline": name, "median ms": med, "p90 ms": p90}
+        cmed = _stats(cpu[name])[0]
+        row = {"pipeline": name, "median ms": med, "p90 ms": p90, "cpu median ms": cmed}
         row["error vs truth px"] = err_truth(name) if name in pts else float("nan")
         row["statuses"] = (
             ", ".join(f"{k} {v}" for k, v in sorted(statuses[name].items())) if name in pts else ""
@@ -150,6 +158,7 @@ def perf_frame(
         out["per_pipeline"][name] = {
             "median_ms": med,
             "p90_ms": p90,
+            "cpu_median_ms": cmed,
             **(
                 {"statuses": statuses[name], "error_vs_truth_px": err_truth(name)}
                 if name in pts
@@ -160,6 +169,7 @@ def perf_frame(
         frame_median_ms=out["per_pipeline"]["frame"]["median_ms"],
         mask_only_median_ms=out["per_pipeline"]["mask only"]["median_ms"],
         whole_image_median_ms=out["per_pipeline"]["frame, whole image"]["median_ms"],
+        frame_cpu_median_ms=out["per_pipeline"]["frame"]["cpu_median_ms"],
         roi_vs_whole_image_max_px=float(np.max(both)) if both else float("nan"),
         goal_frame_median_ms=GOAL_FRAME_MS,
         goal_met=out["per_pipeline"]["frame"]["median_ms"] <= GOAL_FRAME_MS,
@@ -170,6 +180,8 @@ def perf_frame(
             "n_points": n_points,
             "frame": list(frames[0].shape),
             "threads": "cv2 1, numba 1",
+            "timing": "wall clock (perf_counter) per frame; cpu = thread CPU time, which "
+            "excludes time the process waited for the core (machine load)",
             "cpu": pin_note,
             "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
             "machine": platform.processor() or platform.machine(),

@@ -409,3 +409,135 @@ def rgb_scene(
     img[mask] = (np.asarray(colour, np.float64) * shade * np.ones((shape[0], 1, 1)))[mask]
     img += rng.normal(0, 3, img.shape)
     return np.clip(img, 0, 255).astype(np.uint8), mask
+
+
+# ----------------------------------------------------------------------------- several cables
+@dataclass(frozen=True)
+class MultiCase:
+    """A generated mask of several cables and their true centrelines.
+
+    Attributes
+    ----------
+    mask : (H, W) bool
+        Union of the cables' tubes.
+    centrelines : tuple of (M_i, 2) float64
+        Each cable's dense true centreline (0.25 px), px ``(x, y)``.
+    width : float
+        Tube width of every cable, px.
+    crossing_angles_deg : tuple of float
+        Angles of the crossings between cables, degrees.
+    """
+
+    mask: NDArray[np.bool_]
+    centrelines: tuple[NDArray[np.float64], ...]
+    width: float
+    crossing_angles_deg: tuple[float, ...] = field(default=())
+
+
+def _pair_crossings(ca: NDArray, cb: NDArray) -> list[tuple[float, float, NDArray, float]]:
+    """Crossings of two polylines: (arc in a, arc in b, point, angle in degrees)."""
+    a0, a1 = ca[::8][:-1], ca[::8][1:]
+    b0, b1 = cb[::8][:-1], cb[::8][1:]
+    da, db = a1 - a0, b1 - b0
+    fx = b0[None, :, 0] - a0[:, None, 0]
+    fy = b0[None, :, 1] - a0[:, None, 1]
+    den = da[:, None, 0] * db[None, :, 1] - da[:, None, 1] * db[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (fx * db[None, :, 1] - fy * db[None, :, 0]) / den
+        u = (fx * da[:, None, 1] - fy * da[:, None, 0]) / den
+    hit = (t >= 0) & (t < 1) & (u >= 0) & (u < 1) & (np.abs(den) > 1e-12)
+    sa, sb = arc_length(ca[::8]), arc_length(cb[::8])
+    out = []
+    for i, j in zip(*np.nonzero(hit), strict=True):
+        p = a0[i] + t[i, j] * da[i]
+        out.append(
+            (
+                sa[i] + t[i, j] * np.hypot(*da[i]),
+                sb[j] + u[i, j] * np.hypot(*db[j]),
+                p,
+                _angle_between(da[i], db[j]),
+            )
+        )
+    return out
+
+
+def _fits(new: NDArray, others: list[NDArray], w: float, min_angle: float) -> list | None:
+    """Angles of the crossings of ``new`` with ``others`` if the set stays unambiguous.
+
+    Every crossing at least ``min_angle``; crossing regions apart from each other and from
+    every cable end; no contact elsewhere. ``None`` otherwise.
+    """
+    crossings = []
+    for k, o in enumerate(others):
+        for sa, sb, p, ang in _pair_crossings(new, o):
+            if ang < min_angle:
+                return None
+            r = (w / 2 + 3) / np.sin(np.radians(ang) / 2) + w
+            crossings.append((k, sa, sb, p, r))
+    allc = [new, *others]
+    ends = [c[[0, -1]] for c in allc]
+    pts = np.vstack(ends)
+    for _, _, _, p, r in crossings:
+        if np.min(np.hypot(*(pts - p).T)) < r + 2 * w + 10:
+            return None
+    for i, (_, _, _, p, r) in enumerate(crossings):
+        for _, _, _, q, r2 in crossings[i + 1 :]:
+            if np.hypot(*(p - q)) < r + r2 + 2 * w:
+                return None
+    # existing crossings among the others must stay clear of the new cable's ends too
+    new_ends = ends[0]
+    for k, o in enumerate(others):
+        for o2 in others[k + 1 :]:
+            for _, _, p, ang in _pair_crossings(o, o2):
+                r = (w / 2 + 3) / np.sin(np.radians(ang) / 2) + w
+                if np.min(np.hypot(*(new_ends - p).T)) < r + 2 * w + 10:
+                    return None
+    # no other contact (ends of any cable included)
+    tree = cKDTree(new[::4])
+    for k, o in enumerate(others):
+        for j, nb in enumerate(tree.query_ball_point(o[::4], w + 4.0)):
+            q = o[::4][j]
+            if nb and not any(ck == k and np.hypot(*(q - p)) < r for ck, _, _, p, r in crossings):
+                return None
+    return [c[4] for c in crossings]
+
+
+def make_multi(
+    rng: np.random.Generator,
+    n_cables: int,
+    width: float | None = None,
+    shape: tuple[int, int] = (480, 640),
+    min_angle_deg: float = 30.0,
+    max_tries: int = 400,
+) -> MultiCase:
+    """A mask of ``n_cables`` smooth cables of one width that cross each other.
+
+    Cables are added one at a time (rejection sampling, see :func:`_fits`): crossings of at
+    least ``min_angle_deg``, each crossing region clear of the others and of every cable
+    end, and no other contact between cables.
+    """
+    if not (isinstance(n_cables, int) and 1 <= n_cables <= 12):
+        raise ConfigError(f"n_cables must be an integer in 1..12, got {n_cables!r}")
+    for _ in range(max_tries):
+        w = float(width) if width is not None else float(rng.uniform(4.0, 12.0))
+        curves: list[NDArray] = []
+        angles: list[float] = []
+        for _ in range(n_cables):
+            for _ in range(60):
+                c, _ = random_curve(rng, "smooth", w, shape)
+                s = arc_length(c)
+                if s[-1] > 480:  # shorter cables leave room for several
+                    c = c[s <= rng.uniform(220, 480)]
+                res = _fits(c, curves, w, min_angle_deg)
+                if res is not None:
+                    curves.append(c)
+                    angles += res
+                    break
+            else:
+                break
+        if len(curves) == n_cables:
+            mask = np.zeros(shape, bool)
+            for c in curves:
+                mask |= render_tube(c, w, shape)
+            return MultiCase(mask, tuple(curves), w, tuple(angles))
+    raise ConfigError(f"could not place {n_cables} cables of width {width} px in {max_tries} tries")

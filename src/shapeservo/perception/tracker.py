@@ -16,6 +16,7 @@ from shapeservo.perception.centreline import (
     _as_points,
     extract_centreline,
 )
+from shapeservo.perception.multi import extract_centrelines, pick_cable
 from shapeservo.perception.segment import HSVSegmenter, Segmenter, segment_region
 from shapeservo.perception.types import CentrelineResult, Status, empty_result
 
@@ -79,6 +80,12 @@ class CentrelineTracker:
         Bad frames in a row before the reference is dropped.
     min_length_fraction : float
         In [0, 1]; see the length check above (0: off).
+    several_cables : bool
+        When the frame is not one clean cable (``SEVERAL_OBJECTS`` or ``LOW_CONFIDENCE``),
+        separate every cable in it (:func:`~shapeservo.perception.multi.extract_centrelines`)
+        and follow the manipulated one: nearest the previous frame, else with an end at the
+        gripper-end hint (:func:`~shapeservo.perception.multi.pick_cable`). Needs a hint or a
+        previous frame.
     roi_margin_px : float
         With a reference, only the previous centreline's bounding box grown by this margin
         plus two cable widths is segmented and searched (a pixelwise segmenter sees only
@@ -100,6 +107,7 @@ class CentrelineTracker:
         config: ExtractorConfig = DEFAULT_CONFIG,
         min_length_fraction: float = 0.5,
         roi_margin_px: float = 30.0,
+        several_cables: bool = True,
     ) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 2:
             raise ConfigError(f"n_points must be an integer >= 2, got {n_points!r}")
@@ -125,6 +133,7 @@ class CentrelineTracker:
         self.max_misses = max_misses
         self.min_length_fraction = float(min_length_fraction)
         self.roi_margin_px = float(roi_margin_px)
+        self.several_cables = bool(several_cables)
         self.config = config
         self.last_good: CentrelineResult | None = None
         self.last: CentrelineResult | None = None
@@ -157,6 +166,15 @@ class CentrelineTracker:
             if res is None:
                 mask = self.segmenter(frame) if frame.ndim == 3 else frame
                 res = extract_centreline(mask, self.n_points, self.start_hint, prev, self.config)
+                if (
+                    self.several_cables
+                    and res.status in (Status.SEVERAL_OBJECTS, Status.LOW_CONFIDENCE)
+                    and (prev is not None or self.start_hint is not None)
+                ):
+                    cables = extract_centrelines(mask, self.n_points, self.config)
+                    picked = pick_cable(cables, self.start_hint, prev, self.max_motion_px)
+                    if picked is not None and picked.status is Status.OK:
+                        res = picked
         except Exception as exc:  # a bad frame holds the arm, never crashes
             res = empty_result(
                 self.n_points,

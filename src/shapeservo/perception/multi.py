@@ -1,0 +1,328 @@
+"""Several cables in one mask: each cable's ordered centreline, and picking the manipulated one.
+
+The mask goes through the same steps as :func:`~shapeservo.perception.extract_centreline`
+(pieces, skeleton, graph, spur pruning, crossing regions with their branches), then:
+
+1. **Pairing.** At every crossing region the branches are paired so that the total turning
+   (the pairing cost of the single-cable walk: incoming direction, chord, outgoing
+   direction) is least, over all pairings (exhaustive up to 8 branches, greedy above). A
+   region with an odd number of branches leaves one unpaired: a cable end lying on another
+   cable. The cost gap to the second-best pairing is the region's margin.
+2. **Cables.** Starting at every real end (and every unpaired branch), the chains are
+   followed through the pairings to the other end; each such path is one cable. Crossings
+   between cables and a cable's own crossings are resolved the same way.
+3. **Each cable** is refined to subpixel, smoothed and resampled exactly like a single
+   cable, and gets its own confidence (pairing margins of the regions it passes, ends
+   hidden in crossings, measurable cross-sections) and status (``OK`` or
+   ``LOW_CONFIDENCE``; a kink or a length under ``min_length_px`` is ``LOW_CONFIDENCE``).
+
+:func:`pick_cable` chooses the manipulated cable: the one nearest the previous frame's
+centreline, else the one with an end nearest the gripper-end hint, and orients it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from shapeservo.errors import ConfigError, ShapeError
+from shapeservo.perception.centreline import (
+    _END,
+    DEFAULT_CONFIG,
+    ExtractorConfig,
+    _arclen,
+    _as_points,
+    _prepare,
+    _refine,
+    _turns,
+    _Walk,
+    as_mask,
+    resample,
+)
+from shapeservo.perception.types import CentrelineResult, Status
+
+__all__ = ["CablesResult", "extract_centrelines", "pick_cable"]
+
+_MAX_EXACT = 8  # branches per region paired exhaustively
+
+
+@dataclass(frozen=True)
+class CablesResult:
+    """All cables found in one mask.
+
+    Attributes
+    ----------
+    cables : tuple of CentrelineResult
+        One per cable (status ``OK`` or ``LOW_CONFIDENCE``, points filled), longest first;
+        each oriented with its topmost end first.
+    status : Status
+        ``OK`` when at least one cable was found, else why not (``NO_OBJECT``,
+        ``BAD_INPUT``...).
+    message : str
+        Human-readable summary.
+    time_ms : float
+        Wall time, ms.
+    """
+
+    cables: tuple[CentrelineResult, ...]
+    status: Status
+    message: str
+    time_ms: float = 0.0
+
+
+def _pairings(items: list[int]) -> list[list[tuple[int, int]]]:
+    """All perfect matchings of an even list (or, odd, with one item left out)."""
+    if len(items) % 2 == 1:
+        out = []
+        for i in range(len(items)):
+            out += _pairings(items[:i] + items[i + 1 :])
+        return out
+    if not items:
+        return [[]]
+    a, rest = items[0], items[1:]
+    out = []
+    for i, b in enumerate(rest):
+        for m in _pairings(rest[:i] + rest[i + 1 :]):
+            out.append([(a, b), *m])
+    return out
+
+
+def _pair_region(reg, bs: list[int]) -> tuple[dict[int, int], float]:
+    """Least-turning pairing of a region's branches: partner map and margin (rad)."""
+    if len(bs) < 2:
+        return {}, math.inf
+    if len(bs) <= _MAX_EXACT:
+        ms = _pairings(bs)
+        scored = sorted((sum(reg.pair_cost(a, b) for a, b in m), i) for i, m in enumerate(ms))
+        best = ms[scored[0][1]]
+        margin = scored[1][0] - scored[0][0] if len(scored) > 1 else math.inf
+    else:  # greedy: cheapest pair first
+        cand = sorted((reg.pair_cost(a, b), a, b) for a, b in itertools.combinations(bs, 2))
+        used: set[int] = set()
+        best = []
+        for _, a, b in cand:
+            if a not in used and b not in used:
+                used |= {a, b}
+                best.append((a, b))
+        margin = 0.0
+    partner: dict[int, int] = {}
+    for a, b in best:
+        partner[a], partner[b] = b, a
+    return partner, margin
+
+
+def extract_centrelines(
+    mask: NDArray,
+    n_points: int = 32,
+    config: ExtractorConfig = DEFAULT_CONFIG,
+    *,
+    offset: tuple[int, int] = (0, 0),
+    max_pieces: int = 64,
+) -> CablesResult:
+    """The ordered, subpixel centreline of every cable in a binary mask.
+
+    Parameters
+    ----------
+    mask : (H, W) bool or uint8 ndarray
+        Foreground (non-zero) = cables.
+    n_points : int
+        Points per centreline (>= 2).
+    config : ExtractorConfig
+        Thresholds (``max_components`` does not apply; ``max_pieces`` does).
+    offset : (int, int)
+        Frame pixel ``(x, y)`` of the mask's top-left pixel (see
+        :func:`~shapeservo.perception.extract_centreline`).
+    max_pieces : int
+        More separate pieces than this -> ``SEVERAL_OBJECTS`` (clutter, not cables).
+
+    Returns
+    -------
+    CablesResult
+
+    Raises
+    ------
+    ShapeError, ConfigError
+        Malformed arguments, as :func:`~shapeservo.perception.extract_centreline`.
+    """
+    t_start = time.perf_counter()
+    m8 = as_mask(mask)
+    if isinstance(n_points, bool) or not isinstance(n_points, int | np.integer) or n_points < 2:
+        raise ConfigError(f"n_points must be an integer >= 2, got {n_points!r}")
+    if not isinstance(config, ExtractorConfig):
+        raise ConfigError(f"config must be an ExtractorConfig, got {type(config).__name__}")
+    try:
+        ox, oy = (int(v) for v in offset)
+    except (TypeError, ValueError):
+        raise ShapeError(f"offset must be two integers (x, y) px, got {offset!r}") from None
+    try:
+        cables, status, msg = _extract_all(m8, int(n_points), config, (ox, oy), max_pieces)
+    except Exception as exc:  # a frame never ends an episode: it is bad input
+        cables, status = (), Status.BAD_INPUT
+        msg = f"perception failed on this mask ({type(exc).__name__}: {exc})"
+    return CablesResult(cables, status, msg, (time.perf_counter() - t_start) * 1e3)
+
+
+def _extract_all(m8, n_points, config, offset, max_pieces):
+    prep = _prepare(m8, config, offset, max_pieces, drop_far=False)
+    if isinstance(prep, tuple):
+        return (), prep[0], prep[1]
+    g, reg, width = prep.g, prep.reg, prep.width
+    partner: dict[int, int] = {}
+    margin: dict[int, float] = {}
+    for r, bs in reg.region_branches.items():
+        p, mg = _pair_region(reg, bs)
+        partner.update(p)
+        margin[r] = mg
+    used: set[int] = set()
+    n_edges = len(reg.edges)
+    paths = []
+
+    def follow(e: int, d: int) -> tuple[list[tuple[int, int]], list[int]]:
+        steps, regions = [(e, d)], []
+        used.add(e)
+        while len(steps) <= n_edges:
+            e, d = steps[-1]
+            node = g.ev[e] if d == 0 else g.eu[e]
+            if g.kind[node] == _END:
+                break
+            bi = reg.edge_branch[(e, 1 if d == 0 else 0)]
+            bo = partner.get(bi)
+            if bo is None:
+                break
+            b = reg.branches[bo]
+            if b.edge in used and b.edge != e:
+                break
+            regions.append(b.region)
+            steps.append((b.edge, 0 if b.side == 0 else 1))
+            used.add(b.edge)
+            if b.edge == e:  # a self-loop of a region: leave it at once
+                break
+        return steps, regions
+
+    starts = [
+        (e, d) for e in reg.edges for d, v in ((0, g.eu[e]), (1, g.ev[e])) if g.kind[v] == _END
+    ]
+    starts += [
+        (b.edge, 0 if b.side == 0 else 1)
+        for i, b in enumerate(reg.branches)
+        if i not in partner and len(reg.region_branches[b.region]) > 1
+    ]
+    for e, d in starts:
+        if e not in used:
+            paths.append(follow(e, d))
+    total = sum(g.length[e] for e in reg.edges)
+    covered = sum(g.length[e] for e in used)
+    cables = []
+    for steps, regions in paths:
+        walk = _Walk(steps, 0.0, -1, -1, 0.0, 0)
+        pts, fixed, ends = reg.polyline(walk)
+        if len(pts) < 2 or _arclen(pts)[-1] < 3.0 * width:
+            continue
+        a, b = pts[0], pts[-1]
+        if (b[1], b[0]) < (a[1], a[0]):  # topmost end first
+            pts, fixed, ends = pts[::-1].copy(), fixed[::-1].copy(), ends[::-1]
+        res = _cable(prep, pts, fixed, ends, regions, margin, width, n_points, config)
+        if res is not None:
+            cables.append(res)
+    cables.sort(key=lambda c: -c.length_px)
+    if not cables:
+        return (), Status.BAD_INPUT, "no cable-like path in the skeleton"
+    explained = covered / max(total, 1e-9)
+    msg = f"{len(cables)} cable(s); the paths explain {explained:.0%} of the skeleton"
+    return tuple(cables), Status.OK, msg
+
+
+def _cable(prep, pts, fixed, ends, regions, margin, width, n_points, config):
+    out_pts, local_w, n_meas = _refine(prep.crop, pts, fixed, ends, prep.origin, width, config)
+    if len(out_pts) < 2:
+        return None
+    out = resample(out_pts, n_points)
+    out.flags.writeable = False
+    length = float(_arclen(out_pts)[-1])
+    w_est = float(np.median(local_w)) if len(local_w) else width
+    crossing = sorted({r for r in regions if len(prep.reg.region_branches[r]) >= 3})
+    n_cross = sum(max(0, len(prep.reg.region_branches[r]) // 2 - 1) for r in crossing)
+    amb = min((margin[r] for r in crossing), default=math.inf)
+    c_amb = 1.0 if not math.isfinite(amb) else min(1.0, 0.35 + 0.65 * amb / 0.5)
+    c_end = 0.6 ** (2 - sum(ends))
+    free = max(1, int(np.sum(~fixed)))
+    c_meas = min(1.0, max(0.0, (n_meas / free - 0.3) / 0.4))
+    conf = float(np.clip(c_amb * c_end * c_meas, 0.0, 1.0))
+    doubts = []
+    turn = _turns(out_pts, max(5, round(w_est)))
+    if len(turn) and float(turn.max()) > math.radians(config.max_turn_deg):
+        doubts.append(f"bends {math.degrees(float(turn.max())):.0f} deg within one cable width")
+    if length < config.min_length_px:
+        doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
+    if c_amb < 1.0:
+        doubts.append(f"crossing pairing margin {amb:.2f} rad")
+    if sum(ends) < 2:
+        doubts.append(f"{2 - sum(ends)} end(s) on another cable or hidden in a crossing")
+    low = conf < config.min_confidence or any(d.startswith(("bends", "length")) for d in doubts)
+    if low and conf >= config.min_confidence:
+        conf = 0.99 * config.min_confidence
+    return CentrelineResult(
+        points=out,
+        status=Status.LOW_CONFIDENCE if low else Status.OK,
+        confidence=conf,
+        length_px=length,
+        width_px=w_est,
+        n_components=prep.n_kept,
+        n_crossings=n_cross,
+        message="; ".join(doubts) if doubts else "ok",
+    )
+
+
+def pick_cable(
+    cables: CablesResult,
+    start_hint: ArrayLike | None = None,
+    previous: ArrayLike | None = None,
+    max_motion_px: float = 60.0,
+    max_hint_px: float = 80.0,
+) -> CentrelineResult | None:
+    """The manipulated cable among ``cables``, oriented gripper end first; None if unclear.
+
+    With ``previous`` (last frame's points) the cable nearest to it (mean distance, either
+    orientation, at most ``max_motion_px``) is picked and oriented like it; else the cable
+    with an end nearest ``start_hint`` (at most ``max_hint_px`` away), that end first. The
+    result's message says which cable of how many was picked and why.
+    """
+    hint = _as_points(start_hint, "start_hint")
+    prev = _as_points(previous, "previous", 2)
+    cs = cables.cables
+    if not cs or (hint is None and prev is None):
+        return None
+    if prev is not None:
+        best = None
+        for i, c in enumerate(cs):
+            q = resample(np.asarray(c.points), len(prev))
+            d_f = float(np.mean(np.hypot(*(q - prev).T)))
+            d_r = float(np.mean(np.hypot(*(q[::-1] - prev).T)))
+            d = min(d_f, d_r)
+            if best is None or d < best[0]:
+                best = (d, i, d_r < d_f)
+        d, i, flip = best
+        if d > max_motion_px:
+            return None
+        why = f"nearest the previous frame ({d:.1f} px)"
+    else:
+        dists = [
+            (min(math.hypot(*(c.points[0] - hint)), math.hypot(*(c.points[-1] - hint))), i)
+            for i, c in enumerate(cs)
+        ]
+        d, i = min(dists)
+        if d > max_hint_px:
+            return None
+        c = cs[i]
+        flip = math.hypot(*(c.points[-1] - hint)) < math.hypot(*(c.points[0] - hint))
+        why = f"its end {d:.0f} px from the gripper-end hint"
+    c = cs[i]
+    pts = np.asarray(c.points)[::-1].copy() if flip else np.asarray(c.points).copy()
+    pts.flags.writeable = False
+    msg = f"cable {i + 1} of {len(cs)}, {why}" + ("" if c.message == "ok" else "; " + c.message)
+    return replace(c, points=pts, message=msg, time_ms=cables.time_ms)
