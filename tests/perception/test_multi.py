@@ -76,6 +76,7 @@ def test_tracker_follows_the_manipulated_cable_among_others() -> None:
     c = synth.make_multi(rng, 3)
     mine = c.centrelines[1]
     tr = CentrelineTracker(32, start_hint=mine[0])
+    whole = CentrelineTracker(32, start_hint=mine[0], roi_margin_px=0.0)
     for k in range(4):  # the manipulated cable moves, the others stay
         cur = mine + np.array([1.5 * k, -1.0 * k])
         mask = synth.render_tube(cur, c.width)
@@ -85,6 +86,9 @@ def test_tracker_follows_the_manipulated_cable_among_others() -> None:
         r = tr.update(mask)
         assert r.status is Status.OK, r.message
         assert evaluate(r.points, cur, c.width).ordered
+        # in the region of interest (other cables cut at its border) about as in the whole
+        # frame (a crossing with a cut branch has slightly different anchors)
+        assert np.max(np.hypot(*(r.points - whole.update(mask).points).T)) < 0.5
     off = CentrelineTracker(32, start_hint=mine[0], several_cables=False)
     assert off.update(mask).status is not Status.OK
 

@@ -218,18 +218,36 @@ class CentrelineTracker:
         else:
             mask = frame[y0:y1, x0:x1]
         h, w = frame.shape[:2]
-        # the cable leaves the region: it may continue outside
-        if (
+        # something leaves the region: the cable may continue outside (or another cable
+        # crosses the region)
+        touches = (
             (y0 > 0 and mask[0].any())
             or (y1 < h and mask[-1].any())
             or (x0 > 0 and mask[:, 0].any())
             or (x1 < w and mask[:, -1].any())
-        ):
-            return None
-        res = extract_centreline(
-            mask, self.n_points, self.start_hint, prev, self.config, offset=(x0, y0)
         )
-        return res if res.status in (Status.OK, Status.GAP) else None
+        if not touches:
+            res = extract_centreline(
+                mask, self.n_points, self.start_hint, prev, self.config, offset=(x0, y0)
+            )
+            if res.status in (Status.OK, Status.GAP) or not self.several_cables:
+                return res if res.status in (Status.OK, Status.GAP) else None
+        elif not self.several_cables:
+            return None
+        # several cables in the region: follow the previous one if it lies wholly inside
+        cables = extract_centrelines(mask, self.n_points, self.config, offset=(x0, y0))
+        picked = pick_cable(cables, None, prev, self.max_motion_px)
+        if picked is None or picked.status is not Status.OK:
+            return None
+        ends = picked.points[[0, -1]]
+        m = 2.0 + (picked.width_px if math.isfinite(picked.width_px) else 4.0)
+        inner = (
+            (ends[:, 0] >= x0 + m if x0 > 0 else True)
+            & (ends[:, 0] <= x1 - 1 - m if x1 < w else True)
+            & (ends[:, 1] >= y0 + m if y0 > 0 else True)
+            & (ends[:, 1] <= y1 - 1 - m if y1 < h else True)
+        )
+        return picked if bool(np.all(inner)) else None
 
     def _check(self, res: CentrelineResult, prev: NDArray, prev_len: float) -> CentrelineResult:
         pts = res.points
