@@ -32,6 +32,10 @@ def _perf(args: argparse.Namespace) -> int:
         from shapeservo.sim.perf import perf_world
 
         runners["world"] = perf_world
+    elif args.what == "perception" and getattr(args, "scenes", False):
+        from shapeservo.perception.perf_scenes import perf_scenes
+
+        runners["perception"] = perf_scenes
     elif args.what == "perception" and getattr(args, "multi", False):
         from shapeservo.perception.perf_multi import perf_multi
 
@@ -82,6 +86,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     perf.add_argument(
         "--multi", action="store_true", help="perception: masks of 2-6 cables crossing each other"
+    )
+    perf.add_argument(
+        "--scenes",
+        action="store_true",
+        help="perception: RGB scenes (texture, distractors, lighting, colours, blur) per type",
     )
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)

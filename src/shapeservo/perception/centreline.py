@@ -122,7 +122,9 @@ class ExtractorConfig:
     drop_far_blobs : bool
         Pieces much smaller than the largest one (< ``far_blob_fraction`` of its area) and
         farther than ``max_gap_px`` from every larger piece are dropped as clutter instead
-        of making the frame ``SEVERAL_OBJECTS``.
+        of making the frame ``SEVERAL_OBJECTS``; nearer ones are dropped too when the pieces
+        do not line up as one cable with them (skeleton shorter than ``far_blob_fraction``
+        of the longest piece's).
     far_blob_fraction : float
         See ``drop_far_blobs``.
     """
@@ -806,6 +808,28 @@ def _drop_far_blobs(keep: NDArray, areas: NDArray, labels: NDArray, boxes: NDArr
 _MAX_EDGES = 300  # more skeleton branches than this: noise, not a cable (and an unbounded walk)
 
 
+def _fill_narrow_holes(crop: NDArray[np.uint8], outside: NDArray[np.uint8]) -> int:
+    """Fill holes much narrower than the cable (a highlight along the cable segmented out);
+    loop interiors are wider and stay. ``outside`` is the flood fill after ``fill_holes``
+    (holes marked 3). Returns the number of pixels filled."""
+    holes = ((outside == 3) & (crop == 0)).view(np.uint8)
+    if not holes.any():
+        return 0
+    full = crop | holes
+    w_full = _core.width_estimate(full)
+    n, lab = cv2.connectedComponents(holes, connectivity=4)
+    dt = cv2.distanceTransform(holes, cv2.DIST_L2, 3)
+    r_max = np.zeros(n)
+    np.maximum.at(r_max, lab.ravel(), dt.ravel())
+    narrow = r_max <= max(1.0, 0.2 * w_full)
+    narrow[0] = False
+    if not narrow.any():
+        return 0
+    fill = narrow[lab]
+    crop[fill] = 1
+    return int(fill.sum())
+
+
 @dataclass
 class _Prepared:
     """A mask turned into a pruned skeleton graph with its crossing regions."""
@@ -872,6 +896,7 @@ def _prepare(
         outside = crop.copy()
         cv2.floodFill(outside, None, (0, 0), 2)
         area += _core.fill_holes(crop, outside, int(config.max_hole_px))
+        area += _fill_narrow_holes(crop, outside)
     # thin a denoised copy (3 x 3 majority vote) when the cable is wide enough to afford it;
     # the subpixel step uses the mask itself
     if config.denoise and _core.width_estimate(crop) >= _DENOISE_MIN_WIDTH:
@@ -959,10 +984,34 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
                 p0.ambiguity = max(p0.ambiguity, 0.5)
     # ------------------------------------------------------------------ chain pieces over gaps
     gap_px = 0.0
+    ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
+    if ch is None and len(pieces) > 1 and config.drop_far_blobs:
+        # clutter of the cable's colour near it: leave out the small pieces and try again
+        longest = max(p.total for p in pieces)
+        big = [p for p in pieces if p.total >= config.far_blob_fraction * longest]
+        if len(big) < len(pieces):
+            n_dropped += len(pieces) - len(big)
+            pieces = big
+            ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
+    while ch is not None and config.drop_far_blobs:
+        # a small piece chained at an end of the cable across a gap wider than two widths is
+        # more likely clutter than the cable's tip (a visible stretch between two occluders
+        # lies inside the chain; a crack from mask noise is narrow)
+        longest = max(p.total for p in pieces)
+        order, gaps = ch[1], ch[3]
+        tips = {
+            i
+            for i, g in ((order[0], gaps[0]), (order[-1], gaps[-1]))
+            if pieces[i].total < 0.25 * longest and g > 2.0 * width
+        }
+        if not tips:
+            break
+        n_dropped += len(tips)
+        pieces = [p for i, p in enumerate(pieces) if i not in tips]
+        ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
     if len(pieces) == 1:
         pts, fixed, ends = pieces[0].pts, pieces[0].fixed, pieces[0].ends
     else:
-        ch = _chain_pieces(pieces, width, config)
         if ch is None:
             return done(
                 Status.SEVERAL_OBJECTS,
@@ -1070,7 +1119,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
     if length < config.min_length_px:
         doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
     if n_dropped:
-        msgs.append(f"{n_dropped} small piece(s) far from the cable dropped")
+        msgs.append(f"{n_dropped} small piece(s) off the cable dropped (clutter)")
     if len(pieces) > 1:
         msgs.insert(0, f"{len(pieces)} pieces chained, {gap_px:.0f} px bridged")
     if doubts or conf < config.min_confidence:

@@ -36,7 +36,8 @@ def _calibrate(args: argparse.Namespace) -> int:
 
     img = read_image(args.image)
     lower, upper, rep = learn_colour_range(img, args.roi, args.space)
-    cfg = _perception_from(None).with_colour(args.space, lower, upper)
+    space = rep["space"]
+    cfg = _perception_from(None).with_colour(space, lower, upper)
     out = Path(args.out)
     if out.suffix.lower() != ".toml":
         raise ConfigError(f"--out must be a .toml file, got {out.name!r}")
@@ -45,7 +46,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         f"{','.join(map(str, args.roi))} --space {args.space}`\n"
     )
     atomic_write_text(out, header + cfg.to_toml())
-    print(f"{args.space} range: lower {list(lower)}, upper {list(upper)}")
+    print(f"{space} range: lower {list(lower)}, upper {list(upper)}")
     print(
         f"cable is {100 * rep['cable_fraction']:.1f} % of the region; {100 * rep['recall']:.1f} "
         f"% of it inside the range; {100 * rep['image_fraction']:.2f} % of the whole image "
@@ -114,7 +115,12 @@ def add_subcommands(sub: Any) -> None:
         help="region (px) holding a stretch of the cable, background on every side",
     )
     c.add_argument("--out", required=True, help="configuration file to write (.toml)")
-    c.add_argument("--space", choices=["hsv", "lab"], default="hsv", help="colour space")
+    c.add_argument(
+        "--space",
+        choices=["auto", "hsv", "lab"],
+        default="auto",
+        help="colour space (auto: HSV for a colourful cable, Lab for black/grey/white)",
+    )
     c.add_argument("--preview", default=None, help="also write the image with the mask (PNG)")
     c.set_defaults(func=_calibrate)
 

@@ -278,15 +278,18 @@ def learn_colour_range(
     rgb: NDArray[np.uint8],
     roi: Sequence[int],
     space: str = "hsv",
-    clusters: int = 3,
+    clusters: int = 4,
 ) -> tuple[tuple[int, int, int], tuple[int, int, int], dict[str, float]]:
     """Learn the colour box of the cable from a region of a sample image.
 
     The region ``roi = (x, y, w, h)`` px must contain a stretch of the cable with some
     background around it, and its border must be background. The region's pixels are
-    clustered in Lab (k-means, ``clusters`` groups); the cable is the group least present on
-    the region's border. The box spans the 2nd..98th percentiles of the cable pixels in
-    ``space`` (``"hsv"``: hue circular, a range through red wraps) widened by a margin.
+    clustered in Lab (k-means, ``clusters`` groups); the cable is made of the groups that are
+    rare on the region's border (its shaded body and its highlight may be two). The box spans
+    the 2nd..98th percentiles of the cable pixels in
+    ``space`` (``"hsv"``: hue circular, a range through red wraps; ``"auto"``: HSV for a
+    colourful cable, whose hue holds under changing light, Lab for a black, grey or white
+    one) widened by a margin.
 
     Returns
     -------
@@ -295,7 +298,7 @@ def learn_colour_range(
     report : dict
         ``cable_fraction`` (of the region), ``recall`` (cable pixels inside the box),
         ``border_leak`` (border pixels inside the box: background taken for cable),
-        ``image_fraction`` (of the whole image inside the box).
+        ``image_fraction`` (of the whole image inside the box), ``space`` (the one used).
 
     Raises
     ------
@@ -303,8 +306,8 @@ def learn_colour_range(
         Bad ``roi`` or ``space``, or no group of pixels that stands out from the border.
     """
     img = _check_rgb(rgb)
-    if space not in ("hsv", "lab"):
-        raise ConfigError(f"space must be 'hsv' or 'lab', got {space!r}")
+    if space not in ("hsv", "lab", "auto"):
+        raise ConfigError(f"space must be 'hsv', 'lab' or 'auto', got {space!r}")
     try:
         x, y, w, h = (int(v) for v in roi)
     except (TypeError, ValueError):
@@ -322,24 +325,46 @@ def learn_colour_range(
     idx = lab_idx.reshape(h, w)
     border = np.zeros((h, w), bool)
     border[:2, :] = border[-2:, :] = border[:, :2] = border[:, -2:] = True
-    best, best_score = -1, math.inf
+    # the cable's groups are rare on the border (a cable crossing the region scores ~0.5,
+    # the background ~1 or more); a shaded cable and its highlight may be two groups
+    scores = []
     for k in range(int(clusters)):
         sel = idx == k
         p_all = sel.mean()
-        if p_all < 0.01:
-            continue
-        score = (sel & border).sum() / border.sum() / p_all
-        if score < best_score:
-            best, best_score = k, score
-    if best < 0 or best_score > 0.8:  # a cable crossing the region scores ~0.5, background ~1
+        scores.append((sel & border).sum() / border.sum() / p_all if p_all >= 0.005 else math.inf)
+    best = int(np.argmin(scores))
+    bg = np.median(lab.reshape(h, w, 3)[border], axis=0)
+    cable_any = idx == best
+    cb = lab[idx.ravel() == best].mean(axis=0)
+    for k in range(int(clusters)):
+        if k != best and scores[k] < 0.8:
+            c = lab[idx.ravel() == k].mean(axis=0)
+            # a shaded part or a highlight of the same cable: nearer the cable's colour than
+            # the background's, or the same hue (chroma direction) as the cable with more
+            # chroma than the background
+            ch, chb, chg = c[1:] - 128.0, cb[1:] - 128.0, bg[1:] - 128.0
+            same_hue = (
+                np.linalg.norm(chb) > 12.0
+                and np.linalg.norm(ch) > np.linalg.norm(chg) + 6.0
+                and float(ch @ chb)
+                > math.cos(math.radians(25)) * np.linalg.norm(ch) * np.linalg.norm(chb)
+            )
+            if same_hue or np.linalg.norm(c - cb) < np.linalg.norm(c - bg):
+                cable_any |= idx == k
+    if scores[best] >= 0.8:
+        cable_any[:] = False
+    if not cable_any.any() or cable_any.mean() > 0.6:
         raise ConfigError(
             "no colour in the region stands out from its border: draw the region around a "
             "stretch of the cable with background on every side"
         )
-    # the cluster's core (edge pixels blend with the background)
-    cable = cv2.erode((idx == best).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    # the groups' core (edge pixels blend with the background)
+    cable = cv2.erode(cable_any.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     if cable.sum() < 20:
-        cable = idx == best
+        cable = cable_any
+    if space == "auto":  # hue is robust to lighting, but only for a colourful cable
+        sat = cv2.cvtColor(crop, cv2.COLOR_RGB2HSV)[..., 1][cable]
+        space = "hsv" if float(np.median(sat)) >= 80 else "lab"
     conv = cv2.COLOR_RGB2HSV if space == "hsv" else cv2.COLOR_RGB2Lab
     vals = cv2.cvtColor(crop, conv)[cable].astype(np.int64)
     if space == "hsv":
@@ -367,9 +392,10 @@ def learn_colour_range(
     m = seg(crop)
     whole = seg(img)
     report = {
-        "cable_fraction": float((idx == best).mean()),
-        "recall": float(m[idx == best].mean()),
+        "cable_fraction": float(cable_any.mean()),
+        "recall": float(m[cable_any].mean()),
         "border_leak": float(m[border].mean()),
         "image_fraction": float(whole.mean()),
+        "space": space,
     }
     return lower, upper, report  # type: ignore[return-value]

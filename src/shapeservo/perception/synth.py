@@ -393,22 +393,134 @@ def rgb_scene(
     seed: int = 0,
     background: tuple[int, int, int] = (150, 140, 125),
     shape: tuple[int, int] = (480, 640),
+    texture: float = 12.0,
 ) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
     """RGB image of a tube of ``colour`` (shaded left to right) on a textured table; its mask.
 
-    The table is ``background`` with a wood-like sinusoidal texture (+-12) and pixel noise
-    (sigma 3); the cable's brightness falls off to 75 % towards the left.
+    The table is ``background`` with a wood-like sinusoidal texture of amplitude ``texture``
+    and pixel noise (sigma 3); the cable's brightness falls off to 75 % towards the left,
+    and a lighter stripe along it imitates a specular highlight.
     """
     rng = np.random.default_rng(seed)
     mask = render_tube(curve, width, shape)
     img = np.empty((*shape, 3), np.float64)
     img[:] = background
     yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]]
-    img += (12 * np.sin(xx / 9.0) * np.cos(yy / 13.0))[..., None]
+    grain = np.sin(xx / 9.0 + 2.0 * np.sin(yy / 37.0)) * np.cos(yy / 13.0)
+    img += (texture * grain + 0.4 * texture * np.sin(xx / 3.1))[..., None]
     shade = 0.75 + 0.25 * np.linspace(0, 1, shape[1])[None, :, None]
     img[mask] = (np.asarray(colour, np.float64) * shade * np.ones((shape[0], 1, 1)))[mask]
+    if width >= 5:
+        hi = render_tube(curve + np.array([0.0, -0.2 * width]), 0.25 * width, shape) & mask
+        img[hi] = 0.6 * img[hi] + 0.4 * 255.0
     img += rng.normal(0, 3, img.shape)
     return np.clip(img, 0, 255).astype(np.uint8), mask
+
+
+#: Scene types of :func:`make_scene`.
+SCENES = ("plain", "textured", "distractors", "lighting", "colours", "thickness", "motion_blur")
+#: Cable colours of the ``"colours"`` scenes (RGB).
+CABLE_COLOURS = {
+    "green": (40, 150, 60),
+    "blue": (30, 70, 190),
+    "black": (25, 25, 28),
+    "white": (235, 235, 230),
+    "yellow": (225, 200, 30),
+}
+ORANGE = (242, 89, 25)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A generated RGB scene with one cable and its ground truth.
+
+    Attributes
+    ----------
+    rgb : (H, W, 3) uint8
+    centreline : (M, 2) float64
+        The true centreline (dense, px), gripper end first.
+    width : float
+        Cable width, px.
+    kind : str
+        One of :data:`SCENES`.
+    colour : str
+        ``"orange"`` (the simulated cable's colour) or a key of :data:`CABLE_COLOURS`.
+    """
+
+    rgb: NDArray[np.uint8]
+    centreline: NDArray[np.float64]
+    width: float
+    kind: str
+    colour: str = "orange"
+
+
+def make_scene(rng: np.random.Generator, kind: str, shape: tuple[int, int] = (480, 640)) -> Scene:
+    """A realistic-looking RGB scene of one cable (see :data:`SCENES`).
+
+    ``plain``: orange cable on a lightly textured grey-beige table; ``textured``: strong
+    wood-like texture; ``distractors``: 3-6 orange-red objects (blobs, a stripe) on the
+    table, 40 px or more from the cable; ``lighting``: a dim scene (35-60 % brightness) with
+    a strong left-right gradient; ``colours``: a green, blue, black, white or yellow cable;
+    ``thickness``: a 3-4 px or 16-20 px cable; ``motion_blur``: linear blur of 5-15 px at a
+    random angle.
+    """
+    if kind not in SCENES:
+        raise ConfigError(f"kind must be one of {SCENES}, got {kind!r}")
+    seed = int(rng.integers(1 << 31))
+    if kind == "thickness":
+        w = float(rng.uniform(3.0, 4.0) if rng.random() < 0.5 else rng.uniform(16.0, 20.0))
+    else:
+        w = float(rng.uniform(6.0, 12.0))
+    curve, _ = random_curve(rng, "smooth", w, shape)
+    colour_name = "orange"
+    colour = ORANGE
+    if kind == "colours":
+        colour_name = str(rng.choice(list(CABLE_COLOURS)))
+        colour = CABLE_COLOURS[colour_name]
+    texture = 30.0 if kind == "textured" else 8.0
+    rgb, _ = rgb_scene(curve, w, colour, seed, shape=shape, texture=texture)
+    img = rgb.astype(np.float64)
+    if kind == "distractors":
+        tree = cKDTree(curve[::4])
+        placed = 0
+        for _ in range(200):
+            if placed >= rng.integers(3, 7):
+                break
+            c = rng.uniform([20, 20], [shape[1] - 20, shape[0] - 20])
+            size = rng.uniform(4, 14, 2)
+            if tree.query(c)[0] < 40 + size.max():
+                continue
+            col = np.array(ORANGE) * rng.uniform(0.8, 1.05) + rng.normal(0, 8, 3)
+            m = np.zeros(shape, np.uint8)
+            if rng.random() < 0.7:
+                ang = float(rng.uniform(0, 180))
+                centre = (int(c[0]), int(c[1]))
+                axes = (int(size[0]), int(size[1]))
+                cv2.ellipse(m, centre, axes, ang, 0, 360, 1, -1)
+            else:  # a short thick stripe (tape, a label)
+                d = rng.normal(size=2)
+                d = 2.5 * size.max() * d / np.linalg.norm(d)
+                p0, p1 = (c - d).astype(int), (c + d).astype(int)
+                cv2.line(m, (int(p0[0]), int(p0[1])), (int(p1[0]), int(p1[1])), 1, 6)
+            if tree.query(np.argwhere(m)[:, ::-1])[0].min() < 40:
+                continue
+            img[m > 0] = col
+            placed += 1
+    elif kind == "lighting":
+        gain = rng.uniform(0.35, 0.6)
+        ramp = np.linspace(rng.uniform(0.6, 1.0), rng.uniform(1.0, 1.5), shape[1])
+        if rng.random() < 0.5:
+            ramp = ramp[::-1]
+        img *= gain * ramp[None, :, None]
+    elif kind == "motion_blur":
+        n = int(rng.integers(5, 16))
+        k = np.zeros((n, n), np.float64)
+        k[n // 2, :] = 1.0 / n
+        rot = cv2.getRotationMatrix2D(((n - 1) / 2, (n - 1) / 2), float(rng.uniform(0, 180)), 1)
+        k = cv2.warpAffine(k, rot, (n, n))
+        img = cv2.filter2D(img, -1, k / k.sum())
+    rgb = np.clip(img, 0, 255).astype(np.uint8)
+    return Scene(rgb, curve, w, kind, colour_name)
 
 
 # ----------------------------------------------------------------------------- several cables
