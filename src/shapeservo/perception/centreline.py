@@ -815,17 +815,16 @@ def _fill_narrow_holes(crop: NDArray[np.uint8], outside: NDArray[np.uint8]) -> i
     holes = ((outside == 3) & (crop == 0)).view(np.uint8)
     if not holes.any():
         return 0
-    full = crop | holes
-    w_full = _core.width_estimate(full)
+    w_full = _core.width_estimate(crop | holes)
+    r = max(1, math.floor(0.2 * w_full))
     n, lab = cv2.connectedComponents(holes, connectivity=4)
-    dt = cv2.distanceTransform(holes, cv2.DIST_L2, 3)
-    r_max = np.zeros(n)
-    np.maximum.at(r_max, lab.ravel(), dt.ravel())
-    narrow = r_max <= max(1.0, 0.2 * w_full)
-    narrow[0] = False
-    if not narrow.any():
+    # a hole wider than 2 r + 1 keeps pixels under an erosion by a (2 r + 1) square
+    wide = np.zeros(n, bool)
+    wide[lab[cv2.erode(holes, np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0]] = True
+    wide[0] = True
+    if wide.all():
         return 0
-    fill = narrow[lab]
+    fill = ~wide[lab]
     crop[fill] = 1
     return int(fill.sum())
 
