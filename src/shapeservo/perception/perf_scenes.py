@@ -70,14 +70,16 @@ def perf_scenes(
         for sc, d, c in segs:
             for name, seg in (("default", d), ("calibrated", c)):
                 acc = rows.setdefault((sc.kind, name), {"usable": [], "ordered": [], "wrong": [],
-                                                         "err": [], "ms": []})  # fmt: skip
+                                                         "err": [], "ms": [], "cpu": []})  # fmt: skip
                 if seg is None:  # calibration failed: nothing stands out
                     for k in ("usable", "ordered", "wrong"):
                         acc[k].append(False)
                     continue
+                c0 = time.thread_time()
                 t0 = time.perf_counter()
                 r = extract_centreline(seg(sc.rgb), n_points, start_hint=sc.centreline[0])
                 acc["ms"].append((time.perf_counter() - t0) * 1e3)
+                acc["cpu"].append((time.thread_time() - c0) * 1e3)
                 usable = r.status in (Status.OK, Status.GAP)
                 a = evaluate(r.points, sc.centreline, sc.width)
                 acc["usable"].append(usable)
@@ -93,12 +95,14 @@ def perf_scenes(
     per: dict[str, dict[str, Any]] = {}
     for (kind, name), acc in rows.items():
         med = _stats(acc["ms"])[0] if acc["ms"] else float("nan")
+        cmed = _stats(acc["cpu"])[0] if acc["cpu"] else float("nan")
         row = {
             "usable_fraction": float(np.mean(acc["usable"])),
             "ordered_fraction": float(np.mean(acc["ordered"])),
             "usable_but_wrong_fraction": float(np.mean(acc["wrong"])),
             "mean_error_px": float(np.mean(acc["err"])) if acc["err"] else float("nan"),
             "median_ms": med,
+            "cpu_median_ms": cmed,
             "n_scenes": len(acc["usable"]),
         }
         per.setdefault(kind, {})[name] = row
@@ -111,6 +115,7 @@ def perf_scenes(
                 "usable but wrong %": 100 * row["usable_but_wrong_fraction"],
                 "error px": row["mean_error_px"],
                 "median ms": med,
+                "cpu median ms": cmed,
             }
         )
     wrong = [w for acc in rows.values() for w in acc["wrong"]]
