@@ -69,8 +69,8 @@ def perf_scenes(
         extract_centreline(default(scenes[0].rgb))  # warm-up
         for sc, d, c in segs:
             for name, seg in (("default", d), ("calibrated", c)):
-                acc = rows.setdefault((sc.kind, name), {"usable": [], "ordered": [], "wrong": [],
-                                                         "err": [], "ms": [], "cpu": []})  # fmt: skip
+                keys = ("usable", "ordered", "wrong", "err", "ms", "cpu")
+                acc = rows.setdefault((sc.kind, name), {k: [] for k in keys})
                 if seg is None:  # calibration failed: nothing stands out
                     for k in ("usable", "ordered", "wrong"):
                         acc[k].append(False)
