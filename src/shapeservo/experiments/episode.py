@@ -201,6 +201,7 @@ def run_configured(
                 target_px=target.centreline_px,
                 reset_seed=reset_seed,
                 disturbance=sc.to_dict(),
+                perception=config.perception.to_dict(),
             )
             with explore_cache.locked(key):
                 explored = explore_cache.get(key)

@@ -75,6 +75,7 @@ def exploration_key(
     target_px: Any,
     reset_seed: int | None,
     disturbance: Mapping[str, Any],
+    perception: Mapping[str, Any] | None = None,
 ) -> str:
     """Digest (hex) of everything an exploration depends on (see the module docstring).
 
@@ -94,6 +95,9 @@ def exploration_key(
         Seed of the start perturbation.
     disturbance : mapping
         The episode's disturbance scenario (``Scenario.to_dict()``, with its seed).
+    perception : mapping, optional
+        The run's ``[perception]`` section (``PerceptionConfig.to_dict()``): segmenter and
+        thresholds the exploration's measurements went through.
     """
     import shapeservo
 
@@ -111,6 +115,8 @@ def exploration_key(
         "reset_seed": reset_seed,
         "disturbance": dict(disturbance),
     }
+    if perception is not None:
+        doc["perception"] = dict(perception)
     text = json.dumps(_plain(doc), sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()
 
