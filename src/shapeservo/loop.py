@@ -232,6 +232,8 @@ class ImagePerception:
         Points per centreline.
     start_hint : (2,) px, optional
         Pixel of the gripper end (orients the first frame).
+    roi_margin_px : float
+        Margin of the rendered region of interest, px.
     perception : PerceptionConfig, optional
         Segmenter, extractor and tracker settings (the run configuration's
         ``[perception]`` section); default: the simulated orange cable's colour range.
@@ -330,7 +332,7 @@ class DepthPerception(ImagePerception):
         perception: Any = None,
         segmenter: Any = None,
     ) -> None:
-        super().__init__(n_points, start_hint, perception, segmenter)
+        super().__init__(n_points, start_hint, perception=perception, segmenter=segmenter)
         self.camera = camera
         self.radius = float(radius)
 

@@ -17,6 +17,7 @@ from shapeservo.perception.centreline import (
     _as_points,
     extract_centreline,
 )
+from shapeservo.perception.multi import extract_centrelines, pick_cable
 from shapeservo.perception.segment import HSVSegmenter, Segmenter, segment_region
 from shapeservo.perception.types import CentrelineResult, Status, empty_result
 
@@ -80,6 +81,12 @@ class CentrelineTracker:
         Bad frames in a row before the reference is dropped.
     min_length_fraction : float
         In [0, 1]; see the length check above (0: off).
+    several_cables : bool
+        When the frame is not one clean cable (``SEVERAL_OBJECTS`` or ``LOW_CONFIDENCE``),
+        separate every cable in it (:func:`~shapeservo.perception.multi.extract_centrelines`)
+        and follow the manipulated one: nearest the previous frame, else with an end at the
+        gripper-end hint (:func:`~shapeservo.perception.multi.pick_cable`). Needs a hint or a
+        previous frame.
     roi_margin_px : float
         With a reference, only the previous centreline's bounding box grown by this margin
         plus two cable widths is segmented and searched (a pixelwise segmenter sees only
@@ -101,6 +108,7 @@ class CentrelineTracker:
         config: ExtractorConfig = DEFAULT_CONFIG,
         min_length_fraction: float = 0.5,
         roi_margin_px: float = 30.0,
+        several_cables: bool = True,
     ) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 2:
             raise ConfigError(f"n_points must be an integer >= 2, got {n_points!r}")
@@ -126,6 +134,7 @@ class CentrelineTracker:
         self.max_misses = max_misses
         self.min_length_fraction = float(min_length_fraction)
         self.roi_margin_px = float(roi_margin_px)
+        self.several_cables = bool(several_cables)
         self.config = config
         self.last_good: CentrelineResult | None = None
         self.last: CentrelineResult | None = None
@@ -176,6 +185,15 @@ class CentrelineTracker:
             if res is None:
                 mask = self.segmenter(frame) if frame.ndim == 3 else frame
                 res = extract_centreline(mask, self.n_points, self.start_hint, prev, self.config)
+                if (
+                    self.several_cables
+                    and res.status in (Status.SEVERAL_OBJECTS, Status.LOW_CONFIDENCE)
+                    and (prev is not None or self.start_hint is not None)
+                ):
+                    cables = extract_centrelines(mask, self.n_points, self.config)
+                    picked = pick_cable(cables, self.start_hint, prev, self.max_motion_px)
+                    if picked is not None and picked.status is Status.OK:
+                        res = picked
         except Exception as exc:  # a bad frame holds the arm, never crashes
             res = empty_result(
                 self.n_points,
@@ -220,22 +238,36 @@ class CentrelineTracker:
         else:
             mask = frame[y0:y1, x0:x1]
         h, w = frame.shape[:2]
-        # the cable leaves the region: it may continue outside
-        if (
+        # something leaves the region: the cable may continue outside (or another cable
+        # crosses the region)
+        touches = (
             (y0 > 0 and mask[0].any())
             or (y1 < h and mask[-1].any())
             or (x0 > 0 and mask[:, 0].any())
             or (x1 < w and mask[:, -1].any())
-        ):
+        )
+        if not touches:
+            res = extract_centreline(
+                mask, self.n_points, self.start_hint, prev, self.config, offset=(x0, y0)
+            )
+            if res.status in (Status.OK, Status.GAP) or not self.several_cables:
+                return res if res.status in (Status.OK, Status.GAP) else None
+        elif not self.several_cables:
             return None
-        off = np.array([x0, y0], np.float64)
-        hint = None if self.start_hint is None else self.start_hint - off
-        res = extract_centreline(mask, self.n_points, hint, prev - off, self.config)
-        if res.status not in (Status.OK, Status.GAP):
+        # several cables in the region: follow the previous one if it lies wholly inside
+        cables = extract_centrelines(mask, self.n_points, self.config, offset=(x0, y0))
+        picked = pick_cable(cables, None, prev, self.max_motion_px)
+        if picked is None or picked.status is not Status.OK:
             return None
-        pts = res.points + off
-        pts.flags.writeable = False
-        return replace(res, points=pts)
+        ends = picked.points[[0, -1]]
+        m = 2.0 + (picked.width_px if math.isfinite(picked.width_px) else 4.0)
+        inner = (
+            (ends[:, 0] >= x0 + m if x0 > 0 else True)
+            & (ends[:, 0] <= x1 - 1 - m if x1 < w else True)
+            & (ends[:, 1] >= y0 + m if y0 > 0 else True)
+            & (ends[:, 1] <= y1 - 1 - m if y1 < h else True)
+        )
+        return picked if bool(np.all(inner)) else None
 
     def _check(self, res: CentrelineResult, prev: NDArray, prev_len: float) -> CentrelineResult:
         pts = res.points
