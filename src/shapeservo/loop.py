@@ -232,10 +232,15 @@ class PerfectPerception3D:
 class DepthPerception(ImagePerception):
     """The 3-D variant: the image centreline lifted to 3-D with the depth image (m, camera).
 
-    Lifting needs the depth camera's intrinsics; they stay inside perception (the controller
-    still only sees features). Depth sees the near surface of the cable: each point is pushed
-    back along its viewing ray by the cable ``radius`` (m) to estimate the axis. A centreline
-    with any point lacking a valid depth holds the arm (status ``no_depth``).
+    Lifting needs the depth camera's intrinsics (an RGB-D sensor reports them); they stay
+    inside perception (the controller still only sees features). Depth sees the near surface
+    of the cable: each point is pushed back along its viewing ray by the cable ``radius`` (m)
+    to estimate the axis. Points without a valid depth reading (missing pixels at the
+    cable's edges and ends, dropouts) take their depth from their neighbours along the
+    centreline; a frame where more than ``1 - min_valid`` of the points lack one holds the
+    arm (status ``no_depth``). ``sensor`` (a :class:`~shapeservo.sim.depth_sensor.DepthSensor`)
+    turns a simulator's exact depth into a sensor's reading; a real RGB-D camera's
+    ``render_depth`` needs none.
     """
 
     def __init__(
@@ -244,10 +249,14 @@ class DepthPerception(ImagePerception):
         start_hint: NDArray[np.float64] | None = None,
         camera: int | str = 0,
         radius: float = 0.0,
+        sensor: Any = None,
+        min_valid: float = 0.75,
     ) -> None:
         super().__init__(n_points, start_hint)
         self.camera = camera
         self.radius = float(radius)
+        self.sensor = sensor
+        self.min_valid = float(min_valid)
 
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
         from shapeservo.perception import lift_depth
@@ -256,9 +265,19 @@ class DepthPerception(ImagePerception):
         if m.centreline is None:
             return m
         depth = world.render_depth(self.camera)
-        pts = lift_depth(m.centreline, depth, world.camera_intrinsics(self.camera))
-        if not np.all(np.isfinite(pts)):
+        if self.sensor is not None:
+            depth = self.sensor.apply(depth)
+        K = world.camera_intrinsics(self.camera)
+        pts = lift_depth(m.centreline, depth, K)
+        z = pts[:, 2]
+        ok = np.isfinite(z)
+        if ok.mean() < self.min_valid:
             return Measurement(None, "no_depth", m.confidence)
+        if not ok.all():  # fill the gaps along the centreline (z varies smoothly along it)
+            idx = np.arange(len(z))
+            z = np.interp(idx, idx[ok], z[ok])
+            rays = np.linalg.solve(K, np.vstack([m.centreline.T, np.ones(len(z))])).T
+            pts = rays / rays[:, 2:3] * z[:, None]
         if self.radius:
             pts = pts + self.radius * pts / np.linalg.norm(pts, axis=1, keepdims=True)
         pts = resample(pts, len(pts))  # equal spacing along the 3-D arc, not the image arc

@@ -75,3 +75,27 @@ def test_missing_and_wrong_suffix(tmp_path: Path) -> None:
     p.write_text("")
     with pytest.raises(ConfigError, match=r"\.toml, \.yaml or \.yml"):
         load_config(p)
+
+
+def test_perception_kinds_and_the_depth_sensor(tmp_path: Path) -> None:
+    assert RunConfig().perception_kind == "image"
+    assert RunConfig(features="points3d").perception_kind == "depth"
+    stereo = RunConfig(features="points3d", perception="stereo")
+    assert [c.name for c in stereo.world.cameras] == ["main", "side"]
+    with pytest.raises(ConfigError, match="perception"):
+        RunConfig(perception="lidar")
+    with pytest.raises(ConfigError, match="points3d"):
+        RunConfig(features="points3d", perception="image")
+    with pytest.raises(ConfigError, match="depth"):
+        RunConfig(features="bezier3", perception="depth")
+    p = tmp_path / "d.toml"
+    p.write_text(
+        'features = "points3d"\nperception = "stereo"\n[depth_sensor]\nnoise_at_1m = 0.004\n'
+    )
+    c = load_config(p)
+    assert c.depth_sensor.noise_at_1m == 0.004 and c.perception == "stereo"
+    back = RunConfig.from_dict(c.to_dict())
+    assert back.depth_sensor == c.depth_sensor and back.world == c.world
+    p.write_text("[depth_sensor]\nnoise = 1\n")
+    with pytest.raises(ConfigError, match="depth_sensor"):
+        load_config(p)

@@ -260,8 +260,15 @@ class BenchConfig:
         """
         r = self.run
         world = replace(r.world, reset_noise=float(self.reset_noise))
+        # 3-D perception only where it is used, so manifests of 2-D benchmarks stay valid
+        seen: dict[str, Any] = {}
+        if r.perception != "auto":
+            seen["perception"] = r.perception
+        if r.perception_kind == "depth":
+            seen["depth_sensor"] = r.depth_sensor.to_dict()
         return json_safe(
             {
+                **seen,
                 "world": world.to_dict(),
                 "loop": asdict(replace(r.loop, frame_every=0)),
                 "features": r.features,
@@ -407,6 +414,7 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
     from shapeservo.experiments.scenario import Scenario
     from shapeservo.loop import LoopConfig
     from shapeservo.sim.config import WorldConfig
+    from shapeservo.sim.depth_sensor import DepthSensorConfig
 
     st = spec["settings"]
     name = spec["controller"]
@@ -424,6 +432,8 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
         target_min_rms_px=float(st["target_min_rms_px"]),
         target_max_rms_px=float(st["target_max_rms_px"]),
         disturbance=Scenario.from_dict({**st["disturbance"], "seed": int(spec["seed"])}),
+        perception=st.get("perception", "auto"),
+        depth_sensor=DepthSensorConfig.from_dict(st.get("depth_sensor", {})),
     )
 
 
@@ -447,11 +457,12 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
     )
     fmap = make_features(cfg.features, **dict(cfg.feature_params))
     lo, hi = cfg.world.u_min, cfg.world.u_max
+    p = min(fmap.dim, len(lo))  # a run projects more features than joints on p = q
 
     def make() -> Any:
         return make_controller(
             name,
-            n_features=fmap.dim,
+            n_features=p,
             n_joints=len(lo),
             dt=cfg.world.dt,
             u_min=tuple(lo),
@@ -461,7 +472,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
             estimator_params=cfg.resolved_estimator_params,
         )
 
-    _warm_up(name, make, fmap.dim, len(lo), cfg.world.dt)
+    _warm_up(name, make, p, len(lo), cfg.world.dt)
     kw: dict[str, Any] = {}
     if cfg.world.reset_noise > 0:
         if not supports_reset_seed():

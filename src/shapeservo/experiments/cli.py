@@ -21,6 +21,7 @@ def _run(args: argparse.Namespace) -> int:
         controller=args.controller,
         estimator=args.estimator,
         features=args.features,
+        perception=args.perception,
         loop_perfect_perception=True if args.perfect_perception else None,
         loop_duration=args.duration,
     )
@@ -32,6 +33,7 @@ def add_subcommands(sub: Any) -> None:
     """Register ``run`` (and ``bench`` when available) on the CLI's subparsers."""
     from shapeservo.control import CONTROLLERS
     from shapeservo.estimation import ESTIMATORS
+    from shapeservo.experiments.config import PERCEPTIONS
     from shapeservo.features import FEATURES
 
     p = sub.add_parser("run", help="one closed-loop episode on the default scene, with a report")
@@ -42,6 +44,14 @@ def add_subcommands(sub: Any) -> None:
     p.add_argument("--estimator", choices=sorted(ESTIMATORS), default=None)
     p.add_argument("--features", choices=sorted(FEATURES), default=None)
     p.add_argument("--duration", type=float, default=None, help="time budget, s")
+    p.add_argument(
+        "--perception",
+        choices=list(PERCEPTIONS),
+        default=None,
+        help="how the cable is seen: image (one camera), depth (RGB-D sensor model, for "
+        "points3d), stereo (two uncalibrated colour cameras); auto (default) picks image "
+        "for 2-D features and depth for points3d",
+    )
     p.add_argument(
         "--perfect-perception",
         action="store_true",

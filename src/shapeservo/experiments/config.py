@@ -21,6 +21,10 @@ Example file::
 
     [disturbance]               # see shapeservo.experiments.scenario
     noise_px = 1.0
+
+A 3-D run (``features = "points3d"``) sees the cable through an RGB-D sensor model
+(``[depth_sensor]``, see :mod:`shapeservo.sim.depth_sensor`), or through two colour cameras
+with ``perception = "stereo"``.
 """
 
 from __future__ import annotations
@@ -37,8 +41,13 @@ from shapeservo.errors import ConfigError
 from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
 from shapeservo.sim.config import WorldConfig
+from shapeservo.sim.depth_sensor import DepthSensorConfig
 
-__all__ = ["DEFAULT_WORLD", "RunConfig", "load_config"]
+__all__ = ["DEFAULT_WORLD", "PERCEPTIONS", "RunConfig", "load_config"]
+
+#: How the cable is seen: ``auto`` = ``image`` for 2-D features, ``depth`` for 3-D ones;
+#: ``stereo`` = two colour cameras (the second is added to a one-camera world).
+PERCEPTIONS = ("auto", "image", "depth", "stereo")
 
 #: The default scene of ``shapeservo run``: the world's defaults with tight, asymmetric
 #: velocity limits so that saturation is active for a good part of the motion.
@@ -104,6 +113,12 @@ class RunConfig:
     disturbance : Scenario
         What goes wrong in the episode (nothing by default); see
         :mod:`shapeservo.experiments.scenario`.
+    perception : str
+        One of :data:`PERCEPTIONS`; ``loop.perfect_perception`` replaces the images by the
+        simulator's ground truth of the same kind (2-D, 3-D or two views).
+    depth_sensor : DepthSensorConfig
+        The RGB-D sensor model of ``depth`` perception (seeded by its ``seed`` and the
+        episode's).
     """
 
     world: WorldConfig = field(default_factory=lambda: WorldConfig.from_dict(DEFAULT_WORLD))
@@ -118,6 +133,8 @@ class RunConfig:
     target_min_rms_px: float = 20.0
     target_max_rms_px: float = 60.0
     disturbance: Scenario = field(default_factory=Scenario)
+    perception: str = "auto"
+    depth_sensor: DepthSensorConfig = field(default_factory=DepthSensorConfig)
 
     def __post_init__(self) -> None:
         from shapeservo.control import CONTROLLERS
@@ -137,6 +154,29 @@ class RunConfig:
             raise ConfigError(
                 f"unknown feature map {self.features!r}; expected one of {sorted(FEATURES)}"
             )
+        if self.perception not in PERCEPTIONS:
+            raise ConfigError(
+                f"unknown perception {self.perception!r}; expected one of {list(PERCEPTIONS)}"
+            )
+        if isinstance(self.depth_sensor, Mapping):
+            object.__setattr__(self, "depth_sensor", DepthSensorConfig.from_dict(self.depth_sensor))
+        if not isinstance(self.depth_sensor, DepthSensorConfig):
+            raise ConfigError(
+                f"depth_sensor must be a DepthSensorConfig, got {type(self.depth_sensor).__name__}"
+            )
+        three_d = self.features_3d
+        kind = self.perception_kind
+        if kind == "image" and three_d:
+            raise ConfigError("perception 'image' sees 2-D only; points3d needs depth or stereo")
+        if kind == "depth" and not three_d:
+            raise ConfigError(
+                f"perception 'depth' lifts to 3-D features; got 2-D features {self.features!r} "
+                "(use features = 'points3d')"
+            )
+        if kind == "stereo":
+            from shapeservo.stereo import with_side_camera
+
+            object.__setattr__(self, "world", with_side_camera(self.world))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ConfigError(f"seed must be an integer, got {self.seed!r}")
         check_positive(self.target_min_rms_px, "target_min_rms_px", allow_zero=True)
@@ -147,6 +187,20 @@ class RunConfig:
         object.__setattr__(self, "feature_params", _frozen(self.feature_params))
         if self.estimator_params is not None:
             object.__setattr__(self, "estimator_params", _frozen(self.estimator_params))
+
+    @property
+    def perception_kind(self) -> str:
+        """``image``, ``depth`` or ``stereo``: :attr:`perception` with ``auto`` resolved."""
+        if self.perception != "auto":
+            return self.perception
+        return "depth" if self.features_3d else "image"
+
+    @property
+    def features_3d(self) -> bool:
+        """Whether :attr:`features` describe the 3-D shape (``points3d``)."""
+        from shapeservo.features import make_features
+
+        return make_features(self.features, **dict(self.feature_params)).three_d
 
     @property
     def estimator_name(self) -> str:
@@ -192,6 +246,8 @@ class RunConfig:
             "target_max_rms_px": self.target_max_rms_px,
             "loop": asdict(self.loop),
             "disturbance": self.disturbance.to_dict(),
+            "perception": self.perception,
+            "depth_sensor": self.depth_sensor.to_dict(),
             "world": self.world.to_dict(),
         }
 
@@ -217,6 +273,7 @@ class RunConfig:
             )
         kw["loop"] = LoopConfig(**loop)
         kw["disturbance"] = Scenario.from_dict(dict(kw.pop("disturbance", {}) or {}))
+        kw["depth_sensor"] = DepthSensorConfig.from_dict(dict(kw.pop("depth_sensor", {}) or {}))
         try:
             return cls(**kw)
         except TypeError as exc:

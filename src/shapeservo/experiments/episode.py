@@ -25,6 +25,8 @@ from shapeservo.control import make_controller
 from shapeservo.errors import ShapeServoError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.features import make_features
+from shapeservo.features.reduce import reduce_to_range
+from shapeservo.features.two_view import TwoViewFeatures
 from shapeservo.geometry import world_to_camera
 from shapeservo.loop import (
     DepthPerception,
@@ -35,8 +37,20 @@ from shapeservo.loop import (
     initial_jacobian,
     run_episode,
 )
+from shapeservo.sim.depth_sensor import DepthSensor
+from shapeservo.stereo import PerfectStereoPerception, StereoPerception
 
 __all__ = ["run_configured"]
+
+
+def _other_camera(world: Any, cam: int | str) -> int:
+    """The index of the first camera of ``world`` (a WorldConfig) other than ``cam``."""
+    names = [c.name for c in world.cameras]
+    first = cam if isinstance(cam, int) else names.index(cam)
+    others = [i for i in range(len(names)) if i != first]
+    if not others:
+        raise ShapeServoError("two-view perception needs a world with two cameras")
+    return others[0]
 
 
 def run_configured(
@@ -94,7 +108,93 @@ def run_configured(
                 if twin is not world:
                     twin.close()
         fmap = make_features(config.features, **dict(config.feature_params))
+        kind = config.perception_kind
+        cam = config.loop.camera
+        cams = (cam, _other_camera(episode_cfg, cam)) if kind == "stereo" else (cam,)
+        if kind == "stereo":  # each view's 2-D features (a 3-D map: its image analogue)
+            fmap = TwoViewFeatures(make_features("bezier3") if fmap.three_d else fmap)
         lo, hi = world.velocity_limits()
+        n = config.loop.n_points
+        three_d = fmap.three_d
+        perfect = config.loop.perfect_perception
+
+        def perceiver_for(role: int = 0) -> Any:
+            """A fresh perceiver; ``role`` seeds the depth sensor (0 episode, 1 target)."""
+            hint = np.asarray(target.centreline_px)[0]
+            if kind == "stereo":
+                if perfect:
+                    return PerfectStereoPerception(cams, n)
+                px_b, _ = project(
+                    np.asarray(target.centreline_3d),
+                    world.camera_intrinsics(cams[1]),
+                    world.camera_pose(cams[1]),
+                )
+                return StereoPerception(n, cams, (hint, px_b[0]))
+            if kind == "depth":
+                if perfect:
+                    return PerfectPerception3D(cam, n)
+                sensor = DepthSensor(
+                    config.depth_sensor, seed=[config.depth_sensor.seed, sc.seed, role]
+                )
+                return DepthPerception(
+                    n, start_hint=hint, camera=cam, radius=episode_cfg.cable.radius, sensor=sensor
+                )
+            if perfect:
+                return PerfectPerception(cam, n)
+            return ImagePerception(n, start_hint=hint)
+
+        def measured_target(w: Any) -> np.ndarray | None:
+            """The target as the 3-D perception sees it (depth: camera frame, m; two views:
+            both image centrelines, px), else None.
+
+            Perception measures the cable with small biases (the depth camera sees its near
+            surface), so the target is measured the same way, as a user records a target
+            with the sensor: a twin world is driven to the target configuration and observed,
+            averaging ``loop.explore_frames`` frames of a noisy depth sensor.
+            """
+            if not three_d:
+                return None
+            if perfect and kind == "depth":
+                return world_to_camera(target.centreline_3d, w.camera_pose(cam))
+            with CableWorld(target_cfg) as twin:
+                twin.reset()
+                for c in cams:
+                    twin.set_camera_pose(c, w.camera_pose(c))
+                twin.set_joint_positions(np.asarray(target.q))
+                per = perceiver_for(role=1)
+                k = config.loop.explore_frames if kind == "depth" and not perfect else 1
+                seen = []
+                for _ in range(k):
+                    frame = twin.render(cam) if getattr(per, "needs_frame", True) else None
+                    m = per(frame, twin)
+                    if m.centreline is None:
+                        raise ShapeServoError(f"perception could not see the target: {m.status}")
+                    seen.append(m.centreline)
+                    twin.step(np.zeros(lo.size))
+            return np.mean(seen, axis=0)
+
+        J0 = None
+        explore_s = 0.0
+        if sc.cable_changed or any(sc.post_drift) or fmap.dim > lo.size:
+            # the initial Jacobian comes from the undisturbed (nominal, still) scene, so the
+            # drift starts with the servoing; more features than joints are projected on
+            # the range of this Jacobian (shapeservo.features.reduce)
+            explore_cfg = replace(nominal, occluders=episode_cfg.occluders)
+            if not (sc.cable_changed or any(sc.post_drift)):
+                explore_cfg = episode_cfg
+            with CableWorld(explore_cfg) as nominal_world:
+                nominal_world.reset(seed=reset_seed)
+                J0 = initial_jacobian(
+                    nominal_world,
+                    perceiver_for(),
+                    fmap,
+                    lo,
+                    hi,
+                    config.loop,
+                    episode_cfg.dt,
+                )
+                explore_s = nominal_world.time
+            fmap, J0 = reduce_to_range(fmap, J0, lo.size)
         ctl = make_controller(
             config.controller,
             n_features=fmap.dim,
@@ -106,60 +206,6 @@ def run_configured(
             controller_params=config.resolved_controller_params,
             estimator_params=config.resolved_estimator_params,
         )
-        n = config.loop.n_points
-
-        three_d = fmap.space_dim == 3
-        cam = config.loop.camera
-
-        def perceiver_for() -> Any:
-            hint = np.asarray(target.centreline_px)[0]
-            if three_d:
-                if config.loop.perfect_perception:
-                    return PerfectPerception3D(cam, n)
-                return DepthPerception(
-                    n, start_hint=hint, camera=cam, radius=episode_cfg.cable.radius
-                )
-            if config.loop.perfect_perception:
-                return PerfectPerception(cam, n)
-            return ImagePerception(n, start_hint=hint)
-
-        def measured_target(w: Any) -> np.ndarray | None:
-            """The target as the 3-D perception sees it (camera frame, m), else None.
-
-            Depth perception measures the near surface of the cable with a small bias, so
-            its target is measured the same way, as a user records a target with the
-            sensor: a twin world is driven to the target configuration and observed.
-            """
-            if not three_d:
-                return None
-            T = w.camera_pose(cam)
-            if config.loop.perfect_perception:
-                return world_to_camera(target.centreline_3d, T)
-            with CableWorld(target_cfg) as twin:
-                twin.reset()
-                twin.set_camera_pose(cam, T)
-                twin.set_joint_positions(np.asarray(target.q))
-                m = perceiver_for()(twin.render(cam), twin)
-            if m.centreline is None:
-                raise ShapeServoError(f"depth perception could not see the target: {m.status}")
-            return m.centreline
-
-        J0 = None
-        if sc.cable_changed or any(sc.post_drift):
-            # the initial Jacobian comes from the undisturbed (nominal, still) scene, so the
-            # drift starts with the servoing
-            explore_cfg = replace(nominal, occluders=episode_cfg.occluders)
-            with CableWorld(explore_cfg) as nominal_world:
-                nominal_world.reset(seed=reset_seed)
-                J0 = initial_jacobian(
-                    nominal_world,
-                    perceiver_for(),
-                    fmap,
-                    ctl.u_min,
-                    ctl.u_max,
-                    config.loop,
-                    episode_cfg.dt,
-                )
         events = []
         if sc.camera_move_time is not None:
             target_3d = np.asarray(target.centreline_3d)
@@ -187,6 +233,9 @@ def run_configured(
         )
     finally:
         world.close()
+    if explore_s:
+        ep.summary["explore_s"] = explore_s
+    ep.summary["perception"] = kind
     ep.summary["target_seed"] = config.seed
     ep.summary["target_rms_px_from_start"] = float(target.meta.get("rms_px_from_start", np.nan))
     ep.summary["disturbance"] = sc.to_dict() if sc.active else None

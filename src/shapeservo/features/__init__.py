@@ -2,7 +2,8 @@
 
 Every map resamples the centreline by arc length first, so its output does not depend on how
 the points were spaced. ``dim`` is the number of features ``p``; the paper's controller needs
-``p <= q = 6`` (``J J^+ = I``), so the maps marked *reduced* are the ones to servo with.
+``p <= q = 6`` (``J J^+ = I``): the maps marked *reduced* have ``p = 6``; a run with a larger
+map projects it on the ``q`` directions the arm moves it (:mod:`shapeservo.features.reduce`).
 
 ===================  ======  ================================================================
 name                 p       features
@@ -11,8 +12,11 @@ name                 p       features
 ``bezier3``          6       *reduced*: the first three control points of the least-squares
                              cubic Bezier fit (2-D; the fourth is the far end)
 ``fourier1``         6       *reduced*: mean and first harmonic of x(t), y(t) (t = arc length)
-``points3d``         6       *reduced*, 3-D: the points at 1/3 and 2/3 of the arc length, in
-                             mm (so the default gains, tuned in px, fit)
+``points3d``         9       3-D, mm (so the default gains, tuned in px, fit): the first three
+                             control points of the least-squares cubic Bezier fit in 3-D;
+                             reduced to ``p = q`` on the range of the exploratory Jacobian
+                             (:mod:`shapeservo.features.reduce`). Two sampled points (p = 6)
+                             leave a joint direction that moves neither (cond(J) ~ 1e5)
 ``points``           2 n     all resampled points (analysis, not for the SMC)
 ``bezier``           2(d+1)  all control points of a degree-d Bezier fit
 ``fourier``          2(2k+1) Fourier descriptors up to order k
@@ -143,8 +147,9 @@ class BezierFeatures(FeatureMap):
         keep: tuple[int, ...] | None = None,
         n_samples: int = 64,
         space_dim: int = 2,
+        scale: float = 1.0,
     ) -> None:
-        super().__init__(n_samples, space_dim)
+        super().__init__(n_samples, space_dim, scale)
         if not 1 <= int(degree) <= 10:
             raise ConfigError(f"degree must be in [1, 10], got {degree}")
         self.degree = int(degree)
@@ -206,7 +211,7 @@ FEATURES: dict[str, Any] = {
     "points3": lambda **kw: PointFeatures((0.25, 0.5, 0.75), **kw),
     "bezier3": lambda **kw: BezierFeatures(3, keep=(0, 1, 2), **kw),
     "fourier1": lambda **kw: FourierFeatures(1, **kw),
-    "points3d": lambda **kw: PointFeatures((1 / 3, 2 / 3), space_dim=3, scale=1000.0, **kw),
+    "points3d": lambda **kw: BezierFeatures(3, keep=(0, 1, 2), space_dim=3, scale=1000.0, **kw),
     "points": _points_all,
     "bezier": lambda **kw: BezierFeatures(int(kw.pop("degree", 3)), **kw),
     "fourier": lambda **kw: FourierFeatures(int(kw.pop("order", 2)), **kw),
