@@ -36,3 +36,19 @@ def test_bad_config_is_a_clean_error(tmp_path: Path, capsys: pytest.CaptureFixtu
 def test_unknown_subcommand_exits() -> None:
     with pytest.raises(SystemExit):
         main(["fly"])
+
+
+def test_px_mm_figure_draws_episodes(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import pandas as pd
+
+    from shapeservo.report.figures import px_mm_figure
+
+    t = [0.0, 0.1, 0.2]
+    logs = {
+        "one camera": pd.DataFrame(
+            {"t": t, "rms_px_true": [40, 5, 1], "rms_mm_true": [60, 30, 29]}
+        ),
+        "depth": pd.DataFrame({"t": t, "rms_px_true": [40, 8, 2], "rms_mm_true": [60, 9, 2]}),
+    }
+    out = px_mm_figure(logs, tmp_path / "f.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

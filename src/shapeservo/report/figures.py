@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -13,7 +15,7 @@ import numpy as np
 from shapeservo.io import atomic_write_bytes, figure_bytes
 from shapeservo.saturation import ErfSaturation, HardClip, TanhSaturation
 
-__all__ = ["saturation_figure"]
+__all__ = ["px_mm_figure", "saturation_figure"]
 
 
 def saturation_figure(out: Path, u_max: float = 5.0, u_min: float = -6.0) -> Path:
@@ -56,5 +58,51 @@ def saturation_figure(out: Path, u_max: float = 5.0, u_min: float = -6.0) -> Pat
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     data = figure_bytes(fig, out.suffix.lstrip(".") or "png", dpi=120)
+    plt.close(fig)
+    return atomic_write_bytes(out, data)
+
+
+def px_mm_figure(
+    logs: Mapping[str, Any], out: Path, converge_px: float = 2.0, converge_mm: float = 5.0
+) -> Path:
+    """Image error against 3-D error over episodes: what a match in pixels means in 3-D.
+
+    Parameters
+    ----------
+    logs : mapping label -> step log
+        :attr:`shapeservo.loop.Episode.log` tables (``t``, ``rms_px_true``, ``rms_mm_true``),
+        e.g. one camera, two cameras and depth on the same target.
+    out : Path
+        Image file to write.
+    converge_px, converge_mm : float
+        The 2-D and 3-D success thresholds, drawn as dashed lines.
+    """
+    out = Path(out)
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.6))
+    for k, (label, log) in enumerate(logs.items()):
+        px = np.asarray(log["rms_px_true"], dtype=float)
+        mm = np.asarray(log["rms_mm_true"], dtype=float)
+        t = np.asarray(log["t"], dtype=float)
+        c = f"C{k}"
+        ax.plot(px, mm, color=c, lw=1.3, label=label)
+        ax.plot(px[:1], mm[:1], "o", color=c, ms=5)
+        ax.plot(px[-1:], mm[-1:], "s", color=c, ms=7)
+        ax2.semilogy(t, px, color=c, lw=1.3, label=f"{label}: px")
+        ax2.semilogy(t, mm, color=c, lw=1.3, ls="--", label=f"{label}: mm")
+    for a in (ax, ax2):
+        a.axhline(converge_mm, color="0.3", ls=":", lw=1)
+        a.grid(alpha=0.3, which="both")
+    ax.axvline(converge_px, color="0.3", ls=":", lw=1)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("image RMS error, main camera [px]")
+    ax.set_ylabel("3-D RMS error, whole centreline [mm]")
+    ax.set_title("over an episode (o start, square end); dotted: 2 px, 5 mm", fontsize=9)
+    ax.legend(fontsize=8)
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("RMS error [px solid, mm dashed]")
+    ax2.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    data = figure_bytes(fig, dpi=110)
     plt.close(fig)
     return atomic_write_bytes(out, data)
