@@ -111,8 +111,8 @@ def run_configured(
         kind = config.perception_kind
         cam = config.loop.camera
         cams = (cam, _other_camera(episode_cfg, cam)) if kind == "stereo" else (cam,)
-        if kind == "stereo":  # each view's 2-D features (a 3-D map: its image analogue)
-            fmap = TwoViewFeatures(make_features("bezier3") if fmap.three_d else fmap)
+        if kind == "stereo":  # each view's 2-D features; for points3d fourier1 (docs)
+            fmap = TwoViewFeatures(make_features("fourier1") if fmap.three_d else fmap)
         lo, hi = world.velocity_limits()
         n = config.loop.n_points
         three_d = fmap.three_d
