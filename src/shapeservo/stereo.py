@@ -3,9 +3,9 @@
 :class:`StereoPerception` tracks the cable's ordered centreline in two colour views and
 returns them side by side (an (N, 4) measurement, px); the features are each view's own
 2-D features (:class:`~shapeservo.features.two_view.TwoViewFeatures`; ``fourier1`` for
-``--features points3d``), reduced to ``p = q`` on the range of the exploratory Jacobian. Neither perception nor the controller uses
-intrinsics, poses, a fundamental matrix or point correspondences: the two cameras only
-have to see the cable.
+``--features points3d``), reduced to ``p = q`` on the range of the exploratory Jacobian.
+Neither perception nor the controller uses intrinsics, poses, a fundamental matrix or point
+correspondences: the two cameras only have to see the cable.
 
 :data:`SIDE_CAMERA` is the simulator's default second camera, looking at the cable from the
 side, about 80 degrees from the main camera's viewing direction, so that what the main

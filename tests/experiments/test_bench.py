@@ -287,3 +287,15 @@ def test_episode_metrics_honour_the_hold_and_judge_3d_runs_in_mm() -> None:
     assert m3["success_metric"] == "mm" and m3["initial_rms_mm"] == pytest.approx(60.0)
     with pytest.raises(ValueError, match="metric"):
         episode_metrics(log3, 40.0, 0.1, 0.5, metric="cm")
+
+
+def test_summary_counts_within_mm_with_a_proportion_interval() -> None:
+    recs = [
+        {"controller": "smc", "error": None, "success": s, "success_mm": m, "final_rms_mm": mm}
+        for s, m, mm in [(True, True, 2.0), (True, False, 30.0), (False, False, 40.0)]
+    ]
+    row = summarise(recs, ["smc"])[0]
+    assert row["success_rate"] == pytest.approx(2 / 3)
+    assert row["success_mm_rate"] == pytest.approx(1 / 3)
+    assert 0.0 <= row["success_mm_ci_low"] <= 1 / 3 <= row["success_mm_ci_high"] <= 1.0
+    assert row["final_rms_mm_median"] == pytest.approx(30.0)

@@ -864,13 +864,16 @@ def _write_summary(
     }
     pd_rows = pd.DataFrame(rows)
     atomic_write_text(out / "summary.csv", pd_rows.to_csv(index=False))
+    kind = {"image": "one camera", "depth": "depth", "stereo": "two views"}[
+        config.run.perception_kind
+    ]
     head = (
         f"# Benchmark summary{' (partial)' if partial else ''}\n\n"
         f"{len(records)} of {summary['n_expected']} episodes, {summary['n_errors']} error(s); "
         f"success = RMS error <= {loop.converge_px} px (2-D runs) or <= {loop.converge_mm} mm "
         f"in 3-D (3-D runs), held for the last {loop.hold_s} s of a {loop.duration} s budget; "
         f"'within mm' = <= {loop.converge_mm} mm held, for every run; "
-        f"{'perfect' if loop.perfect_perception else 'image'} perception.\n\n"
+        f"{'perfect' if loop.perfect_perception else 'image'} perception ({kind}).\n\n"
     )
     foot = ""
     if ratio is not None:

@@ -223,7 +223,7 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
         k = sum(1 for r in ran if r.get("success"))
         lo, hi = wilson_interval(k, n)
         k_mm = sum(1 for r in ran if r.get("success_mm"))
-        mm_lo, mm_hi_ci = wilson_interval(k_mm, n)
+        smm_lo, smm_hi = wilson_interval(k_mm, n)
         px = _vals(ran, "final_rms_px")
         mm = _vals(ran, "final_rms_mm")
         px_lo, px_hi = t_interval(px)
@@ -247,8 +247,8 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
                 "final_rms_mm_ci_high": mm_hi,
                 "final_rms_mm_median": _median(mm),
                 "success_mm_rate": k_mm / n if n else None,
-                "success_mm_ci_low": mm_lo,
-                "success_mm_ci_high": mm_hi_ci,
+                "success_mm_ci_low": smm_lo,
+                "success_mm_ci_high": smm_hi,
                 "time_to_converge_s_median": _median(_vals(ran, "time_to_converge_s")),
                 "overshoot_px_mean": _mean(_vals(ran, "overshoot_px")),
                 "saturated_fraction_mean": _mean(_vals(ran, "saturated_fraction")),
