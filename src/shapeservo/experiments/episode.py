@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from shapeservo.control import make_controller
-from shapeservo.errors import ShapeServoError
+from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.features import make_features
 from shapeservo.features.reduce import reduce_to_range
@@ -113,6 +113,11 @@ def run_configured(
         cams = (cam, _other_camera(episode_cfg, cam)) if kind == "stereo" else (cam,)
         if kind == "stereo":  # each view's 2-D features; for points3d fourier1 (docs)
             fmap = TwoViewFeatures(make_features("fourier1") if fmap.three_d else fmap)
+        if kind == "depth" and sc.measurement.noise_px > 0:
+            raise ConfigError(
+                f"noise_px = {sc.measurement.noise_px} is image noise in px and would be added "
+                "to 3-D points in m; depth noise is the [depth_sensor] model's noise_at_1m"
+            )
         lo, hi = world.velocity_limits()
         n = config.loop.n_points
         three_d = fmap.three_d
