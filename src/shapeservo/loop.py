@@ -143,9 +143,10 @@ class Measurement:
 
     Attributes
     ----------
-    centreline : ndarray (N, 2) or (N, 3), or None
+    centreline : ndarray (N, 2), (N, 3) or (N, 4), or None
         Ordered centreline, gripper end first: px for 2-D perception, m in the camera frame
-        for 3-D perception; ``None`` when unusable.
+        for depth perception, two views' px side by side for two-view perception
+        (:mod:`shapeservo.stereo`); ``None`` when unusable.
     status : str
         ``"ok"`` or the reason it is unusable.
     confidence : float
@@ -731,7 +732,7 @@ def _truth_or_seen(log: pd.DataFrame, truth: str, seen: str) -> pd.Series:
     return log[truth] if log[truth].notna().any() else log[seen]
 
 
-def describe_3d(summary: dict[str, Any], converge_px: float, converge_mm: float) -> str:
+def _describe_3d(summary: dict[str, Any], converge_px: float, converge_mm: float) -> str:
     """In words: what the run's final error means for the cable's shape in 3-D."""
     px, mm = summary["final_rms_px"], summary["final_rms_mm"]
     mm_txt = f"{mm:.1f} mm" if math.isfinite(mm) else "an unknown distance"
@@ -804,5 +805,5 @@ def _summarise(
         },
         "lyapunov_bound_holds": None if lyap is None else bool(lyap.holds),
     }
-    summary["in_3d"] = describe_3d(summary, cfg.converge_px, cfg.converge_mm)
+    summary["in_3d"] = _describe_3d(summary, cfg.converge_px, cfg.converge_mm)
     return summary
