@@ -58,6 +58,7 @@ perfect_perception = true
         ("[loop]\nduration = -3", "loop.duration must be finite and > 0"),
         ("[world]\nu_min = [0.1, -0.1, -0.1, -0.1, -0.1, -0.1]", "u_min"),
         ('seed = "x"', "seed must be an integer"),
+        ("seed = -1", "seed must be an integer >= 0, got -1"),
         ("seed = [", "invalid TOML"),
     ],
 )

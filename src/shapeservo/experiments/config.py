@@ -149,8 +149,8 @@ class RunConfig:
             raise ConfigError(
                 f"unknown feature map {self.features!r}; expected one of {sorted(FEATURES)}"
             )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
         check_positive(self.target_min_rms_px, "target_min_rms_px", allow_zero=True)
         check_positive(self.target_max_rms_px, "target_max_rms_px")
         if self.target_max_rms_px <= self.target_min_rms_px:
