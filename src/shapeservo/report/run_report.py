@@ -172,7 +172,7 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
             a1.axhline(cap, color=line.get_color(), ls=":", lw=1, label=f"{key} cap = {cap:g}")
         names.append(_at_cap(key, log[key], cap))
     a1.set_xlabel("t [s]")
-    a1.set_ylabel("adaptive gain eta_hat (1)")
+    a1.set_ylabel("adaptive gain eta_hat (feature units / s)")
     a1.set_title("adaptive gains\n" + "\n".join(names), fontsize=9)
     if names:
         a1.legend(fontsize=8, loc="lower right")
@@ -181,11 +181,11 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
     if ly is not None:
         a2.semilogy(ly.t, np.maximum(ly.V, 1e-12), label="V(t), logged")
         a2.semilogy(ly.t, np.maximum(ly.bound, 1e-12), "--", label="bound of section 6")
-        ratio = float(np.median(ly.bound / np.maximum(ly.V, 1e-300)))
+        ratio = ly.bound / np.maximum(ly.V, 1e-300)
         verdict = "V <= bound at every step" if ly.holds else "bound VIOLATED"
         a2.set_title(
-            f"Lyapunov check: {verdict}\nthe bound is loose: median bound / V = {ratio:.1f}; "
-            "a consistency check, not a rate",
+            f"Lyapunov check: {verdict}\nthe bound is loose: {ratio[-1]:.1f} x V at the end "
+            f"(median {np.median(ratio):.1f} x); a consistency check, not a rate",
             fontsize=9,
         )
         a2.set_ylabel("V (feature units^2)")
