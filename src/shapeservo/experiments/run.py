@@ -67,7 +67,7 @@ def compile_phase(config: RunConfig, say: Any = print) -> float:
     if cold:
         say(
             "compiling the numba kernels (first run only: they are cached on disk "
-            "afterwards; about 10-40 s) ..."
+            "afterwards; roughly 10-60 s) ..."
         )
     _jit.warm_up(config)
     dt = time.perf_counter() - t0
