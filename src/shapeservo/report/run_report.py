@@ -124,11 +124,17 @@ def _joints(ep: Episode, path: Path) -> Path:
         lo, hi = float(log[f"u_min_{j}"].iloc[0]), float(log[f"u_max_{j}"].iloc[0])
         ax.set_ylim(1.6 * lo, 1.6 * hi)
         ax.set_ylabel(f"joint {j + 1}\n[rad/s]")
-        if j == 0:
-            ax.legend(loc="upper right", fontsize=7, ncol=3)
     np.atleast_1d(axes)[-1].set_xlabel("t [s]")
-    fig.suptitle(f"joint velocities; saturated {100 * log.saturated.mean():.0f} % of the steps")
-    fig.tight_layout()
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", ncol=3, fontsize=9, bbox_to_anchor=(1.0, 0.985))
+    fig.suptitle(
+        f"joint velocities: saturated {100 * log.saturated.mean():.0f} % of the steps\n"
+        "(the axes end at 1.6 x the limits; v beyond them is cut off)",
+        x=0.02,
+        ha="left",
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     return _save(fig, path)
 
 
