@@ -57,6 +57,7 @@ from shapeservo.experiments.config import (
     DEFAULT_ESTIMATOR_PARAMS,
     RunConfig,
 )
+from shapeservo.experiments.explore_cache import ExploreCache
 from shapeservo.io import atomic_write_bytes, atomic_write_text, format_table, write_json
 
 __all__ = [
@@ -74,7 +75,15 @@ __all__ = [
 ]
 
 #: Controllers of the benchmark, in table order.
-BENCH_CONTROLLERS = ("smc", "smc-clip", "smc-paper", "smc-scaled", "classic", "mpc")
+BENCH_CONTROLLERS = (
+    "smc",
+    "smc-erf-joint",
+    "smc-clip",
+    "smc-paper",
+    "smc-scaled",
+    "classic",
+    "mpc",
+)
 
 #: Default controller parameters per controller: the same as ``shapeservo run``'s.
 BENCH_CONTROLLER_PARAMS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
@@ -85,6 +94,7 @@ BENCH_CONTROLLER_PARAMS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
 BENCH_ESTIMATORS: Mapping[str, str] = MappingProxyType(
     {
         "smc": "paper",
+        "smc-erf-joint": "paper",
         "smc-clip": "paper",
         "smc-paper": "paper",
         "smc-scaled": "paper",
@@ -97,6 +107,7 @@ BENCH_ESTIMATORS: Mapping[str, str] = MappingProxyType(
 TIMING_FIELDS = (
     "wall_s",
     "explore_wall_s",
+    "explore_cached",
     "step_time_us_median",
     "step_time_us_p99",
     "ms_per_step_median",
@@ -206,6 +217,10 @@ class BenchConfig:
         ``none``: records only.
     timing_steps : int
         Steps of the side-by-side SMC / MPC micro-benchmark (0 skips it).
+    explore_cache : bool
+        Explore once per target and seed and start every controller's episode from it
+        (``DIR/explore/``, see :mod:`shapeservo.experiments.explore_cache`); the episodes are
+        bit-identical to exploring in each.
     """
 
     n_targets: int = 100
@@ -218,6 +233,7 @@ class BenchConfig:
     )
     episode_logs: str = "csv"
     timing_steps: int = 2000
+    explore_cache: bool = True
 
     def __post_init__(self) -> None:
         n = self.n_targets
@@ -326,8 +342,12 @@ def _base_record(spec: Mapping[str, Any]) -> dict[str, Any]:
 #: Metric fields of a record (null in an error record).
 METRIC_FIELDS = (
     "success",
+    "success_metric",
+    "success_px",
+    "success_mm",
     "initial_rms_px",
     "final_rms_px",
+    "initial_rms_mm",
     "final_rms_mm",
     "time_to_converge_s",
     "overshoot_px",
@@ -382,6 +402,10 @@ def run_bench_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
         lines = traceback.format_exception_only(type(exc), exc)
         msg = lines[-1].strip() if lines else type(exc).__name__
         return error_record(spec, msg)
+
+
+#: One exploration cache per folder and worker process (its memory outlives an episode).
+_CACHES: dict[str, ExploreCache] = {}
 
 
 def supports_reset_seed() -> bool:
@@ -461,11 +485,22 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
                 "reset_noise > 0 needs run_configured(reset_seed=...); use reset_noise = 0"
             )
         kw["reset_seed"] = int(spec["seed"])
+    folder = spec.get("explore_cache")
+    if folder:
+        kw["explore_cache"] = _CACHES.setdefault(folder, ExploreCache(folder))
     ep, _ = run_configured(cfg, target=target, **kw)
     start_err = rms_distance(ep.start_px, ep.target_px)
     loop = cfg.loop
-    m = episode_metrics(ep.log, start_err, float(cfg.world.dt), float(loop.converge_px))
     s = ep.summary
+    m = episode_metrics(
+        ep.log,
+        start_err,
+        float(cfg.world.dt),
+        float(loop.converge_px),
+        hold_s=float(loop.hold_s),
+        converge_mm=float(loop.converge_mm),
+        metric=s.get("success_metric", "px"),
+    )
     rec = _base_record(spec)
     rec.update(m)
     rec.update(
@@ -483,6 +518,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
             "converge_px": float(loop.converge_px),
             "wall_s": time.perf_counter() - t_wall,
             "explore_wall_s": float(s["explore_wall_s"]),
+            "explore_cached": bool(s.get("explore_cached", False)),
             "ms_per_step_median": dict(s["ms_per_step_median"]),
             "pid": os.getpid(),
             "log": None,
@@ -771,6 +807,9 @@ def _run_bench(
     store = EpisodeStore(outp / "episodes.jsonl")
     existing = store.load()
     specs = make_specs(config, targets)
+    if config.explore_cache:
+        for sp in specs:
+            sp["explore_cache"] = str((outp / "explore").resolve())
     wanted = [episode_key(s) for s in specs]
 
     def done(k: EpisodeKey) -> bool:
@@ -901,7 +940,9 @@ def _write_summary(
     head = (
         f"# Benchmark summary{' (partial)' if partial else ''}\n\n"
         f"{len(records)} of {summary['n_expected']} episodes, {summary['n_errors']} error(s); "
-        f"success = final RMS error <= {loop.converge_px} px within {loop.duration} s; "
+        f"success = RMS error <= {loop.converge_px} px (2-D runs) or <= {loop.converge_mm} mm "
+        f"in 3-D (3-D runs), held for the last {loop.hold_s} s of a {loop.duration} s budget; "
+        f"'within mm' = <= {loop.converge_mm} mm held, for every run; "
         f"{'perfect' if loop.perfect_perception else 'image'} perception.\n\n"
     )
     foot = ""

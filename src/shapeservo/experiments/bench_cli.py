@@ -7,7 +7,9 @@ from typing import Any
 
 __all__ = ["add_bench_parser", "bench_command"]
 
-_CONTROLLERS = "smc,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = bench.BENCH_CONTROLLERS
+_CONTROLLERS = (
+    "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = bench.BENCH_CONTROLLERS
+)
 MAX_TARGETS = 10_000  # = bench.MAX_TARGETS
 MAX_SEEDS = 10_000  # = bench.MAX_SEEDS
 MAX_WORKERS = 1024
@@ -125,6 +127,11 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         help="steps of the SMC/MPC step-time micro-benchmark (0: skip)",
     )
     b.add_argument(
+        "--no-explore-cache",
+        action="store_true",
+        help="explore in every episode instead of once per target and seed (same results, slower)",
+    )
+    b.add_argument(
         "--retry-failed", action="store_true", help="run again episodes recorded with an error"
     )
     b.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -163,6 +170,7 @@ def bench_command(args: argparse.Namespace) -> int:
         reset_noise=args.reset_noise,
         episode_logs=args.episode_logs,
         timing_steps=args.timing_steps,
+        explore_cache=not args.no_explore_cache,
     )
     prepare_out_dir(args.out, "--out")  # before any work
     if args.executor == "ray":  # installed, and the cluster answers, before any work

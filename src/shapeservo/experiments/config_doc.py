@@ -26,6 +26,8 @@ from shapeservo.experiments.config import (
 )
 from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
+from shapeservo.perception.centreline import ExtractorConfig
+from shapeservo.perception.config import PerceptionConfig
 from shapeservo.sim.config import (
     CableConfig,
     CameraConfig,
@@ -63,14 +65,19 @@ def field_docs(cls: type) -> dict[str, tuple[str, str]]:
         for n in names:
             out[n] = (typ, text)
 
-    for ln in lines[start:]:
+    body = lines[start:]
+    for i, ln in enumerate(body):
         if ln and not ln[0].isspace():
-            m = _ENTRY.match(ln)
-            if m is None:  # the next section
+            nxt = body[i + 1].strip() if i + 1 < len(body) else ""
+            if nxt and set(nxt) == {"-"}:  # the next section
                 break
+            m = _ENTRY.match(ln)
             flush()
-            names = [n.strip() for n in m["names"].split(",")]
-            typ, desc = m["type"].strip(), []
+            if m is None:  # "a, b" without a type
+                names, typ = [n.strip() for n in ln.split(",")], ""
+            else:
+                names, typ = [n.strip() for n in m["names"].split(",")], m["type"].strip()
+            desc = []
         elif ln.strip():
             desc.append(ln.strip())
     flush()
@@ -86,6 +93,7 @@ class Section:
     defaults: dict[str, Any]
     skip: tuple[str, ...] = ()  # fields documented in a section of their own
     example_only: bool = False  # an array of tables that is empty by default
+    also: tuple[type, ...] = ()  # classes whose fields are written in this table too
 
     @property
     def title(self) -> str:
@@ -101,7 +109,7 @@ def sections() -> list[Section]:
     world = run.world.to_dict()
     top = {f.name: getattr(run, f.name) for f in dataclasses.fields(RunConfig)}
     return [
-        Section("", RunConfig, top, skip=("world", "loop", "disturbance")),
+        Section("", RunConfig, top, skip=("world", "loop", "perception", "disturbance")),
         Section("loop", LoopConfig, dataclasses.asdict(run.loop)),
         Section(
             "world",
@@ -122,6 +130,13 @@ def sections() -> list[Section]:
             CameraMoveConfig,
             dataclasses.asdict(CameraMoveConfig()),
             example_only=True,
+        ),
+        Section(
+            "perception",
+            PerceptionConfig,
+            {"lower": None, "upper": None, "background": None, **run.perception.to_dict()},
+            skip=("extractor",),
+            also=(ExtractorConfig,),
         ),
         Section("disturbance", Scenario, run.disturbance.to_dict()),
     ]
@@ -155,12 +170,13 @@ def _plain(text: str, md: bool) -> str:
 
 
 def _keys(sec: Section) -> Iterator[tuple[str, Any, str, str]]:
-    docs = field_docs(sec.cls)
-    for f in dataclasses.fields(sec.cls):
-        if f.name in sec.skip:
-            continue
-        typ, desc = docs.get(f.name, ("", ""))
-        yield f.name, sec.defaults[f.name], typ, desc
+    for cls in (sec.cls, *sec.also):
+        docs = field_docs(cls)
+        for f in dataclasses.fields(cls):
+            if f.name in sec.skip:
+                continue
+            typ, desc = docs.get(f.name, ("", ""))
+            yield f.name, sec.defaults[f.name], typ, desc
 
 
 _PARAMS_NOTE = {
@@ -206,7 +222,8 @@ def reference_markdown() -> str:
     for sec in sections():
         out += ["", f"## {sec.title}", ""]
         doc = (sec.cls.__doc__ or "").strip().splitlines()[0]
-        out += [f"{_plain(doc, md=True)} (`{sec.cls.__module__}.{sec.cls.__name__}`)"]
+        names = ", ".join(f"`{c.__module__}.{c.__name__}`" for c in (sec.cls, *sec.also))
+        out += [f"{_plain(doc, md=True)} ({names})"]
         if sec.example_only:
             out += ["", "An array of tables, empty by default; each entry takes these keys."]
         out += ["", "| key | default | meaning |", "| --- | --- | --- |"]
@@ -231,6 +248,15 @@ def reference_markdown() -> str:
     out += ["", "| estimator | default parameters |", "| --- | --- |"]
     out += [f"| `{k}` | `{_toml(dict(v))}` |" for k, v in DEFAULT_ESTIMATOR_PARAMS.items()]
     return "\n".join(out) + "\n"
+
+
+#: Example values of keys that are unset by default (written commented out in the template).
+_EXAMPLES: dict[str, Any] = {
+    "camera_move_time": 3.0,
+    "lower": [170, 110, 50],
+    "upper": [22, 255, 255],
+    "background": "empty_scene.png",
+}
 
 
 def _comment(text: str, indent: str = "") -> list[str]:
@@ -270,8 +296,9 @@ def template_toml() -> str:
                 out += _comment(_plain(desc, md=False))
             last = desc
             if value is None:
-                alt = run.estimator_name if name == "estimator" else 3.0
-                out.append(f"# {name} = {_toml(alt)}  (default: none)")
+                alt = {"estimator": run.estimator_name, **_EXAMPLES}.get(name)
+                shown = "..." if alt is None else _toml(alt)
+                out.append(f"# {name} = {shown}  (default: none)")
             else:
                 out.append(f"{pre}{name} = {_toml(value)}")
         if not sec.header:
