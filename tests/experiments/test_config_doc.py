@@ -35,7 +35,7 @@ def test_template_holds_every_key_at_its_default() -> None:
     assert cfg.to_dict() == RunConfig().to_dict()
     text = template_toml()
     for sec in sections():
-        for f in [f for c in (sec.cls, *sec.also) for f in dataclasses.fields(c)]:
+        for f in dataclasses.fields(sec.cls):
             if f.name.endswith("_params"):  # a table of its own
                 assert f"[{f.name}]" in text, f.name
             elif f.name not in sec.skip:
@@ -44,10 +44,9 @@ def test_template_holds_every_key_at_its_default() -> None:
 
 def test_every_key_is_documented() -> None:
     for sec in sections():
-        for cls in (sec.cls, *sec.also):
-            docs = field_docs(cls)
-            for f in dataclasses.fields(cls):
-                assert f.name in docs and docs[f.name][1], f"{cls.__name__}.{f.name}"
+        docs = field_docs(sec.cls)
+        for f in dataclasses.fields(sec.cls):
+            assert f.name in docs and docs[f.name][1], f"{sec.cls.__name__}.{f.name}"
 
 
 def test_field_docs_parses_numpy_sections() -> None:
@@ -61,8 +60,6 @@ def test_field_docs_parses_numpy_sections() -> None:
             in m.
         c : str
             A name.
-        d, e
-            Documented without a type.
 
         Notes
         -----
@@ -74,8 +71,6 @@ def test_field_docs_parses_numpy_sections() -> None:
         "a": ("float", "Two numbers, in m."),
         "b": ("float", "Two numbers, in m."),
         "c": ("str", "A name."),
-        "d": ("", "Documented without a type."),
-        "e": ("", "Documented without a type."),
     }
 
 

@@ -65,19 +65,14 @@ def field_docs(cls: type) -> dict[str, tuple[str, str]]:
         for n in names:
             out[n] = (typ, text)
 
-    body = lines[start:]
-    for i, ln in enumerate(body):
+    for ln in lines[start:]:
         if ln and not ln[0].isspace():
-            nxt = body[i + 1].strip() if i + 1 < len(body) else ""
-            if nxt and set(nxt) == {"-"}:  # the next section
-                break
             m = _ENTRY.match(ln)
+            if m is None:  # the next section
+                break
             flush()
-            if m is None:  # "a, b" without a type
-                names, typ = [n.strip() for n in ln.split(",")], ""
-            else:
-                names, typ = [n.strip() for n in m["names"].split(",")], m["type"].strip()
-            desc = []
+            names = [n.strip() for n in m["names"].split(",")]
+            typ, desc = m["type"].strip(), []
         elif ln.strip():
             desc.append(ln.strip())
     flush()
@@ -93,7 +88,7 @@ class Section:
     defaults: dict[str, Any]
     skip: tuple[str, ...] = ()  # fields documented in a section of their own
     example_only: bool = False  # an array of tables that is empty by default
-    also: tuple[type, ...] = ()  # classes whose fields are written in this table too
+    continues: bool = False  # more keys of the previous section's table (no new header)
 
     @property
     def title(self) -> str:
@@ -109,8 +104,20 @@ def sections() -> list[Section]:
     world = run.world.to_dict()
     top = {f.name: getattr(run, f.name) for f in dataclasses.fields(RunConfig)}
     return [
-        Section("", RunConfig, top, skip=("world", "loop", "perception", "disturbance")),
+        Section("", RunConfig, top, skip=("world", "loop", "disturbance", "perception")),
         Section("loop", LoopConfig, dataclasses.asdict(run.loop)),
+        Section(
+            "perception",
+            PerceptionConfig,
+            {f.name: getattr(run.perception, f.name) for f in dataclasses.fields(PerceptionConfig)},
+            skip=("extractor",),
+        ),
+        Section(
+            "perception",
+            ExtractorConfig,
+            dataclasses.asdict(run.perception.extractor),
+            continues=True,
+        ),
         Section(
             "world",
             WorldConfig,
@@ -130,13 +137,6 @@ def sections() -> list[Section]:
             CameraMoveConfig,
             dataclasses.asdict(CameraMoveConfig()),
             example_only=True,
-        ),
-        Section(
-            "perception",
-            PerceptionConfig,
-            {"lower": None, "upper": None, "background": None, **run.perception.to_dict()},
-            skip=("extractor",),
-            also=(ExtractorConfig,),
         ),
         Section("disturbance", Scenario, run.disturbance.to_dict()),
     ]
@@ -170,13 +170,12 @@ def _plain(text: str, md: bool) -> str:
 
 
 def _keys(sec: Section) -> Iterator[tuple[str, Any, str, str]]:
-    for cls in (sec.cls, *sec.also):
-        docs = field_docs(cls)
-        for f in dataclasses.fields(cls):
-            if f.name in sec.skip:
-                continue
-            typ, desc = docs.get(f.name, ("", ""))
-            yield f.name, sec.defaults[f.name], typ, desc
+    docs = field_docs(sec.cls)
+    for f in dataclasses.fields(sec.cls):
+        if f.name in sec.skip:
+            continue
+        typ, desc = docs.get(f.name, ("", ""))
+        yield f.name, sec.defaults[f.name], typ, desc
 
 
 _PARAMS_NOTE = {
@@ -220,10 +219,10 @@ def reference_markdown() -> str:
         "scene's tighter, asymmetric ones).",
     ]
     for sec in sections():
-        out += ["", f"## {sec.title}", ""]
+        title = f"{sec.title}, continued" if sec.continues else sec.title
+        out += ["", f"## {title}", ""]
         doc = (sec.cls.__doc__ or "").strip().splitlines()[0]
-        names = ", ".join(f"`{c.__module__}.{c.__name__}`" for c in (sec.cls, *sec.also))
-        out += [f"{_plain(doc, md=True)} ({names})"]
+        out += [f"{_plain(doc, md=True)} (`{sec.cls.__module__}.{sec.cls.__name__}`)"]
         if sec.example_only:
             out += ["", "An array of tables, empty by default; each entry takes these keys."]
         out += ["", "| key | default | meaning |", "| --- | --- | --- |"]
@@ -250,11 +249,10 @@ def reference_markdown() -> str:
     return "\n".join(out) + "\n"
 
 
-#: Example values of keys that are unset by default (written commented out in the template).
+#: Example values for keys whose default is "none" (commented out in the template).
 _EXAMPLES: dict[str, Any] = {
-    "camera_move_time": 3.0,
-    "lower": [170, 110, 50],
-    "upper": [22, 255, 255],
+    "lower": [0, 120, 80],
+    "upper": [12, 255, 255],
     "background": "empty_scene.png",
 }
 
@@ -277,7 +275,10 @@ def template_toml() -> str:
     run = RunConfig()
     for sec in sections():
         out.append("")
-        if sec.header:
+        if sec.continues:
+            out += _comment((sec.cls.__doc__ or "").strip().splitlines()[0])
+            pre = ""
+        elif sec.header:
             head = f"[{sec.header}]"
             doc = (sec.cls.__doc__ or "").strip().splitlines()[0]
             pre = "# " if sec.example_only else ""
@@ -296,9 +297,8 @@ def template_toml() -> str:
                 out += _comment(_plain(desc, md=False))
             last = desc
             if value is None:
-                alt = {"estimator": run.estimator_name, **_EXAMPLES}.get(name)
-                shown = "..." if alt is None else _toml(alt)
-                out.append(f"# {name} = {shown}  (default: none)")
+                alt = _EXAMPLES.get(name, 3.0) if name != "estimator" else run.estimator_name
+                out.append(f"# {name} = {_toml(alt)}  (default: none)")
             else:
                 out.append(f"{pre}{name} = {_toml(value)}")
         if not sec.header:
