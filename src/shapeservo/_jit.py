@@ -77,14 +77,17 @@ def warm_up_controller(name: str, make: Any, p: int, q: int, dt: float) -> None:
     _WARM.add(key)
 
 
-def warm_up_perception(width: int = 640, height: int = 480, n_points: int = 32) -> None:
-    """Run the image perception of the loop on a drawn frame (an orange-red cable on grey),
-    once per process, so that the perception kernels are compiled (or loaded)."""
+def warm_up_perception(
+    width: int = 640, height: int = 480, n_points: int = 32, perception: Any = None
+) -> None:
+    """Run the image perception of the loop (with the ``[perception]`` settings
+    ``perception``) on a drawn frame, an orange-red cable on grey, once per process, so that
+    the perception kernels are compiled (or loaded). What it finds does not matter."""
     import cv2
 
     from shapeservo.loop import ImagePerception
 
-    key = ("perception", width, height, n_points)
+    key = ("perception", width, height, n_points, repr(perception))
     if key in _WARM:
         return
     frame = np.full((height, width, 3), 110, dtype=np.uint8)
@@ -93,7 +96,7 @@ def warm_up_perception(width: int = 640, height: int = 480, n_points: int = 32) 
     y = height * (0.3 + 0.35 * t + 0.1 * np.sin(3.0 * t))
     pts = np.round(np.stack([x, y], axis=1)).astype(np.int32).reshape(-1, 1, 2)
     cv2.polylines(frame, [pts], False, (242, 89, 25), max(3, height // 40), cv2.LINE_AA)
-    perceive = ImagePerception(n_points, start_hint=np.array([x[0], y[0]]))
+    perceive = ImagePerception(n_points, start_hint=np.array([x[0], y[0]]), perception=perception)
     for _ in range(2):
         perceive(frame, None)
     _WARM.add(key)
@@ -130,4 +133,6 @@ def warm_up(config: Any, image_perception: bool | None = None) -> None:
     if image_perception:
         cams = {i: c for i, c in enumerate(w.cameras)} | {c.name: c for c in w.cameras}
         cam = cams.get(config.loop.camera, w.cameras[0])
-        warm_up_perception(cam.width, cam.height, config.loop.n_points)
+        warm_up_perception(
+            cam.width, cam.height, config.loop.n_points, getattr(config, "perception", None)
+        )

@@ -125,11 +125,17 @@ def _joints(ep: Episode, path: Path) -> Path:
         lo, hi = float(log[f"u_min_{j}"].iloc[0]), float(log[f"u_max_{j}"].iloc[0])
         ax.set_ylim(1.6 * lo, 1.6 * hi)
         ax.set_ylabel(f"joint {j + 1}\n[rad/s]")
-        if j == 0:
-            ax.legend(loc="upper right", fontsize=7, ncol=3)
     np.atleast_1d(axes)[-1].set_xlabel("t [s]")
-    fig.suptitle(f"joint velocities; saturated {100 * log.saturated.mean():.0f} % of the steps")
-    fig.tight_layout()
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", ncol=3, fontsize=9, bbox_to_anchor=(1.0, 0.985))
+    fig.suptitle(
+        f"joint velocities: saturated {100 * log.saturated.mean():.0f} % of the steps\n"
+        "(the axes end at 1.6 x the limits; v beyond them is cut off)",
+        x=0.02,
+        ha="left",
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     return _save(fig, path)
 
 
@@ -181,7 +187,7 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
             a1.axhline(cap, color=line.get_color(), ls=":", lw=1, label=f"{key} cap = {cap:g}")
         names.append(_at_cap(key, log[key], cap))
     a1.set_xlabel("t [s]")
-    a1.set_ylabel("adaptive gain eta_hat (1)")
+    a1.set_ylabel("adaptive gain eta_hat (feature units / s)")
     a1.set_title("adaptive gains\n" + "\n".join(names), fontsize=9)
     if names:
         a1.legend(fontsize=8, loc="lower right")
@@ -190,11 +196,11 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
     if ly is not None:
         a2.semilogy(ly.t, np.maximum(ly.V, 1e-12), label="V(t), logged")
         a2.semilogy(ly.t, np.maximum(ly.bound, 1e-12), "--", label="bound of section 6")
-        ratio = float(np.median(ly.bound / np.maximum(ly.V, 1e-300)))
+        ratio = ly.bound / np.maximum(ly.V, 1e-300)
         verdict = "V <= bound at every step" if ly.holds else "bound VIOLATED"
         a2.set_title(
-            f"Lyapunov check: {verdict}\nthe bound is loose: median bound / V = {ratio:.1f}; "
-            "a consistency check, not a rate",
+            f"Lyapunov check: {verdict}\nthe bound is loose: {ratio[-1]:.1f} x V at the end "
+            f"(median {np.median(ratio):.1f} x); a consistency check, not a rate",
             fontsize=9,
         )
         a2.set_ylabel("V (feature units^2)")
