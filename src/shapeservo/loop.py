@@ -607,6 +607,9 @@ def run_episode(
             k2=getattr(est, "k2", None) if has2 else None,
             gamma2=getattr(est, "gamma2", None) if has2 else None,
             eps2=getattr(est, "eps2", None) if has2 else None,
+            # the design bounds: the largest disturbances the adaptive gains can reach
+            eta1_bound=c.eta1_max,
+            eta2_bound=getattr(est, "eta2_max", None) if has2 else None,
         )
 
     alpha = 1.0 - math.exp(-dt / cfg.feature_tau) if cfg.feature_tau > 0 else 1.0
@@ -866,4 +869,7 @@ def _summarise(
             for k in ("ms_render", "ms_perceive", "ms_features", "ms_control", "ms_physics")
         },
         "lyapunov_bound_holds": None if lyap is None else bool(lyap.holds),
+        "lyapunov_parts": None if lyap is None else lyap.parts,
+        "lyapunov_rate": None if lyap is None else lyap.a,
+        "lyapunov_d1_max": None if lyap is None else lyap.d1_max,
     }

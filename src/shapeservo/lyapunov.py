@@ -8,10 +8,24 @@ With ``V = 1/2 ||sigma1||^2 + 1/2 ||sigma2||^2 + 1/2 (eta1_hat - eta1)^2 + 1/2 (
     a = min(2 k1, 2 k2, gamma1, gamma2)       (= min(2, gamma1, gamma2) for unit gains)
     b = gamma1 eta1^2 / 2 + gamma2 eta2^2 / 2 + delta (eta1 eps1 + eta2 eps2),  delta = W(1/e)
 
-The bound is loose; it is a consistency check on logged runs, not a performance claim. On a
-logged run ``eta_i`` is measured as ``sup ||d_i||`` with ``d_i`` recovered from the logged
-sliding variables by finite differences. Without the paper's Jacobian law (no ``sigma2``),
-the second terms are dropped.
+The bound is loose; it is a consistency check on logged runs, not a performance claim.
+
+Which ``eta_i`` and which parts (what the run summaries report):
+
+- ``eta_i`` is the *design* bound when one is given (``eta1_bound``: the run summaries use
+  the adaptive gain's cap ``eta1_max``, the largest disturbance the controller is built to
+  reject). Then the check can fail: it does when the disturbance the run met (recovered
+  from the logged sliding variables by finite differences, ``d_k = (sigma_{k+1} -
+  sigma_k)/dt + k sigma_k - Theta_k``) exceeds the design for long enough to push ``V``
+  over the bound -- the proof's assumption did not hold on that run. Without a design bound
+  ``eta_i = sup ||d_i||`` over the run (the old behaviour): then ``b`` grows with the
+  measured disturbance and the bound can hardly fail (kept for comparison).
+- A part whose rate is 0 (the Jacobian law with ``k2 = 0``, the tuned default: the proof's
+  ``sigma2' = -k2 sigma2 + ...`` has no decay then) would make ``a = 0`` and the bound only
+  grow; such a part is left out of ``V`` and ``a`` (``parts`` says which were checked), so
+  the check stays meaningful with ``k2 = 0``: it is the controller's part ``V1 =
+  1/2 ||sigma1||^2 + 1/2 (eta1_hat - eta1)^2`` with ``a = min(2 k1, gamma1)``.
+- Without the paper's Jacobian law (no ``sigma2``) the second terms are dropped.
 """
 
 from __future__ import annotations
@@ -45,6 +59,12 @@ class LyapunovCheck:
         Measured disturbance bounds ``sup ||d_i||``.
     margin : float
         ``min(bound - V)``.
+    a : float
+        The rate used (1/s).
+    parts : str
+        ``"sigma1"`` or ``"sigma1+sigma2"``: the parts of ``V`` checked.
+    d1_max : float
+        ``sup ||d1||`` measured on the run (equals ``eta1`` without a design bound).
     """
 
     t: NDArray[np.float64]
@@ -54,6 +74,9 @@ class LyapunovCheck:
     eta1: float
     eta2: float
     margin: float
+    a: float = float("nan")
+    parts: str = "sigma1"
+    d1_max: float = float("nan")
 
 
 class LyapunovMonitor:
@@ -67,6 +90,8 @@ class LyapunovMonitor:
         Controller gains (see :class:`~shapeservo.control.SMCConfig`).
     k2, gamma2, eps2 : float, optional
         Jacobian-law gains; omit when the estimator has no sliding variable.
+    eta1_bound, eta2_bound : float, optional
+        Design bounds on the disturbances (see the module doc); ``None``: measured.
     """
 
     def __init__(
@@ -79,8 +104,16 @@ class LyapunovMonitor:
         k2: float | None = None,
         gamma2: float | None = None,
         eps2: float | None = None,
+        eta1_bound: float | None = None,
+        eta2_bound: float | None = None,
     ) -> None:
         self.dt = check_positive(dt, "dt")
+        self.eta1_bound = (
+            None if eta1_bound is None else check_positive(eta1_bound, "eta1_bound", True)
+        )
+        self.eta2_bound = (
+            None if eta2_bound is None else check_positive(eta2_bound, "eta2_bound", True)
+        )
         self.k1, self.gamma1, self.eps1 = k1, gamma1, eps1
         self.has2 = k2 is not None and gamma2 is not None and eps2 is not None
         self.k2, self.gamma2, self.eps2 = k2, gamma2, eps2
@@ -125,19 +158,25 @@ class LyapunovMonitor:
         e1 = np.array(self._eta1)
         n = len(s1)
         t = np.arange(n) * self.dt
-        eta1 = self._disturbance(s1, e1, self.k1, self.eps1, self.dt)
+        d1 = self._disturbance(s1, e1, self.k1, self.eps1, self.dt)
+        eta1 = d1 if self.eta1_bound is None else self.eta1_bound
         V = 0.5 * np.sum(s1 * s1, axis=1) + 0.5 * (e1 - eta1) ** 2
         a = min(2.0 * self.k1, self.gamma1)
         b = 0.5 * self.gamma1 * eta1**2 + LEMMA1_DELTA * eta1 * self.eps1
         eta2 = 0.0
+        parts = "sigma1"
         if self.has2:
             assert self.k2 is not None and self.gamma2 is not None and self.eps2 is not None
-            s2 = np.array(self._sigma2)
-            e2 = np.array(self._eta2)
-            eta2 = self._disturbance(s2, e2, self.k2, self.eps2, self.dt)
-            V = V + 0.5 * np.sum(s2 * s2, axis=1) + 0.5 * (e2 - eta2) ** 2
-            a = min(a, 2.0 * self.k2, self.gamma2)
-            b += 0.5 * self.gamma2 * eta2**2 + LEMMA1_DELTA * eta2 * self.eps2
+            a2 = min(2.0 * self.k2, self.gamma2)
+            if a2 > 0.0 or a <= 0.0:
+                s2 = np.array(self._sigma2)
+                e2 = np.array(self._eta2)
+                d2 = self._disturbance(s2, e2, self.k2, self.eps2, self.dt)
+                eta2 = d2 if self.eta2_bound is None else self.eta2_bound
+                V = V + 0.5 * np.sum(s2 * s2, axis=1) + 0.5 * (e2 - eta2) ** 2
+                a = min(a, a2)
+                b += 0.5 * self.gamma2 * eta2**2 + LEMMA1_DELTA * eta2 * self.eps2
+                parts = "sigma1+sigma2"
         if a > 0:
             decay = np.exp(-a * t)
             bound = V[0] * decay + (b / a) * (1.0 - decay)
@@ -146,5 +185,14 @@ class LyapunovMonitor:
         slack = bound - V
         holds = bool(np.all(slack >= -1e-9 * np.maximum(1.0, np.abs(bound))))
         return LyapunovCheck(
-            t=t, V=V, bound=bound, holds=holds, eta1=eta1, eta2=eta2, margin=float(slack.min())
+            t=t,
+            V=V,
+            bound=bound,
+            holds=holds,
+            eta1=eta1,
+            eta2=eta2,
+            margin=float(slack.min()),
+            a=float(a),
+            parts=parts,
+            d1_max=d1,
         )

@@ -20,7 +20,8 @@ def exciting_run(name: str, n: int = 600, seed: int = 0, **params: float) -> flo
     """Relative error of J_hat after n steps of random exciting inputs on a linear plant."""
     J = well_conditioned(4, 6, seed=seed)
     plant = LinearPlant(J, np.zeros(4), DT)
-    est = make_estimator(name, 4, 6, dt=DT, **params)
+    # frame-to-frame pairing and no dead-zone: the inputs change every period
+    est = make_estimator(name, 4, 6, dt=DT, **{"window": 1, "deadzone": 1e-3, **params})
     est.reset(np.zeros((4, 6)))
     rng = np.random.default_rng(seed)
     s = plant.reset()
@@ -37,7 +38,7 @@ def exciting_run(name: str, n: int = 600, seed: int = 0, **params: float) -> flo
     [
         ("broyden", {"alpha": 0.5}),
         ("rls", {"forgetting": 0.99}),
-        ("kalman", {}),
+        ("kalman", {"process_var": 1e-4, "meas_var": 1e-2}),
         ("paper", {"lambda2": 12.0, "k2": 0.0, "eta2_max": 0.0}),
     ],
 )

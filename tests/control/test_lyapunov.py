@@ -45,3 +45,23 @@ def test_bound_detects_violation() -> None:
     assert len(mon) == 200
     assert chk.eta1 == 0.0
     assert not chk.holds and chk.margin < 0
+
+
+def test_zero_rate_part_is_left_out_and_design_bound_can_fail() -> None:
+    """k2 = 0 (the default law): sigma2 is not in V, a = min(2 k1, gamma1) > 0."""
+    mon = LyapunovMonitor(
+        DT, k1=1.0, gamma1=0.5, eps1=1.0, k2=0.0, gamma2=0.5, eps2=1.0, eta1_bound=1.0
+    )
+    for k in range(300):  # sigma1 driven by a disturbance of 20 units/s, far over the design
+        mon.record(np.full(2, 20.0 * (1 - np.exp(-k * DT))), 1.0, np.zeros(2), 0.0)
+    chk = mon.check()
+    assert chk.parts == "sigma1" and chk.a == 0.5
+    assert chk.eta1 == 1.0 and chk.d1_max > 19.0
+    assert not chk.holds
+    # the same run within the design: holds
+    ok = LyapunovMonitor(
+        DT, k1=1.0, gamma1=0.5, eps1=1.0, k2=0.0, gamma2=0.5, eps2=1.0, eta1_bound=1.0
+    )
+    for k in range(300):
+        ok.record(np.full(2, 0.2 * (1 - np.exp(-k * DT))), 1.0, np.zeros(2), 0.0)
+    assert ok.check().holds

@@ -111,7 +111,7 @@ def _episode(seed: int, inside: bool, name: str = "smc", T: float = 20.0) -> tup
         u_max=tuple(U_MAX),
         estimator="paper",
         controller_params={"eps1": 1.0},
-        estimator_params={"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "deadzone": 0.003},
+        estimator_params={"window": 1},  # the frame-to-frame pairing
     )
     if inside:
         ctl.set_position_limits(PositionLimits.of(Q_MIN, Q_MAX))

@@ -14,8 +14,31 @@ def test_defaults_are_the_demo_scene() -> None:
     c = RunConfig()
     assert c.world.u_max == tuple(DEFAULT_WORLD["u_max"])
     assert c.controller == "smc" and c.estimator_name == "paper"
-    assert c.resolved_estimator_params["lambda2"] > 1.0
+    # one source of defaults: the run adds nothing to the library's (tuned) defaults
+    assert c.resolved_estimator_params == {} and c.resolved_controller_params == {}
+    assert c.preset == "tuned"
     assert RunConfig(controller="classic").estimator_name == "broyden"
+
+
+def test_library_defaults_are_the_tuned_settings_and_paper_is_a_preset() -> None:
+    from shapeservo.control import make_controller
+
+    kw = {"n_features": 6, "n_joints": 6, "dt": 1 / 30, "u_min": (-0.1,) * 6, "u_max": (0.1,) * 6}
+    tuned = make_controller("smc", **kw)
+    assert tuned.config.eps1 == 1.0 and tuned.config.saturation == "erf-vector"
+    est = tuned.estimator
+    assert (est.lambda2, est.k2, est.eps2, est.window, est.deadzone) == (9.0, 0.0, 1.0, 5, 0.003)
+    assert make_controller("classic", **kw).estimator.alpha == 0.3
+    paper = make_controller("smc", preset="paper", **kw)
+    assert (paper.config.k1, paper.config.lambda1, paper.config.eps1) == (1.0, 1.0, 0.05)
+    pe = paper.estimator
+    assert (pe.lambda2, pe.k2, pe.eps2, pe.window) == (1.0, 1.0, 0.05, 1)
+    assert make_controller("classic", preset="paper", **kw).estimator.alpha == 0.3
+    with pytest.raises(ConfigError, match="unknown preset"):
+        make_controller("smc", preset="fast", **kw)
+    with pytest.raises(ConfigError, match="unknown preset"):
+        RunConfig(preset="fast")
+    assert RunConfig.from_dict({"preset": "paper"}).to_dict()["preset"] == "paper"
 
 
 def test_toml_round_trip(tmp_path: Path) -> None:
@@ -37,7 +60,7 @@ perfect_perception = true
     c = load_config(p)
     assert c.seed == 3 and c.controller == "smc-clip" and c.features == "points3"
     params = c.resolved_controller_params
-    assert params["eps1"] == 2.0 and params["eta1_max"] == 1.0
+    assert params == {"eps1": 2.0}
     assert RunConfig(controller="classic").resolved_controller_params == {}
     assert c.world.u_max == (0.1,) * 6
     assert c.loop.duration == 5.0 and c.loop.perfect_perception

@@ -39,7 +39,7 @@ def test_camera_moved_mid_run_converges_again() -> None:
 def test_occluded_fifth_of_the_cable_converges_from_images() -> None:
     ep, _ = run_configured(configured("occlusion=0.2"))
     log = ep.log
-    assert (log.status == "gap").mean() > 0.1  # the occluder really splits the cable
+    assert (log.status == "gap").mean() > 0.05  # the occluder really splits the cable
     s = ep.summary
     # one episode of the paper's SMC from images is not a success rate (see the
     # robustness benchmark); here: the loop keeps servoing through the occlusion

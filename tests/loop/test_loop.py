@@ -135,3 +135,32 @@ def test_bad_loop_config() -> None:
         LoopConfig(duration=-1.0)
     with pytest.raises(ConfigError, match="n_points"):
         LoopConfig(n_points=2)
+
+
+def test_lyapunov_check_with_production_settings_can_fail() -> None:
+    """Library defaults (k2 = 0): the check covers sigma1 with rate min(2 k1, gamma1) > 0 and
+    the design bound eta1_max; it holds on a good run and fails when a wrong J0 makes the
+    disturbance exceed the design (the run still converges: the bound is the proof's)."""
+    f = make_features("bezier3")
+    cfg = LoopConfig(duration=15.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
+    results = {}
+    for case in ("explored", "flipped"):
+        w = FakeWorld()
+        lo, hi = w.velocity_limits()
+        ctl = make_controller(
+            "smc", n_features=6, n_joints=6, dt=1 / 30, u_min=tuple(lo), u_max=tuple(hi)
+        )
+        J0 = None
+        if case == "flipped":
+            h, base = 1e-4, f(w.shape(np.zeros(6)))
+            J = np.stack([(f(w.shape(h * e)) - base) / h for e in np.eye(6)], axis=1)
+            J0 = J * np.array([1, 1, 1, 1, 1, -1])  # one column with the wrong sign
+        ep = run_episode(w, w.shape(Q_GOAL), ctl, f, cfg, J0=J0)
+        assert ep.summary["converged"]
+        assert ep.lyapunov.parts == "sigma1" and ep.lyapunov.a == pytest.approx(0.5)
+        assert ep.summary["lyapunov_rate"] == pytest.approx(0.5)
+        results[case] = ep
+    assert results["explored"].summary["lyapunov_bound_holds"] is True
+    assert results["explored"].lyapunov.d1_max < ctl.config.eta1_max
+    assert results["flipped"].summary["lyapunov_bound_holds"] is False
+    assert results["flipped"].lyapunov.d1_max > 10 * ctl.config.eta1_max

@@ -1,22 +1,26 @@
 """Shape controllers acting through an estimated deformation Jacobian.
 
 ==============  ===================================================================
-``smc``         the paper's integral SMC (erf saturation + anti-windup by default)
+``smc``         the paper's integral SMC (direction-preserving erf saturation, eq. 23
+                on the whole vector, + anti-windup by default)
 ``classic``     proportional baseline ``v = -lambda J_hat^+ e`` (hard clip)
 ==============  ===================================================================
 
-:func:`make_controller` builds the named variants used by the CLI and the benchmark.
+:func:`make_controller` builds the named variants used by the CLI and the benchmark
+(:data:`CONTROLLERS`), with the library's tuned defaults or the ``paper`` preset
+(:data:`PRESETS`).
 """
 
 from __future__ import annotations
 
 from shapeservo.control.base import ControllerConfig, ControlOutput, JacobianController
 from shapeservo.control.classic import ClassicConfig, JacobianPController
-from shapeservo.control.factory import CONTROLLERS, make_controller
+from shapeservo.control.factory import CONTROLLERS, PRESETS, make_controller
 from shapeservo.control.smc import ChatteringWarning, IntegralSMC, SMCConfig
 
 __all__ = [
     "CONTROLLERS",
+    "PRESETS",
     "ChatteringWarning",
     "ClassicConfig",
     "ControlOutput",

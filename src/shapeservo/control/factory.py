@@ -11,7 +11,39 @@ from shapeservo.control.smc import IntegralSMC, SMCConfig
 from shapeservo.errors import ConfigError
 from shapeservo.estimation import make_estimator
 
-__all__ = ["CONTROLLERS", "make_controller"]
+__all__ = ["CONTROLLERS", "PRESETS", "make_controller"]
+
+#: Parameter presets: name -> (controller parameters for the SMC variants, estimator
+#: parameters per estimator). ``tuned`` (the default) is the library's own defaults, the
+#: settings tuned on the default scene (features in px, 30 Hz); ``paper`` the paper's literal
+#: gains (k1 = lambda1 = k2 = lambda2 = 1, eps = 0.05, gamma = 0.5) with the frame-to-frame
+#: pairing and a small dead-zone (the cap eta_max = 1 keeps the discrete chattering
+#: condition; docs/paper-notes.md).
+PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
+    "tuned": ({}, {}),
+    "paper": (
+        {"k1": 1.0, "lambda1": 1.0, "eps1": 0.05, "gamma1": 0.5, "eta1_max": 1.0},
+        {
+            "paper": {
+                "lambda2": 1.0,
+                "k2": 1.0,
+                "eps2": 0.05,
+                "gamma2": 0.5,
+                "eta2_max": 1.0,
+                "deadzone": 1e-3,
+                "window": 1,
+            },
+            "paper-literal": {
+                "lambda2": 1.0,
+                "k2": 1.0,
+                "eps2": 0.05,
+                "gamma2": 0.5,
+                "eta2_max": 1.0,
+                "deadzone": 1e-3,
+            },
+        },
+    ),
+}
 
 #: name -> (description, default estimator, config overrides)
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
@@ -52,6 +84,7 @@ def make_controller(
     estimator: str | None = None,
     controller_params: Mapping[str, Any] | None = None,
     estimator_params: Mapping[str, Any] | None = None,
+    preset: str = "tuned",
 ) -> JacobianController:
     """Build controller ``name`` (see :data:`CONTROLLERS`) with its estimator.
 
@@ -70,11 +103,19 @@ def make_controller(
     estimator : str, optional
         Estimator name; the variant's default when ``None``.
     controller_params, estimator_params : mapping, optional
-        Extra keyword arguments of the config / the estimator. Keys that do not apply to the
-        chosen controller raise :class:`ConfigError`.
+        Extra keyword arguments of the config / the estimator, on top of the preset. Keys
+        that do not apply to the chosen controller raise :class:`ConfigError`.
+    preset : str
+        ``tuned`` (the library defaults) or ``paper`` (see :data:`PRESETS`); it sets the SMC
+        gains and the paper law's gains, other controllers and estimators keep theirs.
     """
-    cparams = dict(controller_params or {})
-    eparams = dict(estimator_params or {})
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
+    p_ctl, p_est = PRESETS[preset]
+    est_name = estimator or (CONTROLLERS[name][1] if name in CONTROLLERS else "broyden")
+    is_smc = name.startswith("smc")
+    cparams = {**(p_ctl if is_smc else {}), **dict(controller_params or {})}
+    eparams = {**p_est.get(est_name, {}), **dict(estimator_params or {})}
     if name == "mpc":
         from shapeservo.control.mpc import MPCConfig, MPCController
 

@@ -43,7 +43,11 @@ class ChatteringWarning(UserWarning):
 
 @dataclass(frozen=True)
 class SMCConfig(ControllerConfig):
-    """Gains of the integral SMC. Defaults ``k1 = lambda1 = 1`` reproduce the paper.
+    """Gains of the integral SMC: the tuned settings of the default scene (features in px).
+
+    ``k1 = lambda1 = 1`` as in the paper, ``eps1 = 1`` px (the paper-notes' 0.05 is for
+    normalised features), ``eta1_max = 1``; the paper's literal gains are the ``paper``
+    preset (:data:`shapeservo.control.PRESETS`).
 
     Attributes
     ----------
@@ -52,12 +56,14 @@ class SMCConfig(ControllerConfig):
     lambda1 : float
         Error gain in the integral surface, 1/s (on sigma1 = 0 the error decays at this rate).
     eps1 : float
-        Boundary layer of the robust term (feature units); ~1-5 % of a typical ``||e1(0)||``.
+        Boundary layer of the robust term (feature units); ~1-5 % of a typical ``||e1(0)||``
+        (default 1: features in px, errors of 20-60 px).
     gamma1 : float
         Leakage of the adaptive gain, 1/s.
     eta1_max : float
         Cap on the adaptive gain (feature units / s). The default 1.0 keeps the discrete
-        chattering condition ``dt (k1 + eta1_max / eps1) <= 1`` at 30 Hz with ``eps1 = 0.05``.
+        chattering condition ``dt (k1 + eta1_max / eps1) <= 1`` at 30 Hz (also with the
+        paper preset's ``eps1 = 0.05``).
     eta1_0 : float
         Initial adaptive gain.
     anti_windup : bool
@@ -67,7 +73,7 @@ class SMCConfig(ControllerConfig):
 
     k1: float = 1.0
     lambda1: float = 1.0
-    eps1: float = 0.05
+    eps1: float = 1.0
     gamma1: float = 0.5
     eta1_max: float = 1.0
     eta1_0: float = 0.0

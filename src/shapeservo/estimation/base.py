@@ -81,11 +81,13 @@ class JacobianEstimator(ABC):
         Control period, s.
     deadzone : float
         No update while ``||u_{k-1}|| < deadzone`` (rad/s). A good value is ~2 % of the
-        smallest joint limit, more with noisy features.
+        smallest joint limit, more with noisy features (default 0.003: 6 % of the default
+        scene's smallest limit).
     frobenius_cap : float
         Upper bound on ``||J_hat||_F`` (feature units per rad).
-    window : int
-        Number of periods ``m`` of the difference fed to the law (see the module doc).
+    window : int, optional
+        Number of periods ``m`` of the difference fed to the law (see the module doc);
+        default :attr:`default_window`.
     feature_noise : float or array_like (p,)
         Standard deviation of the feature noise (feature units); 0 = unknown (no noise
         weighting). Usually set from the exploration with :meth:`set_feature_noise`.
@@ -94,12 +96,17 @@ class JacobianEstimator(ABC):
         0 (default): none, the shrunk innovation alone sizes the update.
     cond_max : float
         Condition number beyond which the controller floors the singular values of
-        ``J_hat`` (see :meth:`floor_singular_values`).
+        ``J_hat`` (see :meth:`floor_singular_values`). The default 3000 is above the
+        explored ``J0`` of the default view (689 from images, 1973 with perfect perception)
+        and far below a runaway estimate (1e5-1e9 seen after a camera move).
     """
 
     name: ClassVar[str] = "base"
     #: Whether :meth:`update` uses the commanded ``v_{k-1}`` (the paper's literal law does).
     needs_command: ClassVar[bool] = False
+    #: ``window`` when none is given: 5 periods for the learning laws (1 px of image noise
+    #: swamps the frame-to-frame change, see docs/robustness.md); 1 for the literal law.
+    default_window: ClassVar[int] = 5
 
     def __init__(
         self,
@@ -107,13 +114,15 @@ class JacobianEstimator(ABC):
         n_joints: int,
         *,
         dt: float,
-        deadzone: float = 1e-3,
+        deadzone: float = 3e-3,
         frobenius_cap: float = 1e4,
-        window: int = 1,
+        window: int | None = None,
         feature_noise: float | ArrayLike = 0.0,
         noise_snr: float = 0.0,
-        cond_max: float = 1e3,
+        cond_max: float = 3e3,
     ) -> None:
+        if window is None:
+            window = self.default_window
         if isinstance(window, bool) or int(window) != window or window < 1:
             raise ConfigError(f"window must be an integer >= 1, got {window!r}")
         self.window = int(window)

@@ -33,7 +33,7 @@ class Broyden(JacobianEstimator):
         n_joints: int,
         *,
         dt: float,
-        alpha: float = 0.5,
+        alpha: float = 0.3,
         **common: Any,
     ) -> None:
         super().__init__(n_features, n_joints, dt=dt, **common)
@@ -145,8 +145,8 @@ class Kalman(_SharedCovariance):
         n_joints: int,
         *,
         dt: float,
-        process_var: float = 1e-4,
-        meas_var: float = 1e-2,
+        process_var: float = 1e-2,
+        meas_var: float = 10.0,
         p0: float = 10.0,
         **common: Any,
     ) -> None:

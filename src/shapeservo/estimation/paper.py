@@ -36,12 +36,17 @@ class PaperDiscrete(JacobianEstimator):
     term it is Broyden's rank-one update with gain ``lambda2 dt``: the paper's unit gain at a
     30 Hz camera learns slowly (gain 0.033); values up to ~0.5/dt are reasonable.
 
+    The defaults are the tuned settings of the default scene (features in px, 30 Hz):
+    ``lambda2 = 9`` (Broyden gain 0.3 per period), ``k2 = 0``, ``eps2 = 1``, a window of 5
+    periods and a dead-zone of 0.003 rad/s; the paper's literal gains are the ``paper``
+    preset (:data:`shapeservo.control.PRESETS`).
+
     Parameters
     ----------
     lambda2, k2 : float
-        Gains, 1/s (paper: 1).
+        Gains, 1/s (paper: 1 and 1; default 9 and 0).
     eps2 : float
-        Boundary layer of the robust term, feature units / s.
+        Boundary layer of the robust term, feature units / s (paper-notes: 0.05).
     gamma2 : float
         Leakage of the adaptive gain, 1/s.
     eta2_max : float
@@ -56,9 +61,9 @@ class PaperDiscrete(JacobianEstimator):
         n_joints: int,
         *,
         dt: float,
-        lambda2: float = 1.0,
-        k2: float = 1.0,
-        eps2: float = 0.05,
+        lambda2: float = 9.0,
+        k2: float = 0.0,
+        eps2: float = 1.0,
         gamma2: float = 0.5,
         eta2_max: float = 1.0,
         **common: Any,
@@ -132,6 +137,7 @@ class PaperLiteral(PaperDiscrete):
 
     name: ClassVar[str] = "paper-literal"
     needs_command: ClassVar[bool] = True
+    default_window: ClassVar[int] = 1  # the paper's frame-to-frame pairing
 
     def _reset_law(self) -> None:
         super()._reset_law()

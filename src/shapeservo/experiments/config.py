@@ -6,12 +6,13 @@ Every section is validated when the file is read, with a message that names the 
 Example file::
 
     seed = 0
-    controller = "smc"          # smc, smc-clip, smc-paper, classic, mpc
+    controller = "smc"          # smc, smc-erf-joint, smc-clip, smc-paper, smc-scaled, ...
+    preset = "tuned"            # or "paper": the paper's literal gains
     estimator = "paper"         # paper, paper-literal, broyden, rls, kalman, fixed
     features = "bezier3"
 
     [controller_params]
-    eps1 = 1.0
+    eps1 = 2.0
 
     [world]
     u_max = [0.08, 0.08, 0.1, 0.15, 0.15, 0.2]
@@ -46,34 +47,17 @@ DEFAULT_WORLD = {
     "u_max": [0.06, 0.06, 0.08, 0.12, 0.12, 0.15],
     "u_min": [-0.05, -0.07, -0.06, -0.1, -0.14, -0.12],
 }
-_SMC_PARAMS = {"eps1": 1.0, "eta1_max": 1.0}
-#: Controller parameters of the default scene, per controller (features in px).
+#: Controller parameters of the default scene, per controller: none beyond the library's
+#: own defaults (the tuned settings live in ``SMCConfig`` and the estimators; the paper's
+#: literal gains are ``preset = "paper"``). Kept as the place to add scene-specific ones.
 DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
-    "smc": _SMC_PARAMS,
-    "smc-erf-joint": _SMC_PARAMS,
-    "smc-clip": _SMC_PARAMS,
-    "smc-paper": _SMC_PARAMS,
-    "smc-scaled": _SMC_PARAMS,
-    "classic": {},
-    "mpc": {},
+    name: {}
+    for name in ("smc", "smc-erf-joint", "smc-clip", "smc-paper", "smc-scaled", "classic", "mpc")
 }
-#: Estimator parameters of the default scene. ``window = 5``: the learning laws see the
-#: feature change over 5 frames (1/6 s), which keeps 1 px of image noise from swamping the
-#: frame-to-frame change (see docs/robustness.md); the literal law keeps the paper's pairing.
-DEFAULT_ESTIMATOR_PARAMS = {
-    "paper": {
-        "lambda2": 9.0,
-        "k2": 0.0,
-        "eps2": 1.0,
-        "eta2_max": 1.0,
-        "deadzone": 0.003,
-        "window": 5,
-    },
-    "paper-literal": {"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "eta2_max": 1.0, "deadzone": 0.003},
-    "broyden": {"alpha": 0.3, "deadzone": 0.003, "window": 5},
-    "rls": {"forgetting": 0.98, "deadzone": 0.003, "window": 5},
-    "kalman": {"process_var": 1e-2, "meas_var": 10.0, "deadzone": 0.003, "window": 5},
-    "fixed": {},
+#: Estimator parameters of the default scene: the library defaults (see
+#: :class:`~shapeservo.estimation.JacobianEstimator`: a 5-frame window for the learning laws).
+DEFAULT_ESTIMATOR_PARAMS: dict[str, dict[str, Any]] = {
+    name: {} for name in ("paper", "paper-literal", "broyden", "rls", "kalman", "fixed")
 }
 
 
@@ -98,6 +82,9 @@ class RunConfig:
         Keyword arguments of each part. Controller parameters are added to the defaults of
         the chosen controller (:data:`DEFAULT_CONTROLLER_PARAMS`); estimator parameters,
         when given, replace the estimator's defaults.
+    preset : str
+        ``tuned`` (the library defaults) or ``paper`` (the paper's literal gains), see
+        :data:`shapeservo.control.PRESETS`.
     seed : int
         Seed of the target draw.
     target_min_rms_px, target_max_rms_px : float
@@ -115,6 +102,7 @@ class RunConfig:
     controller_params: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
     estimator_params: Mapping[str, Any] | None = None
     feature_params: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
+    preset: str = "tuned"
     seed: int = 0
     target_min_rms_px: float = 20.0
     target_max_rms_px: float = 60.0
@@ -138,6 +126,10 @@ class RunConfig:
             raise ConfigError(
                 f"unknown feature map {self.features!r}; expected one of {sorted(FEATURES)}"
             )
+        from shapeservo.control import PRESETS
+
+        if self.preset not in PRESETS:
+            raise ConfigError(f"unknown preset {self.preset!r}; expected one of {sorted(PRESETS)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ConfigError(f"seed must be an integer, got {self.seed!r}")
         check_positive(self.target_min_rms_px, "target_min_rms_px", allow_zero=True)
@@ -186,6 +178,7 @@ class RunConfig:
             "controller": self.controller,
             "estimator": self.estimator_name,
             "features": self.features,
+            "preset": self.preset,
             "controller_params": self.resolved_controller_params,
             "estimator_params": self.resolved_estimator_params,
             "feature_params": dict(self.feature_params),

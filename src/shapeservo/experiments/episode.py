@@ -105,6 +105,7 @@ def run_configured(
             estimator=config.estimator_name,
             controller_params=config.resolved_controller_params,
             estimator_params=config.resolved_estimator_params,
+            preset=config.preset,
         )
         n = config.loop.n_points
 
