@@ -21,6 +21,7 @@ Safe behaviour, in order of precedence:
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -34,10 +35,11 @@ from numpy.typing import NDArray
 from shapeservo._validate import check_positive
 from shapeservo.control.base import JacobianController
 from shapeservo.control.smc import IntegralSMC
+from shapeservo.convergence import held
 from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.estimation import explore_jacobian
 from shapeservo.features import FeatureMap
-from shapeservo.geometry import resample, rms_distance, world_to_camera
+from shapeservo.geometry import black_outside, resample, rms_distance, world_to_camera
 from shapeservo.joint_limits import PositionLimits, position_box
 from shapeservo.lyapunov import LyapunovMonitor
 
@@ -67,9 +69,15 @@ class LoopConfig:
     duration : float
         Time budget of the servoing phase, s (simulated or real).
     converge_px : float
-        The episode has converged once the RMS centreline error is at most this (px).
+        2-D runs have converged once the RMS centreline error in the image is at most this
+        (px).
+    converge_mm : float
+        3-D runs (features of the 3-D shape, :attr:`FeatureMap.three_d`) have converged once
+        the whole-centreline 3-D RMS error is at most this (mm).
     hold_s : float
-        Stop early after staying converged this long (s); ``0`` runs the whole budget.
+        Converged means under the threshold for this long (s), at an early stop and at the
+        end of the budget alike; the episode stops early once it has held; ``0``: under the
+        threshold at the last step, and the whole budget runs.
     n_points : int
         Points of the resampled centreline used for errors and features.
     camera : int or str
@@ -110,6 +118,7 @@ class LoopConfig:
 
     duration: float = 30.0
     converge_px: float = 2.0
+    converge_mm: float = 5.0
     hold_s: float = 1.0
     n_points: int = 32
     camera: int | str = 0
@@ -130,6 +139,7 @@ class LoopConfig:
     def __post_init__(self) -> None:
         check_positive(self.duration, "loop.duration")
         check_positive(self.converge_px, "loop.converge_px")
+        check_positive(self.converge_mm, "loop.converge_mm")
         check_positive(self.hold_s, "loop.hold_s", allow_zero=True)
         check_positive(self.explore_fraction, "loop.explore_fraction")
         check_positive(self.explore_duration, "loop.explore_duration")
@@ -140,12 +150,15 @@ class LoopConfig:
         check_positive(self.position_band, "loop.position_band")
         check_positive(self.feature_tau, "loop.feature_tau", allow_zero=True)
         check_positive(self.stall_s, "loop.stall_s")
-        if int(self.n_points) < 4:
-            raise ConfigError(f"loop.n_points must be >= 4, got {self.n_points}")
-        if int(self.explore_frames) < 1:
-            raise ConfigError(f"loop.explore_frames must be >= 1, got {self.explore_frames}")
-        if int(self.frame_every) < 0:
-            raise ConfigError(f"loop.frame_every must be >= 0, got {self.frame_every}")
+        for name, lo, hi in (
+            ("n_points", 4, 1000),
+            ("explore_frames", 1, 1000),
+            ("frame_every", 0, 10**6),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
+                raise ConfigError(f"loop.{name} must be an integer in [{lo}, {hi}], got {v!r}")
+            object.__setattr__(self, name, int(v))
 
 
 @dataclass(frozen=True)
@@ -199,26 +212,85 @@ class PerfectPerception:
 
 
 class ImagePerception:
-    """Colour segmentation + the ordered-centreline tracker on each rendered frame.
+    """Segmentation + the ordered-centreline tracker on each rendered frame.
 
     A result is used when its status is ``ok`` or ``gap`` (a short occluded stretch bridged
-    smoothly between the visible pieces); ``low_confidence``, ``no_object``,
-    ``several_objects`` and ``bad_input`` hold the arm.
+    smoothly between the visible pieces, at or above the confidence threshold);
+    ``low_confidence``, ``no_object``, ``several_objects`` and ``bad_input`` hold the arm.
+    Any exception raised while perceiving a frame is reported as ``bad_input`` (the arm is
+    held), never propagated.
+
+    The next frame only needs the neighbourhood of the cable: :meth:`roi` is the tracker's
+    region of interest (the last centreline's bounding box with a margin) grown by
+    ``render_margin_px``, and the loop renders only that rectangle (black elsewhere). When
+    the tracker would need the rest of the frame (the cable leaves its region) such a frame
+    is ``low_confidence`` and the next one is rendered whole.
+
+    Parameters
+    ----------
+    n_points : int
+        Points per centreline.
+    start_hint : (2,) px, optional
+        Pixel of the gripper end (orients the first frame).
+    perception : PerceptionConfig, optional
+        Segmenter, extractor and tracker settings (the run configuration's
+        ``[perception]`` section); default: the simulated orange cable's colour range.
+    segmenter : Segmenter, optional
+        Overrides the configuration's segmenter: any callable ``rgb -> mask``.
+    render_margin_px : float
+        Extra margin (px) of the rendered region around the tracker's region of interest.
     """
 
     needs_frame = True
     usable = frozenset({"ok", "gap"})
 
-    def __init__(self, n_points: int = 32, start_hint: NDArray[np.float64] | None = None) -> None:
-        from shapeservo.perception import CentrelineTracker
+    def __init__(
+        self,
+        n_points: int = 32,
+        start_hint: NDArray[np.float64] | None = None,
+        perception: Any = None,
+        segmenter: Any = None,
+        render_margin_px: float = 16.0,
+    ) -> None:
+        from shapeservo.perception.config import PerceptionConfig
 
-        self.tracker = CentrelineTracker(n_points=n_points, start_hint=start_hint)
+        check_positive(render_margin_px, "render_margin_px", allow_zero=True)
+        cfg = perception if perception is not None else PerceptionConfig()
+        self.tracker = cfg.make_tracker(n_points, start_hint)
+        if segmenter is not None:
+            if not callable(segmenter):
+                raise ConfigError(f"segmenter must be callable rgb -> mask, got {segmenter!r}")
+            self.tracker.segmenter = segmenter
+        self.render_margin_px = float(render_margin_px)
+        self._shape: tuple[int, int] | None = None  # (H, W) of the last frame
+        self._valid: tuple[int, int, int, int] | None = None  # what the next frame holds
+
+    def roi(self) -> tuple[int, int, int, int] | None:
+        """``(x0, y0, x1, y1)`` (px) the next frame needs, or ``None`` for the whole frame.
+
+        The caller promises that the next frame holds real pixels at least there.
+        """
+        last = self.tracker.last
+        self._valid = None
+        if self._shape is None or last is None or last.status.value not in self.usable:
+            return None
+        box = self.tracker.roi(self._shape)
+        if box is None:
+            return None
+        m = math.ceil(self.render_margin_px)
+        self._valid = (box[0] - m, box[1] - m, box[2] + m, box[3] + m)
+        return self._valid
 
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
         if frame is None:
             return Measurement(None, "no frame", 0.0)
-        res = self.tracker.update(frame)
-        status = res.status.name.lower() if hasattr(res.status, "name") else str(res.status)
+        valid, self._valid = self._valid, None
+        self._shape = frame.shape[:2]
+        try:
+            res = self.tracker.update(frame, valid=valid)
+        except Exception:  # a bad frame holds the arm, it never ends the episode
+            return Measurement(None, "bad_input", 0.0)
+        status = res.status.value
         if status not in self.usable:
             return Measurement(None, status, float(res.confidence))
         return Measurement(np.asarray(res.points, dtype=np.float64), status, float(res.confidence))
@@ -255,8 +327,10 @@ class DepthPerception(ImagePerception):
         start_hint: NDArray[np.float64] | None = None,
         camera: int | str = 0,
         radius: float = 0.0,
+        perception: Any = None,
+        segmenter: Any = None,
     ) -> None:
-        super().__init__(n_points, start_hint)
+        super().__init__(n_points, start_hint, perception, segmenter)
         self.camera = camera
         self.radius = float(radius)
 
@@ -285,8 +359,10 @@ class Episode:
     log : pandas.DataFrame
         One row per control step (see :func:`run_episode` for the columns).
     summary : dict
-        Scalars: ``converged``, ``final_rms_px``, ``time_to_converge_s``,
-        ``max_limit_violation``, ``saturated_fraction`` and more.
+        Scalars: ``converged`` (under the threshold of ``success_metric``, px or mm, for
+        ``hold_s``), ``final_rms_px``, ``final_rms_mm``, ``within_mm``, ``in_3d`` (what the
+        result means in 3-D, in words), ``time_to_converge_s``, ``max_limit_violation``,
+        ``saturated_fraction`` and more.
     frames : list of (t, image, measured centreline or None)
         Every ``frame_every``-th camera frame.
     start_image, final_image : ndarray or None
@@ -348,6 +424,34 @@ def _columns(prefix: str, x: NDArray[np.float64]) -> dict[str, float]:
     return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
 
 
+def _takes_roi(world: Any) -> bool:
+    """Whether ``world.render`` accepts ``roi=`` (renders only a region of interest)."""
+    try:
+        return "roi" in inspect.signature(world.render).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def _grab(
+    world: Any, perceiver: Perceiver, camera: int | str, keep: bool
+) -> tuple[NDArray[np.uint8] | None, NDArray[np.uint8] | None]:
+    """Render what this period needs: ``(whole frame or None, what perception sees or None)``.
+
+    Perception sees only its region of interest (``perceiver.roi()``, black elsewhere), so it
+    computes the same whether or not the whole frame is also rendered for the report
+    (``keep``); without ``keep`` only that rectangle is rasterised when the world can.
+    """
+    needs = bool(getattr(perceiver, "needs_frame", True))
+    if not (needs or keep):
+        return None, None
+    roi_of = getattr(perceiver, "roi", None)
+    roi = roi_of() if (needs and roi_of is not None) else None
+    if not keep and roi is not None and _takes_roi(world):
+        return None, world.render(camera, roi=roi)
+    full = world.render(camera)
+    return (full if keep else None), (black_outside(full, roi) if needs else None)
+
+
 def _next_valid(
     world: Any,
     perceiver: Perceiver,
@@ -358,16 +462,15 @@ def _next_valid(
 ) -> tuple[NDArray[np.uint8] | None, Measurement]:
     """The next frame with a usable centreline, holding the arm still between tries.
 
-    Returns the frame (rendered when the perceiver needs it or ``keep_frame``) and its
-    measurement; raises :class:`ShapeServoError` after ``retries`` unusable frames.
+    Returns the whole frame (rendered only when ``keep_frame``) and its measurement; raises
+    :class:`ShapeServoError` after ``retries`` unusable frames.
     """
-    needs_frame = bool(getattr(perceiver, "needs_frame", True))
     q = world.velocity_limits()[0].size
     for k in range(retries):
         if k:
             world.step(np.zeros(q), dt)
-        frame = world.render(cfg.camera) if (needs_frame or keep_frame) else None
-        m = perceiver(frame if needs_frame else None, world)
+        frame, seen = _grab(world, perceiver, cfg.camera, keep_frame)
+        m = perceiver(seen, world)
         if m.centreline is not None:
             return frame, m
     raise ShapeServoError(f"perception failed {retries} frames in a row: {m.status}")
@@ -385,10 +488,24 @@ class Exploration:
         Standard deviation of each feature over the still frames of the measurements
         (pooled within each group of ``explore_frames`` frames; feature units); zeros with
         one frame per measurement.
+    sim_s : float
+        Simulated (or real) time the exploration took, s.
+    wall_s : float
+        Wall time it took, s.
+    world_state : object or None
+        ``world.snapshot()`` after the exploration (``None`` when the world has none): with
+        it and ``perceiver`` the same exploration can start other episodes (e.g. other
+        controllers on the same target; see :mod:`shapeservo.experiments.explore_cache`).
+    perceiver : Perceiver or None
+        The perceiver as the exploration left it (its tracker has seen the last frame).
     """
 
     J0: NDArray[np.float64]
     feature_noise: NDArray[np.float64]
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+    world_state: Any = field(default=None, repr=False)
+    perceiver: Any = field(default=None, repr=False)
 
 
 def explore(
@@ -413,6 +530,7 @@ def explore(
     cfg = config or LoopConfig()
     q = np.asarray(u_min).size
     spreads: list[NDArray[np.float64]] = []
+    t_world0, t_wall0 = world.time, time.perf_counter()
 
     def apply(u: NDArray[np.float64], seconds: float) -> None:
         for _ in range(max(1, round(seconds / dt))):
@@ -442,7 +560,14 @@ def explore(
         apply(np.zeros(q), cfg.explore_settle)
     p = J0.shape[0]
     noise = np.sqrt(np.mean(spreads, axis=0)) if spreads else np.zeros(p)
-    return Exploration(J0=J0, feature_noise=noise)
+    return Exploration(
+        J0=J0,
+        feature_noise=noise,
+        sim_s=float(world.time - t_world0),
+        wall_s=time.perf_counter() - t_wall0,
+        world_state=world.snapshot() if hasattr(world, "snapshot") else None,
+        perceiver=perceiver,
+    )
 
 
 def initial_jacobian(
@@ -473,6 +598,7 @@ def run_episode(
     events: Sequence[tuple[float, Callable[[Any], Any]]] = (),
     target_measured: NDArray[np.float64] | None = None,
     feature_noise: NDArray[np.float64] | None = None,
+    explored: Exploration | None = None,
 ) -> Episode:
     """Servo the cable from its current shape to ``target_px``; return the logged episode.
 
@@ -514,6 +640,10 @@ def run_episode(
         Standard deviation of the feature noise (feature units), given to the estimator
         unless it was configured with its own; measured by the exploration when ``J0`` is
         explored here (:class:`Exploration`).
+    explored : Exploration, optional
+        Start from this exploration (the world and ``perceiver`` already in the state it
+        left them, see :func:`explore`) instead of exploring; its ``J0`` and feature noise
+        are used and its times are reported. Ignored when ``J0`` is given.
 
     Returns
     -------
@@ -522,7 +652,8 @@ def run_episode(
     Log columns
     -----------
     ``t`` (s), ``rms_px`` (perceived), ``rms_px_true`` / ``rms_mm_true`` (ground truth, NaN
-    without), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
+    without; mm: whole-centreline 3-D RMS error), ``rms_mm`` (perceived, 3-D perception
+    only), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
     ``eta1``, ``eta2``, ``saturated``, ``violation``, ``position_scaled`` (the loop's rule
     changed the controller's output), ``at_limit`` (joints whose design pushes into a
     reached position limit), ``event`` (``stall_at_limit`` when such a push has not reduced
@@ -531,7 +662,7 @@ def run_episode(
     ``s_i``, ``s_d_i``, ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``,
     ``u_max_j``, ``q_j``;
     stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
-    ``ms_physics``.
+    ``ms_physics``, ``ms_log`` (building this row).
     """
     cfg = config or LoopConfig()
     n = int(cfg.n_points)
@@ -562,6 +693,9 @@ def run_episode(
         raise ConfigError("the controller's limits are wider than the arm's velocity limits")
     dt = float(controller.dt)
     has_truth = hasattr(world, "centreline_px")
+    # 3-D runs are judged in mm (ground truth when known, else the perceived 3-D centreline)
+    in_mm = bool(getattr(features, "three_d", False))
+    thr = float(cfg.converge_mm if in_mm else cfg.converge_px)
     q_lim = world.position_limits() if hasattr(world, "position_limits") else None
     if q_lim is not None:
         controller.set_position_limits(
@@ -569,22 +703,16 @@ def run_episode(
         )
     pending = sorted(events, key=lambda e: e[0])
 
-    def render() -> NDArray[np.uint8] | None:
-        return world.render(cam) if (needs_frame or cfg.frame_every) else None
-
     # ------------------------------------------------------------ initial estimate
-    t_explore0 = time.perf_counter()
-    explore_s = 0.0
+    explore_s = wall_explore = 0.0
     if J0 is None:
-        if not cfg.explore:
-            raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
-        t_world0 = world.time
-        found = explore(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
-        J0 = found.J0
+        if explored is None:
+            if not cfg.explore:
+                raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
+            explored = explore(world, perceiver, features, ctl_lo, ctl_hi, cfg, dt)
+        J0, explore_s, wall_explore = explored.J0, explored.sim_s, explored.wall_s
         if feature_noise is None:
-            feature_noise = found.feature_noise
-        explore_s = world.time - t_world0
-    wall_explore = time.perf_counter() - t_explore0
+            feature_noise = explored.feature_noise
 
     # ------------------------------------------------------------------ start
     frame, m = _next_valid(world, perceiver, cfg, dt, keep_frame=bool(cfg.frame_every))
@@ -635,13 +763,15 @@ def run_episode(
             if new_target is not None:
                 px, measured = new_target if isinstance(new_target, tuple) else (new_target,) * 2
                 target_c = resample(np.asarray(px, dtype=np.float64), n)
-                s_d = features(resample(np.asarray(measured, dtype=np.float64), n))
+                target_m = resample(np.asarray(measured, dtype=np.float64), n)
+                s_d = features(target_m)
                 controller.set_target(s_d)
         t0 = pc()
         if k > 0:
-            frame = render()
+            keep = bool(cfg.frame_every) and k % cfg.frame_every == 0
+            frame, seen = _grab(world, perceiver, cam, keep)
         t1 = pc()
-        m = perceiver(frame if needs_frame else None, world) if k > 0 else m
+        m = perceiver(seen, world) if k > 0 else m
         t2 = pc()
         s = features(m.centreline) if m.centreline is not None else None
         if s is not None and alpha < 1.0:
@@ -651,13 +781,19 @@ def run_episode(
         # errors at the instant of the frame (before this period's motion)
         seen_px = m.pixels
         rms = rms_distance(seen_px, target_c) if seen_px is not None else math.nan
-        rms_true = rms_mm = math.nan
+        rms_true = rms_mm_true = math.nan
         q_now = world.q
         if has_truth:
             rms_true = rms_distance(resample(world.centreline_px(cam), n), target_c)
             if target_3d is not None:
                 c3 = resample(world.centreline_3d(), n)
-                rms_mm = 1000.0 * rms_distance(c3, resample(target_3d, n))
+                rms_mm_true = 1000.0 * rms_distance(c3, resample(target_3d, n))
+        c_seen = m.centreline
+        rms_mm = (
+            1000.0 * rms_distance(resample(c_seen, n), target_m)
+            if c_seen is not None and c_seen.shape[1] == 3 and target_m.shape[1] == 3
+            else math.nan
+        )
         tc = pc()
         if s is not None:
             out = controller.step(s, u_applied=u_applied, q=q_now)
@@ -704,7 +840,8 @@ def run_episode(
             "t": t,
             "rms_px": rms,
             "rms_px_true": rms_true,
-            "rms_mm_true": rms_mm,
+            "rms_mm": rms_mm,
+            "rms_mm_true": rms_mm_true,
             "status": m.status,
             "valid": s is not None,
             "confidence": m.confidence,
@@ -736,10 +873,11 @@ def run_episode(
             ("q", q_now),
         ):
             row.update(_columns(name, np.asarray(vec, dtype=np.float64)))
+        row["ms_log"] = 1e3 * (pc() - t5)
         rows.append(row)
         if cfg.frame_every and frame is not None and k % cfg.frame_every == 0:
             frames.append((t, frame, m.pixels))
-        err = rms_true if has_truth else rms
+        err = _judged(in_mm, rms_true, rms, rms_mm_true, rms_mm)
         # stall at a limit: a joint's design pushes into a reached position limit while the
         # error does not fall (an event; the controller has already left that joint out)
         pushing: list[int] = []
@@ -761,7 +899,7 @@ def run_episode(
         if pushing and math.isfinite(err):
             if push_since is None or err < 0.95 * push_err:
                 push_since, push_err = t, err
-            elif not stall_open and t - push_since >= cfg.stall_s and err > cfg.converge_px:
+            elif not stall_open and t - push_since >= cfg.stall_s and err > thr:
                 stall_open = True
                 rows[-1]["event"] = "stall_at_limit"
                 events_log.append(
@@ -775,8 +913,8 @@ def run_episode(
             events_log.append({"t": t, "event": "cond_guard", "cond": cond, "rms_px": err})
         floored_before = floored
         if progress is not None:
-            progress(t + dt, err)
-        if err <= cfg.converge_px:
+            progress(t + dt, rms_true if has_truth else rms)
+        if err <= thr:
             converged_since = t if converged_since is None else converged_since
             if cfg.hold_s > 0 and t + dt - converged_since >= cfg.hold_s:
                 stopped_by = "converged"
@@ -787,11 +925,11 @@ def run_episode(
             stopped_by = "watchdog"
             break
     wall = time.perf_counter() - wall0
-    final_image = world.render(cam) if (needs_frame or cfg.frame_every) else None
+    final_image = world.render(cam) if cfg.frame_every else None
     final_px = resample(world.centreline_px(cam), n) if has_truth else m.pixels
     log = pd.DataFrame(rows)
     lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None
-    summary = _summarise(log, cfg, dt, converged_since, stopped_by, wall, lyap)
+    summary = _summarise(log, cfg, dt, stopped_by, wall, lyap, in_mm)
     summary.update(
         {
             "controller": getattr(controller, "label", controller.name),
@@ -830,28 +968,72 @@ def run_episode(
     )
 
 
+def _judged(in_mm: bool, px_true: float, px: float, mm_true: float, mm: float) -> float:
+    """The error a run is judged by: mm for 3-D runs, px otherwise; ground truth first."""
+    if in_mm:
+        return mm_true if math.isfinite(mm_true) else mm
+    return px_true if math.isfinite(px_true) else px
+
+
+def _truth_or_seen(log: pd.DataFrame, truth: str, seen: str) -> pd.Series:
+    return log[truth] if log[truth].notna().any() else log[seen]
+
+
+def describe_3d(summary: dict[str, Any], converge_px: float, converge_mm: float) -> str:
+    """In words: what the run's final error means for the cable's shape in 3-D."""
+    px, mm = summary["final_rms_px"], summary["final_rms_mm"]
+    mm_txt = f"{mm:.1f} mm" if math.isfinite(mm) else "an unknown distance"
+    if summary["success_metric"] == "mm":
+        verdict = "matched" if summary["converged"] else "not matched"
+        return (
+            f"3-D run, judged in 3-D: the cable's whole centreline is {mm_txt} RMS from the "
+            f"target shape ({verdict} at <= {converge_mm:g} mm held {summary['hold_s']:g} s); "
+            f"{px:.2f} px in the image"
+        )
+    if not math.isfinite(mm):
+        return (
+            "2-D run: an image match fixes what one camera sees, not the shape along its "
+            "viewing rays; no 3-D ground truth here to say how far the shape is"
+        )
+    if not summary["converged"]:
+        return f"not matched in the image ({px:.2f} px > {converge_px:g} px); {mm_txt} in 3-D"
+    if mm <= converge_mm:
+        return f"matched in the image ({px:.2f} px) and in 3-D ({mm_txt} <= {converge_mm:g} mm)"
+    return (
+        f"matched in the image only: {px:.2f} px, but the cable's whole centreline is "
+        f"{mm_txt} RMS from the target shape in 3-D. One camera's features pin the image, "
+        "not the depth along its viewing rays; servo with --features points3d (depth) or "
+        "--perception stereo (two cameras) for a 3-D match"
+    )
+
+
 def _summarise(
     log: pd.DataFrame,
     cfg: LoopConfig,
     dt: float,
-    converged_since: float | None,
     stopped_by: str,
     wall: float,
     lyap: Any,
+    in_mm: bool = False,
 ) -> dict[str, Any]:
-    err = log["rms_px_true"] if log["rms_px_true"].notna().any() else log["rms_px"]
-    final = float(err.iloc[-1])
-    converged = bool(final <= cfg.converge_px)
+    px = _truth_or_seen(log, "rms_px_true", "rms_px")
+    mm = _truth_or_seen(log, "rms_mm_true", "rms_mm")
+    err, thr = (mm, cfg.converge_mm) if in_mm else (px, cfg.converge_px)
+    converged, since = held(err.to_numpy(), thr, dt, cfg.hold_s)
+    final_mm = float(mm.iloc[-1])
     ok = log["valid"]
     ctl_ms = log.loc[ok, "ms_control"]
-    return {
+    summary = {
         "converged": converged,
-        "final_rms_px": final,
-        "initial_rms_px": float(err.iloc[0]),
-        "final_rms_mm": float(log["rms_mm_true"].iloc[-1]),
-        "time_to_converge_s": float(converged_since)
-        if converged and converged_since is not None
-        else None,
+        "success_metric": "mm" if in_mm else "px",
+        "converge_threshold": float(thr),
+        "hold_s": float(cfg.hold_s),
+        "final_rms_px": float(px.iloc[-1]),
+        "initial_rms_px": float(px.iloc[0]),
+        "final_rms_mm": final_mm,
+        "initial_rms_mm": float(mm.iloc[0]),
+        "within_mm": bool(held(mm.to_numpy(), cfg.converge_mm, dt, cfg.hold_s)[0]),
+        "time_to_converge_s": float(since * dt) if since is not None else None,
         "max_limit_violation": float(log["violation"].max()),
         "saturated_fraction": float(log["saturated"].mean()),
         "steps": len(log),
@@ -866,10 +1048,19 @@ def _summarise(
         "step_time_us_p99": float(1e3 * ctl_ms.quantile(0.99)) if len(ctl_ms) else math.nan,
         "ms_per_step_median": {
             k[3:]: float(log[k].median())
-            for k in ("ms_render", "ms_perceive", "ms_features", "ms_control", "ms_physics")
+            for k in (
+                "ms_render",
+                "ms_perceive",
+                "ms_features",
+                "ms_control",
+                "ms_physics",
+                "ms_log",
+            )
         },
         "lyapunov_bound_holds": None if lyap is None else bool(lyap.holds),
         "lyapunov_parts": None if lyap is None else lyap.parts,
         "lyapunov_rate": None if lyap is None else lyap.a,
         "lyapunov_d1_max": None if lyap is None else lyap.d1_max,
     }
+    summary["in_3d"] = describe_3d(summary, cfg.converge_px, cfg.converge_mm)
+    return summary

@@ -42,6 +42,13 @@ def test_linear_plant_known_jacobian_is_exact() -> None:
     np.testing.assert_allclose(e, s0 * (1 - DT) ** k, atol=1e-13)
 
 
+def test_zero_initial_jacobian_is_refused() -> None:
+    # J0 = 0 has a zero pseudo-inverse: u = 0 forever, without any fault; refuse it
+    ctl = make_smc()
+    with pytest.raises(ShapeError, match="J0 is all zeros"):
+        ctl.reset(np.ones(6), np.zeros(6), np.zeros((6, 6)))
+
+
 def test_p_smaller_than_q() -> None:
     J = well_conditioned(3, 6, seed=2)
     s0 = np.array([1.0, -2.0, 0.5])
@@ -84,13 +91,14 @@ def test_lemma1_bound_and_tightness() -> None:
 @settings(max_examples=200, deadline=None)
 @given(
     st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=6),
-    st.floats(0, 100),
+    st.floats(0, 100, allow_subnormal=False),
     st.floats(1e-3, 10),
 )
 def test_robust_term_bounded(sigma: list[float], eta: float, eps: float) -> None:
     th = robust_term(np.array(sigma), eta, eps)
     assert np.all(np.isfinite(th))
-    assert np.linalg.norm(th) <= eta * (1 + 1e-12) + 1e-300
+    # relative to eta: for eta ~ 1e-158 the squares inside norm() are subnormal and lose digits
+    assert eta == 0.0 and np.all(th == 0.0) or np.linalg.norm(th / eta) <= 1 + 1e-12
 
 
 def test_robust_term_zero_at_zero() -> None:

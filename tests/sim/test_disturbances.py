@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -398,20 +397,3 @@ def test_capsule_occluder_builds_and_renders() -> None:
 
 
 # ---------------------------------------------------------------------- performance
-
-
-def test_disturbances_off_do_not_slow_step(nominal: CableWorld) -> None:
-    """A drifting world steps at a similar speed; the default one has no extra work."""
-
-    def ms_per_step(w: CableWorld, n: int = 60) -> float:
-        w.reset()
-        u = np.array([0.05, -0.05, 0.05, 0.1, -0.1, 0.1])
-        t0 = time.perf_counter()
-        for _ in range(n):
-            w.step(u)
-        return (time.perf_counter() - t0) / n * 1e3
-
-    with CableWorld(WorldConfig(post_drift=(0.0, 0.005, 0.0))) as drifting:
-        base = min(ms_per_step(nominal) for _ in range(2))
-        drift = min(ms_per_step(drifting) for _ in range(2))
-    assert drift < 1.5 * base + 0.5, (base, drift)

@@ -28,6 +28,8 @@ ROBUSTNESS_FIELDS = (
     "final_rms_px_mean",
     "final_rms_px_median",
     "final_rms_mm_mean",
+    "final_rms_mm_median",
+    "success_mm_rate",
     "time_to_converge_s_median",
     "limit_violations_total",
 )
@@ -64,21 +66,24 @@ def run_robustness(
     labels = [label for label, _ in parsed]
     if len(set(labels)) != len(labels):
         raise ConfigError(f"disturbances repeat: {labels}")
-    out = Path(out)
+    from shapeservo.io import folder_lock, prepare_out_dir
+
+    out = prepare_out_dir(out, "the results folder")
     rows: list[dict[str, Any]] = []
-    for label, scenario in parsed:
-        cfg = replace(config, run=replace(config.run, disturbance=scenario))
-        res = run_bench(cfg, out / _folder(label), **run_kw)
-        for c in res.summary["controllers"]:
-            rows.append(
-                {
-                    "disturbance": label,
-                    "controller": c["controller"],
-                    "n": c["n"],
-                    **{k: c.get(k) for k in ROBUSTNESS_FIELDS},
-                }
-            )
-        _write(out, rows, labels)
+    with folder_lock(out, "shapeservo bench (robustness sweep)"):
+        for label, scenario in parsed:
+            cfg = replace(config, run=replace(config.run, disturbance=scenario))
+            res = run_bench(cfg, out / _folder(label), **run_kw)
+            for c in res.summary["controllers"]:
+                rows.append(
+                    {
+                        "disturbance": label,
+                        "controller": c["controller"],
+                        "n": c["n"],
+                        **{k: c.get(k) for k in ROBUSTNESS_FIELDS},
+                    }
+                )
+            _write(out, rows, labels)
     return rows
 
 
@@ -96,6 +101,8 @@ def _write(out: Path, rows: list[dict[str, Any]], labels: list[str]) -> None:
             "final px mean": fmt(r["final_rms_px_mean"]),
             "final px median": fmt(r["final_rms_px_median"]),
             "final mm mean": fmt(r["final_rms_mm_mean"]),
+            "final mm median": fmt(r["final_rms_mm_median"]),
+            "within mm": fmt(r["success_mm_rate"]),
             "t conv median s": fmt(r["time_to_converge_s_median"]),
             "violations": r["limit_violations_total"],
         }
