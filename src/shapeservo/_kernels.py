@@ -87,6 +87,17 @@ def clip(v: np.ndarray, u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:  # 
 
 
 @numba.njit(cache=True)
+def min_gap(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray) -> float:  # pragma: no cover
+    """Smallest distance of any joint to either of its position limits (NaN -> -inf)."""
+    out = np.inf
+    for i in range(q.size):
+        d = min(q[i] - q_min[i], q_max[i] - q[i])
+        if not d >= out:
+            out = d if d == d else -np.inf
+    return out
+
+
+@numba.njit(cache=True)
 def _all_finite_1d(x: np.ndarray) -> bool:  # pragma: no cover
     for i in range(x.size):
         if not math.isfinite(x[i]):

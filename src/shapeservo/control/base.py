@@ -16,7 +16,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shapeservo._kernels import all_finite, clip, damped_pinv_kernel
+from shapeservo._kernels import all_finite, clip, damped_pinv_kernel, min_gap
 from shapeservo._validate import as_matrix, as_vector, check_limits, check_positive
 from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.estimation.base import JacobianEstimator
@@ -367,8 +367,11 @@ class JacobianController(ABC):
         c = self.config
         pl = self.position_limits
         assert pl is not None
+        null_term = self.p < self.q and c.null_gain > 0.0 and self._pinv_law
+        if not null_term and min_gap(qa, self._q_lo, self._q_hi) > pl.margin + pl.band:
+            return None  # every joint outside its band: the box is the velocity limits
         J = self.estimator._J
-        if self.p < self.q and c.null_gain > 0.0 and self._pinv_law:
+        if null_term:
             v = v + self._null_term(qa, J)
         lo, hi, _, _ = position_box(
             qa, self._q_lo, self._q_hi, -self.u_min, self.u_max, self.dt, pl.margin, pl.band
