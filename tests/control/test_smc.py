@@ -98,7 +98,7 @@ def test_robust_term_bounded(sigma: list[float], eta: float, eps: float) -> None
     th = robust_term(np.array(sigma), eta, eps)
     assert np.all(np.isfinite(th))
     # relative to eta: for eta ~ 1e-158 the squares inside norm() are subnormal and lose digits
-    assert eta == 0.0 and np.all(th == 0.0) or np.linalg.norm(th / eta) <= 1 + 1e-12
+    assert (eta == 0.0 and np.all(th == 0.0)) or np.linalg.norm(th / eta) <= 1 + 1e-12
 
 
 def test_robust_term_zero_at_zero() -> None:
