@@ -658,7 +658,7 @@ def run_episode(
     changed the controller's output), ``at_limit`` (joints whose design pushes into a
     reached position limit), ``event`` (``stall_at_limit`` when such a push has not reduced
     the error by 5 % for ``stall_s``; ``cond_guard`` when the conditioning guard starts to
-    act; both also listed in ``summary["events"]``); vectors as
+    act after a second without; both also listed in ``summary["events"]``); vectors as
     ``s_i``, ``s_d_i``, ``e1_i``, ``sigma1_i``, ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``,
     ``u_max_j``, ``q_j``;
     stage times ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_control``,
@@ -749,7 +749,7 @@ def run_episode(
     push_err = math.inf
     stall_open = False
     events_log: list[dict[str, Any]] = []
-    floored_before = False
+    floored_last = -math.inf
     last_valid_t = 0.0
     converged_since: float | None = None
     stopped_by = "time"
@@ -907,11 +907,13 @@ def run_episode(
                 )
         else:
             push_since, stall_open = None, False
-        floored = est_reason == "floored"
-        if floored and not floored_before:
-            rows[-1]["event"] = (rows[-1]["event"] + " cond_guard").strip()
-            events_log.append({"t": t, "event": "cond_guard", "cond": cond, "rms_px": err})
-        floored_before = floored
+        # the guard starting to act after a second without it is one event (it then often
+        # acts every few steps while J_hat keeps drifting back; those are n_floored)
+        if est_reason == "floored":
+            if t - floored_last > 1.0:
+                rows[-1]["event"] = (rows[-1]["event"] + " cond_guard").strip()
+                events_log.append({"t": t, "event": "cond_guard", "cond": cond, "rms_px": err})
+            floored_last = t
         if progress is not None:
             progress(t + dt, rms_true if has_truth else rms)
         if err <= thr:
