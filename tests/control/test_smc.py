@@ -91,13 +91,14 @@ def test_lemma1_bound_and_tightness() -> None:
 @settings(max_examples=200, deadline=None)
 @given(
     st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=6),
-    st.floats(0, 100),
+    st.floats(0, 100, allow_subnormal=False),
     st.floats(1e-3, 10),
 )
 def test_robust_term_bounded(sigma: list[float], eta: float, eps: float) -> None:
     th = robust_term(np.array(sigma), eta, eps)
     assert np.all(np.isfinite(th))
-    assert np.linalg.norm(th) <= eta * (1 + 1e-12) + 1e-300
+    # relative to eta: for eta ~ 1e-158 the squares inside norm() are subnormal and lose digits
+    assert (eta == 0.0 and np.all(th == 0.0)) or np.linalg.norm(th / eta) <= 1 + 1e-12
 
 
 def test_robust_term_zero_at_zero() -> None:

@@ -227,6 +227,7 @@ def run_configured(
             estimator=config.estimator_name,
             controller_params=config.resolved_controller_params,
             estimator_params=config.resolved_estimator_params,
+            preset=config.preset,
         )
         events = []
         if sc.camera_move_time is not None:
