@@ -104,3 +104,17 @@ def test_multi_hostile_and_bad_arguments() -> None:
         extract_centrelines(np.zeros((20, 20), bool), n_points=1)
     with pytest.raises(ConfigError, match="n_cables"):
         synth.make_multi(np.random.default_rng(0), 0)
+
+
+def test_touching_pairs_mostly_separated() -> None:
+    rng = np.random.default_rng(21)
+    ordered = []
+    for n in (2, 3, 4):
+        for _ in range(3):
+            c = synth.make_multi(rng, n, touching=True)
+            assert c.n_touching == 1
+            r = extract_centrelines(c.mask)
+            ordered += [_best(r.cables, t, c.width).ordered for t in c.centrelines]
+    assert np.mean(ordered) >= 0.75  # benchmark: ~89 % (docs/perception.md)
+    with pytest.raises(ConfigError, match="touching"):
+        synth.make_multi(rng, 1, touching=True)

@@ -5,7 +5,9 @@ The mask goes through the same steps as :func:`~shapeservo.perception.extract_ce
 
 1. **Pairing.** At every crossing region the branches are paired so that the total turning
    (the pairing cost of the single-cable walk: incoming direction, chord, outgoing
-   direction) is least, over all pairings (exhaustive up to 8 branches, greedy above). A
+   direction) plus the jump in curvature between the paired branches (over six widths;
+   it tells a cable bending away from one it touches from a crossing) is least, over all
+   pairings (exhaustive up to 8 branches, greedy above). A
    region with an odd number of branches leaves one unpaired: a cable end lying on another
    cable. The cost gap to the second-best pairing is the region's margin.
 2. **Cables.** Starting at every real end (and every unpaired branch), the chains are
@@ -37,6 +39,7 @@ from shapeservo.perception.centreline import (
     ExtractorConfig,
     _arclen,
     _as_points,
+    _fit_end,
     _prepare,
     _refine,
     _turns,
@@ -92,17 +95,48 @@ def _pairings(items: list[int]) -> list[list[tuple[int, int]]]:
     return out
 
 
+def _curvature(reg, bi: int) -> float:
+    """Signed curvature (rad/px) of branch ``bi`` traversed away from its region."""
+    b = reg.branches[bi]
+    g = reg.g
+    e = b.edge
+    chain = g.chain[e] if b.side == 0 else g.chain[e][::-1]
+    s = g.s[e] if b.side == 0 else g.s[e][-1] - g.s[e][::-1]
+    other = g.ev[e] if b.side == 0 else g.eu[e]
+    limit = g.length[e] * (1.0 if g.kind[other] == _END else 0.5)
+    a0 = b.trim
+    a1 = min(a0 + 2.0 * max(2.5 * g.w + 4.0, 20.0), limit)
+    if a1 - a0 < 8.0:
+        return 0.0
+    am = 0.5 * (a0 + a1)
+    _, t0 = _fit_end(chain, s, a0, am)
+    _, t1 = _fit_end(chain, s, am, a1)
+    turn = math.atan2(t0[0] * t1[1] - t0[1] * t1[0], t0[0] * t1[0] + t0[1] * t1[1])
+    return turn / (am - a0)
+
+
 def _pair_region(reg, bs: list[int]) -> tuple[dict[int, int], float]:
-    """Least-turning pairing of a region's branches: partner map and margin (rad)."""
+    """Least-turning pairing of a region's branches: partner map and margin (rad).
+
+    The cost of a pair is the turning through the region plus the jump of curvature
+    between the two branches over six cable widths: a cable bending away from another
+    it touches (a kiss) keeps its own curvature, the wrong pairing would not.
+    """
     if len(bs) < 2:
         return {}, math.inf
+    kappa = {b: _curvature(reg, b) for b in bs}
+    span = 6.0 * reg.g.w
+
+    def cost(a: int, b: int) -> float:
+        return reg.pair_cost(a, b) + span * abs(kappa[a] + kappa[b])
+
     if len(bs) <= _MAX_EXACT:
         ms = _pairings(bs)
-        scored = sorted((sum(reg.pair_cost(a, b) for a, b in m), i) for i, m in enumerate(ms))
+        scored = sorted((sum(cost(a, b) for a, b in m), i) for i, m in enumerate(ms))
         best = ms[scored[0][1]]
         margin = scored[1][0] - scored[0][0] if len(scored) > 1 else math.inf
     else:  # greedy: cheapest pair first
-        cand = sorted((reg.pair_cost(a, b), a, b) for a, b in itertools.combinations(bs, 2))
+        cand = sorted((cost(a, b), a, b) for a, b in itertools.combinations(bs, 2))
         used: set[int] = set()
         best = []
         for _, a, b in cand:

@@ -9,7 +9,8 @@ process pinned to one core with OpenCV and numba on one thread:
 * per true cable: ordered right (:func:`~shapeservo.perception.metrics.evaluate`, with the
   output cable and orientation that fit it best) and the mean error over the ordered ones;
 * picking: for each mask, a hint at one true cable's first point; whether
-  :func:`~shapeservo.perception.pick_cable` returns that cable ordered from that end.
+  :func:`~shapeservo.perception.pick_cable` returns that cable ordered from that end;
+* apart, masks where one cable touches another side by side (``touching=True``).
 """
 
 from __future__ import annotations
@@ -56,6 +57,9 @@ def perf_multi(
     t_all = time.perf_counter()
     rng = np.random.default_rng(seed)
     cases = [(n, synth.make_multi(rng, n)) for n in counts for _ in range(per_count)]
+    # touching pairs: the last cable touches another side by side (reported apart)
+    n_touch = max(1, per_count // 5)
+    cases += [(-n, synth.make_multi(rng, n, touching=True)) for n in counts for _ in range(n_touch)]
     t_gen = time.perf_counter() - t_all
     prev_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
@@ -67,8 +71,9 @@ def perf_multi(
     except (ImportError, ValueError):  # pragma: no cover
         numba, prev_numba = None, None
     prev_aff, pin_note = _single_core()
-    times: dict[int, list[float]] = {n: [] for n in counts}
-    cpu: dict[int, list[float]] = {n: [] for n in counts}
+    keys = [*counts, *(-n for n in counts)]
+    times: dict[int, list[float]] = {n: [] for n in keys}
+    cpu: dict[int, list[float]] = {n: [] for n in keys}
     results = []
     try:
         for _, c in cases:  # warm-up
@@ -90,7 +95,8 @@ def perf_multi(
             os.sched_setaffinity(0, prev_aff)
     per: dict[int, dict[str, Any]] = {}
     all_ordered, all_err, all_pick = [], [], []
-    for n in counts:
+    touch_ordered: list[bool] = []
+    for n in keys:
         ordered, errs, picks, found = [], [], [], []
         for (m, c), r in zip(cases, results, strict=True):
             if m != n:
@@ -108,7 +114,7 @@ def perf_multi(
             picks.append(p is not None and evaluate(p.points, truth, c.width).ordered)
         med, p90 = _stats(times[n])
         per[n] = {
-            "n_masks": per_count,
+            "n_masks": per_count if n > 0 else n_touch,
             "median_ms": med,
             "p90_ms": p90,
             "cpu_median_ms": _stats(cpu[n])[0],
@@ -117,6 +123,9 @@ def perf_multi(
             "picked_right_fraction": float(np.mean(picks)),
             "cables_found_mean": float(np.mean(found)),
         }
+        if n < 0:
+            touch_ordered += ordered
+            continue
         all_ordered += ordered
         all_err += errs
         all_pick += picks
@@ -130,9 +139,10 @@ def perf_multi(
         "ordered_fraction": float(np.mean(all_ordered)),
         "mean_error_px": float(np.mean(all_err)) if all_err else float("nan"),
         "picked_right_fraction": float(np.mean(all_pick)),
+        "touching_ordered_fraction": float(np.mean(touch_ordered)),
         "n_masks": len(cases),
         "n_cables": len(all_ordered),
-        "per_count": {str(n): v for n, v in per.items()},
+        "per_count": {(str(n) if n > 0 else f"{-n} touching"): v for n, v in per.items()},
         "goals": GOALS,
         "mbest_reported": MBEST,
         "settings": {
@@ -160,7 +170,7 @@ def perf_multi(
     if verbose:
         rows = [
             {
-                "cables": n,
+                "cables": n if n > 0 else f"{-n}, touching",
                 "masks": v["n_masks"],
                 "median ms": v["median_ms"],
                 "p90 ms": v["p90_ms"],
@@ -173,8 +183,8 @@ def perf_multi(
         ]
         rows.append(
             {
-                "cables": "all",
-                "masks": len(cases),
+                "cables": "all (no touching)",
+                "masks": len(cases) - n_touch * len(counts),
                 "median ms": med,
                 "p90 ms": p90,
                 "cpu median ms": cmed,

@@ -538,12 +538,15 @@ class MultiCase:
         Tube width of every cable, px.
     crossing_angles_deg : tuple of float
         Angles of the crossings between cables, degrees.
+    n_touching : int
+        Pairs of cables touching side by side without crossing.
     """
 
     mask: NDArray[np.bool_]
     centrelines: tuple[NDArray[np.float64], ...]
     width: float
     crossing_angles_deg: tuple[float, ...] = field(default=())
+    n_touching: int = 0
 
 
 def _pair_crossings(ca: NDArray, cb: NDArray) -> list[tuple[float, float, NDArray, float]]:
@@ -573,11 +576,18 @@ def _pair_crossings(ca: NDArray, cb: NDArray) -> list[tuple[float, float, NDArra
     return out
 
 
-def _fits(new: NDArray, others: list[NDArray], w: float, min_angle: float) -> list | None:
+def _fits(
+    new: NDArray,
+    others: list[NDArray],
+    w: float,
+    min_angle: float,
+    touch: tuple[int, NDArray, float] | None = None,
+) -> list | None:
     """Angles of the crossings of ``new`` with ``others`` if the set stays unambiguous.
 
     Every crossing at least ``min_angle``; crossing regions apart from each other and from
-    every cable end; no contact elsewhere. ``None`` otherwise.
+    every cable end; no contact elsewhere, except, with ``touch = (k, point, radius)``,
+    where ``new`` touches cable ``k`` within ``radius`` of ``point``. ``None`` otherwise.
     """
     crossings = []
     for k, o in enumerate(others):
@@ -610,8 +620,48 @@ def _fits(new: NDArray, others: list[NDArray], w: float, min_angle: float) -> li
         for j, nb in enumerate(tree.query_ball_point(o[::4], w + 4.0)):
             q = o[::4][j]
             if nb and not any(ck == k and np.hypot(*(q - p)) < r for ck, _, _, p, r in crossings):
+                if touch is not None and touch[0] == k and np.hypot(*(q - touch[1])) < touch[2]:
+                    continue
+                return None
+    if touch is not None:  # the touch must stay clear of every end
+        for e in np.vstack([c[[0, -1]] for c in allc]):
+            if np.hypot(*(e - touch[1])) < touch[2] + 3 * w + 10:
                 return None
     return [c[4] for c in crossings]
+
+
+def _toucher(rng, curves, w, shape, min_angle):
+    """A cable touching one of ``curves`` side by side (see :func:`make_multi`), or None."""
+    h, wd = shape
+    for _ in range(40):
+        k = int(rng.integers(len(curves)))
+        a = curves[k]
+        sa = arc_length(a)
+        i = int(np.searchsorted(sa, rng.uniform(0.3, 0.7) * sa[-1]))
+        j0, j1 = max(i - 8, 0), min(i + 8, len(a) - 1)
+        t = a[j1] - a[j0]
+        t = t / np.linalg.norm(t)
+        n = np.array([-t[1], t[0]]) * rng.choice([-1.0, 1.0])
+        q = a[i] + n * (w - 0.5)  # the tubes overlap by half a pixel
+        radius = rng.uniform(3.0, 6.0) * w
+        l_arc, l0, l1 = radius * rng.uniform(0.6, 1.0), rng.uniform(60, 180), rng.uniform(60, 180)
+        n_pts = int((l0 + 2 * l_arc + l1) / _DS)
+        kappa = np.zeros(n_pts)
+        i0, i1 = int(l0 / _DS), int((l0 + 2 * l_arc) / _DS)
+        turn = float(n @ np.array([-t[1], t[0]]))  # +1: n is the left normal
+        kappa[i0:i1] = turn / radius  # curving towards n: away from the other cable
+        c = _integrate(kappa, 0.0)
+        mid = (i0 + i1) // 2
+        tc = c[mid + 1] - c[mid - 1]
+        ang = np.arctan2(t[1], t[0]) - np.arctan2(tc[1], tc[0])
+        rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        c = (c - c[mid]) @ rot.T + q
+        if c.min() < w + 4 or c[:, 0].max() > wd - w - 5 or c[:, 1].max() > h - w - 5:
+            continue
+        res = _fits(c, curves, w, min_angle, touch=(k, q, 3.0 * w + 10.0))
+        if res is not None:
+            return c, res
+    return None
 
 
 def make_multi(
@@ -620,21 +670,27 @@ def make_multi(
     width: float | None = None,
     shape: tuple[int, int] = (480, 640),
     min_angle_deg: float = 30.0,
+    touching: bool = False,
     max_tries: int = 400,
 ) -> MultiCase:
     """A mask of ``n_cables`` smooth cables of one width that cross each other.
 
     Cables are added one at a time (rejection sampling, see :func:`_fits`): crossings of at
     least ``min_angle_deg``, each crossing region clear of the others and of every cable
-    end, and no other contact between cables.
+    end, and no other contact between cables. With ``touching`` (``n_cables >= 2``) the last
+    cable touches another one side by side without crossing it: it bends away (radius 3-6
+    widths) from a point one width beside the other cable, the tubes merging over a short
+    stretch.
     """
+    if touching and n_cables < 2:
+        raise ConfigError("touching needs n_cables >= 2")
     if not (isinstance(n_cables, int) and 1 <= n_cables <= 12):
         raise ConfigError(f"n_cables must be an integer in 1..12, got {n_cables!r}")
     for _ in range(max_tries):
         w = float(width) if width is not None else float(rng.uniform(4.0, 12.0))
         curves: list[NDArray] = []
         angles: list[float] = []
-        for _ in range(n_cables):
+        for _ in range(n_cables - int(touching)):
             for _ in range(60):
                 c, _ = random_curve(rng, "smooth", w, shape)
                 s = arc_length(c)
@@ -647,9 +703,15 @@ def make_multi(
                     break
             else:
                 break
+        if touching and len(curves) == n_cables - 1:
+            b = _toucher(rng, curves, w, shape, min_angle_deg)
+            if b is None:
+                continue
+            curves.append(b[0])
+            angles += b[1]
         if len(curves) == n_cables:
             mask = np.zeros(shape, bool)
             for c in curves:
                 mask |= render_tube(c, w, shape)
-            return MultiCase(mask, tuple(curves), w, tuple(angles))
+            return MultiCase(mask, tuple(curves), w, tuple(angles), int(touching))
     raise ConfigError(f"could not place {n_cables} cables of width {width} px in {max_tries} tries")
