@@ -5,7 +5,7 @@ The mask goes through the same steps as :func:`~shapeservo.perception.extract_ce
 
 1. **Pairing.** At every crossing region the branches are paired so that the total turning
    (the pairing cost of the single-cable walk: incoming direction, chord, outgoing
-   direction) plus the jump in curvature between the paired branches (over six widths;
+   direction) plus the jump in curvature between the paired branches (over four widths;
    it tells a cable bending away from one it touches from a crossing) is least, over all
    pairings (exhaustive up to 8 branches, greedy above). A
    region with an odd number of branches leaves one unpaired: a cable end lying on another
@@ -119,13 +119,13 @@ def _pair_region(reg, bs: list[int]) -> tuple[dict[int, int], float]:
     """Least-turning pairing of a region's branches: partner map and margin (rad).
 
     The cost of a pair is the turning through the region plus the jump of curvature
-    between the two branches over six cable widths: a cable bending away from another
+    between the two branches over four cable widths: a cable bending away from another
     it touches (a kiss) keeps its own curvature, the wrong pairing would not.
     """
     if len(bs) < 2:
         return {}, math.inf
     kappa = {b: _curvature(reg, b) for b in bs}
-    span = 6.0 * reg.g.w
+    span = 4.0 * reg.g.w
 
     def cost(a: int, b: int) -> float:
         return reg.pair_cost(a, b) + span * abs(kappa[a] + kappa[b])
