@@ -8,6 +8,12 @@ from shapeservo.loop import ImagePerception, _grab
 from shapeservo.sim import CableWorld
 
 
+def _whole_frame_perception() -> ImagePerception:
+    p = ImagePerception(32)
+    p.tracker.roi_margin_px = 0.0  # the tracker never narrows: every frame is looked at whole
+    return p
+
+
 def test_roi_follows_the_cable_and_resets_after_a_bad_frame() -> None:
     with CableWorld() as w:
         p = ImagePerception(32)
@@ -19,12 +25,14 @@ def test_roi_follows_the_cable_and_resets_after_a_bad_frame() -> None:
         assert y0 <= pts[:, 1].min() - 40 and y1 >= pts[:, 1].max() + 40
         p(np.zeros_like(w.render(0)), w)  # an empty frame: no cable
         assert p.roi() is None
-        assert ImagePerception(32, roi_margin_px=0).roi() is None
+        whole = _whole_frame_perception()
+        whole(w.render(0), w)
+        assert whole.roi() is None
 
 
 def test_roi_frames_give_the_same_centreline_as_whole_frames() -> None:
     with CableWorld() as w:
-        roi_p, full_p = ImagePerception(32), ImagePerception(32, roi_margin_px=0)
+        roi_p, full_p = ImagePerception(32), _whole_frame_perception()
         lo, hi = w.velocity_limits()
         rng = np.random.default_rng(0)
         worst = 0.0

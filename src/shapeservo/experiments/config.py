@@ -26,10 +26,15 @@ Example file::
     segmenter = "hsv"
     lower = [170, 110, 50]
     upper = [22, 255, 255]
+
+A 3-D run (``features = "points3d"``) sees the cable through an RGB-D sensor model
+(``[depth_sensor]``, see :mod:`shapeservo.sim.depth_sensor`), or through two colour cameras
+with ``sensing = "stereo"`` (``--perception stereo`` on the command line).
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -43,8 +48,13 @@ from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
 from shapeservo.perception.config import PerceptionConfig
 from shapeservo.sim.config import WorldConfig
+from shapeservo.sim.depth_sensor import DepthSensorConfig
 
-__all__ = ["DEFAULT_WORLD", "RunConfig", "load_config"]
+__all__ = ["DEFAULT_WORLD", "SENSING", "RunConfig", "load_config"]
+
+#: How the cable is seen: ``auto`` = ``image`` for 2-D features, ``depth`` for 3-D ones;
+#: ``stereo`` = two colour cameras (the second is added to a one-camera world).
+SENSING = ("auto", "image", "depth", "stereo")
 
 #: The default scene of ``shapeservo run``: the world's defaults with tight, asymmetric
 #: velocity limits so that saturation is active for a good part of the motion.
@@ -56,6 +66,7 @@ _SMC_PARAMS = {"eps1": 1.0, "eta1_max": 1.0}
 #: Controller parameters of the default scene, per controller (features in px).
 DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
     "smc": _SMC_PARAMS,
+    "smc-erf-joint": _SMC_PARAMS,
     "smc-clip": _SMC_PARAMS,
     "smc-paper": _SMC_PARAMS,
     "smc-scaled": _SMC_PARAMS,
@@ -82,6 +93,10 @@ DEFAULT_ESTIMATOR_PARAMS = {
 }
 
 
+#: Largest memory the frames kept for a run's animation may take, bytes.
+MAX_FRAME_BYTES = 2 * 2**30
+
+
 def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
     return MappingProxyType(dict(d or {}))
 
@@ -96,23 +111,39 @@ class RunConfig:
         The scene.
     loop : LoopConfig
         Episode settings.
-    controller, estimator, features : str
-        Names (see ``shapeservo.control.CONTROLLERS``, ``shapeservo.estimation.ESTIMATORS``,
-        ``shapeservo.features.FEATURES``); ``estimator = None`` takes the controller's.
+    controller : str
+        The controller: smc, smc-clip, smc-paper, smc-scaled, classic or mpc (see
+        ``shapeservo.control.CONTROLLERS``).
+    estimator : str or None
+        The Jacobian estimator: paper, paper-literal, broyden, rls, kalman or fixed (see
+        ``shapeservo.estimation.ESTIMATORS``); ``None`` takes the controller's.
+    features : str
+        The feature map, e.g. bezier3 or points3 (see ``shapeservo.features.FEATURES``).
     controller_params, estimator_params, feature_params : mapping
         Keyword arguments of each part. Controller parameters are added to the defaults of
         the chosen controller (:data:`DEFAULT_CONTROLLER_PARAMS`); estimator parameters,
         when given, replace the estimator's defaults.
     seed : int
         Seed of the target draw.
-    target_min_rms_px, target_max_rms_px : float
-        Range of the target's RMS distance from the start shape (px).
+    target_min_rms_px : float
+        Smallest RMS distance of the drawn target from the start shape, px.
+    target_max_rms_px : float
+        Largest RMS distance of the drawn target from the start shape, px.
     disturbance : Scenario
         What goes wrong in the episode (nothing by default); see
         :mod:`shapeservo.experiments.scenario`.
     perception : PerceptionConfig
         Segmentation, extraction and tracking of the camera image (``[perception]``); see
         :mod:`shapeservo.perception.config`.
+    sensing : str
+        How the cable is seen, one of :data:`SENSING`: ``image`` (one colour camera),
+        ``depth`` (an RGB-D camera), ``stereo`` (two colour cameras); ``auto`` is ``image``
+        for 2-D features and ``depth`` for 3-D ones. ``loop.perfect_perception`` replaces
+        the images by the simulator's ground truth of the same kind. On the command line:
+        ``--perception``.
+    depth_sensor : DepthSensorConfig
+        The RGB-D sensor model of ``depth`` sensing (seeded by its ``seed`` and the
+        episode's).
     """
 
     world: WorldConfig = field(default_factory=lambda: WorldConfig.from_dict(DEFAULT_WORLD))
@@ -128,6 +159,8 @@ class RunConfig:
     target_max_rms_px: float = 60.0
     disturbance: Scenario = field(default_factory=Scenario)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    sensing: str = "auto"
+    depth_sensor: DepthSensorConfig = field(default_factory=DepthSensorConfig)
 
     def __post_init__(self) -> None:
         from shapeservo.control import CONTROLLERS
@@ -147,18 +180,73 @@ class RunConfig:
             raise ConfigError(
                 f"unknown feature map {self.features!r}; expected one of {sorted(FEATURES)}"
             )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
+        if self.sensing not in SENSING:
+            raise ConfigError(f"unknown sensing {self.sensing!r}; expected one of {list(SENSING)}")
+        if isinstance(self.depth_sensor, Mapping):
+            object.__setattr__(self, "depth_sensor", DepthSensorConfig.from_dict(self.depth_sensor))
+        if not isinstance(self.depth_sensor, DepthSensorConfig):
+            raise ConfigError(
+                f"depth_sensor must be a DepthSensorConfig, got {type(self.depth_sensor).__name__}"
+            )
+        three_d = self.features_3d
+        kind = self.sensing_kind
+        if kind == "image" and three_d:
+            raise ConfigError("sensing 'image' sees 2-D only; points3d needs depth or stereo")
+        if kind == "depth" and not three_d:
+            raise ConfigError(
+                f"sensing 'depth' lifts to 3-D features; got 2-D features {self.features!r} "
+                "(use features = 'points3d')"
+            )
+        if kind == "stereo":
+            from shapeservo.stereo import with_side_camera
+
+            object.__setattr__(self, "world", with_side_camera(self.world))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
         check_positive(self.target_min_rms_px, "target_min_rms_px", allow_zero=True)
         check_positive(self.target_max_rms_px, "target_max_rms_px")
         if self.target_max_rms_px <= self.target_min_rms_px:
             raise ConfigError("target_max_rms_px must exceed target_min_rms_px")
         if not isinstance(self.perception, PerceptionConfig):
             raise ConfigError(f"perception must be a PerceptionConfig, got {self.perception!r}")
+        self._check_frames_fit()
         object.__setattr__(self, "controller_params", _frozen(self.controller_params))
         object.__setattr__(self, "feature_params", _frozen(self.feature_params))
         if self.estimator_params is not None:
             object.__setattr__(self, "estimator_params", _frozen(self.estimator_params))
+
+    def _check_frames_fit(self) -> None:
+        """The frames kept for the animation must fit in memory (:data:`MAX_FRAME_BYTES`)."""
+        every = int(self.loop.frame_every)
+        if every == 0:
+            return
+        cams = {i: c for i, c in enumerate(self.world.cameras)}
+        cams.update({c.name: c for c in self.world.cameras})
+        cam = cams.get(self.loop.camera, self.world.cameras[0])
+        n = math.ceil(self.loop.duration / (self.world.dt * every)) + 1
+        size = n * cam.width * cam.height * 3
+        if size > MAX_FRAME_BYTES:
+            need = math.ceil(every * size / MAX_FRAME_BYTES)
+            raise ConfigError(
+                f"loop.duration = {self.loop.duration:g} s keeps {n} camera frames of "
+                f"{cam.width}x{cam.height} for the animation ({size / 2**30:.1f} GiB, more "
+                f"than {MAX_FRAME_BYTES / 2**30:.0f} GiB); set loop.frame_every >= {need} "
+                "(or 0: no animation), or a shorter duration"
+            )
+
+    @property
+    def sensing_kind(self) -> str:
+        """``image``, ``depth`` or ``stereo``: :attr:`sensing` with ``auto`` resolved."""
+        if self.sensing != "auto":
+            return self.sensing
+        return "depth" if self.features_3d else "image"
+
+    @property
+    def features_3d(self) -> bool:
+        """Whether :attr:`features` describe the 3-D shape (``points3d``)."""
+        from shapeservo.features import make_features
+
+        return make_features(self.features, **dict(self.feature_params)).three_d
 
     @property
     def estimator_name(self) -> str:
@@ -205,6 +293,8 @@ class RunConfig:
             "loop": asdict(self.loop),
             "disturbance": self.disturbance.to_dict(),
             "perception": self.perception.to_dict(),
+            "sensing": self.sensing,
+            "depth_sensor": self.depth_sensor.to_dict(),
             "world": self.world.to_dict(),
         }
 
@@ -231,31 +321,74 @@ class RunConfig:
         kw["loop"] = LoopConfig(**loop)
         kw["disturbance"] = Scenario.from_dict(dict(kw.pop("disturbance", {}) or {}))
         kw["perception"] = PerceptionConfig.from_dict(kw.pop("perception", None))
+        kw["depth_sensor"] = DepthSensorConfig.from_dict(dict(kw.pop("depth_sensor", {}) or {}))
         try:
             return cls(**kw)
         except TypeError as exc:
             raise ConfigError(f"bad run configuration: {exc}") from None
 
 
+#: Suffixes of configuration files and their formats.
+CONFIG_SUFFIXES = {".toml": "TOML", ".yaml": "YAML", ".yml": "YAML", ".json": "JSON"}
+
+
 def load_config(path: str | Path | None) -> RunConfig:
-    """Read a TOML (``.toml``) or YAML (``.yaml``/``.yml``) run configuration; None = defaults."""
+    """Read a run configuration; ``None`` gives the defaults.
+
+    TOML (``.toml``), YAML (``.yaml``/``.yml``, needs PyYAML) or JSON (``.json``; the
+    ``config.json`` that ``shapeservo run`` writes replays that run). Every problem (a
+    missing, unreadable or binary file, a syntax error, a bad key or value) is a
+    :class:`~shapeservo.errors.ConfigError` naming the file.
+    """
     if path is None:
         return RunConfig()
+    if not str(path).strip():
+        raise ConfigError("--config is empty; name a .toml, .yaml or .json file")
     p = Path(path)
-    if not p.is_file():
+    kind = CONFIG_SUFFIXES.get(p.suffix.lower())
+    if kind is None:
+        raise ConfigError(
+            f"configuration file must end in .toml, .yaml, .yml or .json, got {p.name!r}"
+        )
+    if not p.exists():
         raise ConfigError(f"configuration file {str(p)!r} does not exist")
-    text = p.read_text()
-    if p.suffix.lower() in (".yaml", ".yml"):
+    if not p.is_file():
+        raise ConfigError(f"configuration file {str(p)!r} is not a file")
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read {str(p)!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not a text file (not UTF-8); expected {kind}") from None
+    if "\x00" in text:
+        raise ConfigError(f"{p}: not a text file (holds NUL bytes); expected {kind}")
+    data: Any
+    if kind == "YAML":
         try:
             import yaml  # type: ignore[import-untyped]
         except ImportError:
             raise ConfigError("YAML configuration needs PyYAML: pip install pyyaml") from None
-        data = yaml.safe_load(text) or {}
-    elif p.suffix.lower() == ".toml":
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+            why = getattr(exc, "problem", None) or " ".join(str(exc).split())
+            raise ConfigError(f"{p}: invalid YAML: {where}{why}") from None
+        data = {} if data is None else data
+    elif kind == "JSON":
+        import json
+
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ConfigError(f"{p}: invalid JSON: {exc}") from None
+    else:
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: invalid TOML: {exc}") from None
-    else:
-        raise ConfigError(f"configuration file must end in .toml, .yaml or .yml, got {p.name!r}")
-    return RunConfig.from_dict(data)
+    try:
+        return RunConfig.from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None

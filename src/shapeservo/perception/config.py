@@ -95,8 +95,9 @@ class PerceptionConfig:
         The tracker segments and extracts only within the previous centreline's box grown
         by this margin plus a cable width (px); the whole frame when the cable touches the
         box's border, when the result there is not usable, or when 0.
-    max_slide_px, max_motion_px, max_misses, min_length_fraction
-        :class:`~shapeservo.perception.CentrelineTracker` checks against the last frame.
+    max_slide_px, max_motion_px, max_misses, min_length_fraction : float, float, int, float
+        :class:`~shapeservo.perception.CentrelineTracker` checks against the last frame
+        (px, px, frames, fraction of the last length).
     several_cables : bool
         Several cables in view: separate them and follow the manipulated one (picked by
         the gripper-end hint, then by the previous frame).

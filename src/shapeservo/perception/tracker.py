@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.errors import ConfigError, ShapeError
+from shapeservo.geometry import clip_roi
 from shapeservo.perception.centreline import (
     DEFAULT_CONFIG,
     ExtractorConfig,
@@ -145,10 +146,18 @@ class CentrelineTracker:
         self.last = None
         self.misses = 0
 
-    def update(self, frame: NDArray, start_hint: ArrayLike | None = None) -> CentrelineResult:
+    def update(
+        self,
+        frame: NDArray,
+        start_hint: ArrayLike | None = None,
+        valid: tuple[int, int, int, int] | None = None,
+    ) -> CentrelineResult:
         """Process one frame: an (H, W, 3) uint8 RGB image or an (H, W) bool/uint8 mask.
 
         ``start_hint`` (px) overrides the tracker's hint for this frame and is kept.
+        ``valid = (x0, y0, x1, y1)`` says that the frame holds real pixels only there (a
+        region-of-interest render, black elsewhere): where the whole frame would be needed,
+        only that region is searched, and a cable that leaves it gives ``bad_input``.
         """
         if not isinstance(frame, np.ndarray):
             raise ShapeError(f"frame must be a numpy array, got {type(frame).__name__}")
@@ -160,9 +169,19 @@ class CentrelineTracker:
         t0 = time.perf_counter()
         try:
             res = None
-            box = self._roi(frame.shape[:2]) if prev is not None else None
+            box = self.roi(frame.shape[:2]) if prev is not None else None
             if box is not None:
                 res = self._extract_roi(frame, box, prev)
+            part = None if valid is None else clip_roi(valid, frame.shape[1], frame.shape[0])
+            if res is None and part is not None and prev is not None:
+                res = self._extract_roi(frame, part, prev)
+                if res is None:
+                    res = empty_result(
+                        self.n_points,
+                        Status.BAD_INPUT,
+                        "the cable leaves the rendered region of interest (the next frame is "
+                        "looked at whole)",
+                    )
             if res is None:
                 mask = self.segmenter(frame) if frame.ndim == 3 else frame
                 res = extract_centreline(mask, self.n_points, self.start_hint, prev, self.config)
@@ -194,8 +213,9 @@ class CentrelineTracker:
                 self.last_good = None
         return res
 
-    def _roi(self, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
-        """The region of interest (x0, y0, x1, y1) around the reference, or None."""
+    def roi(self, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
+        """The region of interest ``(x0, y0, x1, y1)`` (px) of the next frame of ``shape =
+        (H, W)`` around the reference, or ``None`` (the whole frame)."""
         if self.roi_margin_px <= 0 or self.last_good is None:
             return None
         p = self.last_good.points
