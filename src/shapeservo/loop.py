@@ -802,7 +802,9 @@ def run_episode(
         t3 = pc()
         # errors at the instant of the frame (before this period's motion)
         seen_px = m.pixels
-        rms = rms_distance(seen_px, target_c) if seen_px is not None else math.nan
+        # the perceived error against the target as perception saw it (2-D), else the truth
+        seen_target = target_m if target_m.shape[1] == 2 else target_c
+        rms = rms_distance(seen_px, seen_target) if seen_px is not None else math.nan
         rms_true = rms_mm_true = math.nan
         q_now = world.q
         if has_truth:

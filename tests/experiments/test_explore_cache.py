@@ -34,7 +34,8 @@ def test_cached_exploration_gives_the_same_episode(tmp_path) -> None:
     plain, _ = run_configured(replace(cfg, controller="classic"))
     assert not first.summary["explore_cached"]
     assert again.summary["explore_cached"] and third.summary["explore_cached"]
-    assert cache.misses == 1 and cache.hits == 1 and other_process.hits == 1
+    # two entries per start: the exploration and the measured target
+    assert cache.misses == 2 and cache.hits == 2 and other_process.hits == 2
     assert _values(first).equals(_values(again))
     assert _values(third).equals(_values(plain))
     assert again.summary["explore_s"] == first.summary["explore_s"] > 0

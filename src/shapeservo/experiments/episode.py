@@ -195,6 +195,18 @@ def run_configured(
                     twin.step(np.zeros(lo.size))
             return np.mean(seen, axis=0)
 
+        def seen_target(w: Any, key: str | None) -> np.ndarray | None:
+            """:func:`measured_target` at the start, from ``explore_cache`` when it has it
+            (the same scene, target, perception and seeds give the same measurement)."""
+            if key is None:
+                return measured_target(w)
+            with explore_cache.locked(key + "-target"):
+                hit = explore_cache.get(key + "-target")
+                if hit is None:
+                    hit = {"target": measured_target(w)}
+                    explore_cache.put(key + "-target", hit)
+            return hit["target"]
+
         J0 = None
         explore_s = 0.0
         if sc.cable_changed or any(sc.post_drift) or fmap.dim > lo.size:
@@ -244,8 +256,8 @@ def run_configured(
         perceiver = perceiver_for()
         if sc.measurement.active:
             perceiver = DisturbedPerception(perceiver, sc.measurement)
-        explored, cached = None, False
-        if J0 is None and explore_cache is not None and config.loop.explore:
+        explored, cached, key = None, False, None
+        if explore_cache is not None:
             key = exploration_key(
                 world=episode_cfg.to_dict(),
                 loop=config.loop,
@@ -262,6 +274,7 @@ def run_configured(
                     "depth_sensor": config.depth_sensor.to_dict(),
                 },
             )
+        if key is not None and J0 is None and config.loop.explore:
             with explore_cache.locked(key):
                 explored = explore_cache.get(key)
                 if explored is None:
@@ -283,7 +296,7 @@ def run_configured(
             J0=J0,
             progress=progress,
             events=events,
-            target_measured=measured_target(world),
+            target_measured=seen_target(world, key),
             explored=explored,
         )
         ep.summary["explore_cached"] = cached
