@@ -169,3 +169,19 @@ def test_config_subcommand_prints_template_and_reference(tmp_path: Path, capsys)
     assert load_config(p).to_dict() == RunConfig().to_dict()
     assert main(["config", "reference", "--out", str(tmp_path / "ref.md")]) == 0
     assert (tmp_path / "ref.md").read_text().startswith("# Run configuration reference")
+
+
+def test_px_mm_figure_draws_episodes(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import pandas as pd
+
+    from shapeservo.report.figures import px_mm_figure
+
+    t = [0.0, 0.1, 0.2]
+    logs = {
+        "one camera": pd.DataFrame(
+            {"t": t, "rms_px_true": [40, 5, 1], "rms_mm_true": [60, 30, 29]}
+        ),
+        "depth": pd.DataFrame({"t": t, "rms_px_true": [40, 8, 2], "rms_mm_true": [60, 9, 2]}),
+    }
+    out = px_mm_figure(logs, tmp_path / "f.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

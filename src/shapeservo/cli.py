@@ -6,6 +6,8 @@ Subcommands::
     shapeservo figure     figures of the method (``saturation``: the paper's Fig. 1)
     shapeservo perf       micro-benchmarks: ``control``, ``world``, ``perception``, ``episode``
     shapeservo bench      controllers side by side over many targets
+    shapeservo perception calibrate   learn the cable's colour range from a sample image
+    shapeservo track      the centreline of every frame of a video, image folder or camera
     shapeservo config     the run configuration: a commented template or the key reference
 
 Every bad input (an unknown option value, a bad configuration file, an output path that
@@ -37,6 +39,18 @@ def _perf(args: argparse.Namespace) -> int:
         from shapeservo.sim.perf import perf_world
 
         runners["world"] = perf_world
+    elif args.what == "perception" and getattr(args, "scenes", False):
+        from shapeservo.perception.perf_scenes import perf_scenes
+
+        runners["perception"] = perf_scenes
+    elif args.what == "perception" and getattr(args, "multi", False):
+        from shapeservo.perception.perf_multi import perf_multi
+
+        runners["perception"] = perf_multi
+    elif args.what == "perception" and getattr(args, "frame", False):
+        from shapeservo.perception.perf_frame import perf_frame
+
+        runners["perception"] = perf_frame
     elif args.what == "perception":
         from shapeservo.perception.perf import perf_perception
 
@@ -90,8 +104,25 @@ def build_parser() -> argparse.ArgumentParser:
     perf = sub.add_parser("perf", help="micro-benchmarks (print a table, optionally write JSON)")
     perf.add_argument("what", choices=["control", "world", "perception", "episode"])
     perf.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    perf.add_argument(
+        "--frame",
+        action="store_true",
+        help="perception: whole RGB frames as the loop perceives them, beside the mask alone",
+    )
+    perf.add_argument(
+        "--multi", action="store_true", help="perception: masks of 2-6 cables crossing each other"
+    )
+    perf.add_argument(
+        "--scenes",
+        action="store_true",
+        help="perception: RGB scenes (texture, distractors, lighting, colours, blur) per type",
+    )
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
+
+    from shapeservo.perception.cli import add_subcommands as add_perception_subcommands
+
+    add_perception_subcommands(sub)
 
     try:
         from shapeservo.experiments.cli import add_subcommands

@@ -167,9 +167,10 @@ class Measurement:
 
     Attributes
     ----------
-    centreline : ndarray (N, 2) or (N, 3), or None
+    centreline : ndarray (N, 2), (N, 3) or (N, 4), or None
         Ordered centreline, gripper end first: px for 2-D perception, m in the camera frame
-        for 3-D perception; ``None`` when unusable.
+        for depth perception, two views' px side by side for two-view perception
+        (:mod:`shapeservo.stereo`); ``None`` when unusable.
     status : str
         ``"ok"`` or the reason it is unusable.
     confidence : float
@@ -232,6 +233,8 @@ class ImagePerception:
         Points per centreline.
     start_hint : (2,) px, optional
         Pixel of the gripper end (orients the first frame).
+    roi_margin_px : float
+        Margin of the rendered region of interest, px.
     perception : PerceptionConfig, optional
         Segmenter, extractor and tracker settings (the run configuration's
         ``[perception]`` section); default: the simulated orange cable's colour range.
@@ -315,10 +318,15 @@ class PerfectPerception3D:
 class DepthPerception(ImagePerception):
     """The 3-D variant: the image centreline lifted to 3-D with the depth image (m, camera).
 
-    Lifting needs the depth camera's intrinsics; they stay inside perception (the controller
-    still only sees features). Depth sees the near surface of the cable: each point is pushed
-    back along its viewing ray by the cable ``radius`` (m) to estimate the axis. A centreline
-    with any point lacking a valid depth holds the arm (status ``no_depth``).
+    Lifting needs the depth camera's intrinsics (an RGB-D sensor reports them); they stay
+    inside perception (the controller still only sees features). Depth sees the near surface
+    of the cable: each point is pushed back along its viewing ray by the cable ``radius`` (m)
+    to estimate the axis. Points without a valid depth reading (missing pixels at the
+    cable's edges and ends, dropouts) take their depth from their neighbours along the
+    centreline; a frame where more than ``1 - min_valid`` of the points lack one holds the
+    arm (status ``no_depth``). ``sensor`` (a :class:`~shapeservo.sim.depth_sensor.DepthSensor`)
+    turns a simulator's exact depth into a sensor's reading; a real RGB-D camera's
+    ``render_depth`` needs none.
     """
 
     def __init__(
@@ -329,10 +337,14 @@ class DepthPerception(ImagePerception):
         radius: float = 0.0,
         perception: Any = None,
         segmenter: Any = None,
+        sensor: Any = None,
+        min_valid: float = 0.75,
     ) -> None:
-        super().__init__(n_points, start_hint, perception, segmenter)
+        super().__init__(n_points, start_hint, perception=perception, segmenter=segmenter)
         self.camera = camera
         self.radius = float(radius)
+        self.sensor = sensor
+        self.min_valid = float(min_valid)
 
     def __call__(self, frame: NDArray[np.uint8] | None, world: Any) -> Measurement:
         from shapeservo.perception import lift_depth
@@ -341,9 +353,19 @@ class DepthPerception(ImagePerception):
         if m.centreline is None:
             return m
         depth = world.render_depth(self.camera)
-        pts = lift_depth(m.centreline, depth, world.camera_intrinsics(self.camera))
-        if not np.all(np.isfinite(pts)):
+        if self.sensor is not None:
+            depth = self.sensor.apply(depth)
+        K = world.camera_intrinsics(self.camera)
+        pts = lift_depth(m.centreline, depth, K)
+        z = pts[:, 2]
+        ok = np.isfinite(z)
+        if ok.mean() < self.min_valid:
             return Measurement(None, "no_depth", m.confidence)
+        if not ok.all():  # fill the gaps along the centreline (z varies smoothly along it)
+            idx = np.arange(len(z))
+            z = np.interp(idx, idx[ok], z[ok])
+            rays = np.linalg.solve(K, np.vstack([m.centreline.T, np.ones(len(z))])).T
+            pts = rays / rays[:, 2:3] * z[:, None]
         if self.radius:
             pts = pts + self.radius * pts / np.linalg.norm(pts, axis=1, keepdims=True)
         pts = resample(pts, len(pts))  # equal spacing along the 3-D arc, not the image arc
@@ -981,7 +1003,7 @@ def _truth_or_seen(log: pd.DataFrame, truth: str, seen: str) -> pd.Series:
     return log[truth] if log[truth].notna().any() else log[seen]
 
 
-def describe_3d(summary: dict[str, Any], converge_px: float, converge_mm: float) -> str:
+def _describe_3d(summary: dict[str, Any], converge_px: float, converge_mm: float) -> str:
     """In words: what the run's final error means for the cable's shape in 3-D."""
     px, mm = summary["final_rms_px"], summary["final_rms_mm"]
     mm_txt = f"{mm:.1f} mm" if math.isfinite(mm) else "an unknown distance"
@@ -1064,5 +1086,5 @@ def _summarise(
         "lyapunov_rate": None if lyap is None else lyap.a,
         "lyapunov_d1_max": None if lyap is None else lyap.d1_max,
     }
-    summary["in_3d"] = describe_3d(summary, cfg.converge_px, cfg.converge_mm)
+    summary["in_3d"] = _describe_3d(summary, cfg.converge_px, cfg.converge_mm)
     return summary

@@ -81,6 +81,7 @@ perfect_perception = true
         ("[loop]\nduration = -3", "loop.duration must be finite and > 0"),
         ("[world]\nu_min = [0.1, -0.1, -0.1, -0.1, -0.1, -0.1]", "u_min"),
         ('seed = "x"', "seed must be an integer"),
+        ("seed = -1", "seed must be an integer >= 0, got -1"),
         ("seed = [", "invalid TOML"),
     ],
 )
@@ -106,3 +107,25 @@ def test_animation_frames_must_fit_in_memory() -> None:
         RunConfig().with_overrides(loop_duration=1200.0)
     assert RunConfig().with_overrides(loop_duration=1200.0, loop_frame_every=0)
     assert RunConfig().with_overrides(loop_duration=1200.0, loop_frame_every=20)
+
+
+def test_sensing_kinds_and_the_depth_sensor(tmp_path: Path) -> None:
+    assert RunConfig().sensing_kind == "image"
+    assert RunConfig(features="points3d").sensing_kind == "depth"
+    stereo = RunConfig(features="points3d", sensing="stereo")
+    assert [c.name for c in stereo.world.cameras] == ["main", "side"]
+    with pytest.raises(ConfigError, match="sensing"):
+        RunConfig(sensing="lidar")
+    with pytest.raises(ConfigError, match="points3d"):
+        RunConfig(features="points3d", sensing="image")
+    with pytest.raises(ConfigError, match="depth"):
+        RunConfig(features="bezier3", sensing="depth")
+    p = tmp_path / "d.toml"
+    p.write_text('features = "points3d"\nsensing = "stereo"\n[depth_sensor]\nnoise_at_1m = 0.004\n')
+    c = load_config(p)
+    assert c.depth_sensor.noise_at_1m == 0.004 and c.sensing == "stereo"
+    back = RunConfig.from_dict(c.to_dict())
+    assert back.depth_sensor == c.depth_sensor and back.world == c.world
+    p.write_text("[depth_sensor]\nnoise = 1\n")
+    with pytest.raises(ConfigError, match="depth_sensor"):
+        load_config(p)

@@ -59,6 +59,7 @@ from shapeservo.experiments.config import (
 )
 from shapeservo.experiments.explore_cache import ExploreCache
 from shapeservo.io import atomic_write_bytes, atomic_write_text, format_table, write_json
+from shapeservo.perception.config import PerceptionConfig
 
 __all__ = [
     "BENCH_CONTROLLERS",
@@ -295,8 +296,18 @@ class BenchConfig:
         """
         r = self.run
         world = replace(r.world, reset_noise=float(self.reset_noise))
+        # sensing and perception settings only where they differ from the defaults, so
+        # manifests of earlier default benchmarks stay valid
+        seen: dict[str, Any] = {}
+        if r.sensing != "auto":
+            seen["sensing"] = r.sensing
+        if r.sensing_kind == "depth":
+            seen["depth_sensor"] = r.depth_sensor.to_dict()
+        if r.perception != PerceptionConfig():
+            seen["perception"] = r.perception.to_dict()
         return json_safe(
             {
+                **seen,
                 "world": world.to_dict(),
                 "loop": asdict(replace(r.loop, frame_every=0)),
                 "features": r.features,
@@ -423,6 +434,7 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
     from shapeservo.experiments.scenario import Scenario
     from shapeservo.loop import LoopConfig
     from shapeservo.sim.config import WorldConfig
+    from shapeservo.sim.depth_sensor import DepthSensorConfig
 
     st = spec["settings"]
     name = spec["controller"]
@@ -440,6 +452,9 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
         target_min_rms_px=float(st["target_min_rms_px"]),
         target_max_rms_px=float(st["target_max_rms_px"]),
         disturbance=Scenario.from_dict({**st["disturbance"], "seed": int(spec["seed"])}),
+        sensing=st.get("sensing", "auto"),
+        depth_sensor=DepthSensorConfig.from_dict(st.get("depth_sensor", {})),
+        perception=PerceptionConfig.from_dict(st.get("perception")),
     )
 
 
@@ -463,11 +478,12 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
     )
     fmap = make_features(cfg.features, **dict(cfg.feature_params))
     lo, hi = cfg.world.u_min, cfg.world.u_max
+    p = min(fmap.dim, len(lo))  # a run projects more features than joints on p = q
 
     def make() -> Any:
         return make_controller(
             name,
-            n_features=fmap.dim,
+            n_features=p,
             n_joints=len(lo),
             dt=cfg.world.dt,
             u_min=tuple(lo),
@@ -477,7 +493,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
             estimator_params=cfg.resolved_estimator_params,
         )
 
-    warm_up_controller(name, make, fmap.dim, len(lo), cfg.world.dt)
+    warm_up_controller(name, make, p, len(lo), cfg.world.dt)
     kw: dict[str, Any] = {}
     if cfg.world.reset_noise > 0:
         if not supports_reset_seed():
@@ -937,13 +953,14 @@ def _write_summary(
     }
     pd_rows = pd.DataFrame(rows)
     atomic_write_text(out / "summary.csv", pd_rows.to_csv(index=False))
+    kind = {"image": "one camera", "depth": "depth", "stereo": "two views"}[config.run.sensing_kind]
     head = (
         f"# Benchmark summary{' (partial)' if partial else ''}\n\n"
         f"{len(records)} of {summary['n_expected']} episodes, {summary['n_errors']} error(s); "
         f"success = RMS error <= {loop.converge_px} px (2-D runs) or <= {loop.converge_mm} mm "
         f"in 3-D (3-D runs), held for the last {loop.hold_s} s of a {loop.duration} s budget; "
         f"'within mm' = <= {loop.converge_mm} mm held, for every run; "
-        f"{'perfect' if loop.perfect_perception else 'image'} perception.\n\n"
+        f"{'perfect' if loop.perfect_perception else 'image'} perception ({kind}).\n\n"
     )
     foot = ""
     if ratio is not None:

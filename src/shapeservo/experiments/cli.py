@@ -24,6 +24,7 @@ def _run(args: argparse.Namespace) -> int:
         controller=args.controller,
         estimator=args.estimator,
         features=args.features,
+        sensing=args.perception,
         loop_perfect_perception=True if args.perfect_perception else None,
         loop_duration=args.duration,
     )
@@ -36,6 +37,7 @@ def add_run_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``run`` on the CLI's subparsers; returns its parser."""
     from shapeservo.control import CONTROLLERS
     from shapeservo.estimation import ESTIMATORS
+    from shapeservo.experiments.config import SENSING
     from shapeservo.features import FEATURES
 
     p = sub.add_parser(
@@ -62,6 +64,14 @@ def add_run_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--estimator", choices=sorted(ESTIMATORS), default=None)
     p.add_argument("--features", choices=sorted(FEATURES), default=None)
     p.add_argument("--duration", type=positive_float, default=None, help="time budget, s")
+    p.add_argument(
+        "--perception",
+        choices=list(SENSING),
+        default=None,
+        help="how the cable is seen: image (one camera), depth (RGB-D sensor model, for "
+        "points3d), stereo (two uncalibrated colour cameras); auto (default) picks image "
+        "for 2-D features and depth for points3d",
+    )
     p.add_argument(
         "--perfect-perception",
         action="store_true",

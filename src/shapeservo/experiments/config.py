@@ -27,6 +27,10 @@ Example file::
     segmenter = "hsv"
     lower = [170, 110, 50]
     upper = [22, 255, 255]
+
+A 3-D run (``features = "points3d"``) sees the cable through an RGB-D sensor model
+(``[depth_sensor]``, see :mod:`shapeservo.sim.depth_sensor`), or through two colour cameras
+with ``sensing = "stereo"`` (``--perception stereo`` on the command line).
 """
 
 from __future__ import annotations
@@ -45,8 +49,13 @@ from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
 from shapeservo.perception.config import PerceptionConfig
 from shapeservo.sim.config import WorldConfig
+from shapeservo.sim.depth_sensor import DepthSensorConfig
 
-__all__ = ["DEFAULT_WORLD", "RunConfig", "load_config"]
+__all__ = ["DEFAULT_WORLD", "SENSING", "RunConfig", "load_config"]
+
+#: How the cable is seen: ``auto`` = ``image`` for 2-D features, ``depth`` for 3-D ones;
+#: ``stereo`` = two colour cameras (the second is added to a one-camera world).
+SENSING = ("auto", "image", "depth", "stereo")
 
 #: The default scene of ``shapeservo run``: the world's defaults with tight, asymmetric
 #: velocity limits so that saturation is active for a good part of the motion.
@@ -113,6 +122,15 @@ class RunConfig:
     perception : PerceptionConfig
         Segmentation, extraction and tracking of the camera image (``[perception]``); see
         :mod:`shapeservo.perception.config`.
+    sensing : str
+        How the cable is seen, one of :data:`SENSING`: ``image`` (one colour camera),
+        ``depth`` (an RGB-D camera), ``stereo`` (two colour cameras); ``auto`` is ``image``
+        for 2-D features and ``depth`` for 3-D ones. ``loop.perfect_perception`` replaces
+        the images by the simulator's ground truth of the same kind. On the command line:
+        ``--perception``.
+    depth_sensor : DepthSensorConfig
+        The RGB-D sensor model of ``depth`` sensing (seeded by its ``seed`` and the
+        episode's).
     """
 
     world: WorldConfig = field(default_factory=lambda: WorldConfig.from_dict(DEFAULT_WORLD))
@@ -129,6 +147,8 @@ class RunConfig:
     target_max_rms_px: float = 60.0
     disturbance: Scenario = field(default_factory=Scenario)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    sensing: str = "auto"
+    depth_sensor: DepthSensorConfig = field(default_factory=DepthSensorConfig)
 
     def __post_init__(self) -> None:
         from shapeservo.control import CONTROLLERS
@@ -152,8 +172,29 @@ class RunConfig:
 
         if self.preset not in PRESETS:
             raise ConfigError(f"unknown preset {self.preset!r}; expected one of {sorted(PRESETS)}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ConfigError(f"seed must be an integer, got {self.seed!r}")
+        if self.sensing not in SENSING:
+            raise ConfigError(f"unknown sensing {self.sensing!r}; expected one of {list(SENSING)}")
+        if isinstance(self.depth_sensor, Mapping):
+            object.__setattr__(self, "depth_sensor", DepthSensorConfig.from_dict(self.depth_sensor))
+        if not isinstance(self.depth_sensor, DepthSensorConfig):
+            raise ConfigError(
+                f"depth_sensor must be a DepthSensorConfig, got {type(self.depth_sensor).__name__}"
+            )
+        three_d = self.features_3d
+        kind = self.sensing_kind
+        if kind == "image" and three_d:
+            raise ConfigError("sensing 'image' sees 2-D only; points3d needs depth or stereo")
+        if kind == "depth" and not three_d:
+            raise ConfigError(
+                f"sensing 'depth' lifts to 3-D features; got 2-D features {self.features!r} "
+                "(use features = 'points3d')"
+            )
+        if kind == "stereo":
+            from shapeservo.stereo import with_side_camera
+
+            object.__setattr__(self, "world", with_side_camera(self.world))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
         check_positive(self.target_min_rms_px, "target_min_rms_px", allow_zero=True)
         check_positive(self.target_max_rms_px, "target_max_rms_px")
         if self.target_max_rms_px <= self.target_min_rms_px:
@@ -184,6 +225,20 @@ class RunConfig:
                 f"than {MAX_FRAME_BYTES / 2**30:.0f} GiB); set loop.frame_every >= {need} "
                 "(or 0: no animation), or a shorter duration"
             )
+
+    @property
+    def sensing_kind(self) -> str:
+        """``image``, ``depth`` or ``stereo``: :attr:`sensing` with ``auto`` resolved."""
+        if self.sensing != "auto":
+            return self.sensing
+        return "depth" if self.features_3d else "image"
+
+    @property
+    def features_3d(self) -> bool:
+        """Whether :attr:`features` describe the 3-D shape (``points3d``)."""
+        from shapeservo.features import make_features
+
+        return make_features(self.features, **dict(self.feature_params)).three_d
 
     @property
     def estimator_name(self) -> str:
@@ -231,6 +286,8 @@ class RunConfig:
             "loop": asdict(self.loop),
             "disturbance": self.disturbance.to_dict(),
             "perception": self.perception.to_dict(),
+            "sensing": self.sensing,
+            "depth_sensor": self.depth_sensor.to_dict(),
             "world": self.world.to_dict(),
         }
 
@@ -257,6 +314,7 @@ class RunConfig:
         kw["loop"] = LoopConfig(**loop)
         kw["disturbance"] = Scenario.from_dict(dict(kw.pop("disturbance", {}) or {}))
         kw["perception"] = PerceptionConfig.from_dict(kw.pop("perception", None))
+        kw["depth_sensor"] = DepthSensorConfig.from_dict(dict(kw.pop("depth_sensor", {}) or {}))
         try:
             return cls(**kw)
         except TypeError as exc:

@@ -35,6 +35,7 @@ from shapeservo.sim.config import (
     OccluderConfig,
     WorldConfig,
 )
+from shapeservo.sim.depth_sensor import DepthSensorConfig
 
 __all__ = ["field_docs", "reference_markdown", "sections", "template_toml"]
 
@@ -104,7 +105,9 @@ def sections() -> list[Section]:
     world = run.world.to_dict()
     top = {f.name: getattr(run, f.name) for f in dataclasses.fields(RunConfig)}
     return [
-        Section("", RunConfig, top, skip=("world", "loop", "disturbance", "perception")),
+        Section(
+            "", RunConfig, top, skip=("world", "loop", "disturbance", "perception", "depth_sensor")
+        ),
         Section("loop", LoopConfig, dataclasses.asdict(run.loop)),
         Section(
             "perception",
@@ -139,6 +142,7 @@ def sections() -> list[Section]:
             example_only=True,
         ),
         Section("disturbance", Scenario, run.disturbance.to_dict()),
+        Section("depth_sensor", DepthSensorConfig, run.depth_sensor.to_dict()),
     ]
 
 

@@ -8,8 +8,11 @@ target, applies the disturbance scenario and runs :func:`shapeservo.loop.run_epi
 - a drifting clamp: the initial Jacobian is explored on the still scene and the drift starts
   with the servoing;
 - an occluder or a drifting clamp: present while servoing, absent when the target is made;
+- the target the controller servos to is measured through the episode's own perception
+  (a twin world at the target configuration, observed; ground truth with perfect
+  perception), so the perception's bias cancels; the ground truth scores the episode;
 - a camera move: at the scenario's time the camera moves and the target centreline is
-  re-expressed in the new view (the projection of the same 3-D target shape); the
+  re-expressed in the new view (the same 3-D target shape, observed again); the
   controller is not told about the move.
 """
 
@@ -23,10 +26,12 @@ import numpy as np
 
 from shapeservo.control import make_controller
 from shapeservo.disturbances import DisturbedPerception
-from shapeservo.errors import ShapeServoError
+from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.experiments.explore_cache import ExploreCache, exploration_key
 from shapeservo.features import make_features
+from shapeservo.features.reduce import reduce_to_range
+from shapeservo.features.two_view import TwoViewFeatures
 from shapeservo.geometry import world_to_camera
 from shapeservo.loop import (
     DepthPerception,
@@ -38,8 +43,20 @@ from shapeservo.loop import (
     initial_jacobian,
     run_episode,
 )
+from shapeservo.sim.depth_sensor import DepthSensor
+from shapeservo.stereo import PerfectStereoPerception, StereoPerception
 
 __all__ = ["run_configured"]
+
+
+def _other_camera(world: Any, cam: int | str) -> int:
+    """The index of the first camera of ``world`` (a WorldConfig) other than ``cam``."""
+    names = [c.name for c in world.cameras]
+    first = cam if isinstance(cam, int) else names.index(cam)
+    others = [i for i in range(len(names)) if i != first]
+    if not others:
+        raise ShapeServoError("two-view perception needs a world with two cameras")
+    return others[0]
 
 
 def run_configured(
@@ -101,7 +118,105 @@ def run_configured(
                 if twin is not world:
                     twin.close()
         fmap = make_features(config.features, **dict(config.feature_params))
+        kind = config.sensing_kind
+        cam = config.loop.camera
+        cams = (cam, _other_camera(episode_cfg, cam)) if kind == "stereo" else (cam,)
+        if kind == "stereo":  # each view's 2-D features; for points3d fourier1 (docs)
+            fmap = TwoViewFeatures(make_features("fourier1") if fmap.three_d else fmap)
+        if kind == "depth" and sc.measurement.noise_px > 0:
+            raise ConfigError(
+                f"noise_px = {sc.measurement.noise_px} is image noise in px and would be added "
+                "to 3-D points in m; depth noise is the [depth_sensor] model's noise_at_1m"
+            )
         lo, hi = world.velocity_limits()
+        n = config.loop.n_points
+        three_d = fmap.three_d
+        perfect = config.loop.perfect_perception
+
+        def perceiver_for(role: int = 0) -> Any:
+            """A fresh perceiver; ``role`` seeds the depth sensor (0 episode, 1 target)."""
+            hint = np.asarray(target.centreline_px)[0]
+            if kind == "stereo":
+                if perfect:
+                    return PerfectStereoPerception(cams, n)
+                px_b, _ = project(
+                    np.asarray(target.centreline_3d),
+                    world.camera_intrinsics(cams[1]),
+                    world.camera_pose(cams[1]),
+                )
+                return StereoPerception(n, cams, (hint, px_b[0]))
+            if kind == "depth":
+                if perfect:
+                    return PerfectPerception3D(cam, n)
+                sensor = DepthSensor(
+                    config.depth_sensor, seed=[config.depth_sensor.seed, sc.seed, role]
+                )
+                return DepthPerception(
+                    n,
+                    start_hint=hint,
+                    camera=cam,
+                    radius=episode_cfg.cable.radius,
+                    sensor=sensor,
+                    perception=config.perception,
+                )
+            if perfect:
+                return PerfectPerception(cam, n)
+            return ImagePerception(n, start_hint=hint, perception=config.perception)
+
+        def measured_target(w: Any) -> np.ndarray | None:
+            """The target as the episode's own perception sees it, or None (ground truth).
+
+            Perception measures the cable with small biases (the depth camera sees its near
+            surface; the image centreline is shorter where the post hides the cable's end),
+            so the target is measured the same way, as a user records a target with the
+            sensor: a twin world is driven to the target configuration and observed
+            (averaging ``loop.explore_frames`` frames of a noisy depth sensor): camera frame,
+            m, for depth; both image centrelines, px, for two views; px in 2-D. Ground truth
+            stays for scoring only.
+            """
+            if perfect and kind in ("depth", "image"):
+                return (
+                    world_to_camera(target.centreline_3d, w.camera_pose(cam)) if three_d else None
+                )
+            with CableWorld(target_cfg) as twin:
+                twin.reset()
+                for c in cams:
+                    twin.set_camera_pose(c, w.camera_pose(c))
+                twin.set_joint_positions(np.asarray(target.q))
+                per = perceiver_for(role=1)
+                k = config.loop.explore_frames if kind == "depth" and not perfect else 1
+                seen = []
+                for _ in range(k):
+                    frame = twin.render(cam) if getattr(per, "needs_frame", True) else None
+                    m = per(frame, twin)
+                    if m.centreline is None:
+                        raise ShapeServoError(f"perception could not see the target: {m.status}")
+                    seen.append(m.centreline)
+                    twin.step(np.zeros(lo.size))
+            return np.mean(seen, axis=0)
+
+        J0 = None
+        explore_s = 0.0
+        if sc.cable_changed or any(sc.post_drift) or fmap.dim > lo.size:
+            # the initial Jacobian comes from the undisturbed (nominal, still) scene, so the
+            # drift starts with the servoing; more features than joints are projected on
+            # the range of this Jacobian (shapeservo.features.reduce)
+            explore_cfg = replace(nominal, occluders=episode_cfg.occluders)
+            if not (sc.cable_changed or any(sc.post_drift)):
+                explore_cfg = episode_cfg
+            with CableWorld(explore_cfg) as nominal_world:
+                nominal_world.reset(seed=reset_seed)
+                J0 = initial_jacobian(
+                    nominal_world,
+                    perceiver_for(),
+                    fmap,
+                    lo,
+                    hi,
+                    config.loop,
+                    episode_cfg.dt,
+                )
+                explore_s = nominal_world.time
+            fmap, J0 = reduce_to_range(fmap, J0, lo.size)
         ctl = make_controller(
             config.controller,
             n_features=fmap.dim,
@@ -114,64 +229,6 @@ def run_configured(
             estimator_params=config.resolved_estimator_params,
             preset=config.preset,
         )
-        n = config.loop.n_points
-
-        three_d = fmap.space_dim == 3
-        cam = config.loop.camera
-
-        def perceiver_for() -> Any:
-            hint = np.asarray(target.centreline_px)[0]
-            if three_d:
-                if config.loop.perfect_perception:
-                    return PerfectPerception3D(cam, n)
-                return DepthPerception(
-                    n,
-                    start_hint=hint,
-                    camera=cam,
-                    radius=episode_cfg.cable.radius,
-                    perception=config.perception,
-                )
-            if config.loop.perfect_perception:
-                return PerfectPerception(cam, n)
-            return ImagePerception(n, start_hint=hint, perception=config.perception)
-
-        def measured_target(w: Any) -> np.ndarray | None:
-            """The target as the 3-D perception sees it (camera frame, m), else None.
-
-            Depth perception measures the near surface of the cable with a small bias, so
-            its target is measured the same way, as a user records a target with the
-            sensor: a twin world is driven to the target configuration and observed.
-            """
-            if not three_d:
-                return None
-            T = w.camera_pose(cam)
-            if config.loop.perfect_perception:
-                return world_to_camera(target.centreline_3d, T)
-            with CableWorld(target_cfg) as twin:
-                twin.reset()
-                twin.set_camera_pose(cam, T)
-                twin.set_joint_positions(np.asarray(target.q))
-                m = perceiver_for()(twin.render(cam), twin)
-            if m.centreline is None:
-                raise ShapeServoError(f"depth perception could not see the target: {m.status}")
-            return m.centreline
-
-        J0 = None
-        if sc.cable_changed or any(sc.post_drift):
-            # the initial Jacobian comes from the undisturbed (nominal, still) scene, so the
-            # drift starts with the servoing
-            explore_cfg = replace(nominal, occluders=episode_cfg.occluders)
-            with CableWorld(explore_cfg) as nominal_world:
-                nominal_world.reset(seed=reset_seed)
-                J0 = initial_jacobian(
-                    nominal_world,
-                    perceiver_for(),
-                    fmap,
-                    ctl.u_min,
-                    ctl.u_max,
-                    config.loop,
-                    episode_cfg.dt,
-                )
         events = []
         if sc.camera_move_time is not None:
             target_3d = np.asarray(target.centreline_3d)
@@ -179,7 +236,8 @@ def run_configured(
             def move(w: Any) -> Any:
                 w.move_camera(cam, sc.camera_translation, sc.camera_rotation_deg)
                 px, _ = project(target_3d, w.camera_intrinsics(cam), w.camera_pose(cam))
-                return px if not three_d else (px, measured_target(w))
+                seen = measured_target(w)
+                return px if seen is None else (px, seen)
 
             events.append((sc.camera_move_time, move))
         world.reset(seed=reset_seed)
@@ -198,6 +256,11 @@ def run_configured(
                 target_px=target.centreline_px,
                 reset_seed=reset_seed,
                 disturbance=sc.to_dict(),
+                perception={
+                    **config.perception.to_dict(),
+                    "sensing": kind,
+                    "depth_sensor": config.depth_sensor.to_dict(),
+                },
             )
             with explore_cache.locked(key):
                 explored = explore_cache.get(key)
@@ -226,6 +289,9 @@ def run_configured(
         ep.summary["explore_cached"] = cached
     finally:
         world.close()
+    if explore_s:
+        ep.summary["explore_s"] = explore_s
+    ep.summary["perception"] = kind
     ep.summary["target_seed"] = config.seed
     ep.summary["target_rms_px_from_start"] = float(target.meta.get("rms_px_from_start", np.nan))
     ep.summary["disturbance"] = sc.to_dict() if sc.active else None

@@ -122,7 +122,9 @@ class ExtractorConfig:
     drop_far_blobs : bool
         Pieces much smaller than the largest one (< ``far_blob_fraction`` of its area) and
         farther than ``max_gap_px`` from every larger piece are dropped as clutter instead
-        of making the frame ``SEVERAL_OBJECTS``.
+        of making the frame ``SEVERAL_OBJECTS``; nearer ones are dropped too when the pieces
+        do not line up as one cable with them (skeleton shorter than ``far_blob_fraction``
+        of the longest piece's).
     far_blob_fraction : float
         See ``drop_far_blobs``.
     """
@@ -706,6 +708,8 @@ def extract_centreline(
     start_hint: ArrayLike | None = None,
     previous: ArrayLike | None = None,
     config: ExtractorConfig = DEFAULT_CONFIG,
+    *,
+    offset: tuple[int, int] = (0, 0),
 ) -> CentrelineResult:
     """Ordered, subpixel centreline of the single cable in a binary mask.
 
@@ -724,6 +728,10 @@ def extract_centreline(
         over ``start_hint``.
     config : ExtractorConfig
         Thresholds.
+    offset : (int, int)
+        Pixel ``(x, y)`` of the mask's top-left pixel in the frame when the mask is a window
+        of a larger image: the hints and the result are in frame pixels, exactly as if the
+        whole frame had been given.
 
     Returns
     -------
@@ -748,7 +756,11 @@ def extract_centreline(
     if not isinstance(config, ExtractorConfig):
         raise ConfigError(f"config must be an ExtractorConfig, got {type(config).__name__}")
     try:
-        return _extract(m8, n_points, hint, prev, config, t_start)
+        ox, oy = (int(v) for v in offset)
+    except (TypeError, ValueError):
+        raise ShapeError(f"offset must be two integers (x, y) px, got {offset!r}") from None
+    try:
+        return _extract(m8, n_points, hint, prev, config, t_start, (ox, oy))
     except Exception as exc:  # a frame never ends the episode: it is bad input
         return empty_result(
             n_points,
@@ -796,19 +808,58 @@ def _drop_far_blobs(keep: NDArray, areas: NDArray, labels: NDArray, boxes: NDArr
 _MAX_EDGES = 300  # more skeleton branches than this: noise, not a cable (and an unbounded walk)
 
 
-def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
-    def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
-        return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
+def _fill_narrow_holes(crop: NDArray[np.uint8], outside: NDArray[np.uint8]) -> int:
+    """Fill holes much narrower than the cable (a highlight along the cable segmented out);
+    loop interiors are wider and stay. ``outside`` is the flood fill after ``fill_holes``
+    (holes marked 3). Returns the number of pixels filled."""
+    holes = ((outside == 3) & (crop == 0)).view(np.uint8)
+    if not holes.any():
+        return 0
+    w_full = _core.width_estimate(crop | holes)
+    r = max(1, math.floor(0.2 * w_full))
+    n, lab = cv2.connectedComponents(holes, connectivity=4)
+    # a hole wider than 2 r + 1 keeps pixels under an erosion by a (2 r + 1) square
+    wide = np.zeros(n, bool)
+    wide[lab[cv2.erode(holes, np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0]] = True
+    wide[0] = True
+    if wide.all():
+        return 0
+    fill = ~wide[lab]
+    crop[fill] = 1
+    return int(fill.sum())
 
+
+@dataclass
+class _Prepared:
+    """A mask turned into a pruned skeleton graph with its crossing regions."""
+
+    crop: NDArray[np.uint8]  # the kept pieces, holes filled, with a _PAD border
+    origin: NDArray  # frame pixel (x, y) of crop[0, 0]
+    g: _Graph
+    reg: _Regions
+    width: float
+    n_kept: int
+    n_dropped: int
+
+
+def _prepare(
+    m8: NDArray[np.uint8],
+    config: ExtractorConfig,
+    offset: tuple[int, int],
+    max_components: int,
+    drop_far: bool,
+) -> _Prepared | tuple[Status, str, int]:
+    """Steps 1-4 of the pipeline, or ``(status, message, n_pieces)`` when the mask is unusable."""
     h, w_img = m8.shape
     n_fg = cv2.countNonZero(m8)
     if n_fg == 0:
-        return done(Status.NO_OBJECT, "the mask is empty")
+        return Status.NO_OBJECT, "the mask is empty", 0
     if n_fg > config.max_foreground_fraction * h * w_img:
-        return done(
+        return (
             Status.BAD_INPUT,
             f"{n_fg / (h * w_img):.0%} of the frame is foreground "
             f"(> {config.max_foreground_fraction:.0%}): not a cable",
+            0,
         )
     bx, by, bw, bh = cv2.boundingRect(m8)
     ncc, labels = cv2.connectedComponents(m8, connectivity=8, ltype=cv2.CV_32S)
@@ -816,16 +867,16 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
     keep = np.nonzero(areas_all >= max(1, config.min_blob_px))[0]
     keep = keep[keep > 0]
     if len(keep) == 0:
-        return done(Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask")
+        return Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask", 0
     n_dropped = 0
-    if config.drop_far_blobs and 1 < len(keep) <= 64:
+    if drop_far and 1 < len(keep) <= 64:
         kept = _drop_far_blobs(keep, areas_all, labels, boxes, config)
         n_dropped = len(keep) - len(kept)
         keep = kept
-    if len(keep) > config.max_components:
-        return done(
+    if len(keep) > max_components:
+        return (
             Status.SEVERAL_OBJECTS,
-            f"{len(keep)} pieces (> max_components={config.max_components})",
+            f"{len(keep)} pieces (> max_components={max_components})",
             len(keep),
         )
     x0, y0 = int(boxes[keep, 0].min()), int(boxes[keep, 1].min())
@@ -844,6 +895,7 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
         outside = crop.copy()
         cv2.floodFill(outside, None, (0, 0), 2)
         area += _core.fill_holes(crop, outside, int(config.max_hole_px))
+        area += _fill_narrow_holes(crop, outside)
     # thin a denoised copy (3 x 3 majority vote) when the cable is wide enough to afford it;
     # the subpixel step uses the mask itself
     if config.denoise and _core.width_estimate(crop) >= _DENOISE_MIN_WIDTH:
@@ -851,12 +903,12 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
     else:
         img = crop.copy()
     n_sk = _core.thin(img)
-    origin = np.array([x0 - _PAD, y0 - _PAD], np.float64)
+    origin = np.array([x0 - _PAD + offset[0], y0 - _PAD + offset[1]], np.float64)
     if n_sk < 2:
-        return done(Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep))
+        return Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep)
     g = _Graph(img, origin, 1.0)
     if len(g.eu) > _MAX_EDGES:
-        return done(
+        return (
             Status.BAD_INPUT,
             f"the skeleton has {len(g.eu)} branches (> {_MAX_EDGES}): not a cable (noise?)",
             len(keep),
@@ -864,26 +916,38 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
     total_len = float(sum(g.length))
     width = max(1.0, area / max(total_len, 1.0))
     if total_len < 3.0 * width:
-        return done(
+        return (
             Status.BAD_INPUT,
             f"blob of width ~{width:.0f} px and length ~{total_len:.0f} px: not a cable",
             len(keep),
         )
     g.w = width
     g.prune_spurs(1.0 * width + 3.0, 3.0 * width + 3.0)
-    reg = _Regions(g)
+    return _Prepared(crop, origin, g, _Regions(g), width, len(keep), n_dropped)
+
+
+def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineResult:
+    def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
+        return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
+
+    prep = _prepare(m8, config, offset, config.max_components, config.drop_far_blobs)
+    if isinstance(prep, tuple):
+        return done(*prep)
+    crop, origin, g, reg, width = prep.crop, prep.origin, prep.g, prep.reg, prep.width
+    n_kept = prep.n_kept
+    n_dropped = prep.n_dropped
     groups = reg.pieces()
     # drop tiny skeleton pieces (left-overs of specks kept by min_blob_px)
     groups = [es for es in groups if sum(g.length[e] for e in es) >= 2.0 * width]
     if not groups:
-        return done(Status.BAD_INPUT, "no piece longer than two widths", len(keep))
+        return done(Status.BAD_INPUT, "no piece longer than two widths", n_kept)
     if len(groups) > config.max_components:
-        return done(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces", len(keep))
+        return done(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces", n_kept)
     pieces: list[_Piece] = []
     for es in groups:
         walks = reg.search(es)
         if not walks:
-            return done(Status.LOW_CONFIDENCE, "no walk found through the skeleton", len(keep))
+            return done(Status.LOW_CONFIDENCE, "no walk found through the skeleton", n_kept)
         best = walks[0]
         total = sum(g.length[e] for e in es)
         amb = walks[1].cost - best.cost if len(walks) > 1 else math.inf
@@ -919,16 +983,40 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
                 p0.ambiguity = max(p0.ambiguity, 0.5)
     # ------------------------------------------------------------------ chain pieces over gaps
     gap_px = 0.0
+    ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
+    if ch is None and len(pieces) > 1 and config.drop_far_blobs:
+        # clutter of the cable's colour near it: leave out the small pieces and try again
+        longest = max(p.total for p in pieces)
+        big = [p for p in pieces if p.total >= config.far_blob_fraction * longest]
+        if len(big) < len(pieces):
+            n_dropped += len(pieces) - len(big)
+            pieces = big
+            ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
+    while ch is not None and config.drop_far_blobs:
+        # a small piece chained at an end of the cable across a gap wider than two widths is
+        # more likely clutter than the cable's tip (a visible stretch between two occluders
+        # lies inside the chain; a crack from mask noise is narrow)
+        longest = max(p.total for p in pieces)
+        order, gaps = ch[1], ch[3]
+        tips = {
+            i
+            for i, g in ((order[0], gaps[0]), (order[-1], gaps[-1]))
+            if pieces[i].total < 0.25 * longest and g > 2.0 * width
+        }
+        if not tips:
+            break
+        n_dropped += len(tips)
+        pieces = [p for i, p in enumerate(pieces) if i not in tips]
+        ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
     if len(pieces) == 1:
         pts, fixed, ends = pieces[0].pts, pieces[0].fixed, pieces[0].ends
     else:
-        ch = _chain_pieces(pieces, width, config)
         if ch is None:
             return done(
                 Status.SEVERAL_OBJECTS,
                 f"{len(pieces)} pieces that do not line up as one cable "
                 f"(gap > {config.max_gap_px:g} px or bend > {config.max_gap_bend_rad:g} rad)",
-                len(keep),
+                n_kept,
             )
         _, order, flips, gaps = ch
         parts, fl = [], []
@@ -978,7 +1066,7 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
     # ------------------------------------------------------------------ subpixel
     pts, local_w, n_meas = _refine(crop, pts, fixed, ends, origin, width, config)
     if len(pts) < 2:
-        return done(Status.BAD_INPUT, "degenerate path", len(keep))
+        return done(Status.BAD_INPUT, "degenerate path", n_kept)
     out = resample(pts, n_points)
     out.flags.writeable = False
     length = float(_arclen(pts)[-1])
@@ -1007,7 +1095,7 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
         return done(
             Status.SEVERAL_OBJECTS,
             f"skeleton has {n_real_ends} ends and one path explains {cov:.0%} of it",
-            len(keep),
+            n_kept,
         )
     doubts = []
     sharp = [
@@ -1030,7 +1118,7 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
     if length < config.min_length_px:
         doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
     if n_dropped:
-        msgs.append(f"{n_dropped} small piece(s) far from the cable dropped")
+        msgs.append(f"{n_dropped} small piece(s) off the cable dropped (clutter)")
     if len(pieces) > 1:
         msgs.insert(0, f"{len(pieces)} pieces chained, {gap_px:.0f} px bridged")
     if doubts or conf < config.min_confidence:
@@ -1049,7 +1137,7 @@ def _extract(m8, n_points, hint, prev, config, t_start) -> CentrelineResult:
         confidence=conf,
         length_px=length,
         width_px=w_est,
-        n_components=len(keep),
+        n_components=n_kept,
         n_crossings=n_cross,
         gap_px=gap_px,
         time_ms=(time.perf_counter() - t_start) * 1e3,

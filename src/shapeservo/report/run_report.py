@@ -9,6 +9,7 @@ without frames), and nothing else.
 from __future__ import annotations
 
 import importlib.util
+import io
 import math
 from pathlib import Path
 from typing import Any
@@ -124,11 +125,17 @@ def _joints(ep: Episode, path: Path) -> Path:
         lo, hi = float(log[f"u_min_{j}"].iloc[0]), float(log[f"u_max_{j}"].iloc[0])
         ax.set_ylim(1.6 * lo, 1.6 * hi)
         ax.set_ylabel(f"joint {j + 1}\n[rad/s]")
-        if j == 0:
-            ax.legend(loc="upper right", fontsize=7, ncol=3)
     np.atleast_1d(axes)[-1].set_xlabel("t [s]")
-    fig.suptitle(f"joint velocities; saturated {100 * log.saturated.mean():.0f} % of the steps")
-    fig.tight_layout()
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper right", ncol=3, fontsize=9, bbox_to_anchor=(1.0, 0.985))
+    fig.suptitle(
+        f"joint velocities: saturated {100 * log.saturated.mean():.0f} % of the steps\n"
+        "(the axes end at 1.6 x the limits; v beyond them is cut off)",
+        x=0.02,
+        ha="left",
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     return _save(fig, path)
 
 
@@ -180,7 +187,7 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
             a1.axhline(cap, color=line.get_color(), ls=":", lw=1, label=f"{key} cap = {cap:g}")
         names.append(_at_cap(key, log[key], cap))
     a1.set_xlabel("t [s]")
-    a1.set_ylabel("adaptive gain eta_hat (1)")
+    a1.set_ylabel("adaptive gain eta_hat (feature units / s)")
     a1.set_title("adaptive gains\n" + "\n".join(names), fontsize=9)
     if names:
         a1.legend(fontsize=8, loc="lower right")
@@ -189,11 +196,11 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
     if ly is not None:
         a2.semilogy(ly.t, np.maximum(ly.V, 1e-12), label="V(t), logged")
         a2.semilogy(ly.t, np.maximum(ly.bound, 1e-12), "--", label="bound of section 6")
-        ratio = float(np.median(ly.bound / np.maximum(ly.V, 1e-300)))
+        ratio = ly.bound / np.maximum(ly.V, 1e-300)
         verdict = "V <= bound at every step" if ly.holds else "bound VIOLATED"
         a2.set_title(
-            f"Lyapunov check: {verdict}\nthe bound is loose: median bound / V = {ratio:.1f}; "
-            "a consistency check, not a rate",
+            f"Lyapunov check: {verdict}\nthe bound is loose: {ratio[-1]:.1f} x V at the end "
+            f"(median {np.median(ratio):.1f} x); a consistency check, not a rate",
             fontsize=9,
         )
         a2.set_ylabel("V (feature units^2)")
@@ -246,8 +253,33 @@ def _animation(ep: Episode, out: Path, fps: float) -> Path | None:
             return atomic_write_bytes(out / "animation.mp4", buf)
         except Exception:  # a broken video writer: fall back to a GIF
             pass
-    buf = iio.imwrite("<bytes>", imgs, extension=".gif", duration=1000.0 / fps, loop=0)
-    return atomic_write_bytes(out / "animation.gif", buf)
+    return atomic_write_bytes(out / "animation.gif", gif_bytes(imgs, fps))
+
+
+def gif_bytes(frames: NDArray[np.uint8], fps: float) -> bytes:
+    """An animated GIF of ``frames`` (K, H, W, 3) RGB uint8 at ``fps`` frames per second.
+
+    One 256-colour palette, made once from the first, middle and last frames, serves every
+    frame (the scene barely changes its colours), which is ~20 times faster than quantising
+    each frame on its own.
+    """
+    from PIL import Image
+
+    k = len(frames)
+    sample = np.concatenate([frames[0], frames[k // 2], frames[-1]], axis=0)
+    palette = Image.fromarray(sample).quantize(256, method=Image.Quantize.MEDIANCUT)
+    pics = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    buf = io.BytesIO()
+    pics[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=pics[1:],
+        duration=round(1000.0 / fps),
+        loop=0,
+        optimize=False,
+    )
+    return buf.getvalue()
 
 
 def format_summary(summary: dict[str, Any]) -> str:
