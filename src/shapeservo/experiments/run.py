@@ -37,7 +37,7 @@ def run(
     wall0 = time.perf_counter()
     say(
         f"controller {config.controller}, estimator {config.estimator_name}, features "
-        f"{config.features}, target seed {config.seed}"
+        f"{config.features}, perception {config.perception_kind}, target seed {config.seed}"
         + (f", disturbance {config.disturbance.to_dict()}" if config.disturbance.active else "")
     )
     bar: Any = None
