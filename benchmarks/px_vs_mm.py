@@ -24,7 +24,7 @@ from shapeservo.report.figures import px_mm_figure
 
 SETUPS = {
     "one camera (bezier3)": {"features": "bezier3"},
-    "two cameras (stereo)": {"features": "points3d", "perception": "stereo"},
+    "two cameras (stereo)": {"features": "points3d", "sensing": "stereo"},
     "depth (RGB-D model)": {"features": "points3d"},
 }
 

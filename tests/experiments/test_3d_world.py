@@ -31,7 +31,7 @@ def test_lifting_through_the_sensor_model_recovers_the_axis() -> None:
 
 
 def test_both_views_see_the_cable_in_order() -> None:
-    cfg = RunConfig(features="points3d", perception="stereo")
+    cfg = RunConfig(features="points3d", sensing="stereo")
     with CableWorld(cfg.world) as w:
         w.reset()
         hints = (w.centreline_px(0)[0], w.centreline_px(1)[0])
@@ -44,7 +44,7 @@ def test_both_views_see_the_cable_in_order() -> None:
 
 
 def test_two_views_converge_in_3d_with_perfect_perception() -> None:
-    cfg = RunConfig(features="points3d", perception="stereo").with_overrides(
+    cfg = RunConfig(features="points3d", sensing="stereo").with_overrides(
         loop_perfect_perception=True, loop_frame_every=0, loop_duration=20.0
     )
     ep, _ = run_configured(cfg)

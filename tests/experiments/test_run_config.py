@@ -14,8 +14,31 @@ def test_defaults_are_the_demo_scene() -> None:
     c = RunConfig()
     assert c.world.u_max == tuple(DEFAULT_WORLD["u_max"])
     assert c.controller == "smc" and c.estimator_name == "paper"
-    assert c.resolved_estimator_params["lambda2"] > 1.0
+    # one source of defaults: the run adds nothing to the library's (tuned) defaults
+    assert c.resolved_estimator_params == {} and c.resolved_controller_params == {}
+    assert c.preset == "tuned"
     assert RunConfig(controller="classic").estimator_name == "broyden"
+
+
+def test_library_defaults_are_the_tuned_settings_and_paper_is_a_preset() -> None:
+    from shapeservo.control import make_controller
+
+    kw = {"n_features": 6, "n_joints": 6, "dt": 1 / 30, "u_min": (-0.1,) * 6, "u_max": (0.1,) * 6}
+    tuned = make_controller("smc", **kw)
+    assert tuned.config.eps1 == 1.0 and tuned.config.saturation == "erf-vector"
+    est = tuned.estimator
+    assert (est.lambda2, est.k2, est.eps2, est.window, est.deadzone) == (9.0, 0.0, 1.0, 5, 0.003)
+    assert make_controller("classic", **kw).estimator.alpha == 0.3
+    paper = make_controller("smc", preset="paper", **kw)
+    assert (paper.config.k1, paper.config.lambda1, paper.config.eps1) == (1.0, 1.0, 0.05)
+    pe = paper.estimator
+    assert (pe.lambda2, pe.k2, pe.eps2, pe.window) == (1.0, 1.0, 0.05, 1)
+    assert make_controller("classic", preset="paper", **kw).estimator.alpha == 0.3
+    with pytest.raises(ConfigError, match="unknown preset"):
+        make_controller("smc", preset="fast", **kw)
+    with pytest.raises(ConfigError, match="unknown preset"):
+        RunConfig(preset="fast")
+    assert RunConfig.from_dict({"preset": "paper"}).to_dict()["preset"] == "paper"
 
 
 def test_toml_round_trip(tmp_path: Path) -> None:
@@ -37,7 +60,7 @@ perfect_perception = true
     c = load_config(p)
     assert c.seed == 3 and c.controller == "smc-clip" and c.features == "points3"
     params = c.resolved_controller_params
-    assert params["eps1"] == 2.0 and params["eta1_max"] == 1.0
+    assert params == {"eps1": 2.0}
     assert RunConfig(controller="classic").resolved_controller_params == {}
     assert c.world.u_max == (0.1,) * 6
     assert c.loop.duration == 5.0 and c.loop.perfect_perception
@@ -58,6 +81,7 @@ perfect_perception = true
         ("[loop]\nduration = -3", "loop.duration must be finite and > 0"),
         ("[world]\nu_min = [0.1, -0.1, -0.1, -0.1, -0.1, -0.1]", "u_min"),
         ('seed = "x"', "seed must be an integer"),
+        ("seed = -1", "seed must be an integer >= 0, got -1"),
         ("seed = [", "invalid TOML"),
     ],
 )
@@ -73,27 +97,33 @@ def test_missing_and_wrong_suffix(tmp_path: Path) -> None:
         load_config(tmp_path / "nope.toml")
     p = tmp_path / "run.ini"
     p.write_text("")
-    with pytest.raises(ConfigError, match=r"\.toml, \.yaml or \.yml"):
+    with pytest.raises(ConfigError, match=r"\.toml, \.yaml, \.yml or \.json"):
         load_config(p)
 
 
-def test_perception_kinds_and_the_depth_sensor(tmp_path: Path) -> None:
-    assert RunConfig().perception_kind == "image"
-    assert RunConfig(features="points3d").perception_kind == "depth"
-    stereo = RunConfig(features="points3d", perception="stereo")
+def test_animation_frames_must_fit_in_memory() -> None:
+    # 20 min at 30 Hz, every 3rd 640x480 frame: 11 GiB of frames -> refused up front
+    with pytest.raises(ConfigError, match=r"loop.frame_every >= \d+ \(or 0: no animation\)"):
+        RunConfig().with_overrides(loop_duration=1200.0)
+    assert RunConfig().with_overrides(loop_duration=1200.0, loop_frame_every=0)
+    assert RunConfig().with_overrides(loop_duration=1200.0, loop_frame_every=20)
+
+
+def test_sensing_kinds_and_the_depth_sensor(tmp_path: Path) -> None:
+    assert RunConfig().sensing_kind == "image"
+    assert RunConfig(features="points3d").sensing_kind == "depth"
+    stereo = RunConfig(features="points3d", sensing="stereo")
     assert [c.name for c in stereo.world.cameras] == ["main", "side"]
-    with pytest.raises(ConfigError, match="perception"):
-        RunConfig(perception="lidar")
+    with pytest.raises(ConfigError, match="sensing"):
+        RunConfig(sensing="lidar")
     with pytest.raises(ConfigError, match="points3d"):
-        RunConfig(features="points3d", perception="image")
+        RunConfig(features="points3d", sensing="image")
     with pytest.raises(ConfigError, match="depth"):
-        RunConfig(features="bezier3", perception="depth")
+        RunConfig(features="bezier3", sensing="depth")
     p = tmp_path / "d.toml"
-    p.write_text(
-        'features = "points3d"\nperception = "stereo"\n[depth_sensor]\nnoise_at_1m = 0.004\n'
-    )
+    p.write_text('features = "points3d"\nsensing = "stereo"\n[depth_sensor]\nnoise_at_1m = 0.004\n')
     c = load_config(p)
-    assert c.depth_sensor.noise_at_1m == 0.004 and c.perception == "stereo"
+    assert c.depth_sensor.noise_at_1m == 0.004 and c.sensing == "stereo"
     back = RunConfig.from_dict(c.to_dict())
     assert back.depth_sensor == c.depth_sensor and back.world == c.world
     p.write_text("[depth_sensor]\nnoise = 1\n")

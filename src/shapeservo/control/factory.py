@@ -11,16 +11,58 @@ from shapeservo.control.smc import IntegralSMC, SMCConfig
 from shapeservo.errors import ConfigError
 from shapeservo.estimation import make_estimator
 
-__all__ = ["CONTROLLERS", "make_controller"]
+__all__ = ["CONTROLLERS", "PRESETS", "make_controller"]
+
+#: Parameter presets: name -> (controller parameters for the SMC variants, estimator
+#: parameters per estimator). ``tuned`` (the default) is the library's own defaults, the
+#: settings tuned on the default scene (features in px, 30 Hz); ``paper`` the paper's literal
+#: gains (k1 = lambda1 = k2 = lambda2 = 1, eps = 0.05, gamma = 0.5) with the frame-to-frame
+#: pairing and a small dead-zone (the cap eta_max = 1 keeps the discrete chattering
+#: condition; docs/paper-notes.md).
+PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
+    "tuned": ({}, {}),
+    "paper": (
+        {"k1": 1.0, "lambda1": 1.0, "eps1": 0.05, "gamma1": 0.5, "eta1_max": 1.0},
+        {
+            "paper": {
+                "lambda2": 1.0,
+                "k2": 1.0,
+                "eps2": 0.05,
+                "gamma2": 0.5,
+                "eta2_max": 1.0,
+                "deadzone": 1e-3,
+                "window": 1,
+            },
+            "paper-literal": {
+                "lambda2": 1.0,
+                "k2": 1.0,
+                "eps2": 0.05,
+                "gamma2": 0.5,
+                "eta2_max": 1.0,
+                "deadzone": 1e-3,
+            },
+        },
+    ),
+}
 
 #: name -> (description, default estimator, config overrides)
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
-    "smc": ("the paper's integral SMC, erf saturation, anti-windup (default)", "paper", {}),
+    "smc": (
+        "the paper's integral SMC, anti-windup, eq. 23 applied to the whole vector "
+        "(direction-preserving erf saturation; default)",
+        "paper",
+        {},
+    ),
+    "smc-erf-joint": (
+        "the same with the paper's per-joint erf saturation (eq. 23 per joint)",
+        "paper",
+        {"saturation": "erf"},
+    ),
     "smc-clip": ("the same with hard clipping", "paper", {"saturation": "clip"}),
     "smc-paper": (
-        "the paper's form: erf saturation, no anti-windup",
+        "the paper's form: per-joint erf saturation, no anti-windup",
         "paper",
-        {"anti_windup": False},
+        {"saturation": "erf", "anti_windup": False},
     ),
     "smc-scaled": (
         "the same with direction-preserving scaling instead of erf (not in the paper)",
@@ -42,13 +84,15 @@ def make_controller(
     estimator: str | None = None,
     controller_params: Mapping[str, Any] | None = None,
     estimator_params: Mapping[str, Any] | None = None,
+    preset: str = "tuned",
 ) -> JacobianController:
     """Build controller ``name`` (see :data:`CONTROLLERS`) with its estimator.
 
     Parameters
     ----------
     name : str
-        ``smc``, ``smc-clip``, ``smc-paper``, ``smc-scaled``, ``classic`` (``mpc`` from
+        ``smc``, ``smc-erf-joint``, ``smc-clip``, ``smc-paper``, ``smc-scaled``, ``classic``
+        (``mpc`` from
         :mod:`shapeservo.control.mpc` when available).
     n_features, n_joints : int
         ``p`` and ``q``.
@@ -59,11 +103,19 @@ def make_controller(
     estimator : str, optional
         Estimator name; the variant's default when ``None``.
     controller_params, estimator_params : mapping, optional
-        Extra keyword arguments of the config / the estimator. Keys that do not apply to the
-        chosen controller raise :class:`ConfigError`.
+        Extra keyword arguments of the config / the estimator, on top of the preset. Keys
+        that do not apply to the chosen controller raise :class:`ConfigError`.
+    preset : str
+        ``tuned`` (the library defaults) or ``paper`` (see :data:`PRESETS`); it sets the SMC
+        gains and the paper law's gains, other controllers and estimators keep theirs.
     """
-    cparams = dict(controller_params or {})
-    eparams = dict(estimator_params or {})
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
+    p_ctl, p_est = PRESETS[preset]
+    est_name = estimator or (CONTROLLERS[name][1] if name in CONTROLLERS else "broyden")
+    is_smc = name.startswith("smc")
+    cparams = {**(p_ctl if is_smc else {}), **dict(controller_params or {})}
+    eparams = {**p_est.get(est_name, {}), **dict(estimator_params or {})}
     if name == "mpc":
         from shapeservo.control.mpc import MPCConfig, MPCController
 
@@ -72,7 +124,9 @@ def make_controller(
             mcfg = MPCConfig(u_min=tuple(u_min), u_max=tuple(u_max), dt=dt, **cparams)
         except TypeError as exc:
             raise ConfigError(f"bad parameters for controller 'mpc': {exc}") from None
-        return MPCController(mcfg, est)
+        ctl: JacobianController = MPCController(mcfg, est)
+        ctl.label = name
+        return ctl
     if name not in CONTROLLERS:
         known = [*sorted(CONTROLLERS), "mpc"]
         raise ConfigError(f"unknown controller {name!r}; expected one of {known}")
@@ -81,7 +135,10 @@ def make_controller(
     kwargs = {"u_min": tuple(u_min), "u_max": tuple(u_max), "dt": dt, **overrides, **cparams}
     try:
         if name == "classic":
-            return JacobianPController(ClassicConfig(**kwargs), est)
-        return IntegralSMC(SMCConfig(**kwargs), est)
+            ctl = JacobianPController(ClassicConfig(**kwargs), est)
+        else:
+            ctl = IntegralSMC(SMCConfig(**kwargs), est)
     except TypeError as exc:
         raise ConfigError(f"bad parameters for controller {name!r}: {exc}") from None
+    ctl.label = name
+    return ctl

@@ -11,6 +11,10 @@ One step, in order (see docs/paper-notes.md, section 7)::
     u      = g(v), clipped again to the limits     (u = 0 and a fault if not finite)
     eta1  <- exact leaky step, capped at eta1_max
     I1    <- I1 + dt (lambda1 e1 - a J_hat (u - v))  (a = 1: anti-windup, a = 0: the paper)
+
+``u`` in the anti-windup term is the input really executed: when the caller reports (through
+``step(..., u_applied=...)``) that a safety rule changed the last output, the last integral
+step is corrected to the executed input before anything else happens.
 """
 
 from __future__ import annotations
@@ -39,7 +43,11 @@ class ChatteringWarning(UserWarning):
 
 @dataclass(frozen=True)
 class SMCConfig(ControllerConfig):
-    """Gains of the integral SMC. Defaults ``k1 = lambda1 = 1`` reproduce the paper.
+    """Gains of the integral SMC: the tuned settings of the default scene (features in px).
+
+    ``k1 = lambda1 = 1`` as in the paper, ``eps1 = 1`` px (the paper-notes' 0.05 is for
+    normalised features), ``eta1_max = 1``; the paper's literal gains are the ``paper``
+    preset (:data:`shapeservo.control.PRESETS`).
 
     Attributes
     ----------
@@ -48,12 +56,14 @@ class SMCConfig(ControllerConfig):
     lambda1 : float
         Error gain in the integral surface, 1/s (on sigma1 = 0 the error decays at this rate).
     eps1 : float
-        Boundary layer of the robust term (feature units); ~1-5 % of a typical ``||e1(0)||``.
+        Boundary layer of the robust term (feature units); ~1-5 % of a typical ``||e1(0)||``
+        (default 1: features in px, errors of 20-60 px).
     gamma1 : float
         Leakage of the adaptive gain, 1/s.
     eta1_max : float
         Cap on the adaptive gain (feature units / s). The default 1.0 keeps the discrete
-        chattering condition ``dt (k1 + eta1_max / eps1) <= 1`` at 30 Hz with ``eps1 = 0.05``.
+        chattering condition ``dt (k1 + eta1_max / eps1) <= 1`` at 30 Hz (also with the
+        paper preset's ``eps1 = 0.05``).
     eta1_0 : float
         Initial adaptive gain.
     anti_windup : bool
@@ -63,7 +73,7 @@ class SMCConfig(ControllerConfig):
 
     k1: float = 1.0
     lambda1: float = 1.0
-    eps1: float = 0.05
+    eps1: float = 1.0
     gamma1: float = 0.5
     eta1_max: float = 1.0
     eta1_0: float = 0.0
@@ -149,6 +159,14 @@ class IntegralSMC(JacobianController):
         c = self.config
         self.eta1 = adaptive_gain_step(self.eta1, self._r, c.gamma1, c.eps1, c.dt, c.eta1_max)
         self.I1 = _smc_integral(self.I1, e1, u, v, self.estimator._J, c.lambda1, self._a, c.dt)
+
+    def _executed(self, u_returned: NDArray[np.float64], u_executed: NDArray[np.float64]) -> None:
+        # the last integral step used the returned u; the anti-windup term must see the
+        # executed one: I1 += -a dt J_hat (u_executed - u_returned)
+        if self._a != 0.0:
+            self.I1 = self.I1 - (self._a * self.dt) * (
+                self.estimator._J @ (u_executed - u_returned)
+            )
 
 
 @numba.njit(cache=True)

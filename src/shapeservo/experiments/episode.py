@@ -8,8 +8,11 @@ target, applies the disturbance scenario and runs :func:`shapeservo.loop.run_epi
 - a drifting clamp: the initial Jacobian is explored on the still scene and the drift starts
   with the servoing;
 - an occluder or a drifting clamp: present while servoing, absent when the target is made;
+- the target the controller servos to is measured through the episode's own perception
+  (a twin world at the target configuration, observed; ground truth with perfect
+  perception), so the perception's bias cancels; the ground truth scores the episode;
 - a camera move: at the scenario's time the camera moves and the target centreline is
-  re-expressed in the new view (the projection of the same 3-D target shape); the
+  re-expressed in the new view (the same 3-D target shape, observed again); the
   controller is not told about the move.
 """
 
@@ -22,8 +25,10 @@ from typing import Any
 import numpy as np
 
 from shapeservo.control import make_controller
+from shapeservo.disturbances import DisturbedPerception
 from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.experiments.config import RunConfig
+from shapeservo.experiments.explore_cache import ExploreCache, exploration_key
 from shapeservo.features import make_features
 from shapeservo.features.reduce import reduce_to_range
 from shapeservo.features.two_view import TwoViewFeatures
@@ -34,6 +39,7 @@ from shapeservo.loop import (
     ImagePerception,
     PerfectPerception,
     PerfectPerception3D,
+    explore,
     initial_jacobian,
     run_episode,
 )
@@ -58,6 +64,7 @@ def run_configured(
     target: Any = None,
     progress: Callable[[float, float], None] | None = None,
     reset_seed: int | None = None,
+    explore_cache: ExploreCache | None = None,
 ) -> tuple[Episode, Any]:
     """Run the episode described by ``config``; return it and its target.
 
@@ -72,6 +79,9 @@ def run_configured(
     reset_seed : int, optional
         Seed of the world's start perturbation (``world.reset_noise``); the same seed gives
         the same start.
+    explore_cache : ExploreCache, optional
+        Take the exploration from this cache when it holds it (the episode is then
+        bit-identical to one that explored), else explore and store it there.
     """
     from shapeservo.sim import CableWorld
     from shapeservo.sim.camera import project
@@ -108,7 +118,7 @@ def run_configured(
                 if twin is not world:
                     twin.close()
         fmap = make_features(config.features, **dict(config.feature_params))
-        kind = config.perception_kind
+        kind = config.sensing_kind
         cam = config.loop.camera
         cams = (cam, _other_camera(episode_cfg, cam)) if kind == "stereo" else (cam,)
         if kind == "stereo":  # each view's 2-D features; for points3d fourier1 (docs)
@@ -142,25 +152,32 @@ def run_configured(
                     config.depth_sensor, seed=[config.depth_sensor.seed, sc.seed, role]
                 )
                 return DepthPerception(
-                    n, start_hint=hint, camera=cam, radius=episode_cfg.cable.radius, sensor=sensor
+                    n,
+                    start_hint=hint,
+                    camera=cam,
+                    radius=episode_cfg.cable.radius,
+                    sensor=sensor,
+                    perception=config.perception,
                 )
             if perfect:
                 return PerfectPerception(cam, n)
-            return ImagePerception(n, start_hint=hint)
+            return ImagePerception(n, start_hint=hint, perception=config.perception)
 
         def measured_target(w: Any) -> np.ndarray | None:
-            """The target as the 3-D perception sees it (depth: camera frame, m; two views:
-            both image centrelines, px), else None.
+            """The target as the episode's own perception sees it, or None (ground truth).
 
             Perception measures the cable with small biases (the depth camera sees its near
-            surface), so the target is measured the same way, as a user records a target
-            with the sensor: a twin world is driven to the target configuration and observed,
-            averaging ``loop.explore_frames`` frames of a noisy depth sensor.
+            surface; the image centreline is shorter where the post hides the cable's end),
+            so the target is measured the same way, as a user records a target with the
+            sensor: a twin world is driven to the target configuration and observed
+            (averaging ``loop.explore_frames`` frames of a noisy depth sensor): camera frame,
+            m, for depth; both image centrelines, px, for two views; px in 2-D. Ground truth
+            stays for scoring only.
             """
-            if not three_d:
-                return None
-            if perfect and kind == "depth":
-                return world_to_camera(target.centreline_3d, w.camera_pose(cam))
+            if perfect and kind in ("depth", "image"):
+                return (
+                    world_to_camera(target.centreline_3d, w.camera_pose(cam)) if three_d else None
+                )
             with CableWorld(target_cfg) as twin:
                 twin.reset()
                 for c in cams:
@@ -210,6 +227,7 @@ def run_configured(
             estimator=config.estimator_name,
             controller_params=config.resolved_controller_params,
             estimator_params=config.resolved_estimator_params,
+            preset=config.preset,
         )
         events = []
         if sc.camera_move_time is not None:
@@ -218,24 +236,57 @@ def run_configured(
             def move(w: Any) -> Any:
                 w.move_camera(cam, sc.camera_translation, sc.camera_rotation_deg)
                 px, _ = project(target_3d, w.camera_intrinsics(cam), w.camera_pose(cam))
-                return px if not three_d else (px, measured_target(w))
+                seen = measured_target(w)
+                return px if seen is None else (px, seen)
 
             events.append((sc.camera_move_time, move))
         world.reset(seed=reset_seed)
+        perceiver = perceiver_for()
+        if sc.measurement.active:
+            perceiver = DisturbedPerception(perceiver, sc.measurement)
+        explored, cached = None, False
+        if J0 is None and explore_cache is not None and config.loop.explore:
+            key = exploration_key(
+                world=episode_cfg.to_dict(),
+                loop=config.loop,
+                features=config.features,
+                feature_params=config.feature_params,
+                u_min=ctl.u_min,
+                u_max=ctl.u_max,
+                target_px=target.centreline_px,
+                reset_seed=reset_seed,
+                disturbance=sc.to_dict(),
+                perception={
+                    **config.perception.to_dict(),
+                    "sensing": kind,
+                    "depth_sensor": config.depth_sensor.to_dict(),
+                },
+            )
+            with explore_cache.locked(key):
+                explored = explore_cache.get(key)
+                if explored is None:
+                    explored = explore(
+                        world, perceiver, fmap, ctl.u_min, ctl.u_max, config.loop, episode_cfg.dt
+                    )
+                    explore_cache.put(key, explored)
+                else:
+                    world.restore(explored.world_state)
+                    perceiver, cached = explored.perceiver, True
         ep = run_episode(
             world,
             target.centreline_px,
             ctl,
             fmap,
             config.loop,
-            perceiver_for(),
+            perceiver,
             target_3d=target.centreline_3d,
             J0=J0,
             progress=progress,
-            disturbance=sc.measurement,
             events=events,
             target_measured=measured_target(world),
+            explored=explored,
         )
+        ep.summary["explore_cached"] = cached
     finally:
         world.close()
     if explore_s:

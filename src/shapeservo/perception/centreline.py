@@ -109,6 +109,24 @@ class ExtractorConfig:
     denoise : bool
         Thin a 3 x 3 majority-filtered copy of the mask unless the cable is very thin
         (ragged edges otherwise grow spurs); the subpixel step always uses the mask itself.
+    min_length_px : float
+        A path shorter than this (px) is ``LOW_CONFIDENCE`` (0: no minimum).
+    max_turn_deg : float
+        Largest turn of the path (deg) over one cable width of arc on either side of a
+        point (chords of ``max(w, 5)`` px); a sharper bend (a kink, or two cables' ends
+        meeting) is ``LOW_CONFIDENCE``. 70 deg admits bend radii down to ~0.9 cable widths.
+    max_crossing_turn_deg : float
+        A path that turns by more than this (deg) through a crossing region while leaving
+        two or more of its arms off the path (it turned onto another strand) is
+        ``LOW_CONFIDENCE``.
+    drop_far_blobs : bool
+        Pieces much smaller than the largest one (< ``far_blob_fraction`` of its area) and
+        farther than ``max_gap_px`` from every larger piece are dropped as clutter instead
+        of making the frame ``SEVERAL_OBJECTS``; nearer ones are dropped too when the pieces
+        do not line up as one cable with them (skeleton shorter than ``far_blob_fraction``
+        of the longest piece's).
+    far_blob_fraction : float
+        See ``drop_far_blobs``.
     """
 
     min_blob_px: int = 30
@@ -120,20 +138,31 @@ class ExtractorConfig:
     max_foreground_fraction: float = 0.5
     smooth_px: float = 6.0
     denoise: bool = True
+    min_length_px: float = 0.0
+    max_turn_deg: float = 70.0
+    max_crossing_turn_deg: float = 45.0
+    drop_far_blobs: bool = True
+    far_blob_fraction: float = 0.25
 
     def __post_init__(self) -> None:
         for name in ("min_blob_px", "max_hole_px", "max_components"):
             v = getattr(self, name)
             if not isinstance(v, int | np.integer) or v < 0:
                 raise ConfigError(f"{name} must be an integer >= 0, got {v!r}")
-        for name in ("max_gap_px", "max_gap_bend_rad", "smooth_px"):
+        for name in ("max_gap_px", "max_gap_bend_rad", "smooth_px", "min_length_px"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
-        for name in ("min_confidence", "max_foreground_fraction"):
+        for name in ("min_confidence", "max_foreground_fraction", "far_blob_fraction"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
                 raise ConfigError(f"{name} must be in [0, 1], got {v!r}")
+        for name in ("max_turn_deg", "max_crossing_turn_deg"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0.0 < v <= 180.0):
+                raise ConfigError(f"{name} must be in (0, 180] degrees, got {v!r}")
+        if not isinstance(self.denoise, bool) or not isinstance(self.drop_far_blobs, bool):
+            raise ConfigError("denoise and drop_far_blobs must be true or false")
 
 
 DEFAULT_CONFIG = ExtractorConfig()
@@ -489,6 +518,35 @@ class _Regions:
         walks.sort(key=lambda wk: wk.cost)
         return walks
 
+    def transitions(self, walk: _Walk) -> list[tuple[int, int]]:
+        """(entering branch, leaving branch) at each region the walk passes through."""
+        out = []
+        for (e, d), (e2, d2) in itertools.pairwise(walk.steps):
+            bi = self.edge_branch.get((e, 1 if d == 0 else 0), -1)
+            bo = self.edge_branch.get((e2, 0 if d2 == 0 else 1), -1)
+            if bi >= 0 and bo >= 0:
+                out.append((bi, bo))
+        return out
+
+    def sharp_crossings(self, walk: _Walk, max_rad: float) -> list[float]:
+        """Turns (rad) above ``max_rad`` through a region where the walk leaves >= 2 arms unused.
+
+        A straight pass through a crossing costs ~0; a walk that turns onto another strand
+        at a crossing and leaves both remaining arms off the path is a wrong pairing (two
+        cables crossing, or a cable end touching another cable).
+        """
+        used = {e for e, _ in walk.steps}
+        out = []
+        for bi, bo in self.transitions(walk):
+            c = self.pair_cost(bi, bo)
+            if c <= max_rad:
+                continue
+            r = self.branches[bi].region
+            unused = sum(self.branches[b].edge not in used for b in self.region_branches[r])
+            if unused >= 2:
+                out.append(c)
+        return out
+
     def crossings(self, walk: _Walk) -> int:
         """Crossings passed by a walk: a region with 2k branches holds k - 1 of them."""
         seen = set()
@@ -595,6 +653,7 @@ class _Piece:
     total: float
     n_cross: int
     ambiguity: float  # cost gap to the best different walk (rad); inf if unique
+    walk: _Walk | None = None
 
 
 def _piece_ends(p: NDArray, w: float) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -649,6 +708,8 @@ def extract_centreline(
     start_hint: ArrayLike | None = None,
     previous: ArrayLike | None = None,
     config: ExtractorConfig = DEFAULT_CONFIG,
+    *,
+    offset: tuple[int, int] = (0, 0),
 ) -> CentrelineResult:
     """Ordered, subpixel centreline of the single cable in a binary mask.
 
@@ -667,6 +728,10 @@ def extract_centreline(
         over ``start_hint``.
     config : ExtractorConfig
         Thresholds.
+    offset : (int, int)
+        Pixel ``(x, y)`` of the mask's top-left pixel in the frame when the mask is a window
+        of a larger image: the hints and the result are in frame pixels, exactly as if the
+        whole frame had been given.
 
     Returns
     -------
@@ -690,19 +755,111 @@ def extract_centreline(
     prev = _as_points(previous, "previous", 2)
     if not isinstance(config, ExtractorConfig):
         raise ConfigError(f"config must be an ExtractorConfig, got {type(config).__name__}")
+    try:
+        ox, oy = (int(v) for v in offset)
+    except (TypeError, ValueError):
+        raise ShapeError(f"offset must be two integers (x, y) px, got {offset!r}") from None
+    try:
+        return _extract(m8, n_points, hint, prev, config, t_start, (ox, oy))
+    except Exception as exc:  # a frame never ends the episode: it is bad input
+        return empty_result(
+            n_points,
+            Status.BAD_INPUT,
+            f"perception failed on this mask ({type(exc).__name__}: {exc})",
+            (time.perf_counter() - t_start) * 1e3,
+        )
 
-    def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
-        return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
 
+def _turns(pts: NDArray, k: int) -> NDArray:
+    """Turn (rad) between the chords ``p[i-k] -> p[i]`` and ``p[i] -> p[i+k]`` at each i."""
+    if len(pts) < 2 * k + 1:
+        return np.zeros(0)
+    a = pts[k:-k] - pts[: -2 * k]
+    b = pts[2 * k :] - pts[k:-k]
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    dot = (a * b).sum(1)
+    return np.abs(np.arctan2(cross, dot))
+
+
+def _drop_far_blobs(keep: NDArray, areas: NDArray, labels: NDArray, boxes: NDArray, cfg):
+    """Drop pieces much smaller than the largest and farther than ``max_gap_px`` from all
+    larger pieces (clutter of the cable's colour elsewhere in the frame)."""
+    a = areas[keep]
+    big = a >= cfg.far_blob_fraction * a.max()
+    if big.all():
+        return keep
+    bk = keep[big]
+    x0, y0 = int(boxes[bk, 0].min()), int(boxes[bk, 1].min())
+    x1, y1 = int(boxes[bk, 2].max()), int(boxes[bk, 3].max())
+    lut = np.zeros(len(areas), bool)
+    lut[bk] = True
+    ys, xs = np.nonzero(lut[labels[y0:y1, x0:x1]])
+    step = max(1, len(xs) // 4000)
+    bxy = np.column_stack([xs[::step] + x0, ys[::step] + y0]).astype(np.float64)
+    out = list(keep[big])
+    for k in keep[~big]:
+        ks = np.nonzero(labels[boxes[k, 1] : boxes[k, 3], boxes[k, 0] : boxes[k, 2]] == k)
+        c = np.array([ks[1].mean() + boxes[k, 0], ks[0].mean() + boxes[k, 1]])
+        if float(np.min(np.hypot(*(bxy - c).T))) <= cfg.max_gap_px:
+            out.append(k)
+    return np.sort(np.array(out, dtype=keep.dtype))
+
+
+_MAX_EDGES = 300  # more skeleton branches than this: noise, not a cable (and an unbounded walk)
+
+
+def _fill_narrow_holes(crop: NDArray[np.uint8], outside: NDArray[np.uint8]) -> int:
+    """Fill holes much narrower than the cable (a highlight along the cable segmented out);
+    loop interiors are wider and stay. ``outside`` is the flood fill after ``fill_holes``
+    (holes marked 3). Returns the number of pixels filled."""
+    holes = ((outside == 3) & (crop == 0)).view(np.uint8)
+    if not holes.any():
+        return 0
+    w_full = _core.width_estimate(crop | holes)
+    r = max(1, math.floor(0.2 * w_full))
+    n, lab = cv2.connectedComponents(holes, connectivity=4)
+    # a hole wider than 2 r + 1 keeps pixels under an erosion by a (2 r + 1) square
+    wide = np.zeros(n, bool)
+    wide[lab[cv2.erode(holes, np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0]] = True
+    wide[0] = True
+    if wide.all():
+        return 0
+    fill = ~wide[lab]
+    crop[fill] = 1
+    return int(fill.sum())
+
+
+@dataclass
+class _Prepared:
+    """A mask turned into a pruned skeleton graph with its crossing regions."""
+
+    crop: NDArray[np.uint8]  # the kept pieces, holes filled, with a _PAD border
+    origin: NDArray  # frame pixel (x, y) of crop[0, 0]
+    g: _Graph
+    reg: _Regions
+    width: float
+    n_kept: int
+    n_dropped: int
+
+
+def _prepare(
+    m8: NDArray[np.uint8],
+    config: ExtractorConfig,
+    offset: tuple[int, int],
+    max_components: int,
+    drop_far: bool,
+) -> _Prepared | tuple[Status, str, int]:
+    """Steps 1-4 of the pipeline, or ``(status, message, n_pieces)`` when the mask is unusable."""
     h, w_img = m8.shape
     n_fg = cv2.countNonZero(m8)
     if n_fg == 0:
-        return done(Status.NO_OBJECT, "the mask is empty")
+        return Status.NO_OBJECT, "the mask is empty", 0
     if n_fg > config.max_foreground_fraction * h * w_img:
-        return done(
+        return (
             Status.BAD_INPUT,
             f"{n_fg / (h * w_img):.0%} of the frame is foreground "
             f"(> {config.max_foreground_fraction:.0%}): not a cable",
+            0,
         )
     bx, by, bw, bh = cv2.boundingRect(m8)
     ncc, labels = cv2.connectedComponents(m8, connectivity=8, ltype=cv2.CV_32S)
@@ -710,11 +867,16 @@ def extract_centreline(
     keep = np.nonzero(areas_all >= max(1, config.min_blob_px))[0]
     keep = keep[keep > 0]
     if len(keep) == 0:
-        return done(Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask")
-    if len(keep) > config.max_components:
-        return done(
+        return Status.NO_OBJECT, f"only specks (< {config.min_blob_px} px) in the mask", 0
+    n_dropped = 0
+    if drop_far and 1 < len(keep) <= 64:
+        kept = _drop_far_blobs(keep, areas_all, labels, boxes, config)
+        n_dropped = len(keep) - len(kept)
+        keep = kept
+    if len(keep) > max_components:
+        return (
             Status.SEVERAL_OBJECTS,
-            f"{len(keep)} pieces (> max_components={config.max_components})",
+            f"{len(keep)} pieces (> max_components={max_components})",
             len(keep),
         )
     x0, y0 = int(boxes[keep, 0].min()), int(boxes[keep, 1].min())
@@ -733,6 +895,7 @@ def extract_centreline(
         outside = crop.copy()
         cv2.floodFill(outside, None, (0, 0), 2)
         area += _core.fill_holes(crop, outside, int(config.max_hole_px))
+        area += _fill_narrow_holes(crop, outside)
     # thin a denoised copy (3 x 3 majority vote) when the cable is wide enough to afford it;
     # the subpixel step uses the mask itself
     if config.denoise and _core.width_estimate(crop) >= _DENOISE_MIN_WIDTH:
@@ -740,33 +903,51 @@ def extract_centreline(
     else:
         img = crop.copy()
     n_sk = _core.thin(img)
-    origin = np.array([x0 - _PAD, y0 - _PAD], np.float64)
+    origin = np.array([x0 - _PAD + offset[0], y0 - _PAD + offset[1]], np.float64)
     if n_sk < 2:
-        return done(Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep))
+        return Status.BAD_INPUT, "the foreground thins to a point: not a cable", len(keep)
     g = _Graph(img, origin, 1.0)
+    if len(g.eu) > _MAX_EDGES:
+        return (
+            Status.BAD_INPUT,
+            f"the skeleton has {len(g.eu)} branches (> {_MAX_EDGES}): not a cable (noise?)",
+            len(keep),
+        )
     total_len = float(sum(g.length))
     width = max(1.0, area / max(total_len, 1.0))
     if total_len < 3.0 * width:
-        return done(
+        return (
             Status.BAD_INPUT,
             f"blob of width ~{width:.0f} px and length ~{total_len:.0f} px: not a cable",
             len(keep),
         )
     g.w = width
     g.prune_spurs(1.0 * width + 3.0, 3.0 * width + 3.0)
-    reg = _Regions(g)
+    return _Prepared(crop, origin, g, _Regions(g), width, len(keep), n_dropped)
+
+
+def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineResult:
+    def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
+        return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
+
+    prep = _prepare(m8, config, offset, config.max_components, config.drop_far_blobs)
+    if isinstance(prep, tuple):
+        return done(*prep)
+    crop, origin, g, reg, width = prep.crop, prep.origin, prep.g, prep.reg, prep.width
+    n_kept = prep.n_kept
+    n_dropped = prep.n_dropped
     groups = reg.pieces()
     # drop tiny skeleton pieces (left-overs of specks kept by min_blob_px)
     groups = [es for es in groups if sum(g.length[e] for e in es) >= 2.0 * width]
     if not groups:
-        return done(Status.BAD_INPUT, "no piece longer than two widths", len(keep))
+        return done(Status.BAD_INPUT, "no piece longer than two widths", n_kept)
     if len(groups) > config.max_components:
-        return done(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces", len(keep))
+        return done(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces", n_kept)
     pieces: list[_Piece] = []
     for es in groups:
         walks = reg.search(es)
         if not walks:
-            return done(Status.LOW_CONFIDENCE, "no walk found through the skeleton", len(keep))
+            return done(Status.LOW_CONFIDENCE, "no walk found through the skeleton", n_kept)
         best = walks[0]
         total = sum(g.length[e] for e in es)
         amb = walks[1].cost - best.cost if len(walks) > 1 else math.inf
@@ -774,6 +955,7 @@ def extract_centreline(
         pieces.append(
             _Piece(pts, fixed, ends, walks, best.covered, total, reg.crossings(best), amb)
         )
+        pieces[-1].walk = best
     # several pieces with many real ends, that the best walk leaves largely unexplained
     n_real_ends = int(
         np.sum(g.kind[np.unique(np.array([[g.eu[e], g.ev[e]] for e in reg.edges]))] == _END)
@@ -793,7 +975,7 @@ def extract_centreline(
             j = int(np.argmin(scores))
             if j != 0:
                 pts, fixed, ends = reg.polyline(cands[j])
-                p0.pts, p0.fixed, p0.ends = pts, fixed, ends
+                p0.pts, p0.fixed, p0.ends, p0.walk = pts, fixed, ends, cands[j]
                 p0.covered, p0.n_cross = cands[j].covered, reg.crossings(cands[j])
             srt = sorted(scores)
             # the previous frame disambiguates when the chosen walk is clearly closer
@@ -801,16 +983,40 @@ def extract_centreline(
                 p0.ambiguity = max(p0.ambiguity, 0.5)
     # ------------------------------------------------------------------ chain pieces over gaps
     gap_px = 0.0
+    ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
+    if ch is None and len(pieces) > 1 and config.drop_far_blobs:
+        # clutter of the cable's colour near it: leave out the small pieces and try again
+        longest = max(p.total for p in pieces)
+        big = [p for p in pieces if p.total >= config.far_blob_fraction * longest]
+        if len(big) < len(pieces):
+            n_dropped += len(pieces) - len(big)
+            pieces = big
+            ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
+    while ch is not None and config.drop_far_blobs:
+        # a small piece chained at an end of the cable across a gap wider than two widths is
+        # more likely clutter than the cable's tip (a visible stretch between two occluders
+        # lies inside the chain; a crack from mask noise is narrow)
+        longest = max(p.total for p in pieces)
+        order, gaps = ch[1], ch[3]
+        tips = {
+            i
+            for i, g in ((order[0], gaps[0]), (order[-1], gaps[-1]))
+            if pieces[i].total < 0.25 * longest and g > 2.0 * width
+        }
+        if not tips:
+            break
+        n_dropped += len(tips)
+        pieces = [p for i, p in enumerate(pieces) if i not in tips]
+        ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
     if len(pieces) == 1:
         pts, fixed, ends = pieces[0].pts, pieces[0].fixed, pieces[0].ends
     else:
-        ch = _chain_pieces(pieces, width, config)
         if ch is None:
             return done(
                 Status.SEVERAL_OBJECTS,
                 f"{len(pieces)} pieces that do not line up as one cable "
                 f"(gap > {config.max_gap_px:g} px or bend > {config.max_gap_bend_rad:g} rad)",
-                len(keep),
+                n_kept,
             )
         _, order, flips, gaps = ch
         parts, fl = [], []
@@ -860,7 +1066,7 @@ def extract_centreline(
     # ------------------------------------------------------------------ subpixel
     pts, local_w, n_meas = _refine(crop, pts, fixed, ends, origin, width, config)
     if len(pts) < 2:
-        return done(Status.BAD_INPUT, "degenerate path", len(keep))
+        return done(Status.BAD_INPUT, "degenerate path", n_kept)
     out = resample(pts, n_points)
     out.flags.writeable = False
     length = float(_arclen(pts)[-1])
@@ -889,13 +1095,40 @@ def extract_centreline(
         return done(
             Status.SEVERAL_OBJECTS,
             f"skeleton has {n_real_ends} ends and one path explains {cov:.0%} of it",
-            len(keep),
+            n_kept,
         )
+    doubts = []
+    sharp = [
+        a
+        for p in pieces
+        if p.walk is not None
+        for a in reg.sharp_crossings(p.walk, math.radians(config.max_crossing_turn_deg))
+    ]
+    if sharp:
+        doubts.append(
+            f"turns {math.degrees(max(sharp)):.0f} deg through a crossing, leaving two arms "
+            "off the path (onto another strand?)"
+        )
+    turn = _turns(pts, max(5, round(w_est if math.isfinite(w_est) else width)))
+    if len(turn) and float(turn.max()) > math.radians(config.max_turn_deg):
+        doubts.append(
+            f"bends {math.degrees(float(turn.max())):.0f} deg within one cable width "
+            f"(> {config.max_turn_deg:g}): a kink, or two cables meeting"
+        )
+    if length < config.min_length_px:
+        doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
+    if n_dropped:
+        msgs.append(f"{n_dropped} small piece(s) off the cable dropped (clutter)")
     if len(pieces) > 1:
-        status = Status.GAP
         msgs.insert(0, f"{len(pieces)} pieces chained, {gap_px:.0f} px bridged")
-    elif conf < config.min_confidence:
+    if doubts or conf < config.min_confidence:
         status = Status.LOW_CONFIDENCE
+        if conf < config.min_confidence:
+            doubts.append(f"confidence {conf:.2f} < {config.min_confidence:g}")
+        msgs = doubts + msgs
+        conf = min(conf, 0.99 * config.min_confidence) if doubts else conf
+    elif len(pieces) > 1:
+        status = Status.GAP
     else:
         status = Status.OK
     return CentrelineResult(
@@ -904,7 +1137,7 @@ def extract_centreline(
         confidence=conf,
         length_px=length,
         width_px=w_est,
-        n_components=len(keep),
+        n_components=n_kept,
         n_crossings=n_cross,
         gap_px=gap_px,
         time_ms=(time.perf_counter() - t_start) * 1e3,

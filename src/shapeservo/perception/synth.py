@@ -384,3 +384,334 @@ def random_mask(
     """Shortcut for :func:`make_case` returning ``(mask, true_centreline)``."""
     case = make_case(rng, kind, width, **kw)  # type: ignore[arg-type]
     return case.mask, case.centreline
+
+
+def rgb_scene(
+    curve: NDArray[np.float64],
+    width: float,
+    colour: tuple[int, int, int],
+    seed: int = 0,
+    background: tuple[int, int, int] = (150, 140, 125),
+    shape: tuple[int, int] = (480, 640),
+    texture: float = 12.0,
+) -> tuple[NDArray[np.uint8], NDArray[np.bool_]]:
+    """RGB image of a tube of ``colour`` (shaded left to right) on a textured table; its mask.
+
+    The table is ``background`` with a wood-like sinusoidal texture of amplitude ``texture``
+    and pixel noise (sigma 3); the cable's brightness falls off to 75 % towards the left,
+    and a lighter stripe along it imitates a specular highlight.
+    """
+    rng = np.random.default_rng(seed)
+    mask = render_tube(curve, width, shape)
+    img = np.empty((*shape, 3), np.float64)
+    img[:] = background
+    yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]]
+    grain = np.sin(xx / 9.0 + 2.0 * np.sin(yy / 37.0)) * np.cos(yy / 13.0)
+    img += (texture * grain + 0.4 * texture * np.sin(xx / 3.1))[..., None]
+    shade = 0.75 + 0.25 * np.linspace(0, 1, shape[1])[None, :, None]
+    img[mask] = (np.asarray(colour, np.float64) * shade * np.ones((shape[0], 1, 1)))[mask]
+    if width >= 5:
+        hi = render_tube(curve + np.array([0.0, -0.2 * width]), 0.25 * width, shape) & mask
+        img[hi] = 0.6 * img[hi] + 0.4 * 255.0
+    img += rng.normal(0, 3, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8), mask
+
+
+#: Scene types of :func:`make_scene`.
+SCENES = ("plain", "textured", "distractors", "lighting", "colours", "thickness", "motion_blur")
+#: Cable colours of the ``"colours"`` scenes (RGB).
+CABLE_COLOURS = {
+    "green": (40, 150, 60),
+    "blue": (30, 70, 190),
+    "black": (25, 25, 28),
+    "white": (235, 235, 230),
+    "yellow": (225, 200, 30),
+}
+ORANGE = (242, 89, 25)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A generated RGB scene with one cable and its ground truth.
+
+    Attributes
+    ----------
+    rgb : (H, W, 3) uint8
+    centreline : (M, 2) float64
+        The true centreline (dense, px), gripper end first.
+    width : float
+        Cable width, px.
+    kind : str
+        One of :data:`SCENES`.
+    colour : str
+        ``"orange"`` (the simulated cable's colour) or a key of :data:`CABLE_COLOURS`.
+    """
+
+    rgb: NDArray[np.uint8]
+    centreline: NDArray[np.float64]
+    width: float
+    kind: str
+    colour: str = "orange"
+
+
+def make_scene(rng: np.random.Generator, kind: str, shape: tuple[int, int] = (480, 640)) -> Scene:
+    """A realistic-looking RGB scene of one cable (see :data:`SCENES`).
+
+    ``plain``: orange cable on a lightly textured grey-beige table; ``textured``: strong
+    wood-like texture; ``distractors``: 3-6 orange-red objects (blobs, a stripe) on the
+    table, 40 px or more from the cable; ``lighting``: a dim scene (35-60 % brightness) with
+    a strong left-right gradient; ``colours``: a green, blue, black, white or yellow cable;
+    ``thickness``: a 3-4 px or 16-20 px cable; ``motion_blur``: linear blur of 5-15 px at a
+    random angle.
+    """
+    if kind not in SCENES:
+        raise ConfigError(f"kind must be one of {SCENES}, got {kind!r}")
+    seed = int(rng.integers(1 << 31))
+    if kind == "thickness":
+        w = float(rng.uniform(3.0, 4.0) if rng.random() < 0.5 else rng.uniform(16.0, 20.0))
+    else:
+        w = float(rng.uniform(6.0, 12.0))
+    curve, _ = random_curve(rng, "smooth", w, shape)
+    colour_name = "orange"
+    colour = ORANGE
+    if kind == "colours":
+        colour_name = str(rng.choice(list(CABLE_COLOURS)))
+        colour = CABLE_COLOURS[colour_name]
+    texture = 30.0 if kind == "textured" else 8.0
+    rgb, _ = rgb_scene(curve, w, colour, seed, shape=shape, texture=texture)
+    img = rgb.astype(np.float64)
+    if kind == "distractors":
+        tree = cKDTree(curve[::4])
+        placed = 0
+        for _ in range(200):
+            if placed >= rng.integers(3, 7):
+                break
+            c = rng.uniform([20, 20], [shape[1] - 20, shape[0] - 20])
+            size = rng.uniform(4, 14, 2)
+            if tree.query(c)[0] < 40 + size.max():
+                continue
+            col = np.array(ORANGE) * rng.uniform(0.8, 1.05) + rng.normal(0, 8, 3)
+            m = np.zeros(shape, np.uint8)
+            if rng.random() < 0.7:
+                ang = float(rng.uniform(0, 180))
+                centre = (int(c[0]), int(c[1]))
+                axes = (int(size[0]), int(size[1]))
+                cv2.ellipse(m, centre, axes, ang, 0, 360, 1, -1)
+            else:  # a short thick stripe (tape, a label)
+                d = rng.normal(size=2)
+                d = 2.5 * size.max() * d / np.linalg.norm(d)
+                p0, p1 = (c - d).astype(int), (c + d).astype(int)
+                cv2.line(m, (int(p0[0]), int(p0[1])), (int(p1[0]), int(p1[1])), 1, 6)
+            if tree.query(np.argwhere(m)[:, ::-1])[0].min() < 40:
+                continue
+            img[m > 0] = col
+            placed += 1
+    elif kind == "lighting":
+        gain = rng.uniform(0.35, 0.6)
+        ramp = np.linspace(rng.uniform(0.6, 1.0), rng.uniform(1.0, 1.5), shape[1])
+        if rng.random() < 0.5:
+            ramp = ramp[::-1]
+        img *= gain * ramp[None, :, None]
+    elif kind == "motion_blur":
+        n = int(rng.integers(5, 16))
+        k = np.zeros((n, n), np.float64)
+        k[n // 2, :] = 1.0 / n
+        rot = cv2.getRotationMatrix2D(((n - 1) / 2, (n - 1) / 2), float(rng.uniform(0, 180)), 1)
+        k = cv2.warpAffine(k, rot, (n, n))
+        img = cv2.filter2D(img, -1, k / k.sum())
+    rgb = np.clip(img, 0, 255).astype(np.uint8)
+    return Scene(rgb, curve, w, kind, colour_name)
+
+
+# ----------------------------------------------------------------------------- several cables
+@dataclass(frozen=True)
+class MultiCase:
+    """A generated mask of several cables and their true centrelines.
+
+    Attributes
+    ----------
+    mask : (H, W) bool
+        Union of the cables' tubes.
+    centrelines : tuple of (M_i, 2) float64
+        Each cable's dense true centreline (0.25 px), px ``(x, y)``.
+    width : float
+        Tube width of every cable, px.
+    crossing_angles_deg : tuple of float
+        Angles of the crossings between cables, degrees.
+    n_touching : int
+        Pairs of cables touching side by side without crossing.
+    """
+
+    mask: NDArray[np.bool_]
+    centrelines: tuple[NDArray[np.float64], ...]
+    width: float
+    crossing_angles_deg: tuple[float, ...] = field(default=())
+    n_touching: int = 0
+
+
+def _pair_crossings(ca: NDArray, cb: NDArray) -> list[tuple[float, float, NDArray, float]]:
+    """Crossings of two polylines: (arc in a, arc in b, point, angle in degrees)."""
+    a0, a1 = ca[::8][:-1], ca[::8][1:]
+    b0, b1 = cb[::8][:-1], cb[::8][1:]
+    da, db = a1 - a0, b1 - b0
+    fx = b0[None, :, 0] - a0[:, None, 0]
+    fy = b0[None, :, 1] - a0[:, None, 1]
+    den = da[:, None, 0] * db[None, :, 1] - da[:, None, 1] * db[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (fx * db[None, :, 1] - fy * db[None, :, 0]) / den
+        u = (fx * da[:, None, 1] - fy * da[:, None, 0]) / den
+    hit = (t >= 0) & (t < 1) & (u >= 0) & (u < 1) & (np.abs(den) > 1e-12)
+    sa, sb = arc_length(ca[::8]), arc_length(cb[::8])
+    out = []
+    for i, j in zip(*np.nonzero(hit), strict=True):
+        p = a0[i] + t[i, j] * da[i]
+        out.append(
+            (
+                sa[i] + t[i, j] * np.hypot(*da[i]),
+                sb[j] + u[i, j] * np.hypot(*db[j]),
+                p,
+                _angle_between(da[i], db[j]),
+            )
+        )
+    return out
+
+
+def _fits(
+    new: NDArray,
+    others: list[NDArray],
+    w: float,
+    min_angle: float,
+    touch: tuple[int, NDArray, float] | None = None,
+) -> list | None:
+    """Angles of the crossings of ``new`` with ``others`` if the set stays unambiguous.
+
+    Every crossing at least ``min_angle``; crossing regions apart from each other and from
+    every cable end; no contact elsewhere, except, with ``touch = (k, point, radius)``,
+    where ``new`` touches cable ``k`` within ``radius`` of ``point``. ``None`` otherwise.
+    """
+    crossings = []
+    for k, o in enumerate(others):
+        for sa, sb, p, ang in _pair_crossings(new, o):
+            if ang < min_angle:
+                return None
+            r = (w / 2 + 3) / np.sin(np.radians(ang) / 2) + w
+            crossings.append((k, sa, sb, p, r))
+    allc = [new, *others]
+    ends = [c[[0, -1]] for c in allc]
+    pts = np.vstack(ends)
+    for _, _, _, p, r in crossings:
+        if np.min(np.hypot(*(pts - p).T)) < r + 2 * w + 10:
+            return None
+    for i, (_, _, _, p, r) in enumerate(crossings):
+        for _, _, _, q, r2 in crossings[i + 1 :]:
+            if np.hypot(*(p - q)) < r + r2 + 2 * w:
+                return None
+    # existing crossings among the others must stay clear of the new cable's ends too
+    new_ends = ends[0]
+    for k, o in enumerate(others):
+        for o2 in others[k + 1 :]:
+            for _, _, p, ang in _pair_crossings(o, o2):
+                r = (w / 2 + 3) / np.sin(np.radians(ang) / 2) + w
+                if np.min(np.hypot(*(new_ends - p).T)) < r + 2 * w + 10:
+                    return None
+    # no other contact (ends of any cable included)
+    tree = cKDTree(new[::4])
+    for k, o in enumerate(others):
+        for j, nb in enumerate(tree.query_ball_point(o[::4], w + 4.0)):
+            q = o[::4][j]
+            if nb and not any(ck == k and np.hypot(*(q - p)) < r for ck, _, _, p, r in crossings):
+                if touch is not None and touch[0] == k and np.hypot(*(q - touch[1])) < touch[2]:
+                    continue
+                return None
+    if touch is not None:  # the touch must stay clear of every end
+        for e in np.vstack([c[[0, -1]] for c in allc]):
+            if np.hypot(*(e - touch[1])) < touch[2] + 3 * w + 10:
+                return None
+    return [c[4] for c in crossings]
+
+
+def _toucher(rng, curves, w, shape, min_angle):
+    """A cable touching one of ``curves`` side by side (see :func:`make_multi`), or None."""
+    h, wd = shape
+    for _ in range(40):
+        k = int(rng.integers(len(curves)))
+        a = curves[k]
+        sa = arc_length(a)
+        i = int(np.searchsorted(sa, rng.uniform(0.3, 0.7) * sa[-1]))
+        j0, j1 = max(i - 8, 0), min(i + 8, len(a) - 1)
+        t = a[j1] - a[j0]
+        t = t / np.linalg.norm(t)
+        n = np.array([-t[1], t[0]]) * rng.choice([-1.0, 1.0])
+        q = a[i] + n * (w - 0.5)  # the tubes overlap by half a pixel
+        radius = rng.uniform(3.0, 6.0) * w
+        l_arc, l0, l1 = radius * rng.uniform(0.6, 1.0), rng.uniform(60, 180), rng.uniform(60, 180)
+        n_pts = int((l0 + 2 * l_arc + l1) / _DS)
+        kappa = np.zeros(n_pts)
+        i0, i1 = int(l0 / _DS), int((l0 + 2 * l_arc) / _DS)
+        turn = float(n @ np.array([-t[1], t[0]]))  # +1: n is the left normal
+        kappa[i0:i1] = turn / radius  # curving towards n: away from the other cable
+        c = _integrate(kappa, 0.0)
+        mid = (i0 + i1) // 2
+        tc = c[mid + 1] - c[mid - 1]
+        ang = np.arctan2(t[1], t[0]) - np.arctan2(tc[1], tc[0])
+        rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        c = (c - c[mid]) @ rot.T + q
+        if c.min() < w + 4 or c[:, 0].max() > wd - w - 5 or c[:, 1].max() > h - w - 5:
+            continue
+        res = _fits(c, curves, w, min_angle, touch=(k, q, 3.0 * w + 10.0))
+        if res is not None:
+            return c, res
+    return None
+
+
+def make_multi(
+    rng: np.random.Generator,
+    n_cables: int,
+    width: float | None = None,
+    shape: tuple[int, int] = (480, 640),
+    min_angle_deg: float = 30.0,
+    touching: bool = False,
+    max_tries: int = 400,
+) -> MultiCase:
+    """A mask of ``n_cables`` smooth cables of one width that cross each other.
+
+    Cables are added one at a time (rejection sampling, see :func:`_fits`): crossings of at
+    least ``min_angle_deg``, each crossing region clear of the others and of every cable
+    end, and no other contact between cables. With ``touching`` (``n_cables >= 2``) the last
+    cable touches another one side by side without crossing it: it bends away (radius 3-6
+    widths) from a point one width beside the other cable, the tubes merging over a short
+    stretch.
+    """
+    if touching and n_cables < 2:
+        raise ConfigError("touching needs n_cables >= 2")
+    if not (isinstance(n_cables, int) and 1 <= n_cables <= 12):
+        raise ConfigError(f"n_cables must be an integer in 1..12, got {n_cables!r}")
+    for _ in range(max_tries):
+        w = float(width) if width is not None else float(rng.uniform(4.0, 12.0))
+        curves: list[NDArray] = []
+        angles: list[float] = []
+        for _ in range(n_cables - int(touching)):
+            for _ in range(60):
+                c, _ = random_curve(rng, "smooth", w, shape)
+                s = arc_length(c)
+                if s[-1] > 480:  # shorter cables leave room for several
+                    c = c[s <= rng.uniform(220, 480)]
+                res = _fits(c, curves, w, min_angle_deg)
+                if res is not None:
+                    curves.append(c)
+                    angles += res
+                    break
+            else:
+                break
+        if touching and len(curves) == n_cables - 1:
+            b = _toucher(rng, curves, w, shape, min_angle_deg)
+            if b is None:
+                continue
+            curves.append(b[0])
+            angles += b[1]
+        if len(curves) == n_cables:
+            mask = np.zeros(shape, bool)
+            for c in curves:
+                mask |= render_tube(c, w, shape)
+            return MultiCase(mask, tuple(curves), w, tuple(angles), int(touching))
+    raise ConfigError(f"could not place {n_cables} cables of width {width} px in {max_tries} tries")
