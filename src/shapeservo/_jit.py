@@ -109,7 +109,8 @@ def warm_up(config: Any, image_perception: bool | None = None) -> None:
 
     fmap = make_features(config.features, **dict(config.feature_params))
     w = config.world
-    p, q = fmap.dim, len(w.u_min)
+    q = len(w.u_min)
+    p = min(fmap.dim, q)  # a run projects more features than joints on p = q (features.reduce)
 
     def make() -> Any:
         return make_controller(
@@ -129,7 +130,8 @@ def warm_up(config: Any, image_perception: bool | None = None) -> None:
 
     phi(1.0, 1.0)  # the Lyapunov monitor's scalar kernel, called after the episode
     if image_perception is None:
-        image_perception = not config.loop.perfect_perception and fmap.space_dim == 2
+        # depth and two-view sensing track the centreline in colour images too
+        image_perception = not config.loop.perfect_perception
     if image_perception:
         cams = {i: c for i, c in enumerate(w.cameras)} | {c.name: c for c in w.cameras}
         cam = cams.get(config.loop.camera, w.cameras[0])

@@ -52,3 +52,10 @@ def test_two_views_converge_in_3d_with_perfect_perception() -> None:
     assert s["success_metric"] == "mm" and s["perception"] == "stereo", s
     assert s["converged"] and s["final_rms_mm"] <= 5.0, s
     assert s["p"] == 6  # 12 image features projected on the arm's 6 directions
+
+
+def test_the_kernel_warm_up_takes_more_features_than_joints() -> None:
+    from shapeservo import _jit
+
+    for sensing in ("depth", "stereo"):  # points3d: 9 features, projected on q = 6 in a run
+        _jit.warm_up(RunConfig(features="points3d", sensing=sensing), image_perception=False)
