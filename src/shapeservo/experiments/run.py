@@ -116,7 +116,7 @@ def run(
     with lock:
         say(
             f"controller {config.controller}, estimator {config.estimator_name}, features "
-            f"{config.features}, target seed {config.seed}"
+            f"{config.features}, sensing {config.sensing_kind}, target seed {config.seed}"
             + (f", disturbance {config.disturbance.to_dict()}" if config.disturbance.active else "")
         )
         compile_phase(config, say)
