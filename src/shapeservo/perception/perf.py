@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -92,6 +93,32 @@ def _single_core() -> tuple[Any, str]:
     return prev, note
 
 
+def one_core() -> tuple[Callable[[], None], str]:
+    """Run OpenCV and numba single-threaded on one pinned core (for timing).
+
+    Returns a function that restores the previous settings, and a note on the pinning.
+    """
+    prev_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        import numba
+
+        prev_numba = numba.get_num_threads()
+        numba.set_num_threads(1)
+    except (ImportError, ValueError):  # pragma: no cover
+        numba, prev_numba = None, None
+    prev_aff, pin_note = _single_core()
+
+    def restore() -> None:
+        cv2.setNumThreads(prev_threads)
+        if numba is not None and prev_numba is not None:
+            numba.set_num_threads(prev_numba)
+        if prev_aff is not None:
+            os.sched_setaffinity(0, prev_aff)
+
+    return restore, pin_note
+
+
 def _stats(x: list[float]) -> tuple[float, float]:
     a = np.asarray(x)
     return float(np.median(a)), float(np.percentile(a, 90))
@@ -145,16 +172,7 @@ def perf_perception(
             cases.append((name, synth.make_case(rng, kind, **kw)))
     t_gen = time.perf_counter() - t_all
 
-    prev_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        import numba
-
-        prev_numba = numba.get_num_threads()
-        numba.set_num_threads(1)
-    except (ImportError, ValueError):  # pragma: no cover
-        numba, prev_numba = None, None
-    prev_aff, pin_note = _single_core()
+    restore, pin_note = one_core()
     try:
         results = []
         for _, c in cases:  # warm-up (JIT, caches)
@@ -185,11 +203,7 @@ def perf_perception(
                     if rep == 0:
                         b_points.append(p)
     finally:
-        cv2.setNumThreads(prev_threads)
-        if numba is not None and prev_numba is not None:
-            numba.set_num_threads(prev_numba)
-        if prev_aff is not None:
-            os.sched_setaffinity(0, prev_aff)
+        restore()
 
     acc = [
         evaluate(r.points, c.centreline, c.width) for r, (_, c) in zip(results, cases, strict=True)

@@ -25,13 +25,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from shapeservo.io import format_table, write_json
 from shapeservo.perception.centreline import extract_centreline, resample
 from shapeservo.perception.config import PerceptionConfig
-from shapeservo.perception.perf import _single_core, _stats
+from shapeservo.perception.perf import _stats, one_core
 from shapeservo.perception.segment import HSVSegmenter
 
 GOAL_FRAME_MS = 3.0
@@ -79,16 +78,7 @@ def perf_frame(
         tr.segmenter = HSVSegmenter()  # with its own clean-up, as before
         return tr
 
-    prev_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        import numba
-
-        prev_numba = numba.get_num_threads()
-        numba.set_num_threads(1)
-    except (ImportError, ValueError):  # pragma: no cover
-        numba, prev_numba = None, None
-    prev_aff, pin_note = _single_core()
+    restore, pin_note = one_core()
     times: dict[str, list[float]] = {"mask only": [], "frame": [], "frame, whole image": []}
     cpu: dict[str, list[float]] = {k: [] for k in times}
     pts: dict[str, list[np.ndarray]] = {"frame": [], "frame, whole image": []}
@@ -125,11 +115,7 @@ def perf_frame(
                         st = statuses[name]
                         st[r.status.value] = st.get(r.status.value, 0) + 1
     finally:
-        cv2.setNumThreads(prev_threads)
-        if numba is not None and prev_numba is not None:
-            numba.set_num_threads(prev_numba)
-        if prev_aff is not None:
-            os.sched_setaffinity(0, prev_aff)
+        restore()
 
     def err_truth(name: str) -> float:
         e = [

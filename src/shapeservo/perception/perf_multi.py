@@ -21,14 +21,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from shapeservo.io import format_table, write_json
 from shapeservo.perception import synth
 from shapeservo.perception.metrics import evaluate
 from shapeservo.perception.multi import extract_centrelines, pick_cable
-from shapeservo.perception.perf import _single_core, _stats
+from shapeservo.perception.perf import _stats, one_core
 
 GOALS = {"median_ms": 6.0, "ordered_fraction": 0.98, "mean_error_px": 1.0}
 MBEST = {"ordered_fraction": 0.977, "ms_4_10_cables": 12.0}
@@ -61,16 +60,7 @@ def perf_multi(
     n_touch = max(1, per_count // 5)
     cases += [(-n, synth.make_multi(rng, n, touching=True)) for n in counts for _ in range(n_touch)]
     t_gen = time.perf_counter() - t_all
-    prev_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        import numba
-
-        prev_numba = numba.get_num_threads()
-        numba.set_num_threads(1)
-    except (ImportError, ValueError):  # pragma: no cover
-        numba, prev_numba = None, None
-    prev_aff, pin_note = _single_core()
+    restore, pin_note = one_core()
     keys = [*counts, *(-n for n in counts)]
     times: dict[int, list[float]] = {n: [] for n in keys}
     cpu: dict[int, list[float]] = {n: [] for n in keys}
@@ -88,11 +78,7 @@ def perf_multi(
                 if rep == 0:
                     results.append(r)
     finally:
-        cv2.setNumThreads(prev_threads)
-        if numba is not None and prev_numba is not None:
-            numba.set_num_threads(prev_numba)
-        if prev_aff is not None:
-            os.sched_setaffinity(0, prev_aff)
+        restore()
     per: dict[int, dict[str, Any]] = {}
     all_ordered, all_err, all_pick = [], [], []
     touch_ordered: list[bool] = []
