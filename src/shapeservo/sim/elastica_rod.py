@@ -131,6 +131,7 @@ class RodSystem:
         gravity: float,
         damping: float,
         clamp_far: bool,
+        filter_order: int = 0,
     ) -> None:
         n = vertices.shape[0] - 1
         chord = vertices[-1] - vertices[0]
@@ -171,6 +172,8 @@ class RodSystem:
                 ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -float(gravity)])
             )
         sim.dampen(rod).using(_RateDamper, factor=self._factor)
+        if filter_order:
+            sim.dampen(rod).using(ea.LaplaceDissipationFilter, filter_order=int(filter_order))
         sim.finalize()
         self.rod, self.sim = rod, sim
         self._stepper = ea.PositionVerlet()

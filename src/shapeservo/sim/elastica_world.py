@@ -90,6 +90,11 @@ class RodConfig:
         stretch modes bound the time step: with the default 24 elements, ``1`` needs steps
         of about ``1e-4`` s, ``0.05`` allows ``1e-3`` s (about 10 x faster) and moves the
         settled shapes by about 5 mm from the stiff rod's (docs/world.md).
+    filter_order : int
+        Order of PyElastica's ``LaplaceDissipationFilter`` on the velocities (0: off; lower
+        is stronger). It damps the element-scale zig-zag modes a rod with softened shear
+        develops when released from its initial bow, which otherwise blow up below about
+        ``damping = 3``; smooth shapes are left alone.
     rotational_inertia : float or None
         Added rotational inertia (kg m^2) of every element; ``None`` takes
         ``cable.armature`` (MuJoCo's added joint inertia, which regularises the stiff bending
@@ -100,6 +105,7 @@ class RodConfig:
     time_step: float = 1.0e-3
     damping: float = 3.0
     stretch_scale: float = 0.05
+    filter_order: int = 3
     rotational_inertia: float | None = None
 
     def __post_init__(self) -> None:
@@ -116,6 +122,10 @@ class RodConfig:
         if sc > 1.0:
             raise ConfigError(f"rod.stretch_scale must be in (0, 1], got {self.stretch_scale}")
         object.__setattr__(self, "stretch_scale", sc)
+        fo = self.filter_order
+        if isinstance(fo, bool) or not isinstance(fo, int | np.integer) or not 0 <= fo <= 20:
+            raise ConfigError(f"rod.filter_order must be an integer in [0, 20], got {fo!r}")
+        object.__setattr__(self, "filter_order", int(fo))
         if self.rotational_inertia is not None:
             ri = check_positive(self.rotational_inertia, "rod.rotational_inertia", True)
             object.__setattr__(self, "rotational_inertia", ri)
@@ -283,6 +293,7 @@ class ElasticaWorld:
             gravity=config.gravity,
             damping=rod.damping,
             clamp_far=cable.end == "post",
+            filter_order=rod.filter_order,
         )
         self._initial_state = self._sys.get_state()
         self._post: NDArray[np.float64] | None = None
