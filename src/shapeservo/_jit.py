@@ -103,12 +103,18 @@ def warm_up_perception(
 
 
 def warm_up(config: Any, image_perception: bool | None = None) -> None:
-    """Compile (or load) every kernel an episode of ``config`` (a RunConfig) calls."""
+    """Compile (or load) every kernel an episode of ``config`` (a RunConfig) calls.
+
+    Nothing for a world without a scene (``config.world is None``): its sizes are known
+    only once it exists, so its first episode compiles what it calls.
+    """
     from shapeservo.control import make_controller
     from shapeservo.features import make_features
 
-    fmap = make_features(config.features, **dict(config.feature_params))
     w = config.world
+    if w is None:  # a world of its own: its sizes are known once it exists
+        return
+    fmap = make_features(config.features, **dict(config.feature_params))
     q = len(w.u_min)
     p = min(fmap.dim, q)  # a run projects more features than joints on p = q (features.reduce)
 

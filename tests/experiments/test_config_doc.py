@@ -36,9 +36,11 @@ def test_template_holds_every_key_at_its_default() -> None:
     text = template_toml()
     for sec in sections():
         for f in dataclasses.fields(sec.cls):
+            if f.name in sec.skip:  # documented in a section of its own
+                continue
             if f.name.endswith("_params"):  # a table of its own
                 assert f"[{f.name}]" in text, f.name
-            elif f.name not in sec.skip:
+            else:
                 assert f"{f.name} = " in text, (sec.title, f.name)
 
 

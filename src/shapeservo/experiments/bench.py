@@ -35,7 +35,7 @@ from types import MappingProxyType
 from typing import Any
 
 import shapeservo.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
-from shapeservo._jit import warm_up_controller
+from shapeservo import _jit
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.experiments.bench_exec import EXECUTORS, run_local, run_ray
@@ -251,6 +251,11 @@ class BenchConfig:
         if not isinstance(self.run, RunConfig):
             raise ConfigError(f"run must be a RunConfig, got {type(self.run).__name__}")
         check_positive(self.reset_noise, "reset_noise", allow_zero=True)
+        if self.reset_noise > 0 and self.run.world is None:
+            raise ConfigError(
+                f"reset_noise = {self.reset_noise} perturbs the scene's start, but world "
+                f"{self.run.world_factory!r} takes its own table; set it there"
+            )
         if self.reset_noise > 0 and not supports_reset_seed():
             raise ConfigError(
                 f"reset_noise = {self.reset_noise} needs a seeded reset, which "
@@ -295,7 +300,7 @@ class BenchConfig:
         A resumed run must match these; controllers, seeds and the target count may change.
         """
         r = self.run
-        world = replace(r.world, reset_noise=float(self.reset_noise))
+        world = None if r.world is None else replace(r.world, reset_noise=float(self.reset_noise))
         # sensing and perception settings only where they differ from the defaults, so
         # manifests of earlier default benchmarks stay valid
         seen: dict[str, Any] = {}
@@ -305,10 +310,13 @@ class BenchConfig:
             seen["depth_sensor"] = r.depth_sensor.to_dict()
         if r.perception != PerceptionConfig():
             seen["perception"] = r.perception.to_dict()
+        if r.world_factory != "mujoco" or r.world_params:  # idem for the world's source
+            seen["world_factory"] = r.world_factory
+            seen["world_params"] = dict(r.world_params)
         return json_safe(
             {
                 **seen,
-                "world": world.to_dict(),
+                "world": None if world is None else world.to_dict(),
                 "loop": asdict(replace(r.loop, frame_every=0)),
                 "features": r.features,
                 "feature_params": dict(r.feature_params),
@@ -440,7 +448,9 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
     name = spec["controller"]
     est = st["estimators"][name]
     return RunConfig(
-        world=WorldConfig.from_dict(st["world"]),
+        world=None if st["world"] is None else WorldConfig.from_dict(st["world"]),
+        world_factory=st.get("world_factory", "mujoco"),
+        world_params=st.get("world_params", {}),
         loop=LoopConfig(**st["loop"]),
         controller=name,
         estimator=est["name"],
@@ -459,15 +469,12 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
 
 
 def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
-    from shapeservo.control import make_controller
     from shapeservo.experiments.episode import run_configured
-    from shapeservo.features import make_features
     from shapeservo.geometry import rms_distance
     from shapeservo.sim.targets import Target
 
     t_wall = time.perf_counter()
     cfg = episode_run_config(spec)
-    name = cfg.controller
     tgt = spec["target"]
     target = Target(
         q=tgt["q"],
@@ -476,26 +483,9 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
         camera=tgt["camera"],
         meta=tgt["meta"],
     )
-    fmap = make_features(cfg.features, **dict(cfg.feature_params))
-    lo, hi = cfg.world.u_min, cfg.world.u_max
-    p = min(fmap.dim, len(lo))  # a run projects more features than joints on p = q
-
-    def make() -> Any:
-        return make_controller(
-            name,
-            n_features=p,
-            n_joints=len(lo),
-            dt=cfg.world.dt,
-            u_min=tuple(lo),
-            u_max=tuple(hi),
-            estimator=cfg.estimator_name,
-            controller_params=cfg.resolved_controller_params,
-            estimator_params=cfg.resolved_estimator_params,
-        )
-
-    warm_up_controller(name, make, p, len(lo), cfg.world.dt)
+    _jit.warm_up(cfg)  # compile before the clock of the episode starts
     kw: dict[str, Any] = {}
-    if cfg.world.reset_noise > 0:
+    if cfg.world is not None and cfg.world.reset_noise > 0:
         if not supports_reset_seed():
             raise ConfigError(
                 "reset_noise > 0 needs run_configured(reset_seed=...); use reset_noise = 0"
@@ -511,7 +501,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
     m = episode_metrics(
         ep.log,
         start_err,
-        float(cfg.world.dt),
+        float(s["dt"]),
         float(loop.converge_px),
         hold_s=float(loop.hold_s),
         converge_mm=float(loop.converge_mm),
@@ -599,14 +589,19 @@ def _targets(config: BenchConfig, out: Path, say: Callable[[str], None]) -> list
         return old[: config.n_targets]
     say(f"drawing {config.n_targets} reachable targets (seed {r.seed}) ...")
     t0 = time.perf_counter()
-    new = make_targets(
-        r.world,
-        config.n_targets,
-        seed=r.seed,
-        min_rms_px=r.target_min_rms_px,
-        max_rms_px=r.target_max_rms_px,
-        camera=r.loop.camera,
-    )
+    world = r.factory(r.world, r.world_params)
+    try:
+        new = make_targets(
+            None,
+            config.n_targets,
+            seed=r.seed,
+            min_rms_px=r.target_min_rms_px,
+            max_rms_px=r.target_max_rms_px,
+            camera=r.loop.camera,
+            world=world,
+        )
+    finally:
+        world.close()
     for a, b in zip(old, new, strict=False):
         if not np.array_equal(a.centreline_px, b.centreline_px):
             raise ShapeServoError(
@@ -892,7 +887,6 @@ def _compile_phase(config: BenchConfig, say: Callable[[str], None]) -> None:
     """Compile (or load) the kernels of every benchmarked controller in this process, so
     that the workers load them from numba's cache instead of each compiling them, silently,
     on a first run."""
-    from shapeservo import _jit
 
     t0 = time.perf_counter()
     cold = _jit.uncached_modules()

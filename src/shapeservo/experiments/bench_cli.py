@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-__all__ = ["add_bench_parser", "bench_command"]
+__all__ = ["add_bench_parser", "add_world_argument", "bench_command"]
 
 _CONTROLLERS = (
     "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = bench.BENCH_CONTROLLERS
@@ -51,6 +51,18 @@ def _nonneg_float(text: str) -> float:
     if not v >= 0 or v == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
     return v
+
+
+def add_world_argument(p: argparse.ArgumentParser) -> None:
+    """``--world``: the world factory (overrides ``factory`` in the config's ``[world]``)."""
+    p.add_argument(
+        "--world",
+        default=None,
+        metavar="FACTORY",
+        help="where the world comes from: mujoco (the built-in MuJoCo cable, default), "
+        "elastica (a PyElastica Cosserat rod, pip install 'shapeservo[elastica]') or "
+        "package.module:callable (see docs/world.md); replaces [world] factory",
+    )
 
 
 def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
@@ -135,6 +147,7 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         "--retry-failed", action="store_true", help="run again episodes recorded with an error"
     )
     b.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_world_argument(b)
     b.set_defaults(func=bench_command)
     return b
 
@@ -155,6 +168,7 @@ def bench_command(args: argparse.Namespace) -> int:
 
         scenario = parse_disturbance(sweep[0])[1]
     run = load_config(args.config).with_overrides(
+        world_factory=args.world,
         disturbance=scenario,
         seed=args.target_seed,
         loop_perfect_perception=True if args.perfect_perception else None,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from shapeservo.experiments.bench_cli import add_bench_parser, positive_float
+from shapeservo.experiments.bench_cli import add_bench_parser, add_world_argument, positive_float
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -19,6 +19,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.disturbance:
         scenario = parse_disturbance(args.disturbance, seed=args.seed or 0)[1]
     cfg = load_config(args.config).with_overrides(
+        world_factory=args.world,
         disturbance=scenario,
         seed=args.seed,
         controller=args.controller,
@@ -84,6 +85,7 @@ def add_run_parser(sub: Any) -> argparse.ArgumentParser:
         help="a disturbance scenario, e.g. noise=1, occlusion=0.2, camera=5 "
         "(see shapeservo.experiments.scenario)",
     )
+    add_world_argument(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
     return p

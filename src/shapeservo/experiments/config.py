@@ -14,7 +14,8 @@ Example file::
     [controller_params]
     eps1 = 2.0
 
-    [world]
+    [world]                     # see shapeservo.worlds
+    factory = "mujoco"          # or "elastica", or "package.module:callable"
     u_max = [0.08, 0.08, 0.1, 0.15, 0.15, 0.2]
 
     [loop]
@@ -50,6 +51,7 @@ from shapeservo.loop import LoopConfig
 from shapeservo.perception.config import PerceptionConfig
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.depth_sensor import DepthSensorConfig
+from shapeservo.worlds import WorldFactory, load_factory
 
 __all__ = ["DEFAULT_WORLD", "SENSING", "RunConfig", "load_config"]
 
@@ -91,8 +93,14 @@ class RunConfig:
 
     Attributes
     ----------
-    world : WorldConfig
-        The scene.
+    world : WorldConfig or None
+        The scene given to a scene factory (see :mod:`shapeservo.worlds`); ``None`` for a
+        factory that takes its own table (``world_params``).
+    world_factory : str
+        Where the world comes from: ``mujoco`` (default), ``elastica`` or
+        ``"package.module:callable"`` (``factory`` in ``[world]``; ``--world``).
+    world_params : mapping
+        The ``[world]`` keys that are not scene fields, passed to the factory.
     loop : LoopConfig
         Episode settings.
     controller : str
@@ -133,7 +141,9 @@ class RunConfig:
         episode's).
     """
 
-    world: WorldConfig = field(default_factory=lambda: WorldConfig.from_dict(DEFAULT_WORLD))
+    world: WorldConfig | None = field(default_factory=lambda: WorldConfig.from_dict(DEFAULT_WORLD))
+    world_factory: str = "mujoco"
+    world_params: Mapping[str, Any] = field(default_factory=lambda: _frozen({}))
     loop: LoopConfig = field(default_factory=LoopConfig)
     controller: str = "smc"
     estimator: str | None = None
@@ -174,6 +184,7 @@ class RunConfig:
             raise ConfigError(f"unknown preset {self.preset!r}; expected one of {sorted(PRESETS)}")
         if self.sensing not in SENSING:
             raise ConfigError(f"unknown sensing {self.sensing!r}; expected one of {list(SENSING)}")
+        self._check_world()
         if isinstance(self.depth_sensor, Mapping):
             object.__setattr__(self, "depth_sensor", DepthSensorConfig.from_dict(self.depth_sensor))
         if not isinstance(self.depth_sensor, DepthSensorConfig):
@@ -189,7 +200,7 @@ class RunConfig:
                 f"sensing 'depth' lifts to 3-D features; got 2-D features {self.features!r} "
                 "(use features = 'points3d')"
             )
-        if kind == "stereo":
+        if kind == "stereo" and self.world is not None:
             from shapeservo.stereo import with_side_camera
 
             object.__setattr__(self, "world", with_side_camera(self.world))
@@ -207,10 +218,68 @@ class RunConfig:
         if self.estimator_params is not None:
             object.__setattr__(self, "estimator_params", _frozen(self.estimator_params))
 
+    @property
+    def factory(self) -> WorldFactory:
+        """The resolved :attr:`world_factory`."""
+        return load_factory(self.world_factory)
+
+    def _check_world(self) -> None:
+        """A scene for scene factories; no scene edits for the others."""
+        takes_scene = self.factory.takes_scene
+        object.__setattr__(self, "world_params", _frozen(self.world_params))
+        if takes_scene and not isinstance(self.world, WorldConfig):
+            raise ConfigError(
+                f"world factory {self.world_factory!r} takes a scene; world must be a "
+                f"WorldConfig, got {type(self.world).__name__}"
+            )
+        if takes_scene:
+            self._check_world_params()
+            return
+        object.__setattr__(self, "world", None)  # the factory's own table describes it
+        sc = self.disturbance
+        edits = [
+            name
+            for name, on in (
+                ("another cable (stiffness_scale/length_scale)", sc.cable_changed),
+                ("an occluder (occlusion)", sc.occlusion > 0),
+                ("a drifting clamp (post_drift)", any(sc.post_drift)),
+                ("a second camera (sensing = 'stereo')", self.sensing == "stereo"),
+            )
+            if on
+        ]
+        if edits:
+            raise ConfigError(
+                f"world factory {self.world_factory!r} takes its own table, so the run cannot "
+                f"add {', '.join(edits)} to its scene; make it a scene factory "
+                "(takes_scene = True, see shapeservo.worlds) or drop those settings"
+            )
+
+    def _check_world_params(self) -> None:
+        """The scene factory must take the ``[world]`` keys that are not scene fields."""
+        import inspect
+
+        make = self.factory.make
+        try:
+            inspect.signature(make).bind(self.world, **dict(self.world_params))
+        except TypeError:
+            scene_keys = sorted(f.name for f in fields(WorldConfig))
+            takes = [
+                p.name
+                for p in list(inspect.signature(make).parameters.values())[1:]
+                if p.kind is not p.VAR_KEYWORD
+            ]
+            raise ConfigError(
+                f"unknown key(s) in [world]: {sorted(self.world_params)}; world "
+                f"{self.world_factory!r} takes the scene keys {scene_keys}"
+                + (f" and {takes}" if takes else "")
+            ) from None
+        except ValueError:  # no signature (a builtin): the call will tell
+            pass
+
     def _check_frames_fit(self) -> None:
         """The frames kept for the animation must fit in memory (:data:`MAX_FRAME_BYTES`)."""
         every = int(self.loop.frame_every)
-        if every == 0:
+        if every == 0 or self.world is None:
             return
         cams = {i: c for i, c in enumerate(self.world.cameras)}
         cams.update({c.name: c for c in self.world.cameras})
@@ -288,8 +357,16 @@ class RunConfig:
             "perception": self.perception.to_dict(),
             "sensing": self.sensing,
             "depth_sensor": self.depth_sensor.to_dict(),
-            "world": self.world.to_dict(),
+            "world": self.world_table(),
         }
+
+    def world_table(self) -> dict[str, Any]:
+        """The ``[world]`` table that rebuilds this world (``factory`` when not the default)."""
+        table: dict[str, Any] = {} if self.world is None else self.world.to_dict()
+        table.update(dict(self.world_params))
+        if self.world_factory != "mujoco":
+            table["factory"] = self.world_factory
+        return table
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RunConfig:
@@ -301,9 +378,7 @@ class RunConfig:
         if unknown:
             raise ConfigError(f"unknown key(s) {unknown}; expected some of {sorted(known)}")
         kw = dict(d)
-        world = dict(DEFAULT_WORLD)
-        world.update(kw.pop("world", {}) or {})
-        kw["world"] = WorldConfig.from_dict(world)
+        kw.update(_split_world(kw.pop("world", {}) or {}))
         loop = kw.pop("loop", {}) or {}
         loop_known = {f.name for f in fields(LoopConfig)}
         bad = sorted(set(loop) - loop_known)
@@ -319,6 +394,24 @@ class RunConfig:
             return cls(**kw)
         except TypeError as exc:
             raise ConfigError(f"bad run configuration: {exc}") from None
+
+
+def _split_world(table: Mapping[str, Any]) -> dict[str, Any]:
+    """``world``, ``world_factory`` and ``world_params`` of a ``[world]`` table."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"[world] must be a table, got {type(table).__name__}")
+    rest = dict(table)
+    spec = rest.pop("factory", "mujoco")
+    if not load_factory(spec).takes_scene:
+        return {"world": None, "world_factory": spec, "world_params": rest}
+    scene_keys = {f.name for f in fields(WorldConfig)}
+    params = {k: rest.pop(k) for k in sorted(set(rest) - scene_keys)}
+    scene = {**DEFAULT_WORLD, **rest}
+    return {
+        "world": WorldConfig.from_dict(scene),
+        "world_factory": spec,
+        "world_params": params,
+    }
 
 
 #: Suffixes of configuration files and their formats.

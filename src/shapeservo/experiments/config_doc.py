@@ -99,6 +99,23 @@ class Section:
         return f"[{self.header}]"
 
 
+@dataclasses.dataclass(frozen=True)
+class WorldSource:
+    """Where the world comes from (shapeservo.worlds, docs/world.md).
+
+    Attributes
+    ----------
+    factory : str
+        ``mujoco`` (the built-in MuJoCo cable), ``elastica`` (a PyElastica Cosserat rod,
+        ``pip install "shapeservo[elastica]"``) or ``"package.module:callable"``. A scene
+        factory gets the keys below as its scene and any other key of ``[world]`` as a
+        keyword argument; any other factory gets the whole table as keyword arguments.
+        ``--world`` on the command line.
+    """
+
+    factory: str = "mujoco"
+
+
 def sections() -> list[Section]:
     """The sections of a run configuration, in file order, with the defaults of a run."""
     run = RunConfig()
@@ -106,7 +123,18 @@ def sections() -> list[Section]:
     top = {f.name: getattr(run, f.name) for f in dataclasses.fields(RunConfig)}
     return [
         Section(
-            "", RunConfig, top, skip=("world", "loop", "disturbance", "perception", "depth_sensor")
+            "",
+            RunConfig,
+            top,
+            skip=(
+                "world",
+                "world_factory",
+                "world_params",
+                "loop",
+                "disturbance",
+                "perception",
+                "depth_sensor",
+            ),
         ),
         Section("loop", LoopConfig, dataclasses.asdict(run.loop)),
         Section(
@@ -121,11 +149,13 @@ def sections() -> list[Section]:
             dataclasses.asdict(run.perception.extractor),
             continues=True,
         ),
+        Section("world", WorldSource, {"factory": run.world_factory}),
         Section(
             "world",
             WorldConfig,
             world,
             skip=("cable", "cameras", "camera_moves", "occluders"),
+            continues=True,
         ),
         Section("world.cable", CableConfig, world["cable"]),
         Section("[world.cameras]", CameraConfig, world["cameras"][0]),

@@ -72,3 +72,27 @@ class GroundTruthWorld(World, Protocol):
     def centreline_px(self, camera: int | str = 0) -> NDArray[np.float64]:
         """Cable centreline projected to ``camera`` (N x 2, ``(column, row)`` px, subpixel)."""
         ...
+
+
+@runtime_checkable
+class SettlingWorld(World, Protocol):
+    """A :class:`World` that can be sent to joint positions and left to settle.
+
+    This is all target generation (:func:`shapeservo.sim.targets.make_targets`) needs
+    besides ground truth: any number of joints, any engine.
+    """
+
+    def position_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Per-joint ``(q_min, q_max)`` (rad)."""
+        ...
+
+    def set_joint_positions(self, q: ArrayLike, settle: float | None = None) -> None:
+        """Bring the arm to ``q`` (rad) without tearing the cable, then rest ``settle`` s."""
+        ...
+
+    def wait_until_still(
+        self, tol: float = 2e-4, chunk: float = 0.25, max_seconds: float = 10.0
+    ) -> float:
+        """Hold still until no centreline point moves more than ``tol`` m in ``chunk`` s;
+        return the simulated seconds waited."""
+        ...

@@ -23,11 +23,14 @@ from shapeservo._validate import as_matrix, as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, ShapeServoError
 from shapeservo.geometry import rms_distance
 from shapeservo.io import atomic_write_bytes, write_json
+from shapeservo.robot.interface import SettlingWorld
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.world import CableWorld
 
 #: Default per-joint half-range (rad) of the random offsets from home.
 DEFAULT_MAX_JOINT_OFFSET = (0.15, 0.12, 0.15, 0.3, 0.3, 0.4)
+#: Default half-range (rad) of every joint's offset for an arm with other than six joints.
+OTHER_ARM_JOINT_OFFSET = 0.2
 FORMAT = "shapeservo-targets"
 VERSION = 1
 
@@ -38,7 +41,7 @@ class Target:
 
     Attributes
     ----------
-    q : ndarray, shape (6,)
+    q : ndarray, shape (n_joints,)
         Joint configuration (rad) that produced the shape.
     centreline_px : ndarray, shape (N, 2)
         Centreline in ``camera`` pixels, ``(column, row)``, gripper end first.
@@ -57,7 +60,7 @@ class Target:
     meta: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        q = as_vector(self.q, "target.q", size=6).copy()
+        q = as_vector(self.q, "target.q").copy()
         px = as_matrix(self.centreline_px, "target.centreline_px", shape=(None, 2)).copy()
         c3 = as_matrix(self.centreline_3d, "target.centreline_3d", shape=(px.shape[0], 3)).copy()
         for a in (q, px, c3):
@@ -99,14 +102,21 @@ def make_targets(
     n: int,
     seed: int,
     min_rms_px: float = 20.0,
-    max_joint_offset: float | Sequence[float] = DEFAULT_MAX_JOINT_OFFSET,
+    max_joint_offset: float | Sequence[float] | None = None,
     camera: int | str = 0,
     margin_px: float = 10.0,
     max_rms_px: float | None = None,
     max_tries: int | None = None,
-    world: CableWorld | None = None,
+    world: SettlingWorld | None = None,
 ) -> list[Target]:
     """Generate ``n`` reachable targets.
+
+    Any world with ground truth that can be sent to joint positions and left to settle
+    (:class:`~shapeservo.robot.interface.SettlingWorld` and
+    :class:`~shapeservo.robot.interface.GroundTruthWorld`, with ``camera_index``,
+    ``image_size``, ``camera_intrinsics`` and ``camera_pose``), with any number of joints,
+    can make targets; the built-in MuJoCo world is made from ``config`` when no ``world`` is
+    given.
 
     For each candidate, the world is reset to home, the arm is moved to
     ``q0 + uniform(-max_joint_offset, max_joint_offset)`` (clipped to the position limits)
@@ -126,16 +136,19 @@ def make_targets(
         Seed; the same seed and configuration give the same targets.
     min_rms_px, max_rms_px : float
         Bounds on the RMS pixel distance from the start shape.
-    max_joint_offset : float or sequence of 6 floats
-        Half-range (rad) of the random offset of each joint from home.
+    max_joint_offset : float or sequence of n_joints floats
+        Half-range (rad) of the random offset of each joint from home; default
+        :data:`DEFAULT_MAX_JOINT_OFFSET` for a six-joint arm,
+        :data:`OTHER_ARM_JOINT_OFFSET` on every joint of another.
     camera : int or str
         Camera used for the pixel criteria and ``Target.centreline_px``.
     margin_px : float
         Minimum distance (px) of every centreline point from the image border.
     max_tries : int, optional
         Candidates tried before giving up (default ``50 * n``).
-    world : CableWorld, optional
-        An existing world to use (it is reset; left open).
+    world : SettlingWorld, optional
+        An existing world to use (it is reset; left open). Home is ``world.config.q0`` when
+        the world has a scene, else where ``reset()`` leaves the arm.
 
     Returns
     -------
@@ -153,9 +166,6 @@ def make_targets(
     if max_rms <= min_rms:
         raise ConfigError(f"max_rms_px = {max_rms_px} must exceed min_rms_px = {min_rms_px}")
     margin = check_positive(margin_px, "margin_px", allow_zero=True)
-    offset = np.broadcast_to(np.asarray(max_joint_offset, dtype=float), (6,)).copy()
-    if not np.all(np.isfinite(offset)) or np.any(offset < 0) or not np.any(offset > 0):
-        raise ConfigError(f"max_joint_offset must be >= 0 and not all zero, got {offset}")
     tries = 50 * int(n) if max_tries is None else int(max_tries)
     if tries < n:
         raise ConfigError(f"max_tries = {max_tries} must be >= n = {n}")
@@ -163,14 +173,27 @@ def make_targets(
     own = world is None
     w = CableWorld(config) if world is None else world
     try:
-        cfg = w.config
+        _check_target_world(w)
         cam_index = w.camera_index(camera)
-        cam_name = cfg.cameras[cam_index].name
+        names = tuple(getattr(w, "camera_names", ()))
+        cam_name = names[cam_index] if cam_index < len(names) else str(camera)
         width, height = w.image_size(cam_index)
         w.reset()
         start_px = w.centreline_px(cam_index)
-        q0 = np.array(cfg.q0)
+        scene = getattr(w, "config", None)
+        q0 = np.array(scene.q0) if isinstance(scene, WorldConfig) else w.q
         q_min, q_max = w.position_limits()
+        if max_joint_offset is None:
+            max_joint_offset = DEFAULT_MAX_JOINT_OFFSET if q0.size == 6 else OTHER_ARM_JOINT_OFFSET
+        try:
+            offset = np.broadcast_to(np.asarray(max_joint_offset, dtype=float), q0.shape).copy()
+        except ValueError:
+            raise ConfigError(
+                f"max_joint_offset must be one value or {q0.size} (one per joint), got "
+                f"{np.size(max_joint_offset)}"
+            ) from None
+        if not np.all(np.isfinite(offset)) or np.any(offset < 0) or not np.any(offset > 0):
+            raise ConfigError(f"max_joint_offset must be >= 0 and not all zero, got {offset}")
         rng = np.random.default_rng(seed)
         out: list[Target] = []
         for k in range(tries):
@@ -180,7 +203,7 @@ def make_targets(
             w.reset()
             w.set_joint_positions(q)
             w.wait_until_still(tol=1e-4, max_seconds=5.0)
-            if w.n_reach_limited or w.n_position_limited:
+            if _held_back(w) or not np.allclose(w.q, q, rtol=0.0, atol=1e-6):
                 continue
             px = w.centreline_px(cam_index)
             c3 = w.centreline_3d()
@@ -195,7 +218,7 @@ def make_targets(
                 "index": len(out),
                 "candidate": k,
                 "rms_px_from_start": dist,
-                "settle_time": cfg.settle_time,
+                "settle_time": getattr(scene, "settle_time", None),
             }
             out.append(
                 Target(q=w.q, centreline_px=px, centreline_3d=c3, camera=cam_name, meta=meta)
@@ -213,8 +236,36 @@ def make_targets(
             w.close()
 
 
+def _check_target_world(w: Any) -> None:
+    """``w`` must be able to settle at joint positions and know the true centreline."""
+    need = (
+        "reset",
+        "q",
+        "position_limits",
+        "set_joint_positions",
+        "wait_until_still",
+        "centreline_px",
+        "centreline_3d",
+        "camera_index",
+        "image_size",
+        "camera_intrinsics",
+        "camera_pose",
+    )
+    missing = [m for m in need if not hasattr(w, m)]
+    if missing:
+        raise ConfigError(
+            f"targets are made in a world with ground truth that can settle at joint "
+            f"positions; {type(w).__name__} lacks {missing}"
+        )
+
+
+def _held_back(w: Any) -> bool:
+    """Whether a world's guards (position limits, reach) stopped the arm on the way."""
+    return bool(getattr(w, "n_reach_limited", 0) or getattr(w, "n_position_limited", 0))
+
+
 def _project_depth(
-    w: CableWorld, points: NDArray[np.float64], camera: int
+    w: Any, points: NDArray[np.float64], camera: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     from shapeservo.sim.camera import project
 

@@ -190,6 +190,11 @@ class CableWorld:
         """Simulated time (s) since the end of the last :meth:`reset`."""
         return self._time
 
+    @property
+    def dt(self) -> float:
+        """Control period (s): the default duration of :meth:`step`."""
+        return self.config.dt
+
     def velocity_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Per-joint ``(u_min, u_max)`` (rad/s); copies."""
         return self._u_min.copy(), self._u_max.copy()
@@ -782,3 +787,15 @@ class CableWorld:
             "n_drift_limited": self.n_drift_limited,
             "n_camera_moves": self.n_camera_moves,
         }
+
+
+def make_world(scene: WorldConfig) -> CableWorld:
+    """The built-in world factory ``"mujoco"`` (see :mod:`shapeservo.worlds`).
+
+    It takes no settings beyond the scene: every key of ``[world]`` is a
+    :class:`~shapeservo.sim.config.WorldConfig` field.
+    """
+    return CableWorld(scene)
+
+
+make_world.takes_scene = True  # type: ignore[attr-defined]

@@ -1,0 +1,118 @@
+"""World factories: resolving, calling and checking them; a world of one's own end to end."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shapeservo.errors import ConfigError
+from shapeservo.experiments.config import RunConfig
+from shapeservo.worlds import WORLDS, load_factory
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.fixture()
+def planar(monkeypatch: pytest.MonkeyPatch) -> str:
+    """``examples/planar_world.py`` importable here and in worker processes."""
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    old = [p for p in (os.environ.get("PYTHONPATH", ""),) if p]
+    monkeypatch.setenv("PYTHONPATH", ":".join([str(EXAMPLES), *old]))
+    return "planar_world:make_world"
+
+
+def test_builtin_names_resolve_to_scene_factories() -> None:
+    f = load_factory("mujoco")
+    assert f.takes_scene and f.spec == "mujoco"
+    assert set(WORLDS) >= {"mujoco", "elastica"}
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("nope", "unknown world 'nope'"),
+        ("", "world factory must be"),
+        ("no_such_module_xyz:make", "cannot import world factory"),
+        ("os.path:no_such_function", "has no 'no_such_function'"),
+        ("math:pi", "is not callable"),
+    ],
+)
+def test_bad_factories_are_named(spec: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_factory(spec)
+
+
+def _not_a_world(**kw: object) -> object:
+    return object()
+
+
+def test_a_factory_must_return_a_world_and_take_its_table() -> None:
+    f = load_factory(f"{__name__}:_not_a_world")
+    with pytest.raises(ConfigError, match=r"not a shapeservo\.robot\.interface\.World"):
+        f(None, {})
+    with pytest.raises(ConfigError, match="does not take its"):
+        load_factory("mujoco")(None, {"rod": 1})
+
+
+def test_world_table_splits_into_scene_factory_and_params(planar: str) -> None:
+    cfg = RunConfig.from_dict({"world": {"factory": "mujoco", "settle_time": 2.0}})
+    assert cfg.world is not None and cfg.world.settle_time == 2.0
+    assert cfg.world_factory == "mujoco" and not cfg.world_params
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) in \[world\]: \['settle_tme'\]"):
+        RunConfig.from_dict({"world": {"settle_tme": 2.0}})
+    own = RunConfig.from_dict({"world": {"factory": planar, "n_links": 4}})
+    assert own.world is None and dict(own.world_params) == {"n_links": 4}
+    assert RunConfig.from_dict(own.to_dict()).to_dict() == own.to_dict()  # config.json replays
+
+
+@pytest.mark.parametrize(
+    "table",
+    [
+        {"disturbance": {"stiffness_scale": 0.5}},
+        {"disturbance": {"occlusion": 0.2}},
+        {"disturbance": {"post_drift": [0.01, 0.0, 0.0]}},
+        {"sensing": "stereo", "features": "points3d"},
+    ],
+)
+def test_scene_edits_are_refused_for_a_world_of_its_own(planar: str, table: dict) -> None:
+    with pytest.raises(ConfigError, match="takes its own table"):
+        RunConfig.from_dict({"world": {"factory": planar}, **table})
+
+
+@pytest.mark.parametrize("n_links", [3, 5])
+def test_targets_for_any_number_of_joints(planar: str, n_links: int) -> None:
+    from shapeservo.sim.targets import make_targets
+
+    world = load_factory(planar)(None, {"n_links": n_links})
+    targets = make_targets(None, 3, seed=1, world=world, min_rms_px=10.0)
+    assert [t.q.size for t in targets] == [n_links] * 3
+    lo, hi = world.position_limits()
+    assert all(np.all((lo <= t.q) & (t.q <= hi)) for t in targets)
+
+
+def test_a_world_of_its_own_servos_from_images_and_caches(planar: str, tmp_path: Path) -> None:
+    from shapeservo.experiments.episode import run_configured
+    from shapeservo.experiments.explore_cache import ExploreCache
+
+    cfg = RunConfig.from_dict({"world": {"factory": planar, "n_links": 6}, "seed": 2})
+    cache = ExploreCache(tmp_path)
+    first, target = run_configured(cfg, explore_cache=cache)
+    again, _ = run_configured(cfg, target=target, explore_cache=cache)
+    assert first.summary["converged"] and first.summary["world"] == planar
+    assert first.summary["max_limit_violation"] == 0.0
+    assert not first.summary["explore_cached"] and again.summary["explore_cached"]
+    cols = [c for c in first.log.columns if not c.startswith("ms_")]
+    assert first.log[cols].equals(again.log[cols])
+
+
+def test_bench_runs_a_world_of_its_own(planar: str, tmp_path: Path) -> None:
+    from shapeservo.experiments.bench import BenchConfig, run_bench
+
+    run = RunConfig.from_dict({"world": {"factory": planar}, "loop": {"frame_every": 0}})
+    cfg = BenchConfig(n_targets=2, controllers=("smc",), run=run, timing_steps=0)
+    res = run_bench(cfg, tmp_path / "bench", workers=1, verbose=False)
+    assert res.summary["n_errors"] == 0
+    assert cfg.episode_settings()["world_factory"] == planar
