@@ -62,14 +62,17 @@ def test_config_errors() -> None:
     with pytest.raises(ConfigError, match="depth cameras"):
         ElasticaWorld(WorldConfig(cameras=(CameraConfig(depth=True),)))
     with pytest.raises(ConfigError, match="unknown key"):
-        make_world(rod={"n_elements": 8}, bogus=1)
+        make_world({"bogus": 1})
+    with pytest.raises(ConfigError, match="unknown key"):
+        make_world(rod={"bogus": 1})
     with pytest.raises(ConfigError):
         ElasticaWorld(rod={"n_elements": 8})  # type: ignore[arg-type]
 
 
 def test_make_world_takes_a_world_table() -> None:
-    with make_world(settle_time=0.5, cable={"length": 0.6}, rod={"n_elements": 12}) as w:
-        assert isinstance(w, ElasticaWorld)
+    scene = {"settle_time": 0.5, "cable": {"length": 0.6}}
+    with make_world(scene, rod={"n_elements": 12}) as w:
+        assert isinstance(w, ElasticaWorld) and w.dt == w.config.dt
         assert w.rod_config.n_elements == 12 and w.config.cable.length == 0.6
         assert w.cable_vertices().shape == (13, 3)
     with pytest.raises(SimulationError, match="closed"):
@@ -83,6 +86,18 @@ def test_missing_extra_gives_the_install_hint(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.delitem(sys.modules, "shapeservo.sim.elastica_rod", raising=False)
     with pytest.raises(ConfigError, match=r"shapeservo\[elastica\]"):
         make_world()
+
+
+def test_importing_shapeservo_does_not_import_elastica() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, shapeservo, shapeservo.sim, shapeservo.worlds, shapeservo.cli, "
+        "shapeservo.sim.elastica_world; print('elastica' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_step_executes_the_command_and_the_gripper_follows_the_fk(fresh: ElasticaWorld) -> None:

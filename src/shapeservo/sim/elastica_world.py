@@ -335,6 +335,11 @@ class ElasticaWorld:
         """Simulated time (s) since the end of the last :meth:`reset`."""
         return self._time
 
+    @property
+    def dt(self) -> float:
+        """Control period (s): the default duration of :meth:`step`."""
+        return self.config.dt
+
     def velocity_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Per-joint ``(u_min, u_max)`` (rad/s); copies."""
         return self._u_min.copy(), self._u_max.copy()
@@ -762,11 +767,19 @@ class ElasticaWorld:
         }
 
 
-def make_world(**table: Any) -> ElasticaWorld:
-    """Build an :class:`ElasticaWorld` from a run configuration's ``[world]`` table.
+def make_world(
+    scene: WorldConfig | Mapping[str, Any] | None = None,
+    rod: RodConfig | Mapping[str, Any] | None = None,
+) -> ElasticaWorld:
+    """The built-in world factory ``"elastica"`` (a scene factory, see :mod:`shapeservo.worlds`).
 
-    ``table`` holds :class:`~shapeservo.sim.config.WorldConfig` keys (as
-    ``WorldConfig.from_dict``) plus an optional ``rod`` sub-table of :class:`RodConfig` keys.
+    Parameters
+    ----------
+    scene : WorldConfig or mapping, optional
+        The ``[world]`` table's :class:`~shapeservo.sim.config.WorldConfig` keys (a mapping
+        is read with ``WorldConfig.from_dict``); ``WorldConfig()`` when omitted.
+    rod : RodConfig or mapping, optional
+        The ``[world.rod]`` table (:class:`RodConfig` keys); ``RodConfig()`` when omitted.
 
     Raises
     ------
@@ -774,10 +787,13 @@ def make_world(**table: Any) -> ElasticaWorld:
         On unknown keys, bad values, unsupported features, or when PyElastica is missing
         (``pip install "shapeservo[elastica]"``).
     """
-    kw = dict(table)
-    rod = kw.pop("rod", None)
-    rod_cfg = RodConfig() if rod is None else rod if isinstance(rod, RodConfig) else None
-    if rod_cfg is None:
-        rod_cfg = RodConfig.from_dict(rod)
+    rod_cfg = rod if isinstance(rod, RodConfig) else RodConfig.from_dict(rod or {})
+    if scene is None:
+        scene = WorldConfig()
+    elif not isinstance(scene, WorldConfig):
+        scene = WorldConfig.from_dict(scene)
     _load_rod_system()  # the clear error before any other work
-    return ElasticaWorld(WorldConfig.from_dict(kw), rod_cfg)
+    return ElasticaWorld(scene, rod_cfg)
+
+
+make_world.takes_scene = True  # type: ignore[attr-defined]
