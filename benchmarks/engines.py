@@ -16,8 +16,8 @@ Columns: ``success`` (within ``converge_px`` held ``hold_s``, ground truth), ``t
 (median time to converge of the successful episodes), ``final_px`` (median final RMS image
 error, ground truth), ``wall_s`` (median wall time of an episode: world, target
 measurement, exploration when not cached, servoing), ``physics_rtf`` (median over episodes
-of ``dt`` over the median physics time of a step: simulated seconds per wall second of the engine inside the loop) and,
-per engine, ``engine_rtf`` (the engine alone, random motion).
+of ``dt`` / the median physics time of a step: simulated seconds per wall second of the
+engine inside the loop) and, per engine, ``engine_rtf`` (the engine alone, random motion).
 """
 
 from __future__ import annotations
