@@ -4,8 +4,11 @@ Runs ``shapeservo bench`` (:func:`shapeservo.experiments.bench.run_bench`) once 
 (``--world mujoco`` and ``--world elastica``) with the same controllers, their default
 estimators, features, perception and time budget on ``--targets`` seeded reachable targets
 drawn in each world, then times each engine alone (seeded random joint motion at the
-velocity limits, no rendering). Prints a table and writes it to ``OUT/engines.md``
-(atomically); the benchmarks themselves are in ``OUT/<engine>/`` (resumable).
+velocity limits, no rendering). Two diagnostics follow (``--no-diagnostics`` skips them):
+the rod's speed and settled-shape error for a few ``RodConfig`` settings against the stiff
+rod, and how far the two engines' settled home shapes are apart. Prints the tables and
+writes them to ``OUT/engines.md`` (atomically); the benchmarks themselves are in
+``OUT/<engine>/`` (resumable: a second call reuses their episodes).
 
     python benchmarks/engines.py --targets 10 --out results/engines
     python benchmarks/engines.py --targets 3 --controllers smc --duration 10   # a quick look
@@ -56,6 +59,74 @@ def engine_rtf(engine: str, seconds: float, seed: int = 0) -> float:
         world.close()
 
 
+#: Rod settings compared with the stiff reference (the first) by :func:`rod_settings`.
+ROD_SETTINGS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("stiff (stretch 1, 1e-4 s)", {"stretch_scale": 1.0, "time_step": 1e-4}),
+    ("stretch 0.1, 5e-4 s", {"stretch_scale": 0.1, "time_step": 5e-4}),
+    ("default (stretch 0.05, 1e-3 s)", {}),
+)
+
+
+def rod_settings(seconds: float) -> list[dict[str, Any]]:
+    """Speed and settled-shape error (vs the stiff rod) of :data:`ROD_SETTINGS`."""
+    from shapeservo.sim.elastica_world import ElasticaWorld, RodConfig
+
+    rows, ref = [], None
+    for label, kw in ROD_SETTINGS:
+        with ElasticaWorld(rod=RodConfig(**kw)) as w:
+            home = w.centreline_3d()
+            length = float(np.sum(np.linalg.norm(np.diff(w.cable_vertices(), axis=0), axis=1)))
+            lo, hi = w.velocity_limits()
+            motion = RandomMotion(lo, hi, *w.position_limits(), seed=0)
+            n = max(1, round(seconds / w.config.dt))
+            t0 = time.perf_counter()
+            for _ in range(n):
+                w.step(motion(w.time, w.q))
+            rtf = n * w.config.dt / (time.perf_counter() - t0)
+        ref = home if ref is None else ref
+        rows.append(
+            {
+                "rod": label,
+                "rtf": rtf,
+                "home_vs_stiff_mm": 1e3 * float(np.linalg.norm(home - ref, axis=1).max()),
+                "length_change_pct": 100.0 * (length / w.config.cable.length - 1.0),
+            }
+        )
+    return rows
+
+
+def home_shapes() -> list[dict[str, Any]]:
+    """The two engines' settled home shapes, and the same with the rod's far clamp turned to
+    where MuJoCo's post weld lets the cable's last segment go (a diagnostic: it reaches into
+    the rod's private drive)."""
+    from shapeservo.sim import CableWorld
+    from shapeservo.sim.elastica_world import ElasticaWorld
+
+    def row(label: str, a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
+        d = np.linalg.norm(a - b, axis=1)
+        return {"home shapes": label, "rms_px": float(np.sqrt(np.mean(d**2))), "max_px": d.max()}
+
+    with CableWorld() as m, ElasticaWorld() as e:
+        ref = m.centreline_px()
+        rows = [row("as configured (both ends clamped)", e.centreline_px(), ref)]
+        V, V0 = m.cable_vertices(), m.scene.vertices
+        t, t0 = V[-1] - V[-2], V0[-1] - V0[-2]
+        t, t0 = t / np.linalg.norm(t), t0 / np.linalg.norm(t0)
+        turn = float(np.degrees(np.arccos(np.clip(t @ t0, -1.0, 1.0))))
+        drive = e._sys.drive
+        seg = e.config.cable.length / e.rod_config.n_elements
+        drive.far_x = np.stack([V[-1] - seg * t, V[-1]]).T
+        Q = drive.far_Q.copy()
+        Q[2] = t
+        Q[1] = np.cross(t, Q[0])
+        drive.far_Q = Q
+        e._sys.set_state(e._initial_state)
+        e.settle(e.config.settle_time + 1.0)
+        label = f"rod far clamp turned {turn:.1f} deg as MuJoCo's weld lets it"
+        rows.append(row(label, e.centreline_px(), ref))
+    return rows
+
+
 def _median(values: list[float]) -> float:
     a = np.array([v for v in values if v is not None and np.isfinite(v)], dtype=float)
     return float(np.median(a)) if a.size else float("nan")
@@ -99,6 +170,7 @@ def main() -> None:
     ap.add_argument("--engines", default=",".join(ENGINES))
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--speed-seconds", type=float, default=10.0, help="engine_rtf run, s")
+    ap.add_argument("--no-diagnostics", action="store_true", help="skip the rod/home tables")
     ap.add_argument("--out", default="results/engines")
     args = ap.parse_args()
     out = Path(args.out)
@@ -133,6 +205,14 @@ def main() -> None:
             }
         )
     perception = "perfect" if args.perfect_perception else "image"
+    extra: list[str] = []
+    if not args.no_diagnostics and "elastica" in engines:
+        extra = [
+            format_table(rod_settings(args.speed_seconds), floatfmt=".3g"),
+            "",
+            format_table(home_shapes(), floatfmt=".3g"),
+            "",
+        ]
     text = "\n".join(
         [
             "# Two engines, the same controllers",
@@ -144,6 +224,7 @@ def main() -> None:
             "",
             format_table(speed, floatfmt=".3g"),
             "",
+            *extra,
         ]
     )
     atomic_write_text(out / "engines.md", text)
