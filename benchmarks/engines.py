@@ -127,6 +127,37 @@ def home_shapes() -> list[dict[str, Any]]:
     return rows
 
 
+def perception_check(engines: list[str]) -> list[dict[str, Any]]:
+    """Image perception on each engine's home frame against its projected ground truth."""
+    from shapeservo.geometry import resample
+    from shapeservo.loop import ImagePerception
+
+    rows = []
+    for engine in engines:
+        run = RunConfig().with_overrides(world_factory=engine)
+        world = run.factory(run.world, run.world_params)
+        try:
+            truth = resample(world.centreline_px(), 32)
+            m = ImagePerception(32, start_hint=truth[0])(world.render(), world)
+            d = np.linalg.norm(np.asarray(m.centreline) - truth, axis=1)
+            t0 = time.perf_counter()
+            for _ in range(10):
+                world.render()
+            ms = 100.0 * (time.perf_counter() - t0)
+        finally:
+            world.close()
+        rows.append(
+            {
+                "perception on the home frame": engine,
+                "status": m.status,
+                "rms_px": float(np.sqrt(np.mean(d**2))),
+                "max_px": float(d.max()),
+                "render_ms": ms,
+            }
+        )
+    return rows
+
+
 def _median(values: list[float]) -> float:
     a = np.array([v for v in values if v is not None and np.isfinite(v)], dtype=float)
     return float(np.median(a)) if a.size else float("nan")
@@ -211,6 +242,8 @@ def main() -> None:
             format_table(rod_settings(args.speed_seconds), floatfmt=".3g"),
             "",
             format_table(home_shapes(), floatfmt=".3g"),
+            "",
+            format_table(perception_check(engines), floatfmt=".3g"),
             "",
         ]
     text = "\n".join(
