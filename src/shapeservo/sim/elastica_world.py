@@ -37,7 +37,6 @@ from numpy.typing import ArrayLike, NDArray
 from shapeservo._validate import as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.geometry import ROI, black_outside
-from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import UR5E
 from shapeservo.sim import camera as cam
 from shapeservo.sim.config import WorldConfig
@@ -162,20 +161,30 @@ def _unsupported(config: WorldConfig) -> list[str]:
 
 
 def _fast_fk(q: NDArray[np.float64], tool_length: float) -> NDArray[np.float64]:
-    """Unvalidated UR5e tool pose (4x4): ``UR5E.fk(q, tool_transform(tool_length))``."""
-    T = np.eye(4)
+    """Unvalidated UR5e tool poses: ``UR5E.fk(q, tool_transform(tool_length))`` of each row of
+    ``q`` (M, 6) as (M, 4, 4), or of one ``q`` (6,) as (4, 4)."""
+    Q = np.atleast_2d(q)
+    T = np.broadcast_to(np.eye(4), (Q.shape[0], 4, 4)).copy()
     for i in range(6):
-        T = T @ dh_transform(q[i], UR5E.d[i], UR5E.a[i], UR5E.alpha[i])
-    T[:3, 3] += tool_length * T[:3, 2]
-    return T
+        ct, st = np.cos(Q[:, i]), np.sin(Q[:, i])
+        ca, sa = math.cos(UR5E.alpha[i]), math.sin(UR5E.alpha[i])
+        A = np.zeros((Q.shape[0], 4, 4))
+        A[:, 0, 0], A[:, 0, 1], A[:, 0, 2], A[:, 0, 3] = ct, -st * ca, st * sa, UR5E.a[i] * ct
+        A[:, 1, 0], A[:, 1, 1], A[:, 1, 2], A[:, 1, 3] = st, ct * ca, -ct * sa, UR5E.a[i] * st
+        A[:, 2, 1], A[:, 2, 2], A[:, 2, 3], A[:, 3, 3] = sa, ca, UR5E.d[i], 1.0
+        T = T @ A
+    T[:, :3, 3] += tool_length * T[:, :3, 2]
+    return T if np.ndim(q) == 2 else T[0]
 
 
 def _log_so3(R: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation vector (rad) of a rotation matrix (angles below pi)."""
-    c = min(1.0, max(-1.0, 0.5 * (float(np.trace(R)) - 1.0)))
-    th = math.acos(c)
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    return w if th < 1e-9 else w * (th / math.sin(th))
+    """Rotation vectors (M, 3), rad, of rotation matrices (M, 3, 3) (angles below pi)."""
+    c = np.clip(0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    th = np.arccos(c)
+    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    small = th < 1e-9
+    f = np.where(small, 0.5, th / (2.0 * np.where(small, 1.0, np.sin(th))))
+    return w * f[:, None]
 
 
 def _exp_so3(w: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -490,35 +499,31 @@ class ElasticaWorld:
         n = max(1, int(np.ceil(duration / cfg.timestep - 1e-9)))
         h = duration / n
         k = max(1, int(np.ceil(h / self.rod_config.time_step - 1e-9)))
-        hr = h / k
-        s = np.arange(2 * k + 1) / (2 * k)  # half steps of the substep, 0 .. 1
-        q = self._q.copy()
-        q_end = q + u * duration
-        check_limits = bool(np.any(q_end < self._q_min) or np.any(q_end > self._q_max))
-        check_reach = self._post is not None and (
-            float(np.linalg.norm(_tool_position(q, cfg.tool_length) - self._post))
-            + float(np.abs(u).sum()) * duration * (_ARM_REACH + cfg.tool_length)
-            >= self._max_reach
-        )
-        drive = self._sys.drive
-        T = _fast_fk(q, cfg.tool_length)
-        moving = bool(np.any(u != 0.0))
-        for _ in range(n):
-            q_next = q + u * h
-            if check_limits and (np.any(q_next < self._q_min) or np.any(q_next > self._q_max)):
-                q_next = np.clip(q_next, self._q_min, self._q_max)
-                self.n_position_limited += 1
-            if check_reach and not self._reach_ok(q, q_next):
-                q_next = q
-                self.n_reach_limited += 1
-            T1 = _fast_fk(q_next, cfg.tool_length) if moving else T
-            self._set_drive(drive, T, T1, s, h)
+        qs = self._arm_path(u, duration, n, h)
+        if np.any(u != 0.0):
+            T = _fast_fk(qs, cfg.tool_length)  # (n + 1, 4, 4): the gripper at each substep
+        else:
+            T = np.broadcast_to(_fast_fk(qs[0], cfg.tool_length), (n + 1, 4, 4))
+        R, p = T[:, :3, :3], T[:, :3, 3]
+        # the tool-frame rotation over each substep, then the half steps s = m / 2k within it
+        w = _log_so3(np.swapaxes(R[:-1], 1, 2) @ R[1:])  # (n, 3)
+        s = np.arange(2 * k + 1) / (2 * k)
+        dR = _exp_so3((s[None, :, None] * w[:, None, :]).reshape(-1, 3))
+        Rs = R[:-1, None] @ dR.reshape(n, 2 * k + 1, 3, 3)  # (n, 2k + 1, 3, 3)
+        x0 = p[:-1, None] + s[None, :, None] * (p[1:] - p[:-1])[:, None]  # (n, 2k + 1, 3)
+        x1 = x0 + Rs @ self._a1
+        Qs = self._Qtool @ np.swapaxes(Rs, 2, 3)
+        v0 = (p[1:] - p[:-1]) / h
+        v1 = (x1[:, -1] - x1[:, 0]) / h
+        om = (w / h) @ self._Qtool.T
+        drive, hr = self._sys.drive, h / k
+        for i in range(n):
+            drive.x0, drive.x1, drive.Q = x0[i], x1[i], Qs[i]
+            drive.v0, drive.v1, drive.omega = v0[i], v1[i], om[i]
             self._sys.advance(hr, k)
-            q, T = q_next, T1
-        self._q = q
+        self._q = qs[-1].copy()
         self._time += duration
-        pos = self._sys.rod.position_collection
-        if not np.all(np.isfinite(pos)):
+        if not np.all(np.isfinite(self._sys.rod.position_collection)):
             raise SimulationError(f"the rod produced NaN/inf at t = {self._time:.3f} s")
         vmax = self._sys.max_speed()
         if not vmax <= MAX_ROD_SPEED:
@@ -527,25 +532,32 @@ class ElasticaWorld:
                 f"{MAX_ROD_SPEED} m/s); lower rod.time_step"
             )
 
-    def _set_drive(
-        self,
-        drive: Any,
-        T0: NDArray[np.float64],
-        T1: NDArray[np.float64],
-        s: NDArray[np.float64],
-        h: float,
-    ) -> None:
-        """Fill the rod's gripper drive for the substep from pose ``T0`` to ``T1`` (``h`` s)."""
-        R0, p0 = T0[:3, :3], T0[:3, 3]
-        w = _log_so3(R0.T @ T1[:3, :3])  # tool-frame rotation over the substep
-        R = R0 @ _exp_so3(np.outer(s, w))  # (M, 3, 3)
-        x0 = p0 + np.outer(s, T1[:3, 3] - p0)
-        x1 = x0 + R @ self._a1
-        drive.x0, drive.x1 = x0, x1
-        drive.Q = self._Qtool @ R.transpose(0, 2, 1)
-        drive.v0 = (x0[-1] - x0[0]) / h
-        drive.v1 = (x1[-1] - x1[0]) / h
-        drive.omega = self._Qtool @ (w / h)
+    def _arm_path(
+        self, u: NDArray[np.float64], duration: float, n: int, h: float
+    ) -> NDArray[np.float64]:
+        """Joint positions (n + 1, 6) at the substeps: ``q + u h`` each, stopped at the
+        position limits and by the reach guard as in :class:`CableWorld` (and counted)."""
+        cfg = self.config
+        q = self._q.copy()
+        qs = q + np.arange(n + 1)[:, None] * (u * h)
+        check_limits = bool(np.any(qs[-1] < self._q_min) or np.any(qs[-1] > self._q_max))
+        check_reach = self._post is not None and (
+            float(np.linalg.norm(_tool_position(q, cfg.tool_length) - self._post))
+            + float(np.abs(u).sum()) * duration * (_ARM_REACH + cfg.tool_length)
+            >= self._max_reach
+        )
+        if not (check_limits or check_reach):
+            return qs  # exact shortcut: no substep leaves the limits or trips the guard
+        for i in range(n):
+            q_next = q + u * h
+            if check_limits and (np.any(q_next < self._q_min) or np.any(q_next > self._q_max)):
+                q_next = np.clip(q_next, self._q_min, self._q_max)
+                self.n_position_limited += 1
+            if check_reach and not self._reach_ok(q, q_next):
+                q_next = q
+                self.n_reach_limited += 1
+            qs[i + 1] = q = q_next
+        return qs
 
     # -------------------------------------------------------- snapshot/restore
     def snapshot(self) -> dict[str, Any]:
