@@ -15,8 +15,8 @@ from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.features import make_features
-from shapeservo.geometry import resample
-from shapeservo.loop import ImagePerception, run_episode
+from shapeservo.geometry import resample, world_to_camera
+from shapeservo.loop import DepthPerception, ImagePerception, run_episode
 from shapeservo.robot.interface import GroundTruthWorld, World
 from shapeservo.sim import CableConfig, CableWorld, CameraConfig, OccluderConfig, WorldConfig
 from shapeservo.sim.camera import project
@@ -59,8 +59,8 @@ def test_config_errors() -> None:
         ElasticaWorld(WorldConfig(occluders=(OccluderConfig(),)))
     with pytest.raises(ConfigError, match="post_drift"):
         ElasticaWorld(WorldConfig(post_drift=(0.01, 0.0, 0.0)))
-    with pytest.raises(ConfigError, match="depth cameras"):
-        ElasticaWorld(WorldConfig(cameras=(CameraConfig(depth=True),)))
+    with pytest.raises(ConfigError, match="camera_moves"):
+        ElasticaWorld(WorldConfig(camera_moves=({"time": 1.0},)))
     with pytest.raises(ConfigError, match="unknown key"):
         make_world({"bogus": 1})
     with pytest.raises(ConfigError, match="unknown key"):
@@ -227,6 +227,24 @@ def test_rendered_rod_is_found_by_image_perception(fresh: ElasticaWorld) -> None
         part[y - 40 : y + 40, x - 40 : x + 40], img[y - 40 : y + 40, x - 40 : x + 40]
     )
     assert not part[: y - 40].any()
+
+
+def test_depth_image_lifts_the_centreline(fresh: ElasticaWorld) -> None:
+    depth = fresh.render_depth()
+    assert depth.shape == (480, 640) and depth.dtype == np.float32
+    with CableWorld(WorldConfig(settle_time=0.0)) as m:  # the same floor plane and camera
+        np.testing.assert_allclose(depth[:40, :40], m.render_depth()[:40, :40], atol=1e-5)
+    truth = resample(fresh.centreline_px(), 32)
+    r = fresh.config.cable.radius
+    m3 = DepthPerception(32, start_hint=truth[0], radius=r)(fresh.render(), fresh)
+    t3 = resample(world_to_camera(fresh.centreline_3d(), fresh.camera_pose()), 32)
+    err = np.linalg.norm(m3.centreline - t3, axis=1)
+    assert m3.status == "ok" and float(np.sqrt(np.mean(err**2))) < 4e-3, err
+    # the rod's near surface is in front of the floor, a radius nearer than its axis
+    x, y = np.rint(truth[16]).astype(int)
+    z_axis = world_to_camera(resample(fresh.centreline_3d(), 32), fresh.camera_pose())[16, 2]
+    assert depth[y, x] == pytest.approx(z_axis - r, abs=2e-3) and depth[y, x] < depth[5, 5]
+    assert not fresh.render_depth(roi=(0, 0, 10, 10))[20:].any()
 
 
 def test_snapshot_restore_continues_bit_identically() -> None:

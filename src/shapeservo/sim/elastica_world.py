@@ -42,7 +42,7 @@ from shapeservo.sim import camera as cam
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.rotations import rotvec_deg_to_matrix
 from shapeservo.sim.scene import camera_xyaxes, initial_vertices, resample_polyline, tool_transform
-from shapeservo.sim.tube_render import render_tube
+from shapeservo.sim.tube_render import floor_depth, render_tube, render_tube_depth
 from shapeservo.sim.world import _ARM_REACH, _tool_position
 
 __all__ = ["INSTALL_HINT", "ElasticaWorld", "RodConfig", "make_world"]
@@ -154,9 +154,6 @@ def _unsupported(config: WorldConfig) -> list[str]:
         out.append("post_drift (the far clamp is fixed)")
     if config.camera_moves:
         out.append("camera_moves (move cameras at runtime with move_camera instead)")
-    depth = [c.name for c in config.cameras if c.depth]
-    if depth:
-        out.append(f"depth cameras {depth} (no depth rendering)")
     return out
 
 
@@ -237,8 +234,8 @@ class ElasticaWorld:
     Parameters
     ----------
     config : WorldConfig, optional
-        The scene (``WorldConfig()`` when omitted). Occluders, a drifting post, scheduled
-        camera moves and depth cameras are not supported (ConfigError).
+        The scene (``WorldConfig()`` when omitted). Occluders, a drifting post and scheduled
+        camera moves are not supported (ConfigError).
     rod : RodConfig, optional
         Rod discretisation and integration (``RodConfig()`` when omitted).
 
@@ -312,6 +309,8 @@ class ElasticaWorld:
         self._cam_T0 = np.stack([self._configured_pose(c) for c in config.cameras])
         self._cam_T = self._cam_T0.copy()
         self._K = [cam.intrinsics(c.width, c.height, c.fovy) for c in config.cameras]
+        self._floor: NDArray[np.float32] | None = None
+        self._floor_key: tuple[int, bytes] | None = None
         self._q = q0.copy()
         self._time = 0.0
         self.n_clipped_steps = 0
@@ -736,6 +735,26 @@ class ElasticaWorld:
             r_px = np.where(depth > 0, self.config.cable.radius * self._K[i][1, 1] / depth, np.nan)
         px = np.where((depth > 0)[:, None], px, np.nan)
         img = render_tube(self.image_size(i), px, r_px, self.config.cable.rgba)
+        return img if roi is None else black_outside(img, roi)
+
+    def render_depth(self, camera: int | str = 0, roi: ROI | None = None) -> NDArray[np.float32]:
+        """Depth image of ``camera``, (H, W) float32, metres along the optical axis: the
+        rod's near surface over the floor plane ``z = 0`` (0 where a ray meets neither, and
+        outside ``roi`` when one is given, as :meth:`CableWorld.render_depth`)."""
+        self._check_open()
+        i = self.camera_index(camera)
+        T, K = self._cam_T[i], self._K[i]
+        key = (i, T.tobytes())
+        if self._floor_key != key:
+            self._floor = floor_depth(self.image_size(i), K, T)
+            self._floor_key = key
+        nodes = self._sys.nodes()
+        pts = resample_polyline(nodes, 4 * (nodes.shape[0] - 1) + 1)  # finer depth steps
+        px, depth = cam.project(pts, K, T)
+        dist = np.linalg.norm(pts - T[:3, 3], axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_px = np.where(depth > 0, self.config.cable.radius * K[1, 1] / depth, np.nan)
+        img = render_tube_depth(self._floor, px, depth, dist, r_px, self.config.cable.radius)
         return img if roi is None else black_outside(img, roi)
 
     # -------------------------------------------------------------- lifecycle

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from shapeservo._validate import as_matrix
 from shapeservo.errors import ConfigError, ShapeError
 
-__all__ = ["BACKGROUND_RGB", "render_tube"]
+__all__ = ["BACKGROUND_RGB", "floor_depth", "render_tube", "render_tube_depth"]
 
 #: Background colour (RGB): the default MuJoCo scene's floor as its camera shows it (the floor
 #: ``FLOOR_RGBA`` under the headlight; measured from a rendered frame), so segmenters tuned on
@@ -138,4 +138,76 @@ def render_tube(
             b = (int(Q[i + 1, 0]), int(Q[i + 1, 1]))
             cv2.line(canvas, a, b, col, thick, cv2.LINE_8, _SHIFT)
     image[y0:y1, x0:x1] = cv2.resize(canvas, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+    return image
+
+
+def floor_depth(
+    size: tuple[int, int], K: ArrayLike, T_world_cam: ArrayLike, height: float = 0.0
+) -> NDArray[np.float32]:
+    """Depth (H, W) along the optical axis (m) of the plane ``z = height`` (world frame)
+    seen by a camera; 0 where a pixel's ray does not meet it in front of the camera."""
+    w, h = (int(v) for v in size)
+    Km = np.asarray(K, dtype=float)
+    T = np.asarray(T_world_cam, dtype=float)
+    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    # a pixel's ray at unit depth (camera frame), in world axes: only its z matters here
+    r = T[2, :3]
+    dz = r[0] * (u - Km[0, 2]) / Km[0, 0] + r[1] * (v - Km[1, 2]) / Km[1, 1] + r[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (height - T[2, 3]) / dz
+    return np.where(np.isfinite(z) & (z > 0), z, 0.0).astype(np.float32)
+
+
+def render_tube_depth(
+    background: NDArray[np.float32],
+    px: ArrayLike,
+    depth: ArrayLike,
+    distance: ArrayLike,
+    radius_px: ArrayLike,
+    radius: float,
+) -> NDArray[np.float32]:
+    """Depth image (H, W), m along the optical axis, of the tube of :func:`render_tube` over
+    ``background`` (a copy is drawn on): its near surface, ``depth (1 - radius c / distance)``
+    with ``c = sqrt(1 - a^2)`` at the relative offset ``a`` from the axis, in the same bands
+    as the shading (no antialiasing: a depth pixel is one surface's).
+
+    Parameters
+    ----------
+    background : ndarray (H, W) float32
+        Depth of everything else (e.g. :func:`floor_depth`).
+    px : array_like (M, 2)
+        Projected centreline, px; non-finite points break the tube.
+    depth, distance : array_like (M,)
+        Each point's depth along the optical axis and distance from the camera centre (m).
+    radius_px : array_like (M,)
+        Projected radius (px).
+    radius : float
+        The rod's radius (m).
+    """
+    image = np.array(background, dtype=np.float32)
+    if image.ndim != 2:
+        raise ShapeError(f"background must be a (H, W) depth image, got shape {image.shape}")
+    P = as_matrix(px, "px", shape=(None, 2), finite=False)
+    z = np.asarray(depth, dtype=float).reshape(-1)
+    dist = np.asarray(distance, dtype=float).reshape(-1)
+    r = np.asarray(radius_px, dtype=float).reshape(-1)
+    ok = np.isfinite(P).all(axis=1) & np.isfinite(r) & (r > 0) & (z > 0)
+    seg = np.flatnonzero(ok[:-1] & ok[1:])
+    if seg.size == 0:
+        return image
+    scale = float(1 << _SHIFT)
+    Q = np.clip(np.nan_to_num(np.rint(P * scale)), -(2**28), 2**28).astype(np.int64)
+    zs = 0.5 * (z[seg] + z[seg + 1])
+    ds = 0.5 * (dist[seg] + dist[seg + 1])
+    rs = 0.5 * (r[seg] + r[seg + 1])
+    for k, frac in enumerate(_BANDS):
+        inner = _BANDS[k + 1] if k + 1 < len(_BANDS) else 0.0
+        a = 0.5 * (frac + inner)
+        c = math.sqrt(max(0.0, 1.0 - a * a))
+        for i, zi, di, rad in zip(seg.tolist(), zs.tolist(), ds.tolist(), rs.tolist(), strict=True):
+            thick = max(1, round(2.0 * rad * frac))
+            val = float(zi * (1.0 - radius * c / di))
+            p0 = (int(Q[i, 0]), int(Q[i, 1]))
+            p1 = (int(Q[i + 1, 0]), int(Q[i + 1, 1]))
+            cv2.line(image, p0, p1, val, thick, cv2.LINE_8, _SHIFT)
     return image
