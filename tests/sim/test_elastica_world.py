@@ -59,8 +59,6 @@ def test_config_errors() -> None:
         ElasticaWorld(WorldConfig(occluders=(OccluderConfig(),)))
     with pytest.raises(ConfigError, match="post_drift"):
         ElasticaWorld(WorldConfig(post_drift=(0.01, 0.0, 0.0)))
-    with pytest.raises(ConfigError, match="camera_moves"):
-        ElasticaWorld(WorldConfig(camera_moves=({"time": 1.0},)))
     with pytest.raises(ConfigError, match="unknown key"):
         make_world({"bogus": 1})
     with pytest.raises(ConfigError, match="unknown key"):
@@ -202,6 +200,17 @@ def test_projection_matches_the_camera_model(fresh: ElasticaWorld) -> None:
         np.testing.assert_allclose(w.camera_pose("side"), w.configured_camera_pose("side"))
         with pytest.raises(ConfigError):
             w.camera_index("nope")
+    moves = ({"time": 0.1, "camera": "side", "translation": (0.0, 0.0, 0.02)},)
+    cfg2 = replace(cfg, camera_moves=moves)
+    with ElasticaWorld(cfg2) as w:
+        T0 = w.camera_pose("side")
+        w.step(np.zeros(6), dt=0.05)
+        assert w.n_camera_moves == 0
+        w.step(np.zeros(6), dt=0.06)
+        assert w.n_camera_moves == 1
+        np.testing.assert_allclose(w.camera_pose("side")[:3, 3], T0[:3, 3] + [0, 0, 0.02])
+        w.reset()
+        np.testing.assert_allclose(w.camera_pose("side"), T0)
 
 
 def test_rendered_rod_is_found_by_image_perception(fresh: ElasticaWorld) -> None:

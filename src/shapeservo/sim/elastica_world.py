@@ -55,6 +55,8 @@ MAX_ROD_SPEED = 50.0
 #: Python-side state that :meth:`ElasticaWorld.snapshot` keeps beside the rod's arrays.
 _SNAPSHOT_ATTRS = (
     "_q",
+    "_active",
+    "_next_move",
     "_time",
     "n_clipped_steps",
     "clip_counts",
@@ -152,8 +154,6 @@ def _unsupported(config: WorldConfig) -> list[str]:
         out.append("occluders (the tube renderer draws only the rod)")
     if any(v != 0.0 for v in config.post_drift):
         out.append("post_drift (the far clamp is fixed)")
-    if config.camera_moves:
-        out.append("camera_moves (move cameras at runtime with move_camera instead)")
     return out
 
 
@@ -234,8 +234,8 @@ class ElasticaWorld:
     Parameters
     ----------
     config : WorldConfig, optional
-        The scene (``WorldConfig()`` when omitted). Occluders, a drifting post and scheduled
-        camera moves are not supported (ConfigError).
+        The scene (``WorldConfig()`` when omitted). Occluders and a drifting post are not
+        supported (ConfigError).
     rod : RodConfig, optional
         Rod discretisation and integration (``RodConfig()`` when omitted).
 
@@ -311,6 +311,9 @@ class ElasticaWorld:
         self._K = [cam.intrinsics(c.width, c.height, c.fovy) for c in config.cameras]
         self._floor: NDArray[np.float32] | None = None
         self._floor_key: tuple[int, bytes] | None = None
+        self._moves = tuple(sorted(config.camera_moves, key=lambda mv: mv.time))
+        self._next_move = 0
+        self._active = False  # disturbances act only during an episode, not while resetting
         self._q = q0.copy()
         self._time = 0.0
         self.n_clipped_steps = 0
@@ -363,7 +366,9 @@ class ElasticaWorld:
         The rod starts from its initial bow and is simulated at rest for
         ``config.settle_time`` seconds; the settled home state is cached, so later resets
         without noise are cheap and bit-identical. Afterwards ``time == 0``, the counters are
-        zero and the cameras are at their configured poses.
+        zero, the cameras are at their configured poses and the scheduled camera moves
+        (``config.camera_moves``, applied at the end of the first advance after their time)
+        are re-armed.
 
         Parameters
         ----------
@@ -371,6 +376,7 @@ class ElasticaWorld:
             Seeds :attr:`rng` (the start perturbation).
         """
         self._check_open()
+        self._active = False
         self.rng = np.random.default_rng(seed)
         self._cam_T = self._cam_T0.copy()
         if self._home is None:
@@ -394,6 +400,19 @@ class ElasticaWorld:
         self.n_position_limited = 0
         self.n_reach_limited = 0
         self.n_camera_moves = 0
+        self._next_move = 0
+        self._active = True
+        self._apply_due_camera_moves()
+
+    def _apply_due_camera_moves(self) -> None:
+        """Apply the scheduled camera moves that are due (``WorldConfig.camera_moves``)."""
+        while (
+            self._next_move < len(self._moves)
+            and self._moves[self._next_move].time <= self._time + 1e-9
+        ):
+            mv = self._moves[self._next_move]
+            self._next_move += 1
+            self.move_camera(mv.camera, mv.translation, mv.rotation_deg, mv.rotation_frame)
 
     def step(self, u: ArrayLike, dt: float | None = None) -> None:
         """Execute joint velocity ``u`` (rad/s) for ``dt`` seconds (``config.dt`` by default).
@@ -530,6 +549,8 @@ class ElasticaWorld:
                 f"the rod blew up at t = {self._time:.3f} s (node speed {vmax:.3g} m/s > "
                 f"{MAX_ROD_SPEED} m/s); lower rod.time_step"
             )
+        if self._active and self._next_move < len(self._moves):
+            self._apply_due_camera_moves()
 
     def _arm_path(
         self, u: NDArray[np.float64], duration: float, n: int, h: float
