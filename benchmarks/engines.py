@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from shapeservo.errors import SimulationError
 from shapeservo.experiments.bench import BenchConfig, run_bench
 from shapeservo.experiments.config import RunConfig
 from shapeservo.io import atomic_write_text, format_table
@@ -61,9 +62,11 @@ def engine_rtf(engine: str, seconds: float, seed: int = 0) -> float:
 
 #: Rod settings compared with the stiff reference (the first) by :func:`rod_settings`.
 ROD_SETTINGS: tuple[tuple[str, dict[str, Any]], ...] = (
-    ("stiff (stretch 1, 1e-4 s)", {"stretch_scale": 1.0, "time_step": 1e-4}),
-    ("stretch 0.1, 5e-4 s", {"stretch_scale": 0.1, "time_step": 5e-4}),
-    ("default (stretch 0.05, 1e-3 s)", {}),
+    ("24 el, stretch 1, 1e-4 s (stiff)", dict(stretch_scale=1.0, time_step=1e-4)),
+    ("24 el, stretch 0.05, 1e-3 s (default)", {}),
+    ("24 el, stretch 0.1, 1e-3 s", dict(stretch_scale=0.1)),
+    ("16 el, stretch 0.05, 1.4e-3 s", dict(n_elements=16, time_step=1.4e-3)),
+    ("48 el, stretch 0.05, 5e-4 s", dict(n_elements=48, time_step=5e-4)),
 )
 
 
@@ -73,7 +76,12 @@ def rod_settings(seconds: float) -> list[dict[str, Any]]:
 
     rows, ref = [], None
     for label, kw in ROD_SETTINGS:
-        with ElasticaWorld(rod=RodConfig(**kw)) as w:
+        try:
+            w = ElasticaWorld(rod=RodConfig(**kw))
+        except SimulationError as exc:
+            rows.append({"rod": label, "rtf": "unstable", "home_vs_stiff_mm": str(exc)[:40]})
+            continue
+        with w:
             home = w.centreline_3d()
             length = float(np.sum(np.linalg.norm(np.diff(w.cable_vertices(), axis=0), axis=1)))
             lo, hi = w.velocity_limits()
@@ -92,6 +100,8 @@ def rod_settings(seconds: float) -> list[dict[str, Any]]:
                 "length_change_pct": 100.0 * (length / w.config.cable.length - 1.0),
             }
         )
+    for r in rows:  # the same columns in every row (format_table takes the first row's)
+        r.setdefault("length_change_pct", "")
     return rows
 
 
@@ -114,7 +124,7 @@ def home_shapes() -> list[dict[str, Any]]:
         t, t0 = t / np.linalg.norm(t), t0 / np.linalg.norm(t0)
         turn = float(np.degrees(np.arccos(np.clip(t @ t0, -1.0, 1.0))))
         drive = e._sys.drive
-        seg = e.config.cable.length / e.rod_config.n_elements
+        seg = e.config.cable.length / e.n_elements
         drive.far_x = np.stack([V[-1] - seg * t, V[-1]]).T
         Q = drive.far_Q.copy()
         Q[2] = t

@@ -44,11 +44,13 @@ def test_implements_the_interface(fresh: ElasticaWorld) -> None:
     assert isinstance(fresh, World) and isinstance(fresh, GroundTruthWorld)
     assert fresh.camera_names == ("main",) and fresh.image_size() == (640, 480)
     assert "ElasticaWorld(" in repr(fresh) and fresh.time == 0.0
+    assert fresh.n_elements == fresh.config.cable.n_segments  # the default: MuJoCo's segments
 
 
 def test_config_errors() -> None:
     with pytest.raises(ConfigError, match="n_elements"):
         RodConfig(n_elements=2)
+    assert RodConfig().n_elements is None
     with pytest.raises(ConfigError, match="stretch_scale"):
         RodConfig(stretch_scale=2.0)
     with pytest.raises(ConfigError, match="time_step"):
@@ -71,7 +73,7 @@ def test_make_world_takes_a_world_table() -> None:
     scene = {"settle_time": 0.5, "cable": {"length": 0.6}}
     with make_world(scene, rod={"n_elements": 12}) as w:
         assert isinstance(w, ElasticaWorld) and w.dt == w.config.dt
-        assert w.rod_config.n_elements == 12 and w.config.cable.length == 0.6
+        assert w.n_elements == 12 and w.config.cable.length == 0.6
         assert w.cable_vertices().shape == (13, 3)
     with pytest.raises(SimulationError, match="closed"):
         w.step(np.zeros(6))

@@ -73,8 +73,11 @@ class RodConfig:
 
     Parameters
     ----------
-    n_elements : int
-        Number of rod elements (4..200).
+    n_elements : int or None
+        Number of rod elements (4..200); ``None`` takes ``cable.n_segments`` (24), so the
+        rigid first element (in the gripper) and the clamped last one are as long as the
+        MuJoCo cable's end segments. Shapes depend on it mostly through those lengths:
+        16 elements move a settled shape by about 15 mm, 48 by 5 mm (docs/world.md).
     time_step : float
         Largest integration step (s). Each arm substep runs ``ceil(h / time_step)`` equal
         PositionVerlet steps. Explicit: larger steps are faster but blow up beyond a
@@ -88,9 +91,10 @@ class RodConfig:
     stretch_scale : float
         Factor in (0, 1] on the stretch and shear stiffnesses ``E A`` and ``G A``. The MuJoCo
         cable is inextensible and unshearable; the Cosserat rod is both, and its stiff
-        stretch modes bound the time step: with the default 24 elements, ``1`` needs steps
-        of about ``1e-4`` s, ``0.05`` allows ``1e-3`` s (about 10 x faster) and moves the
-        settled shapes by about 5 mm from the stiff rod's (docs/world.md).
+        stretch modes bound the time step: with 24 elements, ``1`` needs steps of about
+        ``1e-4`` s; the default ``0.05`` runs ``1e-3`` s (``0.1`` blows up), about 10 x
+        faster; it compresses the clamped rod by 1.4 % at home and moves the settled shapes
+        by about 5 mm from the stiff rod's (docs/world.md).
     filter_order : int
         Order of PyElastica's ``LaplaceDissipationFilter`` on the velocities (0: off; lower
         is stronger). It damps the element-scale zig-zag modes a rod with softened shear
@@ -102,7 +106,7 @@ class RodConfig:
         modes the same way).
     """
 
-    n_elements: int = 24
+    n_elements: int | None = None
     time_step: float = 1.0e-3
     damping: float = 3.0
     stretch_scale: float = 0.05
@@ -111,9 +115,12 @@ class RodConfig:
 
     def __post_init__(self) -> None:
         n = self.n_elements
-        if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 4 <= n <= 200:
-            raise ConfigError(f"rod.n_elements must be an integer in [4, 200], got {n!r}")
-        object.__setattr__(self, "n_elements", int(n))
+        if n is not None:
+            if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 4 <= n <= 200:
+                raise ConfigError(
+                    f"rod.n_elements must be an integer in [4, 200] or None, got {n!r}"
+                )
+            object.__setattr__(self, "n_elements", int(n))
         ts = check_positive(self.time_step, "rod.time_step")
         if ts > 0.01:
             raise ConfigError(f"rod.time_step must be <= 0.01 s, got {self.time_step}")
@@ -243,6 +250,8 @@ class ElasticaWorld:
     ----------
     config : WorldConfig
     rod_config : RodConfig
+    n_elements : int
+        Number of rod elements (``rod.n_elements``, else ``cable.n_segments``).
     n_clipped_steps, clip_counts, n_position_limited, n_reach_limited, n_camera_moves
         As in :class:`~shapeservo.sim.CableWorld`.
     rng : numpy.random.Generator
@@ -278,7 +287,8 @@ class ElasticaWorld:
         T0 = _fast_fk(q0, config.tool_length)
         start = T0[:3, 3]
         end = start + np.array(cable.post_offset)
-        verts = initial_vertices(start, end, cable.length, rod.n_elements, cable.initial_sag)
+        self.n_elements = cable.n_segments if rod.n_elements is None else rod.n_elements
+        verts = initial_vertices(start, end, cable.length, self.n_elements, cable.initial_sag)
         D = _bow_directors(verts)
         # the first element rides rigidly in the tool frame
         R0 = T0[:3, :3]
@@ -802,7 +812,7 @@ class ElasticaWorld:
         c, r = self.config, self.rod_config
         return (
             f"ElasticaWorld(t={self._time:.3f} s, q={np.round(self._q, 3).tolist()}, "
-            f"rod={c.cable.length} m/{r.n_elements} el, dt={r.time_step:g} s, "
+            f"rod={c.cable.length} m/{self.n_elements} el, dt={r.time_step:g} s, "
             f"end={c.cable.end!r}, cameras={list(self.camera_names)})"
         )
 
