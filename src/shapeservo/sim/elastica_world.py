@@ -76,8 +76,9 @@ class RodConfig:
     n_elements : int or None
         Number of rod elements (4..200); ``None`` takes ``cable.n_segments`` (24), so the
         rigid first element (in the gripper) and the clamped last one are as long as the
-        MuJoCo cable's end segments. Shapes depend on it mostly through those lengths:
-        16 elements move a settled shape by about 15 mm, 48 by 5 mm (docs/world.md).
+        MuJoCo cable's end segments. Shapes depend on it, mostly through those lengths: with
+        ``stretch_scale = 0.05`` the settled home shape is 4.6 mm from the stiff 24-element
+        rod's with 24 elements, 4.9 mm with 16 and 7.7 mm with 48 (docs/world.md).
     time_step : float
         Largest integration step (s). Each arm substep runs ``ceil(h / time_step)`` equal
         PositionVerlet steps. Explicit: larger steps are faster but blow up beyond a
@@ -92,9 +93,10 @@ class RodConfig:
         Factor in (0, 1] on the stretch and shear stiffnesses ``E A`` and ``G A``. The MuJoCo
         cable is inextensible and unshearable; the Cosserat rod is both, and its stiff
         stretch modes bound the time step: with 24 elements, ``1`` needs steps of about
-        ``1e-4`` s; the default ``0.05`` runs ``1e-3`` s (``0.1`` blows up), about 10 x
-        faster; it compresses the clamped rod by 1.4 % at home and moves the settled shapes
-        by about 5 mm from the stiff rod's (docs/world.md).
+        ``1e-4`` s; the default ``0.05`` runs ``1e-3`` s steps (where ``0.1`` blows up with a
+        free end and ``0.15`` with a clamped one), about 8 x faster; it compresses the
+        clamped rod by 1.4 % at home and moves the settled home shape by 4.6 mm from the
+        stiff rod's (docs/world.md).
     filter_order : int
         Order of PyElastica's ``LaplaceDissipationFilter`` on the velocities (0: off; lower
         is stronger). It damps the element-scale zig-zag modes a rod with softened shear
