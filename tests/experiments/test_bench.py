@@ -223,15 +223,9 @@ def test_episode_settings_change_with_what_matters() -> None:
     assert BenchConfig(run=RunConfig().with_overrides(seed=3)).episode_settings() != a
 
 
-def test_reset_noise_needs_a_seeded_reset() -> None:
-    from shapeservo.experiments.bench import supports_reset_seed
-
-    if supports_reset_seed():
-        w = BenchConfig(reset_noise=0.01).episode_settings()["world"]
-        assert w["reset_noise"] == 0.01
-    else:
-        with pytest.raises(ConfigError, match="reset_seed"):
-            BenchConfig(reset_noise=0.01)
+def test_reset_noise_goes_into_the_episode_settings() -> None:
+    w = BenchConfig(reset_noise=0.01).episode_settings()["world"]
+    assert w["reset_noise"] == 0.01
 
 
 def test_worker_records_an_exception_and_never_raises() -> None:

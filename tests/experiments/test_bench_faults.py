@@ -16,7 +16,7 @@ import pytest
 from shapeservo.cli import main
 from shapeservo.errors import ConfigError
 from shapeservo.experiments import bench_exec
-from shapeservo.experiments.bench import MAX_SEEDS, BenchConfig, parse_seeds
+from shapeservo.experiments.bench_config import MAX_SEEDS, BenchConfig, parse_seeds
 
 SRC = str(Path(bench_exec.__file__).parents[2])
 

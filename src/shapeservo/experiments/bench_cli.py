@@ -8,10 +8,10 @@ from typing import Any
 __all__ = ["add_bench_parser", "add_world_argument", "bench_command"]
 
 _CONTROLLERS = (
-    "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = bench.BENCH_CONTROLLERS
+    "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = BENCH_CONTROLLERS
 )
-MAX_TARGETS = 10_000  # = bench.MAX_TARGETS
-MAX_SEEDS = 10_000  # = bench.MAX_SEEDS
+MAX_TARGETS = 10_000  # = bench_config.MAX_TARGETS
+MAX_SEEDS = 10_000  # = bench_config.MAX_SEEDS
 MAX_WORKERS = 1024
 MAX_TIMING_STEPS = 1_000_000
 
