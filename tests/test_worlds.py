@@ -116,3 +116,14 @@ def test_bench_runs_a_world_of_its_own(planar: str, tmp_path: Path) -> None:
     res = run_bench(cfg, tmp_path / "bench", workers=1, verbose=False)
     assert res.summary["n_errors"] == 0
     assert cfg.episode_settings()["world_factory"] == planar
+
+
+def test_robustness_sweep_runs_a_world_of_its_own(planar: str, tmp_path: Path) -> None:
+    from shapeservo.experiments.bench import BenchConfig
+    from shapeservo.experiments.robustness import run_robustness
+
+    run = RunConfig.from_dict({"world": {"factory": planar}, "loop": {"frame_every": 0}})
+    cfg = BenchConfig(n_targets=2, controllers=("smc",), run=run, timing_steps=0)
+    rows = run_robustness(cfg, ["none", "noise=1"], tmp_path, workers=1, verbose=False)
+    assert [r["n"] for r in rows] == [2, 2]
+    assert all(r["limit_violations_total"] == 0 for r in rows)
