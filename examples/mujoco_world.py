@@ -34,6 +34,7 @@ with CableWorld(config) as world:
         controller,
         features,
         LoopConfig(duration=25.0, frame_every=0),
+        truth=world,  # the simulator knows the true cable: it scores the run
         target_3d=target.centreline_3d,
     )
 

@@ -85,7 +85,7 @@ def warm_up_perception(
     the perception kernels are compiled (or loaded). What it finds does not matter."""
     import cv2
 
-    from shapeservo.loop import ImagePerception
+    from shapeservo.perception.perceivers import ImagePerception
 
     key = ("perception", width, height, n_points, repr(perception))
     if key in _WARM:

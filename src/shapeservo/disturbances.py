@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
-from shapeservo.loop import Measurement, Perceiver
+from shapeservo.perception.perceivers import Measurement, Perceiver
 
 __all__ = ["DisturbedPerception", "MeasurementDisturbance"]
 
@@ -60,6 +60,11 @@ class MeasurementDisturbance:
     def active(self) -> bool:
         """Whether anything is disturbed."""
         return bool(self.noise_px or self.drop_prob or self.delay_frames or self.failure_prob)
+
+    def wrap(self, inner: Perceiver) -> Perceiver:
+        """``inner`` with its measurements disturbed (:class:`DisturbedPerception`), or
+        ``inner`` itself when nothing is disturbed."""
+        return DisturbedPerception(inner, self) if self.active else inner
 
 
 class DisturbedPerception:

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from shapeservo.features.two_view import stack_views
 from shapeservo.geometry import resample
-from shapeservo.loop import ImagePerception, Measurement
+from shapeservo.perception.perceivers import ImagePerception, Measurement
 from shapeservo.sim.config import CameraConfig, WorldConfig
 
 __all__ = ["SIDE_CAMERA", "PerfectStereoPerception", "StereoPerception", "with_side_camera"]

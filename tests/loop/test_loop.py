@@ -10,6 +10,7 @@ from fake_world import FakeWorld
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
 from shapeservo.features import make_features
+from shapeservo.geometry import resample
 from shapeservo.loop import LoopConfig, Measurement, PerfectPerception, run_episode
 from shapeservo.robot.interface import GroundTruthWorld
 
@@ -41,7 +42,7 @@ def test_converges_with_limits_held(name: str) -> None:
     w = FakeWorld()
     target = w.shape(Q_GOAL)
     cfg = LoopConfig(duration=25.0, perfect_perception=True, frame_every=5, explore_settle=0.0)
-    ep = run_episode(w, target, build(w, name), make_features("bezier3"), cfg)
+    ep = run_episode(w, target, build(w, name), make_features("bezier3"), cfg, truth=w)
     s = ep.summary
     assert s["converged"], s
     assert s["final_rms_px"] <= 2.0
@@ -60,7 +61,7 @@ def test_the_hold_is_honoured_when_the_budget_ends() -> None:
     w = FakeWorld()
     target = w.shape(Q_GOAL)
     base = LoopConfig(duration=25.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
-    first = run_episode(w, target, build(w), make_features("bezier3"), base).summary
+    first = run_episode(w, target, build(w), make_features("bezier3"), base, truth=w).summary
     t_in = first["time_to_converge_s"]
     assert first["converged"] and t_in is not None
     # the same run, its budget ending 0.5 s after it entered the band: not held 1 s
@@ -68,7 +69,7 @@ def test_the_hold_is_honoured_when_the_budget_ends() -> None:
     short = LoopConfig(
         duration=t_in + 0.5, perfect_perception=True, frame_every=0, explore_settle=0.0
     )
-    s = run_episode(w, target, build(w), make_features("bezier3"), short).summary
+    s = run_episode(w, target, build(w), make_features("bezier3"), short, truth=w).summary
     assert s["final_rms_px"] <= 2.0 and s["stopped_by"] == "time"
     assert not s["converged"] and s["time_to_converge_s"] is None, s
     assert s["success_metric"] == "px" and "image" in s["in_3d"]
@@ -104,7 +105,7 @@ def test_failed_frames_hold_the_arm() -> None:
         dq = np.zeros(6)
         dq[j] = 1e-4
         J0[:, j] = (f(w.shape(dq)) - f(w.shape(-dq))) / 2e-4
-    ep = run_episode(w, w.shape(Q_GOAL), ctl, f, cfg, Flaky(bad), J0=J0)
+    ep = run_episode(w, w.shape(Q_GOAL), ctl, f, cfg, Flaky(bad), J0=J0, truth=w)
     log = ep.log
     held = log.status != "ok"
     assert held.sum() == len(bad)
@@ -177,7 +178,7 @@ def test_lyapunov_check_with_production_settings_can_fail() -> None:
             h, base = 1e-4, f(w.shape(np.zeros(6)))
             J = np.stack([(f(w.shape(h * e)) - base) / h for e in np.eye(6)], axis=1)
             J0 = J * np.array([1, 1, 1, 1, 1, -1])  # one column with the wrong sign
-        ep = run_episode(w, w.shape(Q_GOAL), ctl, f, cfg, J0=J0)
+        ep = run_episode(w, w.shape(Q_GOAL), ctl, f, cfg, J0=J0, truth=w)
         assert ep.summary["converged"]
         assert ep.lyapunov.parts == "sigma1" and ep.lyapunov.a == pytest.approx(0.5)
         assert ep.summary["lyapunov_rate"] == pytest.approx(0.5)
@@ -186,3 +187,64 @@ def test_lyapunov_check_with_production_settings_can_fail() -> None:
     assert results["explored"].lyapunov.d1_max < ctl.config.eta1_max
     assert results["flipped"].summary["lyapunov_bound_holds"] is False
     assert results["flipped"].lyapunov.d1_max > 10 * ctl.config.eta1_max
+
+
+class _Bare:
+    """An arm without a renderer or a ground truth: only what a real robot gives."""
+
+    def __init__(self, inner: FakeWorld) -> None:
+        self.inner = inner
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.inner.q
+
+    @property
+    def time(self) -> float:
+        return self.inner.time
+
+    def step(self, u: np.ndarray, dt: float | None = None) -> None:
+        self.inner.step(u, dt)
+
+    def velocity_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.inner.velocity_limits()
+
+
+class _Tracked:
+    """A perceiver that is given tracked points (here: the fake world's shape)."""
+
+    needs_frame = False
+
+    def __init__(self, inner: FakeWorld) -> None:
+        self.inner = inner
+
+    def __call__(self, frame, world) -> Measurement:  # type: ignore[no-untyped-def]
+        assert frame is None
+        return Measurement(resample(self.inner.shape(self.inner.qpos), 32))
+
+
+def test_runs_without_ground_truth_or_renderer() -> None:
+    """No ``truth``: judged by what perception saw, true columns NaN; nothing is rendered."""
+    inner = FakeWorld()
+    w = _Bare(inner)
+    cfg = LoopConfig(duration=25.0, frame_every=0, explore_settle=0.0)
+    ep = run_episode(
+        w, inner.shape(Q_GOAL), build(inner), make_features("bezier3"), cfg, _Tracked(inner)
+    )
+    s, log = ep.summary, ep.log
+    assert log["rms_px_true"].isna().all() and log["rms_mm_true"].isna().all()
+    assert s["converged"] and s["final_rms_px"] == log["rms_px"].iloc[-1] <= 2.0
+    assert ep.start_image is None and ep.final_image is None and not ep.frames
+    # the same run with the truth given: scored by it (equal here: the perceiver is exact)
+    inner = FakeWorld()
+    ep2 = run_episode(
+        inner,
+        inner.shape(Q_GOAL),
+        build(inner),
+        make_features("bezier3"),
+        cfg,
+        _Tracked(inner),
+        truth=inner,
+    )
+    assert ep2.log["rms_px_true"].notna().all()
+    np.testing.assert_allclose(ep2.log["rms_px_true"], ep2.log["rms_px"], atol=1e-9)

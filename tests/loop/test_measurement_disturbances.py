@@ -96,7 +96,7 @@ class LimitedWorld(FakeWorld):
 def test_loop_respects_position_limits() -> None:
     w = LimitedWorld()
     cfg = LoopConfig(duration=10.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
-    ep = run_episode(w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg)
+    ep = run_episode(w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, truth=w)
     q = ep.log[[f"q_{j}" for j in range(6)]].to_numpy()
     assert np.all(np.abs(q) <= 0.3 - 0.02 + 1e-9)
     # the goal lies beyond the limits: the controller plans inside the position box, so the
@@ -115,7 +115,9 @@ def test_loop_converges_with_noise_and_drops() -> None:
     cfg = LoopConfig(
         duration=25.0, perfect_perception=True, frame_every=0, explore_settle=0.0, hold_s=0.0
     )
-    ep = run_episode(w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, disturbance=d)
+    ep = run_episode(
+        w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, disturbance=d, truth=w
+    )
     s = ep.summary
     assert s["perception_failures"] > 0
     assert s["final_rms_px"] < 2.0, s

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from shapeservo.loop import ImagePerception, _grab
+from shapeservo.loop import ImagePerception
+from shapeservo.loop.sensing import grab
 from shapeservo.sim import CableWorld
 
 
@@ -38,8 +39,8 @@ def test_roi_frames_give_the_same_centreline_as_whole_frames() -> None:
         worst = 0.0
         for _ in range(40):
             w.step(rng.uniform(lo, hi))
-            a = roi_p(_grab(w, roi_p, 0, keep=False)[1], w)
-            kept, seen = _grab(w, full_p, 0, keep=True)
+            a = roi_p(grab(w, roi_p, 0, keep=False)[1], w)
+            kept, seen = grab(w, full_p, 0, keep=True)
             assert seen is kept  # no region of interest: perception sees the whole frame
             b = full_p(seen, w)
             assert a.status == b.status == "ok"
@@ -51,7 +52,7 @@ def test_kept_frame_is_whole_while_perception_sees_only_its_region() -> None:
     with CableWorld() as w:
         p = ImagePerception(32)
         p(w.render(0), w)
-        kept, seen = _grab(w, p, 0, keep=True)
+        kept, seen = grab(w, p, 0, keep=True)
         x0, y0, x1, y1 = p.roi()
         assert kept.shape == seen.shape == (480, 640, 3)
         assert kept[:y0].max() > 0 and seen[:y0].max() == 0

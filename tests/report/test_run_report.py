@@ -49,7 +49,7 @@ def episode():
         estimator_params={"lambda2": 9.0, "k2": 0.0, "deadzone": 0.003},
     )
     cfg = LoopConfig(duration=3.0, perfect_perception=True, frame_every=10, explore_settle=0.0)
-    return run_episode(w, w.shape(Q_GOAL), ctl, make_features("bezier3"), cfg)
+    return run_episode(w, w.shape(Q_GOAL), ctl, make_features("bezier3"), cfg, truth=w)
 
 
 def _has(img: np.ndarray, rgb: tuple[int, int, int]) -> bool:

@@ -292,6 +292,7 @@ def run_configured(
             fmap,
             config.loop,
             perceiver,
+            truth=world,
             target_3d=target.centreline_3d,
             J0=J0,
             progress=progress,

@@ -1,0 +1,559 @@
+"""One closed-loop episode, step by step.
+
+:func:`run_episode` sets the episode up (targets, perceiver, limits, the initial Jacobian),
+then runs one step per camera frame until the time budget ends, the error has held under
+the threshold, or the camera is lost. One step is a row of short stages, in order:
+
+1. ``perceive``: render what this period needs and perceive it (:mod:`.sensing`; the
+   first step uses the start frame);
+2. ``features``: centreline -> features, optionally low-pass filtered;
+3. ``score``: the errors at the instant of the frame, perceived and (with a ground truth)
+   true;
+4. ``control``: the controller's step (its estimator's update of ``J_hat``, then the
+   law), or zero velocity when the frame is unusable (the arm is held);
+5. ``safety``: the safety rules (:mod:`.safety`), in order;
+6. ``apply``: the world executes the command for one period;
+7. ``log``: the step's row (and a kept frame).
+
+Each stage's wall time is logged as ``ms_<stage>`` (``ms_render`` and ``ms_perceive`` for
+the first; ``ms_physics`` for ``apply``). After the step the stop conditions are checked:
+converged (under the threshold for ``hold_s``) and the watchdog (no usable frame for
+``watchdog_s``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from shapeservo.control.base import ControlOutput, JacobianController
+from shapeservo.control.smc import IntegralSMC
+from shapeservo.errors import ConfigError
+from shapeservo.features import FeatureMap
+from shapeservo.geometry import resample, rms_distance
+from shapeservo.joint_limits import PositionLimits
+from shapeservo.loop.config import LoopConfig
+from shapeservo.loop.exploration import Exploration, explore
+from shapeservo.loop.result import Episode, judged, summarise
+from shapeservo.loop.safety import LimitBox, StepContext, apply_rules, default_rules
+from shapeservo.loop.sensing import grab, next_valid
+from shapeservo.lyapunov import LyapunovMonitor
+from shapeservo.perception.perceivers import (
+    ImagePerception,
+    Measurement,
+    Perceiver,
+    PerfectPerception,
+)
+
+__all__ = ["GroundTruth", "run_episode"]
+
+Array = NDArray[np.float64]
+
+
+class GroundTruth(Protocol):
+    """The true cable, apart from what perception sees (a simulator knows it; a real rig
+    may have a motion-capture system). It scores the episode; it never reaches the
+    controller. :class:`~shapeservo.robot.interface.GroundTruthWorld` is one."""
+
+    def centreline_px(self, camera: int | str = 0) -> Array:
+        """The centreline projected to ``camera`` (N x 2, px), gripper end first."""
+        ...
+
+    def centreline_3d(self) -> Array:
+        """The centreline in 3-D (N x 3, m, world frame), gripper end first."""
+        ...
+
+
+class _Errors:
+    """The errors of one step at the instant of the frame (px, mm; NaN unknown)."""
+
+    __slots__ = ("judged", "mm", "mm_true", "px", "px_true")
+
+    def __init__(self, px: float, px_true: float, mm: float, mm_true: float, in_mm: bool):
+        self.px, self.px_true, self.mm, self.mm_true = px, px_true, mm, mm_true
+        self.judged = judged(in_mm, px_true, px, mm_true, mm)
+
+
+class _Servo:
+    """The state of one episode and its stages (see the module doc)."""
+
+    def __init__(
+        self,
+        world: Any,
+        target_px: Array,
+        controller: JacobianController,
+        features: FeatureMap,
+        cfg: LoopConfig,
+        perceiver: Perceiver | None,
+        truth: GroundTruth | None,
+        target_3d: Array | None,
+        target_measured: Array | None,
+        disturbance: Any,
+        events: Sequence[tuple[float, Callable[[Any], Any]]],
+        progress: Callable[[float, float], None] | None,
+    ) -> None:
+        self.world, self.controller, self.features, self.cfg = world, controller, features, cfg
+        self.truth, self.target_3d, self.progress = truth, target_3d, progress
+        self.n, self.cam = int(cfg.n_points), cfg.camera
+        self.target_c = resample(np.asarray(target_px, dtype=np.float64), self.n)
+        if perceiver is None:
+            # the target is given gripper end first: its first point orients the first frame
+            perceiver = (
+                PerfectPerception(self.cam, self.n)
+                if cfg.perfect_perception
+                else ImagePerception(self.n, start_hint=self.target_c[0])
+            )
+        if disturbance is not None:
+            perceiver = disturbance.wrap(perceiver)
+        self.perceiver = perceiver
+        self.needs_frame = bool(getattr(perceiver, "needs_frame", True))
+        self.target_m = (
+            self.target_c if target_measured is None else resample(target_measured, self.n)
+        )
+        self.s_d = features(self.target_m)
+        self.u_min, self.u_max = (np.asarray(a, dtype=np.float64) for a in world.velocity_limits())
+        if controller.q != self.u_min.size or controller.p != features.dim:
+            raise ConfigError(
+                f"controller is p={controller.p}, q={controller.q} but the features give "
+                f"p={features.dim} and the arm has q={self.u_min.size} joints"
+            )
+        if np.any(controller.u_min < self.u_min - 1e-12) or np.any(
+            controller.u_max > self.u_max + 1e-12
+        ):
+            raise ConfigError("the controller's limits are wider than the arm's velocity limits")
+        self.dt = float(controller.dt)
+        # 3-D runs are judged in mm (ground truth when known, else the perceived 3-D centreline)
+        self.in_mm = bool(getattr(features, "three_d", False))
+        self.threshold = float(cfg.converge_mm if self.in_mm else cfg.converge_px)
+        q_lim = world.position_limits() if hasattr(world, "position_limits") else None
+        box = None
+        if q_lim is not None:
+            controller.set_position_limits(
+                PositionLimits.of(q_lim[0], q_lim[1], cfg.position_margin, cfg.position_band)
+            )
+            box = LimitBox(
+                q_lim[0],
+                q_lim[1],
+                self.u_min,
+                self.u_max,
+                self.dt,
+                cfg.position_margin,
+                cfg.position_band,
+            )
+        self.rules = default_rules(self.u_min, self.u_max, box, cfg.stall_s, self.threshold)
+        self.pending = sorted(events, key=lambda e: e[0])
+        self.alpha = 1.0 - math.exp(-self.dt / cfg.feature_tau) if cfg.feature_tau > 0 else 1.0
+        self.rows: list[dict[str, Any]] = []
+        self.frames: list[tuple[float, NDArray[np.uint8], Array | None]] = []
+        self.events_log: list[dict[str, Any]] = []
+        self.u_applied = np.zeros(self.u_min.size)
+        self.last_valid_t = 0.0
+        self.converged_since: float | None = None
+        self.ms: dict[str, float] = {}
+        self.explore_s = self.explore_wall_s = 0.0
+
+    # ---------------------------------------------------------------- setup
+    def start(
+        self, J0: Array | None, explored: Exploration | None, feature_noise: Array | None
+    ) -> None:
+        """The initial ``J_hat`` (given, cached or explored) and the start frame."""
+        ctl, cfg = self.controller, self.cfg
+        if J0 is None:
+            if explored is None:
+                if not cfg.explore:
+                    raise ConfigError("no initial Jacobian J0 given and loop.explore is off")
+                explored = explore(
+                    self.world, self.perceiver, self.features, ctl.u_min, ctl.u_max, cfg, self.dt
+                )
+            J0, self.explore_s, self.explore_wall_s = explored.J0, explored.sim_s, explored.wall_s
+            if feature_noise is None:
+                feature_noise = explored.feature_noise
+        frame, m = next_valid(
+            self.world, self.perceiver, cfg, self.dt, keep_frame=bool(cfg.frame_every)
+        )
+        self.start_image, self.frame, self.m = frame, frame, m
+        s0 = self.features(m.centreline)
+        est = ctl.estimator
+        if feature_noise is not None and not np.any(est.feature_noise):
+            est.set_feature_noise(feature_noise)
+        ctl.reset(s0, self.s_d, J0)
+        self.start_px = self._truth_px() if self.truth is not None else m.pixels
+        self.s_filt = s0.copy()
+        self.monitor = _lyapunov_monitor(ctl, self.dt)
+
+    def _truth_px(self) -> Array:
+        assert self.truth is not None
+        return resample(self.truth.centreline_px(self.cam), self.n)
+
+    # ----------------------------------------------------------------- step
+    def _timed(self, stage: str, fn: Callable[..., Any], *args: Any) -> Any:
+        """``fn(*args)``, its wall time logged as ``ms_<stage>``."""
+        t0 = time.perf_counter()
+        out = fn(*args)
+        self.ms["ms_" + stage] = 1e3 * (time.perf_counter() - t0)
+        return out
+
+    def step(self, k: int) -> str | None:
+        """Step ``k`` (at ``t = k dt``); the reason to stop after it, or ``None``."""
+        t = k * self.dt
+        self.retarget(t)
+        if k > 0:
+            keep = bool(self.cfg.frame_every) and k % self.cfg.frame_every == 0
+            self.frame, seen = self._timed(
+                "render", grab, self.world, self.perceiver, self.cam, keep
+            )
+            self.m = self._timed("perceive", self.perceiver, seen, self.world)
+        else:  # the start frame, perceived during the setup
+            self.ms["ms_render"] = self.ms["ms_perceive"] = 0.0
+        m, q = self.m, self.world.q
+        s = self._timed("features", self.features_of, m)
+        err = self._timed("score", self.score, m)
+        out = self._timed("control", self.control, s, m, q, t)
+        u, events, safety_log = self._timed("safety", self.safety, out, q, s, err, t)
+        self._timed("physics", self.apply, u)
+        self._timed("log", self.log, k, t, m, s, q, out, u, events, safety_log, err)
+        self.rows[-1].update(self.ms)
+        return self.stop(t, err)
+
+    def retarget(self, t: float) -> None:
+        """Run the scheduled events due by ``t``; one may give a new target."""
+        while self.pending and self.pending[0][0] <= t + 1e-9:
+            new_target = self.pending.pop(0)[1](self.world)
+            if new_target is not None:
+                px, measured = new_target if isinstance(new_target, tuple) else (new_target,) * 2
+                self.target_c = resample(np.asarray(px, dtype=np.float64), self.n)
+                self.target_m = resample(np.asarray(measured, dtype=np.float64), self.n)
+                self.s_d = self.features(self.target_m)
+                self.controller.set_target(self.s_d)
+
+    def features_of(self, m: Measurement) -> Array | None:
+        """The features of the measurement (``None``: unusable), low-pass filtered."""
+        s = self.features(m.centreline) if m.centreline is not None else None
+        if s is not None and self.alpha < 1.0:
+            self.s_filt = self.s_filt + self.alpha * (s - self.s_filt)
+            s = self.s_filt.copy()
+        return s
+
+    def score(self, m: Measurement) -> _Errors:
+        """The errors at the instant of the frame (before this period's motion)."""
+        n = self.n
+        seen_px = m.pixels
+        # the perceived error against the target as perception saw it (2-D), else the truth
+        seen_target = self.target_m if self.target_m.shape[1] == 2 else self.target_c
+        px = rms_distance(seen_px, seen_target) if seen_px is not None else math.nan
+        px_true = mm_true = math.nan
+        if self.truth is not None:
+            px_true = rms_distance(self._truth_px(), self.target_c)
+            if self.target_3d is not None:
+                c3 = resample(self.truth.centreline_3d(), n)
+                mm_true = 1000.0 * rms_distance(c3, resample(self.target_3d, n))
+        c = m.centreline
+        mm = (
+            1000.0 * rms_distance(resample(c, n), self.target_m)
+            if c is not None and c.shape[1] == 3 and self.target_m.shape[1] == 3
+            else math.nan
+        )
+        return _Errors(px, px_true, mm, mm_true, self.in_mm)
+
+    def control(self, s: Array | None, m: Measurement, q: Array, t: float) -> ControlOutput:
+        """The controller's step, or zero velocity (the arm held) without usable features."""
+        if s is None:
+            zero = np.zeros(self.u_min.size)
+            return ControlOutput(
+                zero, zero, np.full(self.controller.p, np.nan), reason=f"hold: {m.status}"
+            )
+        self.last_valid_t = t
+        return self.controller.step(s, u_applied=self.u_applied, q=q)
+
+    def safety(
+        self, out: ControlOutput, q: Array, s: Array | None, err: _Errors, t: float
+    ) -> tuple[Array, list[Any], dict[str, Any]]:
+        """The safety rules on the controller's command, in order."""
+        ctx = StepContext(
+            t=t,
+            q=q,
+            v=out.v,
+            commanded=s is not None and not out.fault,
+            error=err.judged,
+            estimator=out.estimator,
+            cond=out.cond,
+        )
+        return apply_rules(self.rules, out.u, ctx)
+
+    def apply(self, u: Array) -> None:
+        """The world executes ``u`` (rad/s) for one period; the controller is told."""
+        self.world.step(u, self.dt)
+        self.u_applied = u
+
+    def log(
+        self,
+        k: int,
+        t: float,
+        m: Measurement,
+        s: Array | None,
+        q: Array,
+        out: ControlOutput,
+        u: Array,
+        events: list[Any],
+        safety_log: dict[str, Any],
+        err: _Errors,
+    ) -> None:
+        """The step's log row, its events and (every ``frame_every``-th step) its frame."""
+        ctl, est, p = self.controller, self.controller.estimator, self.controller.p
+        v = out.v
+        u_min, u_max = self.u_min, self.u_max
+        # "saturated": the designed command reaches a limit (within 0.1 %)
+        saturated = bool(np.any(np.abs(v) >= (1.0 - 1e-3) * np.where(v >= 0, u_max, -u_min)))
+        sigma1 = getattr(ctl, "sigma1", np.full(p, np.nan))
+        sigma2 = getattr(est, "sigma2", np.full(p, np.nan))
+        eta1 = float(getattr(ctl, "eta1", math.nan))
+        eta2 = float(getattr(est, "eta2", math.nan))
+        if self.monitor is not None and s is not None:
+            self.monitor.record(sigma1, eta1, sigma2 if self.monitor.has2 else None, eta2)
+        row: dict[str, Any] = {
+            "t": t,
+            "rms_px": err.px,
+            "rms_px_true": err.px_true,
+            "rms_mm": err.mm,
+            "rms_mm_true": err.mm_true,
+            "status": m.status,
+            "valid": s is not None,
+            "confidence": m.confidence,
+            "fault": out.fault,
+            "reason": out.reason,
+            "estimator": out.estimator,
+            "cond": out.cond,
+            "eta1": eta1,
+            "eta2": eta2,
+            "saturated": saturated,
+            "violation": safety_log["violation"],
+            "position_scaled": safety_log.get("position_scaled", False),
+        }
+        for name, vec in (
+            ("s", s if s is not None else np.full(p, np.nan)),
+            ("s_d", self.s_d),
+            ("e1", out.e1),
+            ("sigma1", sigma1),
+            ("sigma2", sigma2),
+            ("v", v),
+            ("u", u),
+            ("u_min", u_min),
+            ("u_max", u_max),
+            ("q", q),
+        ):
+            row.update(_columns(name, np.asarray(vec, dtype=np.float64)))
+        row["at_limit"] = safety_log.get("at_limit", 0)
+        row["event"] = " ".join(e.name for e in events)
+        self.events_log += [{"t": t, "event": e.name, **e.detail} for e in events]
+        self.rows.append(row)
+        if self.cfg.frame_every and self.frame is not None and k % self.cfg.frame_every == 0:
+            self.frames.append((t, self.frame, m.pixels))
+
+    def stop(self, t: float, err: _Errors) -> str | None:
+        """``"converged"`` (held under the threshold), ``"watchdog"`` or ``None``."""
+        if self.progress is not None:
+            self.progress(t + self.dt, err.px_true if self.truth is not None else err.px)
+        cfg, dt = self.cfg, self.dt
+        if err.judged <= self.threshold:
+            self.converged_since = t if self.converged_since is None else self.converged_since
+            if cfg.hold_s > 0 and t + dt - self.converged_since >= cfg.hold_s:
+                return "converged"
+        else:
+            self.converged_since = None
+        if t + dt - self.last_valid_t > cfg.watchdog_s:
+            return "watchdog"
+        return None
+
+    # --------------------------------------------------------------- finish
+    def finish(self, stopped_by: str, wall: float) -> Episode:
+        """The episode: its log, summary, frames and shapes."""
+        ctl, est, cfg = self.controller, self.controller.estimator, self.cfg
+        final_image = self.world.render(self.cam) if cfg.frame_every else None
+        final_px = self._truth_px() if self.truth is not None else self.m.pixels
+        log = pd.DataFrame(self.rows)
+        monitor = self.monitor
+        lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None
+        summary = summarise(log, cfg, self.dt, stopped_by, wall, lyap, self.in_mm)
+        events = self.events_log
+        summary.update(
+            {
+                "controller": getattr(ctl, "label", ctl.name),
+                "events": events,
+                "stall_events": sum(e["event"] == "stall_at_limit" for e in events),
+                "cond_guard_events": sum(e["event"] == "cond_guard" for e in events),
+                "estimator_name": est.name,
+                "features": getattr(self.features, "label", self.features.name),
+                "p": ctl.p,
+                "q": ctl.q,
+                "explore_s": self.explore_s,
+                "controller_stats": {
+                    k: int(getattr(ctl, k))
+                    for k in ("n_faults", "n_solver_failures")
+                    if hasattr(ctl, k)
+                },
+                "estimator_stats": {
+                    k: int(getattr(est, k))
+                    for k in ("n_updates", "n_deadzone", "n_rejected", "n_noise", "n_floored")
+                },
+                "feature_noise": [float(x) for x in est.feature_noise],
+                "explore_wall_s": self.explore_wall_s,
+                "perfect_perception": not self.needs_frame,
+            }
+        )
+        return Episode(
+            log=log,
+            summary=summary,
+            frames=self.frames,
+            start_image=self.start_image,
+            final_image=final_image,
+            target_px=self.target_c,
+            start_px=self.start_px,
+            final_px=np.asarray(final_px),
+            lyapunov=lyap,
+        )
+
+
+def _lyapunov_monitor(controller: JacobianController, dt: float) -> LyapunovMonitor | None:
+    """The Lyapunov bound's monitor of an integral SMC (``None`` for other controllers)."""
+    if not isinstance(controller, IntegralSMC):
+        return None
+    c, est = controller.config, controller.estimator
+    has2 = hasattr(est, "sigma2")
+    return LyapunovMonitor(
+        dt,
+        k1=c.k1,
+        gamma1=c.gamma1,
+        eps1=c.eps1,
+        k2=getattr(est, "k2", None) if has2 else None,
+        gamma2=getattr(est, "gamma2", None) if has2 else None,
+        eps2=getattr(est, "eps2", None) if has2 else None,
+        # the design bounds: the largest disturbances the adaptive gains can reach
+        eta1_bound=c.eta1_max,
+        eta2_bound=getattr(est, "eta2_max", None) if has2 else None,
+    )
+
+
+def _columns(prefix: str, x: Array) -> dict[str, float]:
+    return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
+
+
+def run_episode(
+    world: Any,
+    target_px: Array,
+    controller: JacobianController,
+    features: FeatureMap,
+    config: LoopConfig | None = None,
+    perceiver: Perceiver | None = None,
+    *,
+    truth: GroundTruth | None = None,
+    target_3d: Array | None = None,
+    J0: Array | None = None,
+    progress: Callable[[float, float], None] | None = None,
+    disturbance: Any = None,
+    events: Sequence[tuple[float, Callable[[Any], Any]]] = (),
+    target_measured: Array | None = None,
+    feature_noise: Array | None = None,
+    explored: Exploration | None = None,
+) -> Episode:
+    """Servo the cable from its current shape to ``target_px``; return the logged episode.
+
+    Parameters
+    ----------
+    world : World
+        Arm + camera (:class:`~shapeservo.robot.interface.World`); with ``position_limits()``
+        the position rules of :mod:`shapeservo.loop.safety` apply.
+    target_px : ndarray (N, 2)
+        Target centreline in the controller's camera, px, gripper end first.
+    controller : JacobianController
+        Controller with its estimator (``p = features.dim``).
+    features : FeatureMap
+        Centreline -> features.
+    config : LoopConfig
+        Episode settings.
+    perceiver : Perceiver, optional
+        Default: :class:`~shapeservo.perception.perceivers.PerfectPerception` if
+        ``config.perfect_perception`` else
+        :class:`~shapeservo.perception.perceivers.ImagePerception`.
+    truth : GroundTruth, optional
+        The true cable (``centreline_px(camera)``, ``centreline_3d()``), apart from what
+        perception sees: it scores the run (the ``*_true`` columns, the start and final
+        shapes, the summary's errors) and never reaches the controller. A simulated world
+        is one (pass ``truth=world``). ``None``: no ground truth; the ``*_true`` columns
+        are NaN and the run is judged by what perception saw.
+    target_3d : ndarray (N, 3), optional
+        Target centreline in 3-D (m, world frame) for the true error in mm (with ``truth``).
+    J0 : ndarray (p, q), optional
+        Initial Jacobian; estimated by exploratory moves when ``None`` and
+        ``config.explore``, else zeros are refused.
+    progress : callable ``(t, rms_px)``, optional
+        Called after each step (for a progress bar).
+    disturbance : MeasurementDisturbance, optional
+        Corrupts the measurements (noise, drops, delay, failures): the perceiver is
+        replaced by ``disturbance.wrap(perceiver)``; see :mod:`shapeservo.disturbances`.
+    events : sequence of ``(t, callable(world))``
+        Called once when the servoing time reaches ``t`` s (e.g. move the camera). A
+        callable that returns an (N, 2) array gives a new target centreline (px) for the
+        rest of the episode, or a pair ``(px, measured)`` for 3-D perception (the controller
+        gets the new ``s_d``; nothing else is reset).
+    target_measured : ndarray (N, 3), optional
+        The target in the perceiver's space when it is not pixels (3-D perception: m,
+        camera frame); the features of the target are computed from it.
+    feature_noise : ndarray (p,), optional
+        Standard deviation of the feature noise (feature units), given to the estimator
+        unless it was configured with its own; measured by the exploration when ``J0`` is
+        explored here (:class:`~shapeservo.loop.exploration.Exploration`).
+    explored : Exploration, optional
+        Start from this exploration (the world and ``perceiver`` already in the state it
+        left them, see :func:`~shapeservo.loop.exploration.explore`) instead of exploring;
+        its ``J0`` and feature noise are used and its times are reported. Ignored when
+        ``J0`` is given.
+
+    Returns
+    -------
+    Episode
+
+    Log columns
+    -----------
+    ``t`` (s), ``rms_px`` (perceived), ``rms_px_true`` / ``rms_mm_true`` (ground truth, NaN
+    without; mm: whole-centreline 3-D RMS error), ``rms_mm`` (perceived, 3-D perception
+    only), ``status``, ``confidence``, ``fault``, ``reason``, ``estimator``, ``cond``,
+    ``eta1``, ``eta2``, ``saturated``, ``violation``, ``position_scaled`` (the loop's rule
+    changed the controller's output), ``at_limit`` (joints whose design pushes into a
+    reached position limit), ``event`` (``stall_at_limit`` when such a push has not reduced
+    the error by 5 % for ``stall_s``; ``cond_guard`` when the conditioning guard starts to
+    act after a second without; ``non_finite_command``; all also listed in
+    ``summary["events"]``); vectors as ``s_i``, ``s_d_i``, ``e1_i``, ``sigma1_i``,
+    ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``; stage times
+    ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_score``, ``ms_control`` (the
+    controller's step, its estimator included), ``ms_safety``, ``ms_physics``, ``ms_log``.
+    """
+    run = _Servo(
+        world,
+        target_px,
+        controller,
+        features,
+        config or LoopConfig(),
+        perceiver,
+        truth,
+        target_3d,
+        target_measured,
+        disturbance,
+        events,
+        progress,
+    )
+    run.start(J0, explored, feature_noise)
+    n_steps = max(1, math.ceil(run.cfg.duration / run.dt - 1e-9))
+    stopped_by = "time"
+    wall0 = time.perf_counter()
+    for k in range(n_steps):
+        stop = run.step(k)
+        if stop is not None:
+            stopped_by = stop
+            break
+    return run.finish(stopped_by, time.perf_counter() - wall0)
