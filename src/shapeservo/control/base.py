@@ -147,6 +147,8 @@ class JacobianController(ABC):
         self._zero_p.setflags(write=False)
         self.n_faults = 0
         self._ready = False
+        #: what estimate() left for command(): (s, s_d_dot, the estimator's note) or None
+        self._estimated: tuple[NDArray[np.float64], NDArray[np.float64], str] | None = None
         self.position_limits: PositionLimits | None = None
         #: the name it was asked for (``make_controller`` sets the variant, e.g. smc-scaled)
         self.label: str = self.name
@@ -259,6 +261,9 @@ class JacobianController(ABC):
     ) -> ControlOutput:
         """One control period: update ``J_hat``, compute ``v``, saturate to ``u``.
 
+        The same as :meth:`estimate` followed by :meth:`command` (the closed loop calls
+        them as two stages, to time them apart).
+
         Parameters
         ----------
         s : array_like, shape (p,)
@@ -278,6 +283,21 @@ class JacobianController(ABC):
         ControlOutput
             Never raises; ``u`` is finite and inside the limits.
         """
+        fault = self.estimate(s, s_d_dot, u_applied)
+        return fault if fault is not None else self.command(q)
+
+    def estimate(
+        self,
+        s: ArrayLike,
+        s_d_dot: ArrayLike | None = None,
+        u_applied: ArrayLike | None = None,
+    ) -> ControlOutput | None:
+        """The first half of :meth:`step`: check the inputs and update ``J_hat``.
+
+        Returns ``None`` when :meth:`command` may follow, else the fault output (zero
+        velocity and the reason); never raises.
+        """
+        self._estimated = None
         if not self._ready:
             return self._fault("step() called before reset()")
         try:
@@ -312,10 +332,19 @@ class JacobianController(ABC):
             s, u_prev if self.k > 0 else None, self.v_prev if self.k > 0 else None
         )
         self.s_last = s
+        self._estimated = (s, sd_dot, info.reason)
+        return None
+
+    def command(self, q: ArrayLike | None = None) -> ControlOutput:
+        """The second half of :meth:`step`: the law on the ``J_hat`` :meth:`estimate` just
+        updated, saturated (inside the position box with ``q``, rad). Never raises."""
+        if self._estimated is None:
+            return self._fault("command() called without a successful estimate()")
+        s, sd_dot, est_reason = self._estimated
+        self._estimated = None
         e1 = s - self.s_d
         # the estimator guarantees a finite, contiguous J_hat: call the kernel directly
         pinv, cond = damped_pinv_kernel(self.estimator._J, self.config.pinv_threshold)
-        est_reason = info.reason
         if not cond <= self.estimator.cond_max:  # conditioning guard (also catches NaN/inf)
             self.estimator.floor_singular_values()
             pinv, cond = damped_pinv_kernel(self.estimator._J, self.config.pinv_threshold)

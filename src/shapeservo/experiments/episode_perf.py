@@ -6,9 +6,11 @@ into stages:
 
 - ``setup``: scene, target, controller;
 - ``exploration``: the exploratory moves that give the initial Jacobian;
-- per control step: ``render``, ``perceive``, ``features``, ``estimate`` (the Jacobian
-  update), ``control`` (the rest of the controller step), ``physics`` (the world's step),
-  ``logging`` (the step's log row) and ``other`` (ground-truth errors, the loop itself);
+- per control step, the loop's stages (their ``ms_*`` log columns): ``render``,
+  ``perceive``, ``features``, ``score`` (the errors, ground truth included), ``estimate``
+  (the Jacobian update), ``control`` (the control law), ``safety`` (the safety rules),
+  ``physics`` (the world's step), ``logging`` (the step's log row) and ``other`` (the loop
+  itself);
 - ``report``: writing the results folder of ``shapeservo run`` (timed once, first seed).
 
 A warm-up episode runs first, untimed, so that loading the compiled kernels is not counted.
@@ -29,24 +31,29 @@ from shapeservo.io import format_table, write_json
 
 __all__ = ["perf_episode", "time_episode"]
 
-_STEP_STAGES = ("render", "perceive", "features", "estimate", "control", "physics", "logging")
-
-
-class _TimedEstimator:
-    """Wraps an estimator's ``update`` to add up its wall time (s)."""
-
-    def __init__(self, estimator: Any) -> None:
-        self.seconds = 0.0
-        self._update = estimator.update
-
-        def update(*args: Any, **kw: Any) -> Any:
-            t0 = time.perf_counter()
-            try:
-                return self._update(*args, **kw)
-            finally:
-                self.seconds += time.perf_counter() - t0
-
-        estimator.update = update
+_STEP_STAGES = (
+    "render",
+    "perceive",
+    "features",
+    "score",
+    "estimate",
+    "control",
+    "safety",
+    "physics",
+    "logging",
+)
+#: the loop's log column of each stage (``shapeservo.loop.runner``)
+_COLUMNS = {
+    "render": "ms_render",
+    "perceive": "ms_perceive",
+    "features": "ms_features",
+    "score": "ms_score",
+    "estimate": "ms_estimate",
+    "control": "ms_command",
+    "safety": "ms_safety",
+    "physics": "ms_physics",
+    "logging": "ms_log",
+}
 
 
 def time_episode(config: Any, report_dir: Path | None = None) -> dict[str, Any]:
@@ -59,33 +66,13 @@ def time_episode(config: Any, report_dir: Path | None = None) -> dict[str, Any]:
     report_dir : Path, optional
         Also write the run's report there and time it.
     """
-    from shapeservo.experiments import episode as episode_mod
-
-    timers: list[_TimedEstimator] = []
-    make = episode_mod.make_controller
-
-    def make_timed(*args: Any, **kw: Any) -> Any:
-        ctl = make(*args, **kw)
-        timers.append(_TimedEstimator(ctl.estimator))
-        return ctl
+    from shapeservo.experiments.episode import run_configured
 
     t0 = time.perf_counter()
-    episode_mod.make_controller = make_timed  # profiling only: restored below
-    try:
-        ep, _ = episode_mod.run_configured(config)
-    finally:
-        episode_mod.make_controller = make
+    ep, _ = run_configured(config)
     wall = time.perf_counter() - t0
     s, log = ep.summary, ep.log
-    stages = {
-        "render": log["ms_render"].sum() / 1e3,
-        "perceive": log["ms_perceive"].sum() / 1e3,
-        "features": log["ms_features"].sum() / 1e3,
-        "estimate": timers[0].seconds if timers else float("nan"),
-        "physics": log["ms_physics"].sum() / 1e3,
-        "logging": log["ms_log"].sum() / 1e3,
-    }
-    stages["control"] = log["ms_control"].sum() / 1e3 - stages["estimate"]
+    stages = {k: log[col].sum() / 1e3 for k, col in _COLUMNS.items()}
     explore = float(s["explore_wall_s"])
     loop_wall = float(s["wall_s"])
     out: dict[str, Any] = {

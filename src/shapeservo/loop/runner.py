@@ -9,16 +9,19 @@ the threshold, or the camera is lost. One step is a row of short stages, in orde
 2. ``features``: centreline -> features, optionally low-pass filtered;
 3. ``score``: the errors at the instant of the frame, perceived and (with a ground truth)
    true;
-4. ``control``: the controller's step (its estimator's update of ``J_hat``, then the
-   law), or zero velocity when the frame is unusable (the arm is held);
-5. ``safety``: the safety rules (:mod:`.safety`), in order;
-6. ``apply``: the world executes the command for one period;
-7. ``log``: the step's row (and a kept frame).
+4. ``estimate``: the controller's update of ``J_hat`` from the new features and the input
+   executed last period (:meth:`~shapeservo.control.base.JacobianController.estimate`);
+5. ``command``: the control law's command
+   (:meth:`~shapeservo.control.base.JacobianController.command`), or zero velocity when
+   the frame is unusable (the arm is held, the controller is not called);
+6. ``safety``: the safety rules (:mod:`.safety`), in order;
+7. ``apply``: the world executes the command for one period;
+8. ``log``: the step's row (and a kept frame).
 
 Each stage's wall time is logged as ``ms_<stage>`` (``ms_render`` and ``ms_perceive`` for
-the first; ``ms_physics`` for ``apply``). After the step the stop conditions are checked:
-converged (under the threshold for ``hold_s``) and the watchdog (no usable frame for
-``watchdog_s``).
+the first; ``ms_physics`` for ``apply``); ``ms_control`` is the controller's whole step,
+``ms_estimate + ms_command``. After the step the stop conditions are checked: converged
+(under the threshold for ``hold_s``) and the watchdog (no usable frame for ``watchdog_s``).
 """
 
 from __future__ import annotations
@@ -214,10 +217,13 @@ class _Servo:
         m, q = self.m, self.world.q
         s = self._timed("features", self.features_of, m)
         err = self._timed("score", self.score, m)
-        out = self._timed("control", self.control, s, m, q, t)
+        fault = self._timed("estimate", self.estimate, s, t)
+        out = self._timed("command", self.command, s, m, q, fault)
         u, events, safety_log = self._timed("safety", self.safety, out, q, s, err, t)
         self._timed("physics", self.apply, u)
         self._timed("log", self.log, k, t, m, s, q, out, u, events, safety_log, err)
+        # the controller's whole step, both stages (what the step-time statistics count)
+        self.ms["ms_control"] = self.ms["ms_estimate"] + self.ms["ms_command"]
         self.rows[-1].update(self.ms)
         return self.stop(t, err)
 
@@ -261,15 +267,25 @@ class _Servo:
         )
         return _Errors(px, px_true, mm, mm_true, self.in_mm)
 
-    def control(self, s: Array | None, m: Measurement, q: Array, t: float) -> ControlOutput:
-        """The controller's step, or zero velocity (the arm held) without usable features."""
+    def estimate(self, s: Array | None, t: float) -> ControlOutput | None:
+        """The controller's update of ``J_hat`` with usable features (``None``: none, or
+        fine); its fault output when it refused them."""
+        if s is None:
+            return None
+        self.last_valid_t = t
+        return self.controller.estimate(s, u_applied=self.u_applied)
+
+    def command(
+        self, s: Array | None, m: Measurement, q: Array, fault: ControlOutput | None
+    ) -> ControlOutput:
+        """The control law's command, or zero velocity (the arm held) without usable
+        features."""
         if s is None:
             zero = np.zeros(self.u_min.size)
             return ControlOutput(
                 zero, zero, np.full(self.controller.p, np.nan), reason=f"hold: {m.status}"
             )
-        self.last_valid_t = t
-        return self.controller.step(s, u_applied=self.u_applied, q=q)
+        return fault if fault is not None else self.controller.command(q)
 
     def safety(
         self, out: ControlOutput, q: Array, s: Array | None, err: _Errors, t: float
@@ -530,8 +546,9 @@ def run_episode(
     act after a second without; ``non_finite_command``; all also listed in
     ``summary["events"]``); vectors as ``s_i``, ``s_d_i``, ``e1_i``, ``sigma1_i``,
     ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``; stage times
-    ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_score``, ``ms_control`` (the
-    controller's step, its estimator included), ``ms_safety``, ``ms_physics``, ``ms_log``.
+    ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_score``, ``ms_estimate``,
+    ``ms_command``, ``ms_safety``, ``ms_physics``, ``ms_log`` and ``ms_control`` (the
+    controller's whole step: ``ms_estimate + ms_command``).
     """
     run = _Servo(
         world,
