@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -44,7 +45,7 @@ from shapeservo.joint_limits import PositionLimits
 from shapeservo.loop.config import LoopConfig
 from shapeservo.loop.exploration import Exploration, explore
 from shapeservo.loop.result import Episode, judged, summarise
-from shapeservo.loop.safety import LimitBox, StepContext, apply_rules, default_rules
+from shapeservo.loop.safety import Event, LimitBox, StepContext, apply_rules, default_rules
 from shapeservo.loop.sensing import grab, next_valid
 from shapeservo.lyapunov import LyapunovMonitor
 from shapeservo.perception.perceivers import (
@@ -81,6 +82,23 @@ class _Errors:
     def __init__(self, px: float, px_true: float, mm: float, mm_true: float, in_mm: bool):
         self.px, self.px_true, self.mm, self.mm_true = px, px_true, mm, mm_true
         self.judged = judged(in_mm, px_true, px, mm_true, mm)
+
+
+@dataclass
+class _Step:
+    """What one step's stages found, in the order they fill it."""
+
+    k: int
+    t: float
+    m: Measurement | None = None  # perceive
+    q: Array | None = None  # perceive: joint positions at the frame, rad
+    s: Array | None = None  # features (None: unusable frame)
+    err: _Errors | None = None  # score
+    fault: ControlOutput | None = None  # estimate: the controller refused the features
+    out: ControlOutput | None = None  # command
+    u: Array | None = None  # safety: what is applied, rad/s
+    events: list[Event] = field(default_factory=list)  # safety
+    safety_log: dict[str, Any] = field(default_factory=dict)  # safety
 
 
 class _Servo:
@@ -204,28 +222,23 @@ class _Servo:
 
     def step(self, k: int) -> str | None:
         """Step ``k`` (at ``t = k dt``); the reason to stop after it, or ``None``."""
-        t = k * self.dt
-        self.retarget(t)
-        if k > 0:
-            keep = bool(self.cfg.frame_every) and k % self.cfg.frame_every == 0
-            self.frame, seen = self._timed(
-                "render", grab, self.world, self.perceiver, self.cam, keep
-            )
-            self.m = self._timed("perceive", self.perceiver, seen, self.world)
-        else:  # the start frame, perceived during the setup
-            self.ms["ms_render"] = self.ms["ms_perceive"] = 0.0
-        m, q = self.m, self.world.q
-        s = self._timed("features", self.features_of, m)
-        err = self._timed("score", self.score, m)
-        fault = self._timed("estimate", self.estimate, s, t)
-        out = self._timed("command", self.command, s, m, q, fault)
-        u, events, safety_log = self._timed("safety", self.safety, out, q, s, err, t)
-        self._timed("physics", self.apply, u)
-        self._timed("log", self.log, k, t, m, s, q, out, u, events, safety_log, err)
+        st = _Step(k, k * self.dt)
+        self.retarget(st.t)
+        self.perceive(st)  # times ms_render and ms_perceive itself
+        for name, stage in (  # name: the stage's log column ms_<name>
+            ("features", self.features_of),
+            ("score", self.score),
+            ("estimate", self.estimate),
+            ("command", self.command),
+            ("safety", self.safety),
+            ("physics", self.apply),
+            ("log", self.log),
+        ):
+            self._timed(name, stage, st)
         # the controller's whole step, both stages (what the step-time statistics count)
         self.ms["ms_control"] = self.ms["ms_estimate"] + self.ms["ms_command"]
         self.rows[-1].update(self.ms)
-        return self.stop(t, err)
+        return self.stop(st)
 
     def retarget(self, t: float) -> None:
         """Run the scheduled events due by ``t``; one may give a new target."""
@@ -238,18 +251,33 @@ class _Servo:
                 self.s_d = self.features(self.target_m)
                 self.controller.set_target(self.s_d)
 
-    def features_of(self, m: Measurement) -> Array | None:
+    def perceive(self, st: _Step) -> None:
+        """Render what this period needs and perceive it; the first step has the start
+        frame, perceived during the setup. Reads the joint positions too."""
+        if st.k > 0:
+            keep = bool(self.cfg.frame_every) and st.k % self.cfg.frame_every == 0
+            self.frame, seen = self._timed(
+                "render", grab, self.world, self.perceiver, self.cam, keep
+            )
+            self.m = self._timed("perceive", self.perceiver, seen, self.world)
+        else:
+            self.ms["ms_render"] = self.ms["ms_perceive"] = 0.0
+        st.m, st.q = self.m, self.world.q
+
+    def features_of(self, st: _Step) -> None:
         """The features of the measurement (``None``: unusable), low-pass filtered."""
-        s = self.features(m.centreline) if m.centreline is not None else None
+        assert st.m is not None
+        s = self.features(st.m.centreline) if st.m.centreline is not None else None
         if s is not None and self.alpha < 1.0:
             self.s_filt = self.s_filt + self.alpha * (s - self.s_filt)
             s = self.s_filt.copy()
-        return s
+        st.s = s
 
-    def score(self, m: Measurement) -> _Errors:
+    def score(self, st: _Step) -> None:
         """The errors at the instant of the frame (before this period's motion)."""
+        assert st.m is not None
         n = self.n
-        seen_px = m.pixels
+        seen_px = st.m.pixels
         # the perceived error against the target as perception saw it (2-D), else the truth
         seen_target = self.target_m if self.target_m.shape[1] == 2 else self.target_c
         px = rms_distance(seen_px, seen_target) if seen_px is not None else math.nan
@@ -259,68 +287,56 @@ class _Servo:
             if self.target_3d is not None:
                 c3 = resample(self.truth.centreline_3d(), n)
                 mm_true = 1000.0 * rms_distance(c3, resample(self.target_3d, n))
-        c = m.centreline
+        c = st.m.centreline
         mm = (
             1000.0 * rms_distance(resample(c, n), self.target_m)
             if c is not None and c.shape[1] == 3 and self.target_m.shape[1] == 3
             else math.nan
         )
-        return _Errors(px, px_true, mm, mm_true, self.in_mm)
+        st.err = _Errors(px, px_true, mm, mm_true, self.in_mm)
 
-    def estimate(self, s: Array | None, t: float) -> ControlOutput | None:
-        """The controller's update of ``J_hat`` with usable features (``None``: none, or
-        fine); its fault output when it refused them."""
-        if s is None:
-            return None
-        self.last_valid_t = t
-        return self.controller.estimate(s, u_applied=self.u_applied)
+    def estimate(self, st: _Step) -> None:
+        """The controller's update of ``J_hat`` from usable features and the input executed
+        last period (a fault output when it refuses the features)."""
+        if st.s is not None:
+            self.last_valid_t = st.t
+            st.fault = self.controller.estimate(st.s, u_applied=self.u_applied)
 
-    def command(
-        self, s: Array | None, m: Measurement, q: Array, fault: ControlOutput | None
-    ) -> ControlOutput:
-        """The control law's command, or zero velocity (the arm held) without usable
-        features."""
-        if s is None:
+    def command(self, st: _Step) -> None:
+        """The control law's command, or zero velocity (the arm held, the controller not
+        called) without usable features."""
+        if st.s is None:
+            assert st.m is not None
             zero = np.zeros(self.u_min.size)
-            return ControlOutput(
-                zero, zero, np.full(self.controller.p, np.nan), reason=f"hold: {m.status}"
-            )
-        return fault if fault is not None else self.controller.command(q)
+            nan = np.full(self.controller.p, np.nan)
+            st.out = ControlOutput(zero, zero, nan, reason=f"hold: {st.m.status}")
+        else:
+            st.out = st.fault if st.fault is not None else self.controller.command(st.q)
 
-    def safety(
-        self, out: ControlOutput, q: Array, s: Array | None, err: _Errors, t: float
-    ) -> tuple[Array, list[Any], dict[str, Any]]:
+    def safety(self, st: _Step) -> None:
         """The safety rules on the controller's command, in order."""
+        out, err = st.out, st.err
+        assert out is not None and err is not None and st.q is not None
         ctx = StepContext(
-            t=t,
-            q=q,
+            t=st.t,
+            q=st.q,
             v=out.v,
-            commanded=s is not None and not out.fault,
+            commanded=st.s is not None and not out.fault,
             error=err.judged,
             estimator=out.estimator,
             cond=out.cond,
         )
-        return apply_rules(self.rules, out.u, ctx)
+        st.u, st.events, st.safety_log = apply_rules(self.rules, out.u, ctx)
 
-    def apply(self, u: Array) -> None:
-        """The world executes ``u`` (rad/s) for one period; the controller is told."""
-        self.world.step(u, self.dt)
-        self.u_applied = u
+    def apply(self, st: _Step) -> None:
+        """The world executes the safe command for one period; the controller is told."""
+        self.world.step(st.u, self.dt)
+        self.u_applied = st.u
 
-    def log(
-        self,
-        k: int,
-        t: float,
-        m: Measurement,
-        s: Array | None,
-        q: Array,
-        out: ControlOutput,
-        u: Array,
-        events: list[Any],
-        safety_log: dict[str, Any],
-        err: _Errors,
-    ) -> None:
+    def log(self, st: _Step) -> None:
         """The step's log row, its events and (every ``frame_every``-th step) its frame."""
+        m, s, out, err, u = st.m, st.s, st.out, st.err, st.u
+        assert m is not None and out is not None and err is not None and u is not None
         ctl, est, p = self.controller, self.controller.estimator, self.controller.p
         v = out.v
         u_min, u_max = self.u_min, self.u_max
@@ -333,7 +349,7 @@ class _Servo:
         if self.monitor is not None and s is not None:
             self.monitor.record(sigma1, eta1, sigma2 if self.monitor.has2 else None, eta2)
         row: dict[str, Any] = {
-            "t": t,
+            "t": st.t,
             "rms_px": err.px,
             "rms_px_true": err.px_true,
             "rms_mm": err.mm,
@@ -348,8 +364,8 @@ class _Servo:
             "eta1": eta1,
             "eta2": eta2,
             "saturated": saturated,
-            "violation": safety_log["violation"],
-            "position_scaled": safety_log.get("position_scaled", False),
+            "violation": st.safety_log["violation"],
+            "position_scaled": st.safety_log.get("position_scaled", False),
         }
         for name, vec in (
             ("s", s if s is not None else np.full(p, np.nan)),
@@ -361,21 +377,22 @@ class _Servo:
             ("u", u),
             ("u_min", u_min),
             ("u_max", u_max),
-            ("q", q),
+            ("q", st.q),
         ):
             row.update(_columns(name, np.asarray(vec, dtype=np.float64)))
-        row["at_limit"] = safety_log.get("at_limit", 0)
-        row["event"] = " ".join(e.name for e in events)
-        self.events_log += [{"t": t, "event": e.name, **e.detail} for e in events]
+        row["at_limit"] = st.safety_log.get("at_limit", 0)
+        row["event"] = " ".join(e.name for e in st.events)
+        self.events_log += [{"t": st.t, "event": e.name, **e.detail} for e in st.events]
         self.rows.append(row)
-        if self.cfg.frame_every and self.frame is not None and k % self.cfg.frame_every == 0:
-            self.frames.append((t, self.frame, m.pixels))
+        if self.cfg.frame_every and self.frame is not None and st.k % self.cfg.frame_every == 0:
+            self.frames.append((st.t, self.frame, m.pixels))
 
-    def stop(self, t: float, err: _Errors) -> str | None:
+    def stop(self, st: _Step) -> str | None:
         """``"converged"`` (held under the threshold), ``"watchdog"`` or ``None``."""
+        err, t, cfg, dt = st.err, st.t, self.cfg, self.dt
+        assert err is not None
         if self.progress is not None:
-            self.progress(t + self.dt, err.px_true if self.truth is not None else err.px)
-        cfg, dt = self.cfg, self.dt
+            self.progress(t + dt, err.px_true if self.truth is not None else err.px)
         if err.judged <= self.threshold:
             self.converged_since = t if self.converged_since is None else self.converged_since
             if cfg.hold_s > 0 and t + dt - self.converged_since >= cfg.hold_s:
