@@ -127,6 +127,10 @@ class PlanarWorld:
         """Nothing to release."""
 
     # --- settling and ground truth ------------------------------------------
+    def ground_truth(self) -> PlanarWorld:
+        """The source of the true cable: this world (it is a simulation)."""
+        return self
+
     def set_joint_positions(self, q: ArrayLike, settle: float | None = None) -> None:
         """Go to ``q`` (rad, within the position limits); the cable settles at once."""
         q = np.asarray(q, dtype=float)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -127,3 +128,28 @@ def test_robustness_sweep_runs_a_world_of_its_own(planar: str, tmp_path: Path) -
     rows = run_robustness(cfg, ["none", "noise=1"], tmp_path, workers=1, verbose=False)
     assert [r["n"] for r in rows] == [2, 2]
     assert all(r["limit_violations_total"] == 0 for r in rows)
+
+
+def test_ground_truth_is_declared_not_guessed(planar: str) -> None:
+    """A world whose centreline is a measurement (ground_truth() -> None) is never scored
+    against itself: no true errors in the log, and no targets drawn in it."""
+    from planar_world import PlanarWorld
+
+    from shapeservo.experiments.episode import run_configured
+    from shapeservo.sim.targets import make_targets
+    from shapeservo.worlds import ground_truth_of
+
+    class Tracked(PlanarWorld):
+        def ground_truth(self) -> None:
+            return None
+
+    seen = Tracked()
+    assert ground_truth_of(seen) is None and ground_truth_of(PlanarWorld()) is not None
+    with pytest.raises(ConfigError, match="declares no ground truth"):
+        make_targets(None, 1, seed=0, world=seen)
+    target = make_targets(None, 1, seed=0, world=PlanarWorld(), min_rms_px=10.0)[0]
+    sys.modules["planar_world"].Tracked = Tracked  # type: ignore[attr-defined]
+    cfg = RunConfig.from_dict({"world": {"factory": "planar_world:Tracked"}})
+    ep, _ = run_configured(cfg, target=target)
+    assert ep.log["rms_px_true"].isna().all() and ep.log["rms_px"].notna().all()
+    assert ep.summary["converged"]

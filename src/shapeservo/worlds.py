@@ -22,6 +22,12 @@ There are two kinds of factory:
   score episodes, and :class:`~shapeservo.robot.interface.SettlingWorld` to draw targets.
   Scenarios that edit the scene are refused for it (the run cannot know how to edit it).
 
+Ground truth is stated, never guessed: a world that knows the true cable says so with a
+``ground_truth()`` method returning the source (itself for a simulator, a motion-capture
+system for a real rig, ``None`` when what it reports is itself a measurement, e.g. tracked
+points); :func:`ground_truth_of` reads it. It scores episodes and draws targets; it never
+reaches the controller.
+
 Every world made here is checked against :class:`~shapeservo.robot.interface.World` on
 creation, so a factory returning the wrong thing fails with a message naming it.
 """
@@ -37,7 +43,7 @@ from typing import Any
 from shapeservo.errors import ConfigError
 from shapeservo.robot.interface import World
 
-__all__ = ["WORLDS", "WorldFactory", "load_factory"]
+__all__ = ["WORLDS", "WorldFactory", "ground_truth_of", "load_factory"]
 
 #: Built-in world factories by name, each a scene factory.
 WORLDS: dict[str, str] = {
@@ -89,6 +95,28 @@ class WorldFactory:
                 f"shapeservo.robot.interface.World (missing {missing})"
             )
         return world
+
+
+def ground_truth_of(world: Any) -> Any | None:
+    """The ground truth ``world`` declares (``world.ground_truth()``), or ``None``.
+
+    The source has ``centreline_px(camera)`` and ``centreline_3d()``
+    (:class:`~shapeservo.loop.runner.GroundTruth`). A world without a ``ground_truth``
+    method has none, whatever else it offers: a ``centreline_px`` method alone may be a
+    measurement, and scoring a world against its own measurement would prove nothing.
+    """
+    declare = getattr(world, "ground_truth", None)
+    if declare is None:
+        return None
+    truth = declare()
+    if truth is not None and not all(
+        callable(getattr(truth, m, None)) for m in ("centreline_px", "centreline_3d")
+    ):
+        raise ConfigError(
+            f"{type(world).__name__}.ground_truth() returned {type(truth).__name__}, which "
+            "lacks centreline_px(camera) / centreline_3d()"
+        )
+    return truth
 
 
 def load_factory(spec: str) -> WorldFactory:

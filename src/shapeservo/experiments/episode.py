@@ -34,6 +34,7 @@ from shapeservo.features import FeatureMap, make_features
 from shapeservo.features.reduce import reduce_to_range
 from shapeservo.features.two_view import TwoViewFeatures
 from shapeservo.loop import Episode, Exploration, explore, initial_jacobian, run_episode
+from shapeservo.worlds import ground_truth_of
 
 __all__ = ["run_configured"]
 
@@ -266,7 +267,7 @@ def run_configured(
             fmap,
             config.loop,
             perceiver,
-            truth=world,
+            truth=ground_truth_of(world),
             target_3d=target.centreline_3d,
             J0=J0,
             progress=progress,

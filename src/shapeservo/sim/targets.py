@@ -173,13 +173,13 @@ def make_targets(
     own = world is None
     w = CableWorld(config) if world is None else world
     try:
-        _check_target_world(w)
+        truth = _check_target_world(w)
         cam_index = w.camera_index(camera)
         names = tuple(getattr(w, "camera_names", ()))
         cam_name = names[cam_index] if cam_index < len(names) else str(camera)
         width, height = w.image_size(cam_index)
         w.reset()
-        start_px = w.centreline_px(cam_index)
+        start_px = truth.centreline_px(cam_index)
         scene = getattr(w, "config", None)
         q0 = np.array(scene.q0) if isinstance(scene, WorldConfig) else w.q
         q_min, q_max = w.position_limits()
@@ -205,8 +205,8 @@ def make_targets(
             w.wait_until_still(tol=1e-4, max_seconds=5.0)
             if _held_back(w) or not np.allclose(w.q, q, rtol=0.0, atol=1e-6):
                 continue
-            px = w.centreline_px(cam_index)
-            c3 = w.centreline_3d()
+            px = truth.centreline_px(cam_index)
+            c3 = truth.centreline_3d()
             _, depth = _project_depth(w, c3, cam_index)
             dist = rms_px(px, start_px)
             if not (min_rms <= dist <= max_rms) or np.any(depth <= 0.0):
@@ -236,16 +236,16 @@ def make_targets(
             w.close()
 
 
-def _check_target_world(w: Any) -> None:
-    """``w`` must be able to settle at joint positions and know the true centreline."""
+def _check_target_world(w: Any) -> Any:
+    """``w``'s ground truth; ``w`` must be able to settle at joint positions."""
+    from shapeservo.worlds import ground_truth_of
+
     need = (
         "reset",
         "q",
         "position_limits",
         "set_joint_positions",
         "wait_until_still",
-        "centreline_px",
-        "centreline_3d",
         "camera_index",
         "image_size",
         "camera_intrinsics",
@@ -257,6 +257,13 @@ def _check_target_world(w: Any) -> None:
             f"targets are made in a world with ground truth that can settle at joint "
             f"positions; {type(w).__name__} lacks {missing}"
         )
+    truth = ground_truth_of(w)
+    if truth is None:
+        raise ConfigError(
+            f"targets are scored on the true cable, and {type(w).__name__} declares no ground "
+            "truth (a ground_truth() method, see shapeservo.worlds); give the targets instead"
+        )
+    return truth
 
 
 def _held_back(w: Any) -> bool:

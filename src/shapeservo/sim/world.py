@@ -190,6 +190,10 @@ class CableWorld:
         """Simulated time (s) since the end of the last :meth:`reset`."""
         return self._time
 
+    def ground_truth(self) -> CableWorld:
+        """The ground truth of this world: itself (the simulator knows the cable)."""
+        return self
+
     @property
     def dt(self) -> float:
         """Control period (s): the default duration of :meth:`step`."""
