@@ -10,10 +10,10 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from test_loop import Q_GOAL, build
 
-from shapeservo.disturbances import DisturbedPerception, MeasurementDisturbance
 from shapeservo.errors import ConfigError
 from shapeservo.features import make_features
 from shapeservo.loop import LoopConfig, Measurement, limit_position, run_episode
+from shapeservo.perception.disturbed import DisturbedPerception, MeasurementDisturbance
 
 
 class Constant:

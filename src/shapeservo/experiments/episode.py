@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 
 from shapeservo.control import make_controller
-from shapeservo.disturbances import DisturbedPerception
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.experiments.episode_scenes import EpisodeScenes
@@ -34,6 +33,7 @@ from shapeservo.features import FeatureMap, make_features
 from shapeservo.features.reduce import reduce_to_range
 from shapeservo.features.two_view import TwoViewFeatures
 from shapeservo.loop import Episode, Exploration, explore, initial_jacobian, run_episode
+from shapeservo.perception.disturbed import DisturbedPerception
 
 __all__ = ["run_configured"]
 

@@ -23,8 +23,8 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from shapeservo._validate import check_positive
-from shapeservo.disturbances import MeasurementDisturbance
 from shapeservo.errors import ConfigError
+from shapeservo.perception.disturbed import MeasurementDisturbance
 
 __all__ = ["DISTURBANCES", "Scenario", "parse_disturbance"]
 
@@ -46,7 +46,7 @@ class Scenario:
     Attributes
     ----------
     noise_px, drop_prob, delay_frames, failure_prob : see
-        :class:`~shapeservo.disturbances.MeasurementDisturbance`.
+        :class:`~shapeservo.perception.disturbed.MeasurementDisturbance`.
     occlusion : float
         Fraction of the cable hidden by an occluder (0: none), needs image perception.
     occlusion_where : float

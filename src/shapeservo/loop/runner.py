@@ -528,7 +528,7 @@ def run_episode(
         Called after each step (for a progress bar).
     disturbance : MeasurementDisturbance, optional
         Corrupts the measurements (noise, drops, delay, failures): the perceiver is
-        replaced by ``disturbance.wrap(perceiver)``; see :mod:`shapeservo.disturbances`.
+        replaced by ``disturbance.wrap(perceiver)``; see :mod:`shapeservo.perception.disturbed`.
     events : sequence of ``(t, callable(world))``
         Called once when the servoing time reaches ``t`` s (e.g. move the camera). A
         callable that returns an (N, 2) array gives a new target centreline (px) for the

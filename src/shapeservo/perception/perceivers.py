@@ -9,7 +9,7 @@
 
 Any callable with the :class:`Perceiver` signature can replace them in
 :func:`shapeservo.loop.run_episode`; two-view perception is in :mod:`shapeservo.stereo`,
-disturbed measurements in :mod:`shapeservo.disturbances`.
+disturbed measurements in :mod:`shapeservo.perception.disturbed`.
 """
 
 from __future__ import annotations
