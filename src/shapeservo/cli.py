@@ -32,11 +32,11 @@ def _perf(args: argparse.Namespace) -> int:
     json_path = None if args.json is None else check_out_file(args.json, "--json")
     runners: dict[str, Callable[..., Any]] = {}
     if args.what == "control":
-        from shapeservo.perf import perf_control
+        from shapeservo.control_perf import perf_control
 
         runners["control"] = perf_control
     elif args.what == "world":
-        from shapeservo.sim.perf import perf_world
+        from shapeservo.sim.world_perf import perf_world
 
         runners["world"] = perf_world
     elif args.what == "perception" and getattr(args, "scenes", False):
@@ -52,7 +52,7 @@ def _perf(args: argparse.Namespace) -> int:
 
         runners["perception"] = perf_frame
     elif args.what == "perception":
-        from shapeservo.perception.perf import perf_perception
+        from shapeservo.perception.perf_extract import perf_perception
 
         runners["perception"] = perf_perception
     elif args.what == "episode":

@@ -30,7 +30,7 @@ import numpy as np
 from shapeservo.io import format_table, write_json
 from shapeservo.perception.centreline import extract_centreline, resample
 from shapeservo.perception.config import PerceptionConfig
-from shapeservo.perception.perf import _stats, one_core
+from shapeservo.perception.perf_extract import _stats, one_core
 from shapeservo.perception.segment import HSVSegmenter
 
 GOAL_FRAME_MS = 3.0
