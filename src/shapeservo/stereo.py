@@ -20,8 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shapeservo.features.two_view import stack_views
-from shapeservo.geometry import resample
 from shapeservo.perception.perceivers import ImagePerception, Measurement
+from shapeservo.polyline import resample
 from shapeservo.sim.config import CameraConfig, WorldConfig
 
 __all__ = ["SIDE_CAMERA", "PerfectStereoPerception", "StereoPerception", "with_side_camera"]

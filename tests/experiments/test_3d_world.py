@@ -6,8 +6,8 @@ import numpy as np
 
 from shapeservo.experiments.config import RunConfig
 from shapeservo.experiments.episode import run_configured
-from shapeservo.geometry import resample
 from shapeservo.loop import DepthPerception, PerfectPerception3D
+from shapeservo.polyline import resample
 from shapeservo.sim import CableWorld
 from shapeservo.sim.depth_sensor import DepthSensor, DepthSensorConfig
 from shapeservo.stereo import PerfectStereoPerception, StereoPerception

@@ -30,7 +30,7 @@ def test_image_target_is_perceived_not_ground_truth(monkeypatch) -> None:
     seen = _capture(monkeypatch, RunConfig(seed=1))
     measured, truth = seen["target_measured"], seen["target_px"]
     assert measured is not None and measured.shape == (32, 2)
-    from shapeservo.geometry import resample
+    from shapeservo.polyline import resample
 
     d = np.hypot(*(measured - resample(truth, 32)).T)
     assert 0.2 < d.mean() < 8.0  # the perception's own bias, a few px

@@ -61,8 +61,8 @@ def test_3d_variant_converges_in_image_and_in_space() -> None:
 
 
 def test_depth_lifting_recovers_the_axis() -> None:
-    from shapeservo.geometry import resample
     from shapeservo.loop import DepthPerception, PerfectPerception3D
+    from shapeservo.polyline import resample
     from shapeservo.sim import CableWorld, WorldConfig
 
     with CableWorld(WorldConfig()) as w:

@@ -7,7 +7,7 @@ import pytest
 
 from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.features import FEATURES, BezierFeatures, FourierFeatures, make_features
-from shapeservo.geometry import resample
+from shapeservo.polyline import resample
 
 
 def curve(n: int = 50, d: int = 2) -> np.ndarray:

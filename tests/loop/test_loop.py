@@ -10,8 +10,8 @@ from fake_world import FakeWorld
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
 from shapeservo.features import make_features
-from shapeservo.geometry import resample
 from shapeservo.loop import LoopConfig, Measurement, PerfectPerception, run_episode
+from shapeservo.polyline import resample
 from shapeservo.robot.interface import GroundTruthWorld
 
 Q_GOAL = np.array([0.5, -0.4, 0.3, -0.5, 0.4, 0.3])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from shapeservo.errors import ConfigError
-from shapeservo.geometry import black_outside, clip_roi
+from shapeservo.roi import black_outside, clip_roi
 from shapeservo.sim import CableWorld
 
 ROI = (100, 140, 540, 350)

@@ -144,7 +144,7 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
 
 def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
     from shapeservo.experiments.episode import run_configured
-    from shapeservo.geometry import rms_distance
+    from shapeservo.polyline import rms_distance
     from shapeservo.sim.targets import Target
 
     t_wall = time.perf_counter()

@@ -19,7 +19,7 @@ from shapeservo.errors import ShapeServoError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.experiments.episode_scenes import EpisodeScenes
 from shapeservo.experiments.explore_cache import ExploreCache
-from shapeservo.geometry import world_to_camera
+from shapeservo.frames import world_to_camera
 from shapeservo.loop import (
     DepthPerception,
     ImagePerception,

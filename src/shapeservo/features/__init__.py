@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.errors import ConfigError, ShapeError
-from shapeservo.geometry import resample
+from shapeservo.polyline import resample
 
 __all__ = [
     "FEATURES",

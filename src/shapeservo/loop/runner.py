@@ -40,7 +40,6 @@ from shapeservo.control.base import ControlOutput, JacobianController
 from shapeservo.control.smc import IntegralSMC
 from shapeservo.errors import ConfigError
 from shapeservo.features import FeatureMap
-from shapeservo.geometry import resample, rms_distance
 from shapeservo.joint_limits import PositionLimits
 from shapeservo.loop.config import LoopConfig
 from shapeservo.loop.exploration import Exploration, explore
@@ -54,6 +53,7 @@ from shapeservo.perception.perceivers import (
     Perceiver,
     PerfectPerception,
 )
+from shapeservo.polyline import resample, rms_distance
 
 __all__ = ["GroundTruth", "run_episode"]
 

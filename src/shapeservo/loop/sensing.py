@@ -10,9 +10,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shapeservo.errors import ShapeServoError
-from shapeservo.geometry import black_outside
 from shapeservo.loop.config import LoopConfig
 from shapeservo.perception.perceivers import Measurement, Perceiver
+from shapeservo.roi import black_outside
 
 __all__ = ["grab", "next_valid"]
 

@@ -29,7 +29,7 @@ from shapeservo.perception.centreline import (
     extract_centreline,
     resample,
 )
-from shapeservo.perception.geometry import (
+from shapeservo.perception.lift import (
     fundamental_from_projections,
     lift_depth,
     match_epipolar,

@@ -31,9 +31,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.errors import ConfigError, ShapeError
-from shapeservo.geometry import arc_length, resample_unchecked
 from shapeservo.perception import _core
 from shapeservo.perception.types import CentrelineResult, Status, empty_result
+from shapeservo.polyline import arc_length, resample_unchecked
 
 _END, _JUNCTION, _CYCLE = 0, 1, 2
 _PAD = 2

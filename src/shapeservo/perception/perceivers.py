@@ -23,9 +23,10 @@ from numpy.typing import NDArray
 
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
-from shapeservo.geometry import resample, world_to_camera
+from shapeservo.frames import world_to_camera
 from shapeservo.perception.config import PerceptionConfig
-from shapeservo.perception.geometry import lift_depth
+from shapeservo.perception.lift import lift_depth
+from shapeservo.polyline import resample
 
 __all__ = [
     "DepthPerception",

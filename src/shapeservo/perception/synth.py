@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from shapeservo.errors import ConfigError
-from shapeservo.geometry import arc_length
+from shapeservo.polyline import arc_length
 
 KINDS = ("smooth", "loop", "shallow", "double")
 

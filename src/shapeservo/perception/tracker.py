@@ -10,7 +10,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.errors import ConfigError, ShapeError
-from shapeservo.geometry import clip_roi
 from shapeservo.perception.centreline import (
     DEFAULT_CONFIG,
     ExtractorConfig,
@@ -20,6 +19,7 @@ from shapeservo.perception.centreline import (
 from shapeservo.perception.multi import extract_centrelines, pick_cable
 from shapeservo.perception.segment import HSVSegmenter, Segmenter, segment_region
 from shapeservo.perception.types import CentrelineResult, Status, empty_result
+from shapeservo.roi import clip_roi
 
 
 def _arclen(p: NDArray) -> NDArray:

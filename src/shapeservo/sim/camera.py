@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_matrix
-from shapeservo.geometry import world_to_camera
+from shapeservo.frames import world_to_camera
 
 
 def intrinsics(width: int, height: int, fovy_deg: float) -> NDArray[np.float64]:

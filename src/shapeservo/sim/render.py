@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shapeservo.errors import ConfigError
-from shapeservo.geometry import ROI, clip_roi
+from shapeservo.roi import ROI, clip_roi
 
 __all__ = ["FrameRenderer"]
 

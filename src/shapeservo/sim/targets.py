@@ -21,8 +21,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_matrix, as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, ShapeServoError
-from shapeservo.geometry import rms_distance
 from shapeservo.io import atomic_write_bytes, write_json
+from shapeservo.polyline import rms_distance
 from shapeservo.robot.interface import SettlingWorld
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.world import CableWorld

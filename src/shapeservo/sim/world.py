@@ -26,9 +26,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
-from shapeservo.geometry import ROI
 from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import UR5E
+from shapeservo.roi import ROI
 from shapeservo.sim import camera as cam
 from shapeservo.sim.config import CameraMoveConfig, WorldConfig
 from shapeservo.sim.render import FrameRenderer

@@ -1,4 +1,5 @@
-"""Polyline geometry shared by perception, features and metrics."""
+"""Polylines (ordered (N, d) point arrays, e.g. a centreline): arc length, resampling
+equally along it, the RMS distance between two; shared by perception, features and metrics."""
 
 from __future__ import annotations
 
@@ -7,45 +8,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.errors import ShapeError
 
-__all__ = [
-    "ROI",
-    "arc_length",
-    "black_outside",
-    "clip_roi",
-    "resample",
-    "resample_unchecked",
-    "rms_distance",
-    "world_to_camera",
-]
-
-#: A region of interest ``(x0, y0, x1, y1)`` of an image in pixels: columns ``x0 <= x < x1``,
-#: rows ``y0 <= y < y1``.
-ROI = tuple[int, int, int, int]
-
-
-def clip_roi(roi: ROI | None, width: int, height: int) -> ROI | None:
-    """``roi`` clipped to a ``width x height`` image; ``None`` (use the whole image) when it
-    covers 90 % of the image or more, or nothing of it."""
-    if roi is None:
-        return None
-    x0, y0, x1, y1 = (int(v) for v in roi)
-    x0, y0 = max(0, x0), max(0, y0)
-    x1, y1 = min(int(width), x1), min(int(height), y1)
-    if x1 <= x0 or y1 <= y0 or (x1 - x0) * (y1 - y0) >= 0.9 * width * height:
-        return None
-    return x0, y0, x1, y1
-
-
-def black_outside(image: NDArray, roi: ROI | None) -> NDArray:
-    """A copy of ``image`` (H, W[, C]) that is zero outside ``roi`` (see :func:`clip_roi`);
-    ``image`` itself when ``roi`` is ``None`` or covers (nearly) everything."""
-    r = clip_roi(roi, image.shape[1], image.shape[0])
-    if r is None:
-        return image
-    x0, y0, x1, y1 = r
-    out = np.zeros_like(image)
-    out[y0:y1, x0:x1] = image[y0:y1, x0:x1]
-    return out
+__all__ = ["arc_length", "resample", "resample_unchecked", "rms_distance"]
 
 
 def arc_length(points: ArrayLike) -> NDArray[np.float64]:
@@ -92,10 +55,3 @@ def rms_distance(a: ArrayLike, b: ArrayLike) -> float:
     if a.shape != b.shape:
         raise ShapeError(f"polylines must have the same shape, got {a.shape} and {b.shape}")
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
-
-
-def world_to_camera(points: ArrayLike, T_world_cam: ArrayLike) -> NDArray[np.float64]:
-    """Express world points (N, 3, m) in the frame of a camera with pose ``T_world_cam`` (4x4)."""
-    P = np.asarray(points, dtype=np.float64)
-    T = np.asarray(T_world_cam, dtype=np.float64)
-    return (P - T[:3, 3]) @ T[:3, :3]
