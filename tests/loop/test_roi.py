@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from shapeservo.loop import ImagePerception
-from shapeservo.loop.sensing import grab
+from shapeservo.loop.capture import grab
 from shapeservo.sim import CableWorld
 
 

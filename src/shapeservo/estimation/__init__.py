@@ -19,7 +19,7 @@ from typing import Any
 
 from shapeservo.errors import ConfigError
 from shapeservo.estimation.base import JacobianEstimator, UpdateInfo
-from shapeservo.estimation.classic import RLS, Broyden, FixedJacobian, Kalman
+from shapeservo.estimation.baselines import RLS, Broyden, FixedJacobian, Kalman
 from shapeservo.estimation.explore import explore_jacobian
 from shapeservo.estimation.paper import PaperDiscrete, PaperLiteral
 

@@ -5,7 +5,7 @@ The loop runs at the camera rate (``world.config.dt``, 30 Hz by default; the wor
 the physics in substeps). The package reads top to bottom:
 
 - :mod:`.config`: :class:`LoopConfig`, the settings of one episode;
-- :mod:`.sensing`: render only what a period needs; wait for the next usable frame;
+- :mod:`.capture`: render only what a period needs; wait for the next usable frame;
 - :mod:`.exploration`: the initial Jacobian by exploratory moves (:func:`explore`);
 - :mod:`.safety`: the safety rules between the controller and the arm, one job each;
 - :mod:`.runner`: :func:`run_episode`, one step as named stages;

@@ -12,8 +12,8 @@ from numpy.typing import NDArray
 
 from shapeservo.estimation import explore_jacobian
 from shapeservo.features import FeatureMap
+from shapeservo.loop.capture import next_valid
 from shapeservo.loop.config import LoopConfig
-from shapeservo.loop.sensing import next_valid
 from shapeservo.perception.perceivers import Perceiver
 
 __all__ = ["Exploration", "explore", "initial_jacobian"]

@@ -4,7 +4,7 @@
 then runs one step per camera frame until the time budget ends, the error has held under
 the threshold, or the camera is lost. One step is a row of short stages, in order:
 
-1. ``perceive``: render what this period needs and perceive it (:mod:`.sensing`; the
+1. ``perceive``: render what this period needs and perceive it (:mod:`.capture`; the
    first step uses the start frame);
 2. ``features``: centreline -> features, optionally low-pass filtered;
 3. ``score``: the errors at the instant of the frame, perceived and (with a ground truth)
@@ -41,11 +41,11 @@ from shapeservo.control.smc import IntegralSMC
 from shapeservo.errors import ConfigError
 from shapeservo.features import FeatureMap
 from shapeservo.joint_limits import PositionLimits
+from shapeservo.loop.capture import grab, next_valid
 from shapeservo.loop.config import LoopConfig
 from shapeservo.loop.exploration import Exploration, explore
 from shapeservo.loop.result import Episode, judged, summarise
 from shapeservo.loop.safety import Event, LimitBox, StepContext, apply_rules, default_rules
-from shapeservo.loop.sensing import grab, next_valid
 from shapeservo.lyapunov import LyapunovMonitor
 from shapeservo.perception.perceivers import (
     ImagePerception,

@@ -1,4 +1,4 @@
-"""Standard Jacobian estimators: Broyden, recursive least squares, a Kalman filter, fixed."""
+"""The baseline Jacobian estimators: Broyden, recursive least squares, a Kalman filter, fixed."""
 
 from __future__ import annotations
 
