@@ -7,9 +7,7 @@ from typing import Any
 
 __all__ = ["add_bench_parser", "add_world_argument", "bench_command"]
 
-_CONTROLLERS = (
-    "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = BENCH_CONTROLLERS
-)
+_CONTROLLERS = "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = BENCH_CONTROLLERS
 MAX_TARGETS = 10_000  # = bench_config.MAX_TARGETS
 MAX_SEEDS = 10_000  # = bench_config.MAX_SEEDS
 MAX_WORKERS = 1024
