@@ -4,7 +4,7 @@
 then runs one step per camera frame until the time budget ends, the error has held under
 the threshold, or the camera is lost. One step is a row of short stages, in order:
 
-1. ``perceive``: render what this period needs and perceive it (:mod:`.sensing`; the
+1. ``perceive``: render what this period needs and perceive it (:mod:`.capture`; the
    first step uses the start frame);
 2. ``features``: centreline -> features, optionally low-pass filtered;
 3. ``score``: the errors at the instant of the frame, perceived and (with a ground truth)
@@ -40,13 +40,12 @@ from shapeservo.control.base import ControlOutput, JacobianController
 from shapeservo.control.smc import IntegralSMC
 from shapeservo.errors import ConfigError
 from shapeservo.features import FeatureMap
-from shapeservo.geometry import resample, rms_distance
 from shapeservo.joint_limits import PositionLimits
+from shapeservo.loop.capture import grab, next_valid
 from shapeservo.loop.config import LoopConfig
 from shapeservo.loop.exploration import Exploration, explore
 from shapeservo.loop.result import Episode, judged, summarise
 from shapeservo.loop.safety import Event, LimitBox, StepContext, apply_rules, default_rules
-from shapeservo.loop.sensing import grab, next_valid
 from shapeservo.lyapunov import LyapunovMonitor
 from shapeservo.perception.perceivers import (
     ImagePerception,
@@ -54,6 +53,7 @@ from shapeservo.perception.perceivers import (
     Perceiver,
     PerfectPerception,
 )
+from shapeservo.polyline import resample, rms_distance
 
 __all__ = ["GroundTruth", "run_episode"]
 
@@ -528,7 +528,7 @@ def run_episode(
         Called after each step (for a progress bar).
     disturbance : MeasurementDisturbance, optional
         Corrupts the measurements (noise, drops, delay, failures): the perceiver is
-        replaced by ``disturbance.wrap(perceiver)``; see :mod:`shapeservo.disturbances`.
+        replaced by ``disturbance.wrap(perceiver)``; see :mod:`shapeservo.perception.disturbed`.
     events : sequence of ``(t, callable(world))``
         Called once when the servoing time reaches ``t`` s (e.g. move the camera). A
         callable that returns an (N, 2) array gives a new target centreline (px) for the

@@ -9,7 +9,7 @@
 
 Any callable with the :class:`Perceiver` signature can replace them in
 :func:`shapeservo.loop.run_episode`; two-view perception is in :mod:`shapeservo.stereo`,
-disturbed measurements in :mod:`shapeservo.disturbances`.
+disturbed measurements in :mod:`shapeservo.perception.disturbed`.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ from numpy.typing import NDArray
 
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
-from shapeservo.geometry import resample, world_to_camera
+from shapeservo.frames import world_to_camera
 from shapeservo.perception.config import PerceptionConfig
-from shapeservo.perception.geometry import lift_depth
+from shapeservo.perception.lift import lift_depth
+from shapeservo.polyline import resample
 
 __all__ = [
     "DepthPerception",
