@@ -18,6 +18,7 @@ from shapeservo._validate import check_limits, check_positive
 from shapeservo.errors import ConfigError
 
 CableEnd = Literal["post", "free"]
+CableModel = Literal["chain", "composite"]
 #: Largest allowed post drift speed (m/s).
 MAX_POST_DRIFT = 0.1
 
@@ -60,7 +61,7 @@ def _check_keys(cls: type, d: Mapping[str, Any], where: str) -> None:
 
 @dataclass(frozen=True)
 class CableConfig:
-    """Physical parameters of the elastic cable (MuJoCo ``elasticity.cable`` plugin).
+    """Physical parameters of the elastic cable: a chain of rigid capsules with elastic joints.
 
     Parameters
     ----------
@@ -95,6 +96,12 @@ class CableConfig:
         Reach guard (clamped end only): the arm is stopped for a physics substep rather than
         bring the gripper end farther than ``max_stretch * length`` from the post, because
         pulling an inextensible clamped rod taut makes it singular. In (0.5, 1).
+    model : {"chain", "composite"}
+        How the cable is built. ``"chain"`` (default, any MuJoCo >= 3.2): capsule bodies
+        whose joints carry the bending and twist springs of the discrete elastic rod.
+        ``"composite"``: MuJoCo 3's ``<composite type="cable">`` with the
+        ``mujoco.elasticity.cable`` plugin, which computes the same torques (MuJoCo 3 only;
+        kept for comparison, see docs/world.md).
     """
 
     length: float = 0.7
@@ -110,8 +117,11 @@ class CableConfig:
     post_offset: tuple[float, float, float] = (0.42, 0.0, 0.0)
     initial_sag: Literal["down", "up"] = "down"
     max_stretch: float = 0.92
+    model: CableModel = "chain"
 
     def __post_init__(self) -> None:
+        if self.model not in ("chain", "composite"):
+            raise ConfigError(f"cable.model must be 'chain' or 'composite', got {self.model!r}")
         for name in ("length", "radius", "mass", "young_modulus", "shear_modulus"):
             object.__setattr__(self, name, check_positive(getattr(self, name), f"cable.{name}"))
         for name in ("damping", "armature"):

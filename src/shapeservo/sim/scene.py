@@ -18,12 +18,14 @@ and contact-free physics is both faster and free of stiff contact impulses.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from shapeservo.errors import ConfigError
 from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import JOINT_NAMES, UR5E
 from shapeservo.sim.config import CameraConfig, OccluderConfig, WorldConfig
@@ -31,6 +33,8 @@ from shapeservo.sim.rotations import euler_xyz_deg_to_matrix, matrix_to_quat
 
 #: Name prefix of the cable composite (bodies are ``cable_B_first`` ... ``cable_B_last``).
 CABLE_PREFIX = "cable_"
+#: Major version of the MuJoCo in use (the cable composite exists only before 4).
+_MUJOCO_MAJOR = int(mujoco.__version__.split(".")[0])
 #: Name prefix of the occluder geoms (``occluder_0``, ``occluder_1``, ...).
 OCCLUDER_PREFIX = "occluder_"
 #: Colours (RGBA) of the scene; neutral greys/blues so a hue threshold isolates the cable.
@@ -65,6 +69,10 @@ class SceneInfo:
         Initial cable vertices (m, world frame) at the home configuration.
     tool : ndarray, shape (4, 4)
         Flange -> gripper (tool) transform.
+    spring_joints : tuple of str
+        Ball joints of the chain cable whose spring reference MJCF cannot state.
+    spring_quats : ndarray, shape (len(spring_joints), 4)
+        Their stress-free orientations (``mjModel.qpos_spring``, w x y z).
     """
 
     xml: str
@@ -74,6 +82,19 @@ class SceneInfo:
     post_body: str | None
     vertices: NDArray[np.float64]
     tool: NDArray[np.float64]
+    spring_joints: tuple[str, ...] = ()
+    spring_quats: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+
+    def compile(self) -> mujoco.MjModel:
+        """Compile :attr:`xml` and set the cable's spring references: the scene's model."""
+        try:
+            model = mujoco.MjModel.from_xml_string(self.xml)
+        except ValueError as exc:  # pragma: no cover - a bug in the generator
+            raise ConfigError(f"MuJoCo rejected the generated scene: {exc}") from exc
+        for name, quat in zip(self.spring_joints, self.spring_quats, strict=True):
+            adr = int(model.jnt_qposadr[model.joint(name).id])
+            model.qpos_spring[adr : adr + 4] = quat
+        return model
 
 
 def tool_transform(tool_length: float) -> NDArray[np.float64]:
@@ -89,8 +110,6 @@ def _fmt(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
 
 def _mat2quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation matrix -> unit quaternion (w, x, y, z)."""
-    import mujoco
-
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).ravel())
     return q
@@ -226,7 +245,18 @@ def build_scene(config: WorldConfig) -> SceneInfo:
     lines.append(f"{ind * depth}<body name='tool' pos='0 0 {tl:.9g}' gravcomp='1'>")
     depth += 1
     lines.append(f"{ind * depth}<site name='tool_site' size='0.005' group='5'/>")
-    lines.append(_cable_xml(config, verts_tool, ind * depth))
+    if cable.model == "composite":
+        if _MUJOCO_MAJOR >= 4:
+            raise ConfigError(
+                f"cable.model = 'composite' needs MuJoCo 3 (the composite and its elasticity "
+                f"plugin were removed in MuJoCo 4), found MuJoCo {mujoco.__version__}; "
+                "use cable.model = 'chain'"
+            )
+        chain = None
+        lines.append(_cable_composite_xml(config, verts_tool, ind * depth))
+    else:
+        chain = _cable_chain_xml(config, verts_tool, ind * depth)
+        lines.append(chain.xml)
     for _ in range(8):
         depth -= 1
         lines.append(f"{ind * depth}</body>")
@@ -267,12 +297,15 @@ def build_scene(config: WorldConfig) -> SceneInfo:
     offw = max(c.width for c in config.cameras)
     offh = max(c.height for c in config.cameras)
 
+    extension_xml = (
+        '  <extension>\n    <plugin plugin="mujoco.elasticity.cable"/>\n  </extension>\n'
+        if chain is None
+        else ""
+    )
     xml = f"""<mujoco model="shapeservo_cable_world">
   <compiler angle="radian" autolimits="true"/>
-  <extension>
-    <plugin plugin="mujoco.elasticity.cable"/>
-  </extension>
-  <option timestep="{config.timestep:.9g}" integrator="implicitfast" solver="CG" jacobian="dense"
+{extension_xml}  <option timestep="{config.timestep:.9g}" integrator="implicitfast" solver="CG"
+          jacobian="dense"
           gravity="0 0 {-config.gravity:.9g}">
     <flag contact="disable" energy="disable"/>
   </option>
@@ -294,6 +327,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
 {occluder_xml}
   </worldbody>
 {equality_xml}
+{"" if chain is None else chain.contact_xml}
 </mujoco>
 """
     return SceneInfo(
@@ -304,6 +338,8 @@ def build_scene(config: WorldConfig) -> SceneInfo:
         post_body=post_body,
         vertices=verts_world,
         tool=tool,
+        spring_joints=() if chain is None else chain.spring_joints,
+        spring_quats=np.zeros((0, 4)) if chain is None else chain.spring_quats,
     )
 
 
@@ -317,7 +353,195 @@ def occluder_geom_xml(index: int, occ: OccluderConfig) -> str:
     )
 
 
-def _cable_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: str) -> str:
+def _fmt17(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
+    """Round-trip precision, for the cable frames (the composite computed them in double)."""
+    return " ".join(f"{float(x):.17g}" for x in np.ravel(v))
+
+
+def _quat_mul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    res = np.zeros(4)
+    mujoco.mju_mulQuat(res, np.ascontiguousarray(a, float), np.ascontiguousarray(b, float))
+    return res
+
+
+def _quat_conj(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def cable_frames(verts: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Segment frames of a cable polyline, as MuJoCo's cable composite builds them.
+
+    The frame of segment ``k`` has ``x`` along the edge ``v[k+1] - v[k]``. The first normal
+    is ``b x t`` with the binormal ``b = t0 x t1``; each next normal is the previous one
+    parallel-transported (rotated about ``t_prev x t`` by the angle between the edges), which
+    is the discrete Bishop frame of MuJoCo 3's ``mjuu_updateFrame``.
+
+    Parameters
+    ----------
+    verts : ndarray, shape (n + 1, 3)
+        Vertices (m) in the frame of the body holding the cable.
+
+    Returns
+    -------
+    quats : ndarray, shape (n, 4)
+        Frame orientations (w, x, y, z) in the holder frame.
+    lengths : ndarray, shape (n,)
+        Edge lengths (m).
+    """
+    edges = np.diff(verts, axis=0)
+    lengths = np.linalg.norm(edges, axis=1)
+    tang = edges / lengths[:, None]
+    quats = np.zeros((len(edges), 4))
+    normal = np.zeros(3)
+    for k, t in enumerate(tang):
+        if k == 0:
+            b = np.cross(t, tang[1] if len(tang) > 1 else t)
+            if np.linalg.norm(b) < 1e-12:  # straight start: any normal orthogonal to t
+                b = np.cross(t, [0.0, 0.0, 1.0] if abs(t[2]) < 0.9 else [1.0, 0.0, 0.0])
+            b /= np.linalg.norm(b)
+            normal = np.cross(b, t)
+        else:
+            axis = np.cross(tang[k - 1], t)
+            s = float(np.linalg.norm(axis))
+            angle = math.atan2(s, float(np.dot(tang[k - 1], t)))
+            if s > 0.0:
+                axis /= s
+                # Rodrigues rotation of the normal about the vertex binormal
+                normal = (
+                    normal * math.cos(angle)
+                    + np.cross(axis, normal) * math.sin(angle)
+                    + axis * np.dot(axis, normal) * (1.0 - math.cos(angle))
+                )
+        normal /= np.linalg.norm(normal)
+        b = np.cross(t, normal)
+        b /= np.linalg.norm(b)
+        quats[k] = _mat2quat(np.column_stack([t, normal, b]))
+    return quats, lengths
+
+
+def _xyz_angles(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Angles ``(a, b, c)`` (rad) with ``R(q) = Rx(a) Ry(b) Rz(c)`` (three nested hinges)."""
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.ascontiguousarray(q, float))
+    R = R.reshape(3, 3)
+    b = math.asin(max(-1.0, min(1.0, float(R[0, 2]))))
+    a = math.atan2(-float(R[1, 2]), float(R[2, 2]))
+    c = math.atan2(-float(R[0, 1]), float(R[0, 0]))
+    return np.array([a, b, c])
+
+
+@dataclass(frozen=True)
+class _CableXml:
+    xml: str
+    contact_xml: str
+    spring_joints: tuple[str, ...]
+    spring_quats: NDArray[np.float64]
+
+
+def _cable_body_names(n: int) -> list[str]:
+    """``B_first, B_1, ..., B_{n-2}, B_last``: the names the cable composite gives."""
+    return ["B_first"] + [f"B_{k}" for k in range(1, n - 1)] + ["B_last"]
+
+
+def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: str) -> _CableXml:
+    """The cable as a chain of capsule bodies whose joints carry its elasticity.
+
+    It reproduces MuJoCo 3's ``<composite type="cable" initial="none">`` with the
+    ``mujoco.elasticity.cable`` plugin (``flat="true"``): the same bodies, frames, geoms,
+    masses, names and joint damping/armature, and the plugin's elastic torques as joint
+    springs. The plugin applies, at the joint between segments ``k-1`` and ``k``, the torque
+    ``-K omega / L`` with ``omega`` the rotation vector of the relative orientation,
+    ``K = (G J, E I, E I)`` and ``L`` the rest distance of the two segment origins; the
+    straight rod is stress-free. A ball joint with ``stiffness = E I / L`` and spring
+    reference (``qpos_spring``) equal to the straight pose gives exactly that torque when
+    ``G J = E I`` (the default cable). Otherwise each joint is three nested hinges (twist
+    about the segment axis, then the two bends) with their own stiffness, which agrees with
+    the plugin to first order in the joint angles.
+
+    MJCF cannot give a ball joint a spring reference, so it is returned apart
+    (``spring_quats``) and set on the compiled model by :meth:`SceneInfo.compile`.
+    """
+    cable = config.cable
+    n = cable.n_segments
+    r = cable.radius
+    # the vertices as the composite read them (9 significant digits in its XML)
+    verts_tool = (
+        np.array([[float(f"{x:.9g}") for x in v] for v in verts_tool])
+        .astype(np.float32)
+        .astype(float)
+    )
+    quats, lengths = cable_frames(verts_tool)
+    # one density for every segment (the composite's geom default): the mass of a nominal
+    # segment over MuJoCo's capsule volume
+    seg_volume = math.pi * r * r * cable.segment_length + 4.0 / 3.0 * math.pi * r**3
+    density = float(f"{(cable.mass / n) / seg_volume:.9g}")
+    EI, GJ = cable.bending_stiffness, cable.twist_stiffness
+    isotropic = abs(GJ - EI) <= 1e-12 * max(EI, GJ)
+    names = [CABLE_PREFIX + b for b in _cable_body_names(n)]
+    rgba = _fmt(cable.rgba)
+    lines: list[str] = []
+    contacts: list[str] = []
+    spring_joints: list[str] = []
+    spring_quats: list[NDArray[np.float64]] = []
+    depth = 0
+    for k in range(n):
+        pad = ind + "  " * depth
+        if k == 0:
+            pos, quat = verts_tool[0], quats[0]
+        else:
+            pos = np.array([lengths[k - 1], 0.0, 0.0])
+            quat = _quat_mul(_quat_conj(quats[k - 1]), quats[k])
+        lines.append(f"{pad}<body name='{names[k]}' pos='{_fmt17(pos)}' quat='{_fmt17(quat)}'>")
+        jpad = pad + "  "
+        jattr = f"damping='{cable.damping:.9g}' armature='{cable.armature:.9g}'"
+        if k > 0:
+            jname = CABLE_PREFIX + ("J_last" if k == n - 1 else f"J_{k}")
+            L = float(lengths[k - 1])
+            if isotropic:
+                lines.append(
+                    f"{jpad}<joint name='{jname}' type='ball' stiffness='{EI / L:.17g}' {jattr}/>"
+                )
+                spring_joints.append(jname)
+                # stress-free when body_quat * qpos = identity (the straight rod)
+                spring_quats.append(_quat_conj(quat))
+            else:
+                rest = _xyz_angles(_quat_conj(quat))  # Rx Ry Rz = quat^-1: straight
+                for axis, part, stiff, ref in zip(
+                    ("1 0 0", "0 1 0", "0 0 1"),
+                    ("twist", "bend_y", "bend_z"),
+                    (GJ / L, EI / L, EI / L),
+                    rest,
+                    strict=True,
+                ):
+                    lines.append(
+                        f"{jpad}<joint name='{jname}_{part}' type='hinge' axis='{axis}' "
+                        f"stiffness='{stiff:.17g}' springref='{ref:.17g}' {jattr}/>"
+                    )
+        lines.append(
+            f"{jpad}<geom name='{CABLE_PREFIX}G{k}' type='capsule' "
+            f"fromto='0 0 0 {lengths[k]:.17g} 0 0' size='{r:.9g}' rgba='{rgba}' "
+            f"density='{density:.17g}'/>"
+        )
+        if k == 0:
+            lines.append(f"{jpad}<site name='{CABLE_PREFIX}S_first' pos='0 0 0'/>")
+        if k == n - 1:
+            lines.append(f"{jpad}<site name='{CABLE_PREFIX}S_last' pos='{lengths[k]:.17g} 0 0'/>")
+        if k < n - 1:
+            contacts.append(f"    <exclude body1='{names[k]}' body2='{names[k + 1]}'/>")
+        depth += 1
+    for _ in range(n):
+        depth -= 1
+        lines.append(f"{ind + '  ' * depth}</body>")
+    return _CableXml(
+        xml="\n".join(lines),
+        contact_xml="  <contact>\n" + "\n".join(contacts) + "\n  </contact>",
+        spring_joints=tuple(spring_joints),
+        spring_quats=np.array(spring_quats).reshape(-1, 4),
+    )
+
+
+def _cable_composite_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: str) -> str:
+    """MuJoCo 3's ``<composite type="cable">`` with the ``mujoco.elasticity.cable`` plugin."""
     cable = config.cable
     seg = cable.segment_length
     r = cable.radius

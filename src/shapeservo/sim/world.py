@@ -118,10 +118,7 @@ class CableWorld:
             raise ConfigError(f"config must be a WorldConfig, got {type(config).__name__}")
         self.config = config
         self.scene: SceneInfo = build_scene(config)
-        try:
-            self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
-        except ValueError as exc:  # pragma: no cover - a bug in the generator
-            raise ConfigError(f"MuJoCo rejected the generated scene: {exc}") from exc
+        self.model = self.scene.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in self.scene.joint_names])
