@@ -419,17 +419,6 @@ def cable_frames(verts: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArr
     return quats, lengths
 
 
-def _xyz_angles(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Angles ``(a, b, c)`` (rad) with ``R(q) = Rx(a) Ry(b) Rz(c)`` (three nested hinges)."""
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, np.ascontiguousarray(q, float))
-    R = R.reshape(3, 3)
-    b = math.asin(max(-1.0, min(1.0, float(R[0, 2]))))
-    a = math.atan2(-float(R[1, 2]), float(R[2, 2]))
-    c = math.atan2(-float(R[0, 1]), float(R[0, 0]))
-    return np.array([a, b, c])
-
-
 @dataclass(frozen=True)
 class _CableXml:
     xml: str
@@ -454,9 +443,9 @@ def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: 
     ``K = (G J, E I, E I)`` and ``L`` the rest distance of the two segment origins; the
     straight rod is stress-free. A ball joint with ``stiffness = E I / L`` and spring
     reference (``qpos_spring``) equal to the straight pose gives exactly that torque when
-    ``G J = E I`` (the default cable). Otherwise each joint is three nested hinges (twist
-    about the segment axis, then the two bends) with their own stiffness, which agrees with
-    the plugin to first order in the joint angles.
+    ``G J = E I`` (a round section with ``G = E / 2``, the default); a ball joint's spring
+    is isotropic, so :class:`~shapeservo.sim.config.CableConfig` accepts the chain only
+    for ``G J`` within :data:`~shapeservo.sim.config.CHAIN_TWIST_TOL` of ``E I``.
 
     MJCF cannot give a ball joint a spring reference, so it is returned apart
     (``spring_quats``) and set on the compiled model by :meth:`SceneInfo.compile`.
@@ -464,7 +453,8 @@ def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: 
     cable = config.cable
     n = cable.n_segments
     r = cable.radius
-    # the vertices as the composite read them (9 significant digits in its XML)
+    # the vertices as the composite reads them: 9 significant digits in its XML, parsed as
+    # float32 (this brings the frames from 5e-7 to 1e-8 rad of the composite's)
     verts_tool = (
         np.array([[float(f"{x:.9g}") for x in v] for v in verts_tool])
         .astype(np.float32)
@@ -475,8 +465,7 @@ def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: 
     # segment over MuJoCo's capsule volume
     seg_volume = math.pi * r * r * cable.segment_length + 4.0 / 3.0 * math.pi * r**3
     density = float(f"{(cable.mass / n) / seg_volume:.9g}")
-    EI, GJ = cable.bending_stiffness, cable.twist_stiffness
-    isotropic = abs(GJ - EI) <= 1e-12 * max(EI, GJ)
+    EI = cable.bending_stiffness
     names = [CABLE_PREFIX + b for b in _cable_body_names(n)]
     rgba = _fmt(cable.rgba)
     lines: list[str] = []
@@ -497,26 +486,12 @@ def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: 
         if k > 0:
             jname = CABLE_PREFIX + ("J_last" if k == n - 1 else f"J_{k}")
             L = float(lengths[k - 1])
-            if isotropic:
-                lines.append(
-                    f"{jpad}<joint name='{jname}' type='ball' stiffness='{EI / L:.17g}' {jattr}/>"
-                )
-                spring_joints.append(jname)
-                # stress-free when body_quat * qpos = identity (the straight rod)
-                spring_quats.append(_quat_conj(quat))
-            else:
-                rest = _xyz_angles(_quat_conj(quat))  # Rx Ry Rz = quat^-1: straight
-                for axis, part, stiff, ref in zip(
-                    ("1 0 0", "0 1 0", "0 0 1"),
-                    ("twist", "bend_y", "bend_z"),
-                    (GJ / L, EI / L, EI / L),
-                    rest,
-                    strict=True,
-                ):
-                    lines.append(
-                        f"{jpad}<joint name='{jname}_{part}' type='hinge' axis='{axis}' "
-                        f"stiffness='{stiff:.17g}' springref='{ref:.17g}' {jattr}/>"
-                    )
+            lines.append(
+                f"{jpad}<joint name='{jname}' type='ball' stiffness='{EI / L:.17g}' {jattr}/>"
+            )
+            spring_joints.append(jname)
+            # stress-free when body_quat * qpos is the identity: the straight rod
+            spring_quats.append(_quat_conj(quat))
         lines.append(
             f"{jpad}<geom name='{CABLE_PREFIX}G{k}' type='capsule' "
             f"fromto='0 0 0 {lengths[k]:.17g} 0 0' size='{r:.9g}' rgba='{rgba}' "
