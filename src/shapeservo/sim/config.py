@@ -19,9 +19,6 @@ from shapeservo.errors import ConfigError
 
 CableEnd = Literal["post", "free"]
 CableModel = Literal["chain", "composite"]
-#: Largest relative difference of twist and bending stiffness (``|GJ / EI - 1|``) that the
-#: chain cable accepts: its ball-joint springs are isotropic (see ``sim/scene.py``).
-CHAIN_TWIST_TOL = 1e-3
 #: Largest allowed post drift speed (m/s).
 MAX_POST_DRIFT = 0.1
 
@@ -155,15 +152,6 @@ class CableConfig:
                 f"cable.length ({self.length} m) so the clamped cable is neither folded nor taut"
             )
         object.__setattr__(self, "post_offset", off)
-        ratio = self.twist_stiffness / self.bending_stiffness
-        if self.model == "chain" and abs(ratio - 1.0) > CHAIN_TWIST_TOL:
-            raise ConfigError(
-                f"cable.model = 'chain' needs equal twist and bending stiffness (its joint "
-                f"springs are isotropic): G J / E I = {ratio:.4g} with cable.shear_modulus = "
-                f"{self.shear_modulus:.4g} Pa and cable.young_modulus = {self.young_modulus:.4g}"
-                f" Pa; expected shear_modulus = young_modulus / 2 (within "
-                f"{CHAIN_TWIST_TOL:.1%}), or cable.model = 'composite' (MuJoCo 3 only)"
-            )
         if 2 * self.radius >= self.length / self.n_segments * 2.0:
             raise ConfigError(
                 f"cable.radius = {self.radius} m is too large for segments of "

@@ -35,6 +35,8 @@ from shapeservo.sim.rotations import euler_xyz_deg_to_matrix, matrix_to_quat
 CABLE_PREFIX = "cable_"
 #: Major version of the MuJoCo in use (the cable composite exists only before 4).
 _MUJOCO_MAJOR = int(mujoco.__version__.split(".")[0])
+#: Name of the weld equality clamping the far end to the post.
+POST_WELD = "post_clamp"
 #: Name prefix of the occluder geoms (``occluder_0``, ``occluder_1``, ...).
 OCCLUDER_PREFIX = "occluder_"
 #: Colours (RGBA) of the scene; neutral greys/blues so a hue threshold isolates the cable.
@@ -69,10 +71,11 @@ class SceneInfo:
         Initial cable vertices (m, world frame) at the home configuration.
     tool : ndarray, shape (4, 4)
         Flange -> gripper (tool) transform.
-    spring_joints : tuple of str
-        Ball joints of the chain cable whose spring reference MJCF cannot state.
-    spring_quats : ndarray, shape (len(spring_joints), 4)
-        Their stress-free orientations (``mjModel.qpos_spring``, w x y z).
+    cable_joints : tuple of str
+        Ball joints of the chain cable (empty for the composite).
+    cable_qpos0 : ndarray, shape (len(cable_joints), 4)
+        Their initial orientations (w x y z): the bow, relative to the straight rest pose.
+        MJCF cannot state a ball joint's ``qpos0``; :meth:`compile` sets it.
     """
 
     xml: str
@@ -82,18 +85,38 @@ class SceneInfo:
     post_body: str | None
     vertices: NDArray[np.float64]
     tool: NDArray[np.float64]
-    spring_joints: tuple[str, ...] = ()
-    spring_quats: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+    cable_joints: tuple[str, ...] = ()
+    cable_qpos0: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
 
     def compile(self) -> mujoco.MjModel:
-        """Compile :attr:`xml` and set the cable's spring references: the scene's model."""
+        """The scene's model: :attr:`xml` compiled, with the chain cable's initial bow.
+
+        The chain's bodies are defined straight (its stress-free pose, the ball joints'
+        spring reference). This sets ``qpos0`` of the cable joints to the initial bow, then
+        recomputes what MuJoCo derives from ``qpos0`` as its compiler would have done for a
+        model defined in that pose: the constants of ``mj_setConst`` and the relative pose
+        of the weld to the post (the composite's model defines both at the bow).
+        """
         try:
             model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as exc:  # pragma: no cover - a bug in the generator
             raise ConfigError(f"MuJoCo rejected the generated scene: {exc}") from exc
-        for name, quat in zip(self.spring_joints, self.spring_quats, strict=True):
+        if not self.cable_joints:
+            return model
+        for name, quat in zip(self.cable_joints, self.cable_qpos0, strict=True):
             adr = int(model.jnt_qposadr[model.joint(name).id])
-            model.qpos_spring[adr : adr + 4] = quat
+            model.qpos0[adr : adr + 4] = quat
+        data = mujoco.MjData(model)
+        mujoco.mj_setConst(model, data)
+        if self.post_body is not None:
+            # (mj_setConst of MuJoCo 3.17 and 4.1 also does this; older ones may not)
+            data.qpos[:] = model.qpos0
+            mujoco.mj_kinematics(model, data)
+            eq = model.equality(POST_WELD).id
+            b1, b2 = int(model.eq_obj1id[eq]), int(model.eq_obj2id[eq])
+            R1 = data.xmat[b1].reshape(3, 3)
+            model.eq_data[eq, 3:6] = R1.T @ (data.xpos[b2] - data.xpos[b1])
+            model.eq_data[eq, 6:10] = _quat_mul(_quat_conj(data.xquat[b1]), data.xquat[b2])
         return model
 
 
@@ -281,7 +304,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
         )
         equality_xml = (
             "  <equality>\n"
-            f"    <weld name='post_clamp' body1='{CABLE_PREFIX}B_last' body2='post' "
+            f"    <weld name='{POST_WELD}' body1='{CABLE_PREFIX}B_last' body2='post' "
             "solref='0.01 1'/>\n"
             "  </equality>"
         )
@@ -327,7 +350,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
 {occluder_xml}
   </worldbody>
 {equality_xml}
-{"" if chain is None else chain.contact_xml}
+{"" if chain is None else chain.extra_xml}
 </mujoco>
 """
     return SceneInfo(
@@ -338,8 +361,8 @@ def build_scene(config: WorldConfig) -> SceneInfo:
         post_body=post_body,
         vertices=verts_world,
         tool=tool,
-        spring_joints=() if chain is None else chain.spring_joints,
-        spring_quats=np.zeros((0, 4)) if chain is None else chain.spring_quats,
+        cable_joints=() if chain is None else chain.joints,
+        cable_qpos0=np.zeros((0, 4)) if chain is None else chain.qpos0,
     )
 
 
@@ -422,9 +445,9 @@ def cable_frames(verts: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArr
 @dataclass(frozen=True)
 class _CableXml:
     xml: str
-    contact_xml: str
-    spring_joints: tuple[str, ...]
-    spring_quats: NDArray[np.float64]
+    extra_xml: str
+    joints: tuple[str, ...]
+    qpos0: NDArray[np.float64]
 
 
 def _cable_body_names(n: int) -> list[str]:
@@ -436,19 +459,23 @@ def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: 
     """The cable as a chain of capsule bodies whose joints carry its elasticity.
 
     It reproduces MuJoCo 3's ``<composite type="cable" initial="none">`` with the
-    ``mujoco.elasticity.cable`` plugin (``flat="true"``): the same bodies, frames, geoms,
-    masses, names and joint damping/armature, and the plugin's elastic torques as joint
-    springs. The plugin applies, at the joint between segments ``k-1`` and ``k``, the torque
-    ``-K omega / L`` with ``omega`` the rotation vector of the relative orientation,
-    ``K = (G J, E I, E I)`` and ``L`` the rest distance of the two segment origins; the
-    straight rod is stress-free. A ball joint with ``stiffness = E I / L`` and spring
-    reference (``qpos_spring``) equal to the straight pose gives exactly that torque when
-    ``G J = E I`` (a round section with ``G = E / 2``, the default); a ball joint's spring
-    is isotropic, so :class:`~shapeservo.sim.config.CableConfig` accepts the chain only
-    for ``G J`` within :data:`~shapeservo.sim.config.CHAIN_TWIST_TOL` of ``E I``.
+    ``mujoco.elasticity.cable`` plugin (``flat="true"``): the same bodies, geoms, masses,
+    names, initial frames and joint damping/armature, and the plugin's elastic torques. At
+    the joint between segments ``k-1`` and ``k`` the plugin applies the torque pair
+    ``-/+ R_{k-1} K omega / L`` with ``omega`` the rotation vector of the orientation of
+    segment ``k`` relative to ``k-1`` (components in frame ``k-1``), ``K = diag(G J, E I,
+    E I)`` and ``L`` the rest distance of the two segment origins; the straight rod is
+    stress-free. Here the bodies are defined straight, so a joint's ``qpos`` is that
+    relative orientation, and
 
-    MJCF cannot give a ball joint a spring reference, so it is returned apart
-    (``spring_quats``) and set on the compiled model by :meth:`SceneInfo.compile`.
+    * a ball joint spring of ``stiffness = E I / L`` gives the isotropic part,
+      ``-E I omega / L``, exactly;
+    * when ``G J != E I``, an affine actuator on the joint, with its axis the parent's ``x``
+      (``jointinparent``, gear ``(1, 0, 0)``) and bias ``-(G J - E I) / L`` times its length
+      ``omega_x``, adds the rest, ``-(G J - E I) omega_x e_x / L``, exactly.
+
+    The initial bow is returned apart (``qpos0``, one quaternion per joint) because MJCF
+    cannot state it; :meth:`SceneInfo.compile` sets it.
     """
     cable = config.cable
     n = cable.n_segments
@@ -465,21 +492,21 @@ def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: 
     # segment over MuJoCo's capsule volume
     seg_volume = math.pi * r * r * cable.segment_length + 4.0 / 3.0 * math.pi * r**3
     density = float(f"{(cable.mass / n) / seg_volume:.9g}")
-    EI = cable.bending_stiffness
+    EI, GJ = cable.bending_stiffness, cable.twist_stiffness
     names = [CABLE_PREFIX + b for b in _cable_body_names(n)]
     rgba = _fmt(cable.rgba)
     lines: list[str] = []
     contacts: list[str] = []
-    spring_joints: list[str] = []
-    spring_quats: list[NDArray[np.float64]] = []
+    twist: list[str] = []
+    joints: list[str] = []
+    qpos0: list[NDArray[np.float64]] = []
     depth = 0
     for k in range(n):
         pad = ind + "  " * depth
         if k == 0:
             pos, quat = verts_tool[0], quats[0]
         else:
-            pos = np.array([lengths[k - 1], 0.0, 0.0])
-            quat = _quat_mul(_quat_conj(quats[k - 1]), quats[k])
+            pos, quat = np.array([lengths[k - 1], 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])
         lines.append(f"{pad}<body name='{names[k]}' pos='{_fmt17(pos)}' quat='{_fmt17(quat)}'>")
         jpad = pad + "  "
         jattr = f"damping='{cable.damping:.9g}' armature='{cable.armature:.9g}'"
@@ -489,9 +516,14 @@ def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: 
             lines.append(
                 f"{jpad}<joint name='{jname}' type='ball' stiffness='{EI / L:.17g}' {jattr}/>"
             )
-            spring_joints.append(jname)
-            # stress-free when body_quat * qpos is the identity: the straight rod
-            spring_quats.append(_quat_conj(quat))
+            joints.append(jname)
+            qpos0.append(_quat_mul(_quat_conj(quats[k - 1]), quats[k]))
+            if GJ != EI:
+                twist.append(
+                    f"    <general name='{CABLE_PREFIX}twist_{k}' jointinparent='{jname}' "
+                    f"gear='1 0 0 0 0 0' gaintype='fixed' gainprm='0' biastype='affine' "
+                    f"biasprm='0 {-(GJ - EI) / L:.17g} 0'/>"
+                )
         lines.append(
             f"{jpad}<geom name='{CABLE_PREFIX}G{k}' type='capsule' "
             f"fromto='0 0 0 {lengths[k]:.17g} 0 0' size='{r:.9g}' rgba='{rgba}' "
@@ -507,11 +539,14 @@ def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: 
     for _ in range(n):
         depth -= 1
         lines.append(f"{ind + '  ' * depth}</body>")
+    extra = "  <contact>\n" + "\n".join(contacts) + "\n  </contact>"
+    if twist:
+        extra += "\n  <actuator>\n" + "\n".join(twist) + "\n  </actuator>"
     return _CableXml(
         xml="\n".join(lines),
-        contact_xml="  <contact>\n" + "\n".join(contacts) + "\n  </contact>",
-        spring_joints=tuple(spring_joints),
-        spring_quats=np.array(spring_quats).reshape(-1, 4),
+        extra_xml=extra,
+        joints=tuple(joints),
+        qpos0=np.array(qpos0).reshape(-1, 4),
     )
 
 
