@@ -38,8 +38,16 @@ from shapeservo.sim.targets import make_targets
 MAJOR = int(mujoco.__version__.split(".")[0])
 
 
-def world_config(model: str) -> WorldConfig:
-    return WorldConfig(cable=CableConfig(model=model))
+#: Cables compared: the default (G J = E I, the chain's ball-joint springs alone) and one
+#: with half the twist stiffness (the chain's twist actuators at work).
+CASES: dict[str, dict[str, float]] = {
+    "default cable (GJ = EI)": {},
+    "GJ = EI / 2 (G = E / 4)": {"shear_modulus": 2.5e6},
+}
+
+
+def world_config(model: str, **cable: float) -> WorldConfig:
+    return WorldConfig(cable=CableConfig(model=model, **cable))
 
 
 def commands(seed: int, n_steps: int, config: WorldConfig) -> np.ndarray:
@@ -53,10 +61,12 @@ def commands(seed: int, n_steps: int, config: WorldConfig) -> np.ndarray:
     return np.where(s >= 0, s * hi, -s * lo) * 0.5
 
 
-def run_model(model: str, qs: np.ndarray, cmds: np.ndarray, speed_steps: int) -> dict[str, Any]:
+def run_model(
+    config: WorldConfig, qs: np.ndarray, cmds: np.ndarray, speed_steps: int
+) -> dict[str, Any]:
     """Settled shapes at ``qs``, the trajectory under ``cmds`` and the physics speed."""
     px, p3 = [], []
-    with CableWorld(world_config(model)) as w:
+    with CableWorld(config) as w:
         for q in qs:
             w.reset()
             w.set_joint_positions(q)
@@ -94,13 +104,13 @@ def run_model(model: str, qs: np.ndarray, cmds: np.ndarray, speed_steps: int) ->
     }
 
 
-def compare(ref: dict[str, Any], new: dict[str, Any], label: str) -> dict[str, Any]:
+def compare(ref: dict[str, Any], new: dict[str, Any], **label: str) -> dict[str, Any]:
     dpx = np.linalg.norm(ref["px"] - new["px"], axis=2)  # (targets, points)
     d3 = np.linalg.norm(ref["p3"] - new["p3"], axis=2) * 1e3
     dtr = np.linalg.norm(ref["traj_px"] - new["traj_px"], axis=2)
     dtr3 = np.linalg.norm(ref["traj_3d"] - new["traj_3d"], axis=2) * 1e3
     return {
-        "comparison": label,
+        **label,
         "targets": int(dpx.shape[0]),
         "settled max px": float(dpx.max()),
         "settled rms px": float(np.sqrt(np.mean(dpx**2))),
@@ -143,26 +153,42 @@ def main() -> None:
         targets = make_targets(world_config("composite"), args.n, args.seed)
         qs = np.array([t.q for t in targets])
         cmds = commands(args.seed, round(args.dynamic_s / WorldConfig().dt), WorldConfig())
-        ref = run_model("composite", qs, cmds, args.speed_steps)
-        save_npz(out / "composite.npz", {**ref, "qs": qs, "cmds": cmds, "mujoco": version})
+        refs = {
+            case: run_model(world_config("composite", **kw), qs, cmds, args.speed_steps)
+            for case, kw in CASES.items()
+        }
+        saved = {f"{i}/{k}": v for i, r in enumerate(refs.values()) for k, v in r.items()}
+        save_npz(out / "composite.npz", {**saved, "qs": qs, "cmds": cmds, "mujoco": version})
         ref_version = version
     else:
         with np.load(args.reference) as f:
-            ref = {k: f[k] for k in f.files}
-        qs, cmds = ref["qs"], ref["cmds"]
-        ref_version = str(ref["mujoco"])
-        ref["ms_per_step"] = float(ref["ms_per_step"])
-    new = run_model("chain", qs, cmds, args.speed_steps)
-    rows.append(compare(ref, new, f"chain {version} vs composite {ref_version}"))
+            saved = {k: f[k] for k in f.files}
+        qs, cmds = saved["qs"], saved["cmds"]
+        ref_version = str(saved["mujoco"])
+        refs = {
+            case: {k.split("/", 1)[1]: v for k, v in saved.items() if k.startswith(f"{i}/")}
+            for i, case in enumerate(CASES)
+        }
+    nv = {}
+    for case, kw in CASES.items():
+        new = run_model(world_config("chain", **kw), qs, cmds, args.speed_steps)
+        nv[case] = new["nv"]
+        rows.append(
+            compare(refs[case], new, cable=case, chain=f"MuJoCo {version}", composite=ref_version)
+        )
     table = format_table(rows)
     header = (
         f"Cable models: {len(qs)} targets (make_targets seed {args.seed}), "
-        f"{len(cmds)} control steps of commands; chain nv = {new['nv']}\n\n"
+        f"{len(cmds)} control steps of commands; ms/step: composite (ref) and chain (new) "
+        "physics substep on one core\n\n"
     )
     print(header + table)
     stem = f"cable_models-mujoco{version}"
     atomic_write_text(out / f"{stem}.md", header + table + "\n")
-    write_json(out / f"{stem}.json", {"rows": rows, "mujoco": version, "reference": ref_version})
+    write_json(
+        out / f"{stem}.json",
+        {"rows": rows, "mujoco": version, "reference": ref_version, "nv": nv, "n": len(qs)},
+    )
 
 
 if __name__ == "__main__":
