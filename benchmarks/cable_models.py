@@ -5,8 +5,8 @@ default scene's ``make_targets``, drawn on the composite) and the same velocity 
 sequence: for every configuration the world is reset, moved there and settled (``settle_time``,
 then still to 0.1 mm), and the projected centrelines (main camera, px) and the 3-D
 centrelines (mm) of the two models are compared; the command sequence compares the
-centrelines at every control step. Physics speed is the wall time of ``mj_step`` substeps
-(one pinned core).
+centrelines at every control step. Physics speed is the wall time of one ``mj_step``
+substep (one pinned core, the best of 5 repeats).
 
 MuJoCo 3 and 4 cannot share a process, and MuJoCo 4 has no composite. So under MuJoCo 3 the
 script runs both models and saves the composite's results (``composite.npz`` in ``--out``);
@@ -86,10 +86,13 @@ def run_model(
             m, d = w.model, w.data
             m.opt.timestep = w.config.timestep
             mujoco.mj_step(m, d)  # warm
-            t0 = time.perf_counter()
-            for _ in range(speed_steps):
-                mujoco.mj_step(m, d)
-            ms = (time.perf_counter() - t0) / speed_steps * 1e3
+            per_step = []
+            for _ in range(5):  # the best of 5 repeats: the least disturbed by other load
+                t0 = time.perf_counter()
+                for _ in range(speed_steps):
+                    mujoco.mj_step(m, d)
+                per_step.append((time.perf_counter() - t0) / speed_steps)
+            ms = min(per_step) * 1e3
         finally:
             restore()
         nv = int(w.model.nv)
@@ -134,7 +137,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=20, help="number of target configurations")
     ap.add_argument("--seed", type=int, default=0, help="seed of the targets and commands")
     ap.add_argument("--dynamic-s", type=float, default=6.0, help="command sequence length (s)")
-    ap.add_argument("--speed-steps", type=int, default=3000, help="mj_step calls timed")
+    ap.add_argument(
+        "--speed-steps", type=int, default=2000, help="mj_step calls per timing repeat (5)"
+    )
     ap.add_argument("--out", default="results/cable_models")
     ap.add_argument(
         "--reference", default=None, help="composite.npz saved by a MuJoCo 3 run of this script"
