@@ -2,10 +2,13 @@
 
 The arm bodies are built from the UR5e standard DH parameters at the home configuration
 ``q0`` (every joint has ``ref = q0[i]``, so MuJoCo's reference pose ``qpos0`` is home). The
-cable is a MuJoCo ``<composite type="cable">`` with the ``mujoco.elasticity.cable`` plugin,
-created inside the gripper body (its first segment is rigid in the gripper). Its initial
-vertices trace a smooth bow from the gripper to the post; with ``flat="true"`` the stress-free
-shape is straight, so the settled shape is the elastic equilibrium under gravity. The far end
+cable is a chain of capsule bodies on spring ball joints (``CableConfig.model = "chain"``,
+MuJoCo 3 and 4; see :func:`_cable_chain_xml`), created inside the gripper body (its first
+segment is rigid in the gripper); under MuJoCo 3 it can instead be the
+``<composite type="cable">`` with the ``mujoco.elasticity.cable`` plugin that it reproduces.
+Its initial vertices trace a smooth bow from the gripper to the post; the stress-free shape is
+straight, so the settled shape is the elastic equilibrium under gravity. Compile a scene with
+:meth:`SceneInfo.compile` (the chain's initial bow is set there). The far end
 is welded to the post (``cable.end == "post"``) or left free. The post is a *mocap* body, so
 the world can move it at runtime (``WorldConfig.post_drift``); while it stays put it behaves
 exactly like a static body (bit-identical trajectories). Occluders
