@@ -139,8 +139,8 @@ def home_shapes() -> list[dict[str, Any]]:
 
 def perception_check(engines: list[str]) -> list[dict[str, Any]]:
     """Image perception on each engine's home frame against its projected ground truth."""
-    from shapeservo.geometry import resample
     from shapeservo.loop import ImagePerception
+    from shapeservo.polyline import resample
 
     rows = []
     for engine in engines:

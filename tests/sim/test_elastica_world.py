@@ -15,14 +15,16 @@ from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.features import make_features
-from shapeservo.geometry import resample, world_to_camera
+from shapeservo.frames import world_to_camera
 from shapeservo.loop import DepthPerception, ImagePerception, run_episode
+from shapeservo.polyline import resample
 from shapeservo.robot.interface import GroundTruthWorld, World
 from shapeservo.sim import CableConfig, CableWorld, CameraConfig, OccluderConfig, WorldConfig
 from shapeservo.sim.camera import project
 from shapeservo.sim.elastica_world import ElasticaWorld, RodConfig, make_world
 from shapeservo.sim.motion import RandomMotion
 from shapeservo.sim.targets import make_targets
+from shapeservo.worlds import ground_truth_of
 
 U = np.array([0.1, -0.2, 0.15, -0.3, 0.25, -0.4])
 
@@ -45,6 +47,7 @@ def test_implements_the_interface(fresh: ElasticaWorld) -> None:
     assert fresh.camera_names == ("main",) and fresh.image_size() == (640, 480)
     assert "ElasticaWorld(" in repr(fresh) and fresh.time == 0.0
     assert fresh.n_elements == fresh.config.cable.n_segments  # the default: MuJoCo's segments
+    assert ground_truth_of(fresh) is fresh and fresh.cable_radius == fresh.config.cable.radius
 
 
 def test_config_errors() -> None:

@@ -36,8 +36,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
-from shapeservo.geometry import ROI, black_outside
 from shapeservo.robot.ur5e import UR5E
+from shapeservo.roi import ROI, black_outside
 from shapeservo.sim import camera as cam
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.rotations import rotvec_deg_to_matrix
@@ -362,6 +362,15 @@ class ElasticaWorld:
     def dt(self) -> float:
         """Control period (s): the default duration of :meth:`step`."""
         return self.config.dt
+
+    @property
+    def cable_radius(self) -> float:
+        """The rod's radius (m)."""
+        return self.config.cable.radius
+
+    def ground_truth(self) -> ElasticaWorld:
+        """The ground truth of this world: itself (the simulator knows the rod)."""
+        return self
 
     def velocity_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Per-joint ``(u_min, u_max)`` (rad/s); copies."""

@@ -2,10 +2,13 @@
 
 The arm bodies are built from the UR5e standard DH parameters at the home configuration
 ``q0`` (every joint has ``ref = q0[i]``, so MuJoCo's reference pose ``qpos0`` is home). The
-cable is a MuJoCo ``<composite type="cable">`` with the ``mujoco.elasticity.cable`` plugin,
-created inside the gripper body (its first segment is rigid in the gripper). Its initial
-vertices trace a smooth bow from the gripper to the post; with ``flat="true"`` the stress-free
-shape is straight, so the settled shape is the elastic equilibrium under gravity. The far end
+cable is a chain of capsule bodies on spring ball joints (``CableConfig.model = "chain"``,
+MuJoCo 3 and 4; see :func:`_cable_chain_xml`), created inside the gripper body (its first
+segment is rigid in the gripper); under MuJoCo 3 it can instead be the
+``<composite type="cable">`` with the ``mujoco.elasticity.cable`` plugin that it reproduces.
+Its initial vertices trace a smooth bow from the gripper to the post; the stress-free shape is
+straight, so the settled shape is the elastic equilibrium under gravity. Compile a scene with
+:meth:`SceneInfo.compile` (the chain's initial bow is set there). The far end
 is welded to the post (``cable.end == "post"``) or left free. The post is a *mocap* body, so
 the world can move it at runtime (``WorldConfig.post_drift``); while it stays put it behaves
 exactly like a static body (bit-identical trajectories). Occluders
@@ -18,12 +21,14 @@ and contact-free physics is both faster and free of stiff contact impulses.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from shapeservo.errors import ConfigError
 from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import JOINT_NAMES, UR5E
 from shapeservo.sim.config import CameraConfig, OccluderConfig, WorldConfig
@@ -31,6 +36,10 @@ from shapeservo.sim.rotations import euler_xyz_deg_to_matrix, matrix_to_quat
 
 #: Name prefix of the cable composite (bodies are ``cable_B_first`` ... ``cable_B_last``).
 CABLE_PREFIX = "cable_"
+#: Major version of the MuJoCo in use (the cable composite exists only before 4).
+_MUJOCO_MAJOR = int(mujoco.__version__.split(".")[0])
+#: Name of the weld equality clamping the far end to the post.
+POST_WELD = "post_clamp"
 #: Name prefix of the occluder geoms (``occluder_0``, ``occluder_1``, ...).
 OCCLUDER_PREFIX = "occluder_"
 #: Colours (RGBA) of the scene; neutral greys/blues so a hue threshold isolates the cable.
@@ -65,6 +74,11 @@ class SceneInfo:
         Initial cable vertices (m, world frame) at the home configuration.
     tool : ndarray, shape (4, 4)
         Flange -> gripper (tool) transform.
+    cable_joints : tuple of str
+        Ball joints of the chain cable (empty for the composite).
+    cable_qpos0 : ndarray, shape (len(cable_joints), 4)
+        Their initial orientations (w x y z): the bow, relative to the straight rest pose.
+        MJCF cannot state a ball joint's ``qpos0``; :meth:`compile` sets it.
     """
 
     xml: str
@@ -74,6 +88,39 @@ class SceneInfo:
     post_body: str | None
     vertices: NDArray[np.float64]
     tool: NDArray[np.float64]
+    cable_joints: tuple[str, ...] = ()
+    cable_qpos0: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+
+    def compile(self) -> mujoco.MjModel:
+        """The scene's model: :attr:`xml` compiled, with the chain cable's initial bow.
+
+        The chain's bodies are defined straight (its stress-free pose, the ball joints'
+        spring reference). This sets ``qpos0`` of the cable joints to the initial bow, then
+        recomputes what MuJoCo derives from ``qpos0`` as its compiler would have done for a
+        model defined in that pose: the constants of ``mj_setConst`` and the relative pose
+        of the weld to the post (the composite's model defines both at the bow).
+        """
+        try:
+            model = mujoco.MjModel.from_xml_string(self.xml)
+        except ValueError as exc:  # pragma: no cover - a bug in the generator
+            raise ConfigError(f"MuJoCo rejected the generated scene: {exc}") from exc
+        if not self.cable_joints:
+            return model
+        for name, quat in zip(self.cable_joints, self.cable_qpos0, strict=True):
+            adr = int(model.jnt_qposadr[model.joint(name).id])
+            model.qpos0[adr : adr + 4] = quat
+        data = mujoco.MjData(model)
+        mujoco.mj_setConst(model, data)
+        if self.post_body is not None:
+            # (mj_setConst of MuJoCo 3.17 and 4.1 also does this; older ones may not)
+            data.qpos[:] = model.qpos0
+            mujoco.mj_kinematics(model, data)
+            eq = model.equality(POST_WELD).id
+            b1, b2 = int(model.eq_obj1id[eq]), int(model.eq_obj2id[eq])
+            R1 = data.xmat[b1].reshape(3, 3)
+            model.eq_data[eq, 3:6] = R1.T @ (data.xpos[b2] - data.xpos[b1])
+            model.eq_data[eq, 6:10] = _quat_mul(_quat_conj(data.xquat[b1]), data.xquat[b2])
+        return model
 
 
 def tool_transform(tool_length: float) -> NDArray[np.float64]:
@@ -89,8 +136,6 @@ def _fmt(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
 
 def _mat2quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation matrix -> unit quaternion (w, x, y, z)."""
-    import mujoco
-
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).ravel())
     return q
@@ -226,7 +271,18 @@ def build_scene(config: WorldConfig) -> SceneInfo:
     lines.append(f"{ind * depth}<body name='tool' pos='0 0 {tl:.9g}' gravcomp='1'>")
     depth += 1
     lines.append(f"{ind * depth}<site name='tool_site' size='0.005' group='5'/>")
-    lines.append(_cable_xml(config, verts_tool, ind * depth))
+    if cable.model == "composite":
+        if _MUJOCO_MAJOR >= 4:
+            raise ConfigError(
+                f"cable.model = 'composite' needs MuJoCo 3 (the composite and its elasticity "
+                f"plugin were removed in MuJoCo 4), found MuJoCo {mujoco.__version__}; "
+                "use cable.model = 'chain'"
+            )
+        chain = None
+        lines.append(_cable_composite_xml(config, verts_tool, ind * depth))
+    else:
+        chain = _cable_chain_xml(config, verts_tool, ind * depth)
+        lines.append(chain.xml)
     for _ in range(8):
         depth -= 1
         lines.append(f"{ind * depth}</body>")
@@ -251,7 +307,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
         )
         equality_xml = (
             "  <equality>\n"
-            f"    <weld name='post_clamp' body1='{CABLE_PREFIX}B_last' body2='post' "
+            f"    <weld name='{POST_WELD}' body1='{CABLE_PREFIX}B_last' body2='post' "
             "solref='0.01 1'/>\n"
             "  </equality>"
         )
@@ -267,12 +323,15 @@ def build_scene(config: WorldConfig) -> SceneInfo:
     offw = max(c.width for c in config.cameras)
     offh = max(c.height for c in config.cameras)
 
+    extension_xml = (
+        '  <extension>\n    <plugin plugin="mujoco.elasticity.cable"/>\n  </extension>\n'
+        if chain is None
+        else ""
+    )
     xml = f"""<mujoco model="shapeservo_cable_world">
   <compiler angle="radian" autolimits="true"/>
-  <extension>
-    <plugin plugin="mujoco.elasticity.cable"/>
-  </extension>
-  <option timestep="{config.timestep:.9g}" integrator="implicitfast" solver="CG" jacobian="dense"
+{extension_xml}  <option timestep="{config.timestep:.9g}" integrator="implicitfast" solver="CG"
+          jacobian="dense"
           gravity="0 0 {-config.gravity:.9g}">
     <flag contact="disable" energy="disable"/>
   </option>
@@ -294,6 +353,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
 {occluder_xml}
   </worldbody>
 {equality_xml}
+{"" if chain is None else chain.extra_xml}
 </mujoco>
 """
     return SceneInfo(
@@ -304,6 +364,8 @@ def build_scene(config: WorldConfig) -> SceneInfo:
         post_body=post_body,
         vertices=verts_world,
         tool=tool,
+        cable_joints=() if chain is None else chain.joints,
+        cable_qpos0=np.zeros((0, 4)) if chain is None else chain.qpos0,
     )
 
 
@@ -317,7 +379,182 @@ def occluder_geom_xml(index: int, occ: OccluderConfig) -> str:
     )
 
 
-def _cable_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: str) -> str:
+def _fmt17(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
+    """Round-trip precision, for the cable frames (the composite computed them in double)."""
+    return " ".join(f"{float(x):.17g}" for x in np.ravel(v))
+
+
+def _quat_mul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    res = np.zeros(4)
+    mujoco.mju_mulQuat(res, np.ascontiguousarray(a, float), np.ascontiguousarray(b, float))
+    return res
+
+
+def _quat_conj(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def cable_frames(verts: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Segment frames of a cable polyline, as MuJoCo's cable composite builds them.
+
+    The frame of segment ``k`` has ``x`` along the edge ``v[k+1] - v[k]``. The first normal
+    is ``b x t`` with the binormal ``b = t0 x t1``; each next normal is the previous one
+    parallel-transported (rotated about ``t_prev x t`` by the angle between the edges), which
+    is the discrete Bishop frame of MuJoCo 3's ``mjuu_updateFrame``.
+
+    Parameters
+    ----------
+    verts : ndarray, shape (n + 1, 3)
+        Vertices (m) in the frame of the body holding the cable.
+
+    Returns
+    -------
+    quats : ndarray, shape (n, 4)
+        Frame orientations (w, x, y, z) in the holder frame.
+    lengths : ndarray, shape (n,)
+        Edge lengths (m).
+    """
+    edges = np.diff(verts, axis=0)
+    lengths = np.linalg.norm(edges, axis=1)
+    tang = edges / lengths[:, None]
+    quats = np.zeros((len(edges), 4))
+    normal = np.zeros(3)
+    for k, t in enumerate(tang):
+        if k == 0:
+            b = np.cross(t, tang[1] if len(tang) > 1 else t)
+            if np.linalg.norm(b) < 1e-12:  # straight start: any normal orthogonal to t
+                b = np.cross(t, [0.0, 0.0, 1.0] if abs(t[2]) < 0.9 else [1.0, 0.0, 0.0])
+            b /= np.linalg.norm(b)
+            normal = np.cross(b, t)
+        else:
+            axis = np.cross(tang[k - 1], t)
+            s = float(np.linalg.norm(axis))
+            angle = math.atan2(s, float(np.dot(tang[k - 1], t)))
+            if s > 0.0:
+                axis /= s
+                # Rodrigues rotation of the normal about the vertex binormal
+                normal = (
+                    normal * math.cos(angle)
+                    + np.cross(axis, normal) * math.sin(angle)
+                    + axis * np.dot(axis, normal) * (1.0 - math.cos(angle))
+                )
+        normal /= np.linalg.norm(normal)
+        b = np.cross(t, normal)
+        b /= np.linalg.norm(b)
+        quats[k] = _mat2quat(np.column_stack([t, normal, b]))
+    return quats, lengths
+
+
+@dataclass(frozen=True)
+class _CableXml:
+    xml: str
+    extra_xml: str
+    joints: tuple[str, ...]
+    qpos0: NDArray[np.float64]
+
+
+def _cable_body_names(n: int) -> list[str]:
+    """``B_first, B_1, ..., B_{n-2}, B_last``: the names the cable composite gives."""
+    return ["B_first"] + [f"B_{k}" for k in range(1, n - 1)] + ["B_last"]
+
+
+def _cable_chain_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: str) -> _CableXml:
+    """The cable as a chain of capsule bodies whose joints carry its elasticity.
+
+    It reproduces MuJoCo 3's ``<composite type="cable" initial="none">`` with the
+    ``mujoco.elasticity.cable`` plugin (``flat="true"``): the same bodies, geoms, masses,
+    names, initial frames and joint damping/armature, and the plugin's elastic torques. At
+    the joint between segments ``k-1`` and ``k`` the plugin applies the torque pair
+    ``-/+ R_{k-1} K omega / L`` with ``omega`` the rotation vector of the orientation of
+    segment ``k`` relative to ``k-1`` (components in frame ``k-1``), ``K = diag(G J, E I,
+    E I)`` and ``L`` the rest distance of the two segment origins; the straight rod is
+    stress-free. Here the bodies are defined straight, so a joint's ``qpos`` is that
+    relative orientation, and
+
+    * a ball joint spring of ``stiffness = E I / L`` gives the isotropic part,
+      ``-E I omega / L``, exactly;
+    * when ``G J != E I``, an affine actuator on the joint, with its axis the parent's ``x``
+      (``jointinparent``, gear ``(1, 0, 0)``) and bias ``-(G J - E I) / L`` times its length
+      ``omega_x``, adds the rest, ``-(G J - E I) omega_x e_x / L``, exactly.
+
+    The initial bow is returned apart (``qpos0``, one quaternion per joint) because MJCF
+    cannot state it; :meth:`SceneInfo.compile` sets it.
+    """
+    cable = config.cable
+    n = cable.n_segments
+    r = cable.radius
+    # the vertices as the composite reads them: 9 significant digits in its XML, parsed as
+    # float32 (this brings the frames from 5e-7 to 1e-8 rad of the composite's)
+    verts_tool = (
+        np.array([[float(f"{x:.9g}") for x in v] for v in verts_tool])
+        .astype(np.float32)
+        .astype(float)
+    )
+    quats, lengths = cable_frames(verts_tool)
+    # one density for every segment (the composite's geom default): the mass of a nominal
+    # segment over MuJoCo's capsule volume
+    seg_volume = math.pi * r * r * cable.segment_length + 4.0 / 3.0 * math.pi * r**3
+    density = float(f"{(cable.mass / n) / seg_volume:.9g}")
+    EI, GJ = cable.bending_stiffness, cable.twist_stiffness
+    names = [CABLE_PREFIX + b for b in _cable_body_names(n)]
+    rgba = _fmt(cable.rgba)
+    lines: list[str] = []
+    contacts: list[str] = []
+    twist: list[str] = []
+    joints: list[str] = []
+    qpos0: list[NDArray[np.float64]] = []
+    depth = 0
+    for k in range(n):
+        pad = ind + "  " * depth
+        if k == 0:
+            pos, quat = verts_tool[0], quats[0]
+        else:
+            pos, quat = np.array([lengths[k - 1], 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])
+        lines.append(f"{pad}<body name='{names[k]}' pos='{_fmt17(pos)}' quat='{_fmt17(quat)}'>")
+        jpad = pad + "  "
+        jattr = f"damping='{cable.damping:.9g}' armature='{cable.armature:.9g}'"
+        if k > 0:
+            jname = CABLE_PREFIX + ("J_last" if k == n - 1 else f"J_{k}")
+            L = float(lengths[k - 1])
+            lines.append(
+                f"{jpad}<joint name='{jname}' type='ball' stiffness='{EI / L:.17g}' {jattr}/>"
+            )
+            joints.append(jname)
+            qpos0.append(_quat_mul(_quat_conj(quats[k - 1]), quats[k]))
+            if GJ != EI:
+                twist.append(
+                    f"    <general name='{CABLE_PREFIX}twist_{k}' jointinparent='{jname}' "
+                    f"gear='1 0 0 0 0 0' gaintype='fixed' gainprm='0' biastype='affine' "
+                    f"biasprm='0 {-(GJ - EI) / L:.17g} 0'/>"
+                )
+        lines.append(
+            f"{jpad}<geom name='{CABLE_PREFIX}G{k}' type='capsule' "
+            f"fromto='0 0 0 {lengths[k]:.17g} 0 0' size='{r:.9g}' rgba='{rgba}' "
+            f"density='{density:.17g}'/>"
+        )
+        if k == 0:
+            lines.append(f"{jpad}<site name='{CABLE_PREFIX}S_first' pos='0 0 0'/>")
+        if k == n - 1:
+            lines.append(f"{jpad}<site name='{CABLE_PREFIX}S_last' pos='{lengths[k]:.17g} 0 0'/>")
+        if k < n - 1:
+            contacts.append(f"    <exclude body1='{names[k]}' body2='{names[k + 1]}'/>")
+        depth += 1
+    for _ in range(n):
+        depth -= 1
+        lines.append(f"{ind + '  ' * depth}</body>")
+    extra = "  <contact>\n" + "\n".join(contacts) + "\n  </contact>"
+    if twist:
+        extra += "\n  <actuator>\n" + "\n".join(twist) + "\n  </actuator>"
+    return _CableXml(
+        xml="\n".join(lines),
+        extra_xml=extra,
+        joints=tuple(joints),
+        qpos0=np.array(qpos0).reshape(-1, 4),
+    )
+
+
+def _cable_composite_xml(config: WorldConfig, verts_tool: NDArray[np.float64], ind: str) -> str:
+    """MuJoCo 3's ``<composite type="cable">`` with the ``mujoco.elasticity.cable`` plugin."""
     cable = config.cable
     seg = cable.segment_length
     r = cable.radius

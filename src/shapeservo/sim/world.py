@@ -26,9 +26,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
-from shapeservo.geometry import ROI
 from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import UR5E
+from shapeservo.roi import ROI
 from shapeservo.sim import camera as cam
 from shapeservo.sim.config import CameraMoveConfig, WorldConfig
 from shapeservo.sim.render import FrameRenderer
@@ -118,10 +118,7 @@ class CableWorld:
             raise ConfigError(f"config must be a WorldConfig, got {type(config).__name__}")
         self.config = config
         self.scene: SceneInfo = build_scene(config)
-        try:
-            self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
-        except ValueError as exc:  # pragma: no cover - a bug in the generator
-            raise ConfigError(f"MuJoCo rejected the generated scene: {exc}") from exc
+        self.model = self.scene.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in self.scene.joint_names])
@@ -189,6 +186,10 @@ class CableWorld:
     def time(self) -> float:
         """Simulated time (s) since the end of the last :meth:`reset`."""
         return self._time
+
+    def ground_truth(self) -> CableWorld:
+        """The ground truth of this world: itself (the simulator knows the cable)."""
+        return self
 
     @property
     def dt(self) -> float:
