@@ -6,11 +6,12 @@ estimators, features, perception and time budget on ``--targets`` seeded reachab
 drawn in each world, then times each engine alone (seeded random joint motion at the
 velocity limits, no rendering). Two diagnostics follow (``--no-diagnostics`` skips them):
 the rod's speed and settled-shape error for a few ``RodConfig`` settings against the stiff
-rod, and how far the two engines' settled home shapes are apart. Prints the tables and
-writes them to ``OUT/engines.md`` (atomically); the benchmarks themselves are in
-``OUT/<engine>/`` (resumable: a second call reuses their episodes).
+rod, how far the two engines' settled home shapes are apart, and image perception on each
+engine's home frame. Prints the tables and writes them to ``--table`` (default
+``results/engines.md``, atomically); the benchmarks themselves are in ``OUT/<engine>/``
+(resumable: a second call reuses their episodes).
 
-    python benchmarks/engines.py --targets 10 --out results/engines
+    python benchmarks/engines.py --targets 10 --out results/engines   # -> results/engines.md
     python benchmarks/engines.py --targets 3 --controllers smc --duration 10   # a quick look
 
 Needs the extra: ``pip install "shapeservo[elastica]"``.
@@ -212,7 +213,8 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--speed-seconds", type=float, default=10.0, help="engine_rtf run, s")
     ap.add_argument("--no-diagnostics", action="store_true", help="skip the rod/home tables")
-    ap.add_argument("--out", default="results/engines")
+    ap.add_argument("--out", default="results/engines", help="folder of the benchmarks")
+    ap.add_argument("--table", default="results/engines.md", help="where the tables go")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -270,7 +272,8 @@ def main() -> None:
             *extra,
         ]
     )
-    atomic_write_text(out / "engines.md", text)
+    Path(args.table).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.table, text)
     print(text)
 
 
