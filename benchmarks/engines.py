@@ -4,7 +4,7 @@ Runs ``shapeservo bench`` (:func:`shapeservo.experiments.bench.run_bench`) once 
 (``--world mujoco`` and ``--world elastica``) with the same controllers, their default
 estimators, features, perception and time budget on ``--targets`` seeded reachable targets
 drawn in each world, then times each engine alone (seeded random joint motion at the
-velocity limits, no rendering). Two diagnostics follow (``--no-diagnostics`` skips them):
+velocity limits, no rendering). Diagnostics follow (``--no-diagnostics`` skips them):
 the rod's speed and settled-shape error for a few ``RodConfig`` settings against the stiff
 rod, how far the two engines' settled home shapes are apart, and image perception on each
 engine's home frame. Prints the tables and writes them to ``--table`` (default
