@@ -29,7 +29,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from types import TracebackType
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -40,10 +40,9 @@ from shapeservo.robot.ur5e import UR5E
 from shapeservo.roi import ROI, black_outside
 from shapeservo.sim import camera as cam
 from shapeservo.sim.config import WorldConfig
-from shapeservo.sim.rotations import rotvec_deg_to_matrix
 from shapeservo.sim.scene import camera_xyaxes, initial_vertices, resample_polyline, tool_transform
 from shapeservo.sim.tube_render import floor_depth, render_tube, render_tube_depth
-from shapeservo.sim.world import _ARM_REACH, _tool_position
+from shapeservo.sim.world import _ARM_REACH, CableWorld, _tool_position
 
 __all__ = ["INSTALL_HINT", "ElasticaWorld", "RodConfig", "make_world"]
 
@@ -347,6 +346,22 @@ class ElasticaWorld:
         T[:3, 3] = c.position
         return T
 
+    # Shared with CableWorld: these read only ``config``, ``q``, the limits, ``_post`` and
+    # ``_max_reach`` and call ``settle``, ``_advance``, ``centreline_3d`` and the camera pose
+    # methods, which this class provides with the same meaning.
+    velocity_limits = CableWorld.velocity_limits
+    position_limits = CableWorld.position_limits
+    wait_until_still = CableWorld.wait_until_still
+    move_to = CableWorld.move_to
+    set_joint_positions = CableWorld.set_joint_positions
+    _check_q = CableWorld._check_q
+    _reach_ok = CableWorld._reach_ok
+    centreline_px = CableWorld.centreline_px
+    camera_index = CableWorld.camera_index
+    camera_names = CableWorld.camera_names
+    move_camera = CableWorld.move_camera
+    image_size = CableWorld.image_size
+
     # ------------------------------------------------------------------ state
     @property
     def q(self) -> NDArray[np.float64]:
@@ -371,14 +386,6 @@ class ElasticaWorld:
     def ground_truth(self) -> ElasticaWorld:
         """The ground truth of this world: itself (the simulator knows the rod)."""
         return self
-
-    def velocity_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Per-joint ``(u_min, u_max)`` (rad/s); copies."""
-        return self._u_min.copy(), self._u_max.copy()
-
-    def position_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Per-joint ``(q_min, q_max)`` (rad); copies."""
-        return self._q_min.copy(), self._q_max.copy()
 
     # ---------------------------------------------------------------- running
     def reset(self, seed: int | None = None) -> None:
@@ -465,73 +472,6 @@ class ElasticaWorld:
         s = check_positive(seconds, "seconds", allow_zero=True)
         if s > 0.0:
             self._advance(np.zeros(6), s)
-
-    def wait_until_still(
-        self, tol: float = 2e-4, chunk: float = 0.25, max_seconds: float = 10.0
-    ) -> float:
-        """Hold the arm still until no centreline point moves more than ``tol`` m during a
-        ``chunk`` of seconds, or ``max_seconds`` have passed; returns the seconds waited."""
-        tol_m = check_positive(tol, "tol")
-        ch = check_positive(chunk, "chunk")
-        limit = check_positive(max_seconds, "max_seconds")
-        waited = 0.0
-        prev = self.centreline_3d()
-        while waited < limit:
-            self.settle(ch)
-            waited += ch
-            cur = self.centreline_3d()
-            if float(np.abs(cur - prev).max()) < tol_m:
-                break
-            prev = cur
-        return waited
-
-    def move_to(self, q: ArrayLike, speed: float = 1.0) -> float:
-        """Drive the arm along a straight joint-space line to ``q`` (rad) at ``speed`` (in
-        (0, 1]) times the velocity limits, as :meth:`CableWorld.move_to`; returns the
-        duration (s)."""
-        self._check_open()
-        goal = self._check_q(q)
-        frac = check_positive(speed, "speed")
-        if frac > 1.0:
-            raise ConfigError(f"speed must be in (0, 1], got {speed}")
-        dq = goal - self._q
-        lim = np.where(dq >= 0, self._u_max, -self._u_min) * frac
-        duration = float(np.max(np.abs(dq) / lim))
-        if duration <= 0.0:
-            return 0.0
-        u = dq / duration
-        n_full = int(duration // self.config.dt)
-        for _ in range(n_full):
-            self._advance(u, self.config.dt)
-        rest = duration - n_full * self.config.dt
-        if rest > 1e-12:
-            self._advance(u, rest)
-        return duration
-
-    def set_joint_positions(self, q: ArrayLike, settle: float | None = None) -> None:
-        """Bring the arm to ``q`` (rad) along a straight line (:meth:`move_to`) and let the rod
-        settle ``settle`` seconds (default ``config.settle_time``). Time advances."""
-        self.move_to(q)
-        self.settle(self.config.settle_time if settle is None else settle)
-
-    def _check_q(self, q: ArrayLike) -> NDArray[np.float64]:
-        qv = as_vector(q, "q", size=6)
-        tol = 1e-9
-        if np.any(qv < self._q_min - tol) or np.any(qv > self._q_max + tol):
-            raise ConfigError(
-                f"q = {np.round(qv, 4)} rad is outside the joint position limits "
-                f"[{np.round(self._q_min, 4)}, {np.round(self._q_max, 4)}]"
-            )
-        return np.clip(qv, self._q_min, self._q_max)
-
-    def _reach_ok(self, q: NDArray[np.float64], q_next: NDArray[np.float64]) -> bool:
-        """False if moving to ``q_next`` takes the gripper beyond the reach guard, outwards."""
-        assert self._post is not None
-        d_next = float(np.linalg.norm(_tool_position(q_next, self.config.tool_length) - self._post))
-        if d_next <= self._max_reach:
-            return True
-        d_now = float(np.linalg.norm(_tool_position(q, self.config.tool_length) - self._post))
-        return d_next <= d_now
 
     def _advance(self, u: NDArray[np.float64], duration: float) -> None:
         cfg = self.config
@@ -659,14 +599,6 @@ class ElasticaWorld:
             raise ConfigError("the cable has no post: cable.end is 'free'")
         return self._post.copy()
 
-    def centreline_px(self, camera: int | str = 0) -> NDArray[np.float64]:
-        """The centreline projected into ``camera``: (N, 2) ``(column, row)`` px, subpixel,
-        gripper end first."""
-        px, _ = cam.project(
-            self.centreline_3d(), self.camera_intrinsics(camera), self.camera_pose(camera)
-        )
-        return px
-
     def tool_pose(self) -> NDArray[np.float64]:
         """Pose (4x4, world frame) that holds the rod's gripper end (the FK of :attr:`q`)."""
         return _fast_fk(self._q, self.config.tool_length)
@@ -680,27 +612,6 @@ class ElasticaWorld:
         return UR5E.jacobian(self._q if q is None else q, self._tool)
 
     # ---------------------------------------------------------------- cameras
-    def camera_index(self, camera: int | str) -> int:
-        """Index of ``camera`` (an index or a name); raises ConfigError if unknown."""
-        cams = self.config.cameras
-        if isinstance(camera, str):
-            for i, c in enumerate(cams):
-                if c.name == camera:
-                    return i
-            raise ConfigError(
-                f"unknown camera {camera!r}; expected one of {[c.name for c in cams]}"
-            )
-        if isinstance(camera, bool) or not isinstance(camera, int | np.integer):
-            raise ConfigError(f"camera must be an index or a name, got {camera!r}")
-        if not 0 <= int(camera) < len(cams):
-            raise ConfigError(f"camera index {camera} out of range [0, {len(cams) - 1}]")
-        return int(camera)
-
-    @property
-    def camera_names(self) -> tuple[str, ...]:
-        """Names of the cameras, in configuration order."""
-        return tuple(c.name for c in self.config.cameras)
-
     def camera_intrinsics(self, camera: int | str = 0) -> NDArray[np.float64]:
         """Intrinsic matrix K (3x3, px) of ``camera`` (that of the MuJoCo camera)."""
         return self._K[self.camera_index(camera)].copy()
@@ -733,33 +644,6 @@ class ElasticaWorld:
             )
         self._cam_T[i] = T
         self.n_camera_moves += 1
-
-    def move_camera(
-        self,
-        camera: int | str = 0,
-        translation: ArrayLike = (0.0, 0.0, 0.0),
-        rotation_deg: ArrayLike = (0.0, 0.0, 0.0),
-        rotation_frame: Literal["camera", "world"] = "camera",
-    ) -> NDArray[np.float64]:
-        """Move ``camera`` relative to its current pose, as :meth:`CableWorld.move_camera`;
-        returns the new ``T_world_cam``."""
-        t = as_vector(translation, "translation", size=3)
-        rv = as_vector(rotation_deg, "rotation_deg", size=3)
-        if float(np.linalg.norm(rv)) >= 180.0:
-            raise ConfigError(f"rotation_deg must be shorter than 180 degrees, got {rv}")
-        if rotation_frame not in ("camera", "world"):
-            raise ConfigError(f"rotation_frame must be 'camera' or 'world', got {rotation_frame!r}")
-        T = self.camera_pose(camera)
-        dR = rotvec_deg_to_matrix(rv)
-        T[:3, :3] = T[:3, :3] @ dR if rotation_frame == "camera" else dR @ T[:3, :3]
-        T[:3, 3] += t
-        self.set_camera_pose(camera, T)
-        return T
-
-    def image_size(self, camera: int | str = 0) -> tuple[int, int]:
-        """``(width, height)`` (px) of ``camera``."""
-        c = self.config.cameras[self.camera_index(camera)]
-        return c.width, c.height
 
     def render(self, camera: int | str = 0, roi: ROI | None = None) -> NDArray[np.uint8]:
         """Colour image of ``camera``, (H, W, 3) RGB uint8: the rod as a shaded tube of its
