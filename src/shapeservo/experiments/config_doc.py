@@ -36,6 +36,7 @@ from shapeservo.sim.config import (
     WorldConfig,
 )
 from shapeservo.sim.depth_sensor import DepthSensorConfig
+from shapeservo.sim.elastica_world import RodConfig
 
 __all__ = ["field_docs", "reference_markdown", "sections", "template_toml"]
 
@@ -89,6 +90,7 @@ class Section:
     defaults: dict[str, Any]
     skip: tuple[str, ...] = ()  # fields documented in a section of their own
     example_only: bool = False  # an array of tables that is empty by default
+    note: str = ""  # what an example-only table is, instead of "an array of tables"
     continues: bool = False  # more keys of the previous section's table (no new header)
 
     @property
@@ -170,6 +172,14 @@ def sections() -> list[Section]:
             CameraMoveConfig,
             dataclasses.asdict(CameraMoveConfig()),
             example_only=True,
+        ),
+        Section(
+            "world.rod",
+            RodConfig,
+            dataclasses.asdict(RodConfig()),
+            example_only=True,
+            note='Only with `factory = "elastica"` (the PyElastica rod): its own settings, '
+            "passed to the factory as `rod`; the physics is in `[world.cable]`.",
         ),
         Section("disturbance", Scenario, run.disturbance.to_dict()),
         Section("depth_sensor", DepthSensorConfig, run.depth_sensor.to_dict()),
@@ -258,7 +268,10 @@ def reference_markdown() -> str:
         doc = (sec.cls.__doc__ or "").strip().splitlines()[0]
         out += [f"{_plain(doc, md=True)} (`{sec.cls.__module__}.{sec.cls.__name__}`)"]
         if sec.example_only:
-            out += ["", "An array of tables, empty by default; each entry takes these keys."]
+            out += [
+                "",
+                sec.note or "An array of tables, empty by default; each entry takes these keys.",
+            ]
         out += ["", "| key | default | meaning |", "| --- | --- | --- |"]
         for name, value, typ, desc in _keys(sec):
             meaning = _PARAMS_NOTE.get(name) or _plain(desc, md=True)
@@ -288,6 +301,8 @@ _EXAMPLES: dict[str, Any] = {
     "lower": [0, 120, 80],
     "upper": [12, 255, 255],
     "background": "empty_scene.png",
+    "n_elements": 24,
+    "rotational_inertia": 2.0e-5,
 }
 
 
@@ -317,7 +332,7 @@ def template_toml() -> str:
             doc = (sec.cls.__doc__ or "").strip().splitlines()[0]
             pre = "# " if sec.example_only else ""
             if sec.example_only:
-                out += _comment(f"{doc} None by default; uncomment to add one.")
+                out += _comment(sec.note or f"{doc} None by default; uncomment to add one.")
             else:
                 out += _comment(doc)
             out.append(pre + head)
