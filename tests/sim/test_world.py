@@ -245,7 +245,7 @@ def test_reach_shortcut_is_exact(monkeypatch: pytest.MonkeyPatch) -> None:
             return np.concatenate([w.q, w.centreline_3d().ravel()])
 
     fast = run()
-    monkeypatch.setattr(world_mod, "_ARM_REACH", 1e9)  # the bound never clears: always check
+    monkeypatch.setattr(world_mod, "ARM_REACH", 1e9)  # the bound never clears: always check
     np.testing.assert_array_equal(fast, run())
 
 

@@ -28,21 +28,20 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
-from types import TracebackType
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shapeservo._validate import as_vector, check_positive
+from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.robot.ur5e import UR5E
 from shapeservo.roi import ROI, black_outside
 from shapeservo.sim import camera as cam
+from shapeservo.sim.arm_world import ARM_REACH, ArmWorld, tool_position
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.scene import camera_xyaxes, initial_vertices, resample_polyline, tool_transform
 from shapeservo.sim.tube_render import floor_depth, render_tube, render_tube_depth
-from shapeservo.sim.world import _ARM_REACH, CableWorld, _tool_position
 
 __all__ = ["INSTALL_HINT", "ElasticaWorld", "RodConfig", "make_world"]
 
@@ -236,7 +235,7 @@ def _load_rod_system() -> Any:
     return RodSystem
 
 
-class ElasticaWorld:
+class ElasticaWorld(ArmWorld):
     """A UR5e-like arm holding a PyElastica Cosserat rod, watched by pinhole cameras.
 
     Parameters
@@ -346,22 +345,6 @@ class ElasticaWorld:
         T[:3, 3] = c.position
         return T
 
-    # Shared with CableWorld: these read only ``config``, ``q``, the limits, ``_post`` and
-    # ``_max_reach`` and call ``settle``, ``_advance``, ``centreline_3d`` and the camera pose
-    # methods, which this class provides with the same meaning.
-    velocity_limits = CableWorld.velocity_limits
-    position_limits = CableWorld.position_limits
-    wait_until_still = CableWorld.wait_until_still
-    move_to = CableWorld.move_to
-    set_joint_positions = CableWorld.set_joint_positions
-    _check_q = CableWorld._check_q
-    _reach_ok = CableWorld._reach_ok
-    centreline_px = CableWorld.centreline_px
-    camera_index = CableWorld.camera_index
-    camera_names = CableWorld.camera_names
-    move_camera = CableWorld.move_camera
-    image_size = CableWorld.image_size
-
     # ------------------------------------------------------------------ state
     @property
     def q(self) -> NDArray[np.float64]:
@@ -369,23 +352,9 @@ class ElasticaWorld:
         return self._q.copy()
 
     @property
-    def time(self) -> float:
-        """Simulated time (s) since the end of the last :meth:`reset`."""
-        return self._time
-
-    @property
-    def dt(self) -> float:
-        """Control period (s): the default duration of :meth:`step`."""
-        return self.config.dt
-
-    @property
     def cable_radius(self) -> float:
         """The rod's radius (m)."""
         return self.config.cable.radius
-
-    def ground_truth(self) -> ElasticaWorld:
-        """The ground truth of this world: itself (the simulator knows the rod)."""
-        return self
 
     # ---------------------------------------------------------------- running
     def reset(self, seed: int | None = None) -> None:
@@ -415,63 +384,7 @@ class ElasticaWorld:
         else:
             self._sys.set_state(self._home)
             self._q = np.array(self.config.q0)
-        if self.config.reset_noise > 0.0:
-            r = self.config.reset_noise
-            q = np.clip(
-                np.array(self.config.q0) + self.rng.uniform(-r, r, size=6), self._q_min, self._q_max
-            )
-            self.move_to(q)
-            self.settle(self.config.settle_time)
-        self._time = 0.0
-        self.n_clipped_steps = 0
-        self.clip_counts[:] = 0
-        self.n_position_limited = 0
-        self.n_reach_limited = 0
-        self.n_camera_moves = 0
-        self._next_move = 0
-        self._active = True
-        self._apply_due_camera_moves()
-
-    def _apply_due_camera_moves(self) -> None:
-        """Apply the scheduled camera moves that are due (``WorldConfig.camera_moves``)."""
-        while (
-            self._next_move < len(self._moves)
-            and self._moves[self._next_move].time <= self._time + 1e-9
-        ):
-            mv = self._moves[self._next_move]
-            self._next_move += 1
-            self.move_camera(mv.camera, mv.translation, mv.rotation_deg, mv.rotation_frame)
-
-    def step(self, u: ArrayLike, dt: float | None = None) -> None:
-        """Execute joint velocity ``u`` (rad/s) for ``dt`` seconds (``config.dt`` by default).
-
-        The command is clipped to ``[u_min, u_max]`` (counted in :attr:`n_clipped_steps` and
-        :attr:`clip_counts`); a joint reaching a position limit stops there (counted in
-        :attr:`n_position_limited`). Otherwise ``q(t + dt) = q(t) + u dt`` exactly.
-
-        Raises
-        ------
-        ShapeError
-            If ``u`` is not 6 finite numbers.
-        SimulationError
-            If the rod becomes unstable (NaN or a node faster than ``MAX_ROD_SPEED``).
-        """
-        self._check_open()
-        uv = as_vector(u, "u", size=6)
-        duration = self.config.dt if dt is None else check_positive(dt, "dt")
-        over = (uv > self._u_max) | (uv < self._u_min)
-        if np.any(over):
-            self.n_clipped_steps += 1
-            self.clip_counts += over
-            uv = np.clip(uv, self._u_min, self._u_max)
-        self._advance(uv, duration)
-
-    def settle(self, seconds: float) -> None:
-        """Hold the arm still for ``seconds`` of simulated time (the rod relaxes)."""
-        self._check_open()
-        s = check_positive(seconds, "seconds", allow_zero=True)
-        if s > 0.0:
-            self._advance(np.zeros(6), s)
+        self._start()
 
     def _advance(self, u: NDArray[np.float64], duration: float) -> None:
         cfg = self.config
@@ -523,8 +436,8 @@ class ElasticaWorld:
         qs = q + np.arange(n + 1)[:, None] * (u * h)
         check_limits = bool(np.any(qs[-1] < self._q_min) or np.any(qs[-1] > self._q_max))
         check_reach = self._post is not None and (
-            float(np.linalg.norm(_tool_position(q, cfg.tool_length) - self._post))
-            + float(np.abs(u).sum()) * duration * (_ARM_REACH + cfg.tool_length)
+            float(np.linalg.norm(tool_position(q, cfg.tool_length) - self._post))
+            + float(np.abs(u).sum()) * duration * (ARM_REACH + cfg.tool_length)
             >= self._max_reach
         )
         if not (check_limits or check_reach):
@@ -691,17 +604,6 @@ class ElasticaWorld:
     def close(self) -> None:
         """Release the world; it cannot be used afterwards. Idempotent."""
         self._closed = True
-
-    def __enter__(self) -> ElasticaWorld:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         c, r = self.config, self.rod_config

@@ -17,22 +17,20 @@ import atexit
 import hashlib
 import json
 import weakref
-from types import TracebackType
-from typing import Any, Literal
+from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shapeservo._validate import as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, SimulationError
-from shapeservo.robot.kinematics import dh_transform
 from shapeservo.robot.ur5e import UR5E
 from shapeservo.roi import ROI
 from shapeservo.sim import camera as cam
+from shapeservo.sim.arm_world import ARM_REACH, ArmWorld, tool_position
 from shapeservo.sim.config import CameraMoveConfig, WorldConfig
 from shapeservo.sim.render import FrameRenderer
-from shapeservo.sim.rotations import matrix_to_quat, rotvec_deg_to_matrix
+from shapeservo.sim.rotations import matrix_to_quat
 from shapeservo.sim.scene import CABLE_PREFIX, SceneInfo, build_scene, resample_polyline
 
 #: Largest cable joint speed (rad/s) considered physical; above it the run is declared unstable.
@@ -43,11 +41,6 @@ def _close_renderers(renderers: dict[tuple[int, int], FrameRenderer]) -> None:
     for r in renderers.values():
         r.close()
     renderers.clear()
-
-
-#: Upper bound (m) on the distance from any arm joint axis to the flange: the sum of the
-#: UR5e's link lengths and offsets (the tool point adds ``tool_length``).
-_ARM_REACH = float(sum(abs(v) for v in UR5E.a) + sum(abs(v) for v in UR5E.d))
 
 
 #: Python-side state that :meth:`CableWorld.snapshot` keeps beside MuJoCo's state.
@@ -64,15 +57,7 @@ _SNAPSHOT_ATTRS = (
 )
 
 
-def _tool_position(q: NDArray[np.float64], tool_length: float) -> NDArray[np.float64]:
-    """Fast (unvalidated) UR5e forward kinematics of the tool point (m)."""
-    T = np.eye(4)
-    for i in range(6):
-        T = T @ dh_transform(q[i], UR5E.d[i], UR5E.a[i], UR5E.alpha[i])
-    return T[:3, 3] + tool_length * T[:3, 2]
-
-
-class CableWorld:
+class CableWorld(ArmWorld):
     """A MuJoCo scene of a UR5e-like arm holding an elastic cable (see module docstring).
 
     Parameters
@@ -182,28 +167,6 @@ class CableWorld:
         """Joint positions (rad), shape (6,); a copy."""
         return self.data.qpos[self._qadr].copy()
 
-    @property
-    def time(self) -> float:
-        """Simulated time (s) since the end of the last :meth:`reset`."""
-        return self._time
-
-    def ground_truth(self) -> CableWorld:
-        """The ground truth of this world: itself (the simulator knows the cable)."""
-        return self
-
-    @property
-    def dt(self) -> float:
-        """Control period (s): the default duration of :meth:`step`."""
-        return self.config.dt
-
-    def velocity_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Per-joint ``(u_min, u_max)`` (rad/s); copies."""
-        return self._u_min.copy(), self._u_max.copy()
-
-    def position_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Per-joint ``(q_min, q_max)`` (rad); copies."""
-        return self._q_min.copy(), self._q_max.copy()
-
     # ---------------------------------------------------------------- running
     def reset(self, seed: int | None = None) -> None:
         """Put the arm at home (``q0``, perturbed when ``config.reset_noise > 0``) and settle.
@@ -235,54 +198,8 @@ class CableWorld:
         else:
             mujoco.mj_setState(m, d, self._home_state, self._state_spec)
             mujoco.mj_forward(m, d)
-        if self.config.reset_noise > 0.0:
-            r = self.config.reset_noise
-            q = np.clip(
-                np.array(self.config.q0) + self.rng.uniform(-r, r, size=6), self._q_min, self._q_max
-            )
-            self.move_to(q)
-            self.settle(self.config.settle_time)
-        self._time = 0.0
-        self.n_clipped_steps = 0
-        self.clip_counts[:] = 0
-        self.n_position_limited = 0
-        self.n_reach_limited = 0
+        self._start()
         self.n_drift_limited = 0
-        self.n_camera_moves = 0
-        self._next_move = 0
-        self._active = True
-        self._apply_due_camera_moves()
-
-    def step(self, u: ArrayLike, dt: float | None = None) -> None:
-        """Execute joint velocity ``u`` (rad/s) for ``dt`` seconds.
-
-        The command is clipped to ``[u_min, u_max]`` (counted in :attr:`n_clipped_steps`
-        and :attr:`clip_counts`); a joint reaching a position limit stops there (counted in
-        :attr:`n_position_limited`). Otherwise ``q(t + dt) = q(t) + u dt`` exactly.
-
-        Parameters
-        ----------
-        u : array_like, shape (6,)
-            Joint velocity (rad/s).
-        dt : float, optional
-            Duration (s); ``config.dt`` when omitted.
-
-        Raises
-        ------
-        ShapeError
-            If ``u`` is not 6 finite numbers.
-        SimulationError
-            If the physics becomes unstable.
-        """
-        self._check_open()
-        uv = as_vector(u, "u", size=6)
-        duration = self.config.dt if dt is None else check_positive(dt, "dt")
-        over = (uv > self._u_max) | (uv < self._u_min)
-        if np.any(over):
-            self.n_clipped_steps += 1
-            self.clip_counts += over
-            uv = np.clip(uv, self._u_min, self._u_max)
-        self._advance(uv, duration)
 
     def snapshot(self) -> dict[str, Any]:
         """Everything the simulation's future depends on, as plain picklable values.
@@ -337,97 +254,6 @@ class CableWorld:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)
 
-    def settle(self, seconds: float) -> None:
-        """Hold the arm still for ``seconds`` of simulated time (the cable relaxes)."""
-        self._check_open()
-        s = check_positive(seconds, "seconds", allow_zero=True)
-        if s > 0.0:
-            self._advance(np.zeros(6), s)
-
-    def wait_until_still(
-        self, tol: float = 2e-4, chunk: float = 0.25, max_seconds: float = 10.0
-    ) -> float:
-        """Hold the arm still until the cable stops moving.
-
-        Settles in chunks of ``chunk`` seconds until no centreline point moves more than
-        ``tol`` metres during a chunk, or ``max_seconds`` have passed.
-
-        Returns
-        -------
-        float
-            Simulated seconds waited.
-        """
-        tol_m = check_positive(tol, "tol")
-        ch = check_positive(chunk, "chunk")
-        limit = check_positive(max_seconds, "max_seconds")
-        waited = 0.0
-        prev = self.centreline_3d()
-        while waited < limit:
-            self.settle(ch)
-            waited += ch
-            cur = self.centreline_3d()
-            if float(np.abs(cur - prev).max()) < tol_m:
-                break
-            prev = cur
-        return waited
-
-    def move_to(self, q: ArrayLike, speed: float = 1.0) -> float:
-        """Drive the arm along a straight joint-space line to ``q`` within the limits.
-
-        The joint velocity is constant, the largest one for which every joint stays within
-        ``speed`` times its velocity limit; the cable reacts physically on the way.
-
-        Parameters
-        ----------
-        q : array_like, shape (6,)
-            Goal joint positions (rad), within the position limits.
-        speed : float
-            Fraction in (0, 1] of the velocity limits.
-
-        Returns
-        -------
-        float
-            Duration of the motion (s).
-        """
-        self._check_open()
-        goal = self._check_q(q)
-        frac = check_positive(speed, "speed")
-        if frac > 1.0:
-            raise ConfigError(f"speed must be in (0, 1], got {speed}")
-        dq = goal - self.q
-        lim = np.where(dq >= 0, self._u_max, -self._u_min) * frac
-        duration = float(np.max(np.abs(dq) / lim))
-        if duration <= 0.0:
-            return 0.0
-        u = dq / duration
-        n_full = int(duration // self.config.dt)
-        for _ in range(n_full):
-            self._advance(u, self.config.dt)
-        rest = duration - n_full * self.config.dt
-        if rest > 1e-12:
-            self._advance(u, rest)
-        return duration
-
-    def set_joint_positions(self, q: ArrayLike, settle: float | None = None) -> None:
-        """Bring the arm to ``q`` (rad) and let the cable settle.
-
-        The arm moves there along a straight joint-space line at the velocity limits (see
-        :meth:`move_to`) rather than jumping, so the clamped cable is never torn; then it
-        rests ``settle`` seconds (default ``config.settle_time``). Time advances.
-        """
-        self.move_to(q)
-        self.settle(self.config.settle_time if settle is None else settle)
-
-    def _check_q(self, q: ArrayLike) -> NDArray[np.float64]:
-        qv = as_vector(q, "q", size=6)
-        tol = 1e-9
-        if np.any(qv < self._q_min - tol) or np.any(qv > self._q_max + tol):
-            raise ConfigError(
-                f"q = {np.round(qv, 4)} rad is outside the joint position limits "
-                f"[{np.round(self._q_min, 4)}, {np.round(self._q_max, 4)}]"
-            )
-        return np.clip(qv, self._q_min, self._q_max)
-
     def _advance(self, u: NDArray[np.float64], duration: float) -> None:
         m, d = self.model, self.data
         n = max(1, int(np.ceil(duration / self.config.timestep - 1e-9)))
@@ -439,14 +265,14 @@ class CableWorld:
         t0 = self._time
         # Exact shortcuts: q moves on a straight line, so when its end point is inside the
         # position limits no substep leaves them; and the tool moves at most
-        # sum_i |u_i| * duration * _ARM_REACH, so far enough inside the reach guard no
+        # sum_i |u_i| * duration * ARM_REACH, so far enough inside the reach guard no
         # substep can trip it. Either way the per-substep checks below would pass.
         q_end = q + u * duration
         check_limits = bool(np.any(q_end < self._q_min) or np.any(q_end > self._q_max))
         check_reach = self._post is not None and (
             drifting
-            or float(np.linalg.norm(_tool_position(q, self.config.tool_length) - self._post))
-            + float(np.abs(u).sum()) * duration * (_ARM_REACH + self.config.tool_length)
+            or float(np.linalg.norm(tool_position(q, self.config.tool_length) - self._post))
+            + float(np.abs(u).sum()) * duration * (ARM_REACH + self.config.tool_length)
             >= self._max_reach
         )
         for i in range(n):
@@ -487,31 +313,13 @@ class CableWorld:
         if dt_eff <= 0.0:
             return
         new = self._post + self._drift * dt_eff
-        tool = _tool_position(q_next, self.config.tool_length)
+        tool = tool_position(q_next, self.config.tool_length)
         d_new = float(np.linalg.norm(new - tool))
         if d_new > self._max_reach and d_new > float(np.linalg.norm(self._post - tool)):
             self.n_drift_limited += 1
             return
         self._post = new
         self.data.mocap_pos[self._mocap] = new
-
-    def _apply_due_camera_moves(self) -> None:
-        while (
-            self._next_move < len(self._moves)
-            and self._moves[self._next_move].time <= self._time + 1e-9
-        ):
-            mv = self._moves[self._next_move]
-            self._next_move += 1
-            self.move_camera(mv.camera, mv.translation, mv.rotation_deg, mv.rotation_frame)
-
-    def _reach_ok(self, q: NDArray[np.float64], q_next: NDArray[np.float64]) -> bool:
-        """False if moving to ``q_next`` takes the gripper beyond the reach guard, outwards."""
-        assert self._post is not None
-        d_next = float(np.linalg.norm(_tool_position(q_next, self.config.tool_length) - self._post))
-        if d_next <= self._max_reach:
-            return True
-        d_now = float(np.linalg.norm(_tool_position(q, self.config.tool_length) - self._post))
-        return d_next <= d_now
 
     # ----------------------------------------------------------- ground truth
     def cable_vertices(self) -> NDArray[np.float64]:
@@ -556,20 +364,6 @@ class CableWorld:
         """
         return resample_polyline(self.cable_vertices(), self.config.n_centreline)
 
-    def centreline_px(self, camera: int | str = 0) -> NDArray[np.float64]:
-        """The centreline projected into ``camera``.
-
-        Returns
-        -------
-        ndarray, shape (n_centreline, 2)
-            ``(x, y) = (column, row)`` subpixel coordinates, origin at the centre of the
-            top-left pixel, gripper end first.
-        """
-        px, _ = cam.project(
-            self.centreline_3d(), self.camera_intrinsics(camera), self.camera_pose(camera)
-        )
-        return px
-
     def tool_pose(self) -> NDArray[np.float64]:
         """Pose (4x4, world frame) of the gripper end of the cable, as MuJoCo computes it."""
         T = np.eye(4)
@@ -586,27 +380,6 @@ class CableWorld:
         return UR5E.jacobian(self.q if q is None else q, self.scene.tool)
 
     # ---------------------------------------------------------------- cameras
-    def camera_index(self, camera: int | str) -> int:
-        """Index of ``camera`` (an index or a name); raises ConfigError if unknown."""
-        cams = self.config.cameras
-        if isinstance(camera, str):
-            for i, c in enumerate(cams):
-                if c.name == camera:
-                    return i
-            raise ConfigError(
-                f"unknown camera {camera!r}; expected one of {[c.name for c in cams]}"
-            )
-        if isinstance(camera, bool) or not isinstance(camera, int | np.integer):
-            raise ConfigError(f"camera must be an index or a name, got {camera!r}")
-        if not 0 <= int(camera) < len(cams):
-            raise ConfigError(f"camera index {camera} out of range [0, {len(cams) - 1}]")
-        return int(camera)
-
-    @property
-    def camera_names(self) -> tuple[str, ...]:
-        """Names of the cameras, in configuration order."""
-        return tuple(c.name for c in self.config.cameras)
-
     def camera_intrinsics(self, camera: int | str = 0) -> NDArray[np.float64]:
         """Intrinsic matrix K (3x3, px) of ``camera`` (ground truth; see ``sim.camera``)."""
         c = self.config.cameras[self.camera_index(camera)]
@@ -658,58 +431,6 @@ class CableWorld:
         mujoco.mj_camlight(self.model, self.data)
         self.n_camera_moves += 1
 
-    def move_camera(
-        self,
-        camera: int | str = 0,
-        translation: ArrayLike = (0.0, 0.0, 0.0),
-        rotation_deg: ArrayLike = (0.0, 0.0, 0.0),
-        rotation_frame: Literal["camera", "world"] = "camera",
-    ) -> NDArray[np.float64]:
-        """Move ``camera`` relative to its current pose (a bump to an uncalibrated setup).
-
-        The camera centre moves by ``translation`` and the orientation turns about the
-        camera centre by the rotation vector ``rotation_deg``. Moves accumulate;
-        ``reset()`` restores the configured pose. Takes effect at once for :meth:`render`,
-        :meth:`camera_pose` and :meth:`centreline_px` (ground truth stays consistent).
-
-        Parameters
-        ----------
-        camera : int or str
-            Camera index or name.
-        translation : array_like, shape (3,)
-            Displacement of the camera centre (m, world frame).
-        rotation_deg : array_like, shape (3,)
-            Rotation vector (unit axis times angle, degrees, < 180) of the change of
-            orientation, with axes of ``rotation_frame``.
-        rotation_frame : {"camera", "world"}
-            ``"camera"``: the camera's own current OpenCV axes (x right, y down, z forward),
-            so ``(0, 5, 0)`` pans 5 deg to the right and ``(5, 0, 0)`` tilts 5 deg up;
-            ``"world"``: world axes (``(0, 0, 5)`` yaws 5 deg counter-clockwise seen from
-            above).
-
-        Returns
-        -------
-        ndarray, shape (4, 4)
-            The new ``T_world_cam``.
-        """
-        t = as_vector(translation, "translation", size=3)
-        rv = as_vector(rotation_deg, "rotation_deg", size=3)
-        if float(np.linalg.norm(rv)) >= 180.0:
-            raise ConfigError(f"rotation_deg must be shorter than 180 degrees, got {rv}")
-        if rotation_frame not in ("camera", "world"):
-            raise ConfigError(f"rotation_frame must be 'camera' or 'world', got {rotation_frame!r}")
-        T = self.camera_pose(camera)
-        dR = rotvec_deg_to_matrix(rv)
-        T[:3, :3] = T[:3, :3] @ dR if rotation_frame == "camera" else dR @ T[:3, :3]
-        T[:3, 3] += t
-        self.set_camera_pose(camera, T)
-        return T
-
-    def image_size(self, camera: int | str = 0) -> tuple[int, int]:
-        """``(width, height)`` (px) of ``camera``."""
-        c = self.config.cameras[self.camera_index(camera)]
-        return c.width, c.height
-
     def _renderer(self, camera: int | str) -> tuple[FrameRenderer, int, tuple[int, int]]:
         self._check_open()
         c = self.config.cameras[self.camera_index(camera)]
@@ -756,17 +477,6 @@ class CableWorld:
             return
         self._closed = True
         self._finalizer()
-
-    def __enter__(self) -> CableWorld:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def __repr__(self) -> str:
         c = self.config
