@@ -153,3 +153,18 @@ def test_ground_truth_is_declared_not_guessed(planar: str) -> None:
     ep, _ = run_configured(cfg, target=target)
     assert ep.log["rms_px_true"].isna().all() and ep.log["rms_px"].notna().all()
     assert ep.summary["converged"]
+
+
+def test_a_scenario_the_world_cannot_take_is_refused_before_any_work() -> None:
+    pytest.importorskip("elastica")
+    from shapeservo.experiments.bench import BenchConfig
+    from shapeservo.experiments.scenario import Scenario
+
+    for sc, what in [
+        (Scenario(occlusion=0.2), "occluders"),
+        (Scenario(post_drift=(0.01, 0.0, 0.0)), "post_drift"),
+    ]:
+        run = RunConfig().with_overrides(world_factory="elastica", disturbance=sc)
+        with pytest.raises(ConfigError, match=f"world 'elastica' does not support: {what}"):
+            BenchConfig(run=run, n_targets=2)
+    BenchConfig(run=RunConfig().with_overrides(disturbance=Scenario(occlusion=0.2)), n_targets=2)

@@ -71,6 +71,17 @@ class WorldFactory:
     make: Callable[..., Any]
     takes_scene: bool
 
+    def check(self, scene: Any) -> None:
+        """Refuse ``scene`` before any world is built if the factory cannot honour it.
+
+        A scene factory may say what it cannot do with an attribute ``check_scene``: a
+        callable ``(scene) -> list of str`` (empty: fine).
+        """
+        check = getattr(self.make, "check_scene", None)
+        problems = check(scene) if check is not None and scene is not None else []
+        if problems:
+            raise ConfigError(f"world {self.spec!r} does not support: " + "; ".join(problems))
+
     def __call__(self, scene: Any = None, params: Mapping[str, Any] | None = None) -> World:
         """A new world from ``scene`` (scene factories only) and ``params``."""
         kw = dict(params or {})

@@ -206,6 +206,9 @@ class BenchConfig:
             )
         if not isinstance(self.run, RunConfig):
             raise ConfigError(f"run must be a RunConfig, got {type(self.run).__name__}")
+        from shapeservo.experiments.episode_scenes import EpisodeScenes
+
+        EpisodeScenes.check(self.run)  # a world that cannot take the scenario fails here
         check_positive(self.reset_noise, "reset_noise", allow_zero=True)
         if self.reset_noise > 0 and self.run.world is None:
             raise ConfigError(

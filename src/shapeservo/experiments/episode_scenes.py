@@ -57,6 +57,7 @@ class EpisodeScenes:
         """The scenes of ``config``'s episode under its disturbance scenario."""
         from shapeservo.sim.disturbances import occluder_hiding, perturbed
 
+        cls.check(config)
         factory, params = config.factory, config.world_params
         nominal = config.world
         if nominal is None:
@@ -75,6 +76,24 @@ class EpisodeScenes:
         if sc.cable_changed or any(sc.post_drift):
             explore = replace(nominal, occluders=episode.occluders)
         return cls(factory, params, episode, target, explore)
+
+    @staticmethod
+    def check(config: RunConfig) -> None:
+        """Refuse, at once and without building a world, a scenario the run's world cannot
+        take (e.g. an occluder in a world that cannot draw one): see
+        :meth:`~shapeservo.worlds.WorldFactory.check`."""
+        from shapeservo.sim.config import OccluderConfig
+
+        nominal, sc = config.world, config.disturbance
+        if nominal is None:
+            return
+        occluders = (*nominal.occluders, OccluderConfig()) if sc.occlusion > 0 else ()
+        probe = replace(
+            nominal,
+            occluders=occluders or nominal.occluders,
+            post_drift=sc.post_drift if any(sc.post_drift) else nominal.post_drift,
+        )
+        config.factory.check(probe)
 
     @property
     def target_is_episode(self) -> bool:

@@ -71,8 +71,8 @@ def run_robustness(
     out = prepare_out_dir(out, "the results folder")
     rows: list[dict[str, Any]] = []
     with folder_lock(out, "shapeservo bench (robustness sweep)"):
-        for label, scenario in parsed:
-            cfg = replace(config, run=replace(config.run, disturbance=scenario))
+        cfgs = [replace(config, run=replace(config.run, disturbance=sc)) for _, sc in parsed]
+        for (label, _), cfg in zip(parsed, cfgs, strict=True):  # all validated before running
             res = run_bench(cfg, out / _folder(label), **run_kw)
             for c in res.summary["controllers"]:
                 rows.append(

@@ -656,3 +656,4 @@ def make_world(
 
 
 make_world.takes_scene = True  # type: ignore[attr-defined]
+make_world.check_scene = _unsupported  # type: ignore[attr-defined]
