@@ -192,9 +192,9 @@ class PlanarWorld:
         self._time = float(snapshot["time"])
 
 
-def make_world(**table: Any) -> PlanarWorld:
-    """The factory: ``[world]`` keys are :class:`PlanarWorld`'s keyword arguments."""
-    return PlanarWorld(**table)
+#: The factory: the ``[world]`` keys are :class:`PlanarWorld`'s keyword arguments (a class is
+#: a callable, and its signature lets the run refuse a mistyped key when the file is read).
+make_world = PlanarWorld
 
 
 if __name__ == "__main__":

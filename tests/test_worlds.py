@@ -113,9 +113,9 @@ def test_bench_runs_a_world_of_its_own(planar: str, tmp_path: Path) -> None:
     from shapeservo.experiments.bench import BenchConfig, run_bench
 
     run = RunConfig.from_dict({"world": {"factory": planar}, "loop": {"frame_every": 0}})
-    cfg = BenchConfig(n_targets=2, controllers=("smc",), run=run, timing_steps=0)
+    cfg = BenchConfig(n_targets=2, controllers=("smc", "classic"), run=run, timing_steps=50)
     res = run_bench(cfg, tmp_path / "bench", workers=1, verbose=False)
-    assert res.summary["n_errors"] == 0
+    assert res.summary["n_errors"] == 0  # the micro timing (it needs a scene) is skipped
     assert cfg.episode_settings()["world_factory"] == planar
 
 
@@ -130,7 +130,7 @@ def test_robustness_sweep_runs_a_world_of_its_own(planar: str, tmp_path: Path) -
     assert all(r["limit_violations_total"] == 0 for r in rows)
 
 
-def test_ground_truth_is_declared_not_guessed(planar: str) -> None:
+def test_ground_truth_is_declared_not_guessed(planar: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """A world whose centreline is a measurement (ground_truth() -> None) is never scored
     against itself: no true errors in the log, and no targets drawn in it."""
     from planar_world import PlanarWorld
@@ -148,7 +148,7 @@ def test_ground_truth_is_declared_not_guessed(planar: str) -> None:
     with pytest.raises(ConfigError, match="declares no ground truth"):
         make_targets(None, 1, seed=0, world=seen)
     target = make_targets(None, 1, seed=0, world=PlanarWorld(), min_rms_px=10.0)[0]
-    sys.modules["planar_world"].Tracked = Tracked  # type: ignore[attr-defined]
+    monkeypatch.setattr(sys.modules["planar_world"], "Tracked", Tracked, raising=False)
     cfg = RunConfig.from_dict({"world": {"factory": "planar_world:Tracked"}})
     ep, _ = run_configured(cfg, target=target)
     assert ep.log["rms_px_true"].isna().all() and ep.log["rms_px"].notna().all()
@@ -168,3 +168,57 @@ def test_a_scenario_the_world_cannot_take_is_refused_before_any_work() -> None:
         with pytest.raises(ConfigError, match=f"world 'elastica' does not support: {what}"):
             BenchConfig(run=run, n_targets=2)
     BenchConfig(run=RunConfig().with_overrides(disturbance=Scenario(occlusion=0.2)), n_targets=2)
+
+
+def test_world_from_the_command_line_reads_the_table_as_its_own(
+    planar: str, tmp_path: Path
+) -> None:
+    from shapeservo.experiments.config import load_config
+
+    own = tmp_path / "own.toml"
+    own.write_text("[world]\nn_links = 4\n")
+    cfg = load_config(own, world_factory=planar)  # --world planar_world:make_world
+    assert cfg.world is None and dict(cfg.world_params) == {"n_links": 4}
+    scene = tmp_path / "scene.toml"
+    scene.write_text("[world]\nsettle_time = 2.0\n")
+    assert load_config(scene, world_factory="elastica").world.settle_time == 2.0
+    with pytest.raises(ConfigError, match="scene settings of \\[world\\]"):
+        load_config(scene).with_overrides(world_factory=planar)
+    back = RunConfig.from_dict({"world": {"factory": planar}}).with_overrides(
+        world_factory="mujoco"
+    )
+    assert back.world == RunConfig().world
+
+
+def test_world_params_are_kept_as_plain_values() -> None:
+    pytest.importorskip("elastica")
+    import json
+
+    from shapeservo.sim.elastica_world import RodConfig
+
+    cfg = RunConfig(world_factory="elastica", world_params={"rod": RodConfig(damping=5.0)})
+    assert cfg.world_params["rod"]["damping"] == 5.0
+    json.dumps(cfg.to_dict())  # config.json and the bench manifest can hold it
+    with pytest.raises(ConfigError, match="not a plain value"):
+        RunConfig(world_factory="elastica", world_params={"rod": object()})
+
+
+def test_a_world_without_snapshots_explores_every_episode(planar: str, tmp_path: Path) -> None:
+    from planar_world import PlanarWorld
+
+    from shapeservo.experiments.episode import run_configured
+    from shapeservo.experiments.explore_cache import ExploreCache
+
+    skip = ("snapshot", "restore", "__dict__", "__weakref__")
+    plain = type("NoSnapshots", (), {k: v for k, v in vars(PlanarWorld).items() if k not in skip})
+    assert not hasattr(plain(), "snapshot")
+    sys.modules["planar_world"].NoSnapshots = plain  # type: ignore[attr-defined]
+    try:
+        cfg = RunConfig.from_dict({"world": {"factory": "planar_world:NoSnapshots", "n_links": 6}})
+        cache = ExploreCache(tmp_path / "cache")
+        first, target = run_configured(cfg, explore_cache=cache)
+        again, _ = run_configured(cfg, target=target, explore_cache=cache)
+    finally:
+        del sys.modules["planar_world"].NoSnapshots
+    assert first.summary["converged"] and again.summary["converged"]
+    assert not again.summary["explore_cached"]

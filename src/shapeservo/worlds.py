@@ -96,11 +96,8 @@ class WorldFactory:
             pass
         world = self.make(*args, **kw)
         if not isinstance(world, World):
-            missing = [
-                m
-                for m in ("q", "time", "reset", "step", "velocity_limits", "close")
-                if not hasattr(world, m)
-            ]
+            need = ("q", "time", "reset", "step", "velocity_limits", "render", "close")
+            missing = [m for m in need if not hasattr(world, m)]
             raise ConfigError(
                 f"world factory {self.spec!r} returned {type(world).__name__}, not a "
                 f"shapeservo.robot.interface.World (missing {missing})"
@@ -152,8 +149,10 @@ def load_factory(spec: str) -> WorldFactory:
         )
     try:
         module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ConfigError(f"cannot import world factory {spec!r}: {exc}") from None
+    except Exception as exc:  # a missing extra, or a bug in the user's module
+        raise ConfigError(
+            f"cannot import world factory {spec!r}: {type(exc).__name__}: {exc}"
+        ) from None
     make = module
     for part in attr.split("."):
         make = getattr(make, part, None)

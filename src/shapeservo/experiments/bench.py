@@ -339,7 +339,9 @@ def _run_bench(
             t_last = time.perf_counter()
     records = [existing[k] for k in wanted if k in existing]
     micro = None
-    if int(config.timing_steps) > 0 and {"smc", "mpc"} & set(config.controllers):
+    if config.run.world is None and int(config.timing_steps) > 0:
+        say("no smc/mpc micro timing: it uses a scene's limits, and this world has no scene")
+    elif int(config.timing_steps) > 0 and {"smc", "mpc"} & set(config.controllers):
         say(f"timing smc and mpc side by side ({config.timing_steps} steps each) ...")
         micro = time_step_micro(config, int(config.timing_steps))
     summary = _write_summary(config, outp, records, micro, partial=False)

@@ -165,8 +165,7 @@ def bench_command(args: argparse.Namespace) -> int:
         from shapeservo.experiments.scenario import parse_disturbance
 
         scenario = parse_disturbance(sweep[0])[1]
-    run = load_config(args.config).with_overrides(
-        world_factory=args.world,
+    run = load_config(args.config, world_factory=args.world).with_overrides(
         disturbance=scenario,
         seed=args.target_seed,
         loop_perfect_perception=True if args.perfect_perception else None,

@@ -18,8 +18,7 @@ def _run(args: argparse.Namespace) -> int:
     scenario = None
     if args.disturbance:
         scenario = parse_disturbance(args.disturbance, seed=args.seed or 0)[1]
-    cfg = load_config(args.config).with_overrides(
-        world_factory=args.world,
+    cfg = load_config(args.config, world_factory=args.world).with_overrides(
         disturbance=scenario,
         seed=args.seed,
         controller=args.controller,

@@ -226,7 +226,9 @@ class RunConfig:
     def _check_world(self) -> None:
         """A scene for scene factories; no scene edits for the others."""
         takes_scene = self.factory.takes_scene
-        object.__setattr__(self, "world_params", _frozen(self.world_params))
+        object.__setattr__(self, "world_params", _frozen(_plain_params(self.world_params)))
+        if takes_scene and self.world is None:  # e.g. --world mujoco over a factory's table
+            object.__setattr__(self, "world", WorldConfig.from_dict(DEFAULT_WORLD))
         if takes_scene and not isinstance(self.world, WorldConfig):
             raise ConfigError(
                 f"world factory {self.world_factory!r} takes a scene; world must be a "
@@ -235,6 +237,12 @@ class RunConfig:
         if takes_scene:
             self._check_world_params()
             return
+        if self.world is not None and self.world != WorldConfig.from_dict(DEFAULT_WORLD):
+            raise ConfigError(
+                f"world factory {self.world_factory!r} takes its own table, so the scene "
+                "settings of [world] (WorldConfig keys) would be lost; name the factory in "
+                "[world] (factory = ...) and give its own keys there"
+            )
         object.__setattr__(self, "world", None)  # the factory's own table describes it
         sc = self.disturbance
         edits = [
@@ -396,6 +404,28 @@ class RunConfig:
             raise ConfigError(f"bad run configuration: {exc}") from None
 
 
+def _plain_params(params: Mapping[str, Any]) -> dict[str, Any]:
+    """A deep copy of a factory's ``[world]`` keys as plain TOML/JSON values (a config
+    object with ``to_dict()`` becomes its table), so the run's config.json and the bench's
+    manifest can hold them."""
+
+    def plain(v: Any, where: str) -> Any:
+        if hasattr(v, "to_dict") and callable(v.to_dict):
+            return plain(v.to_dict(), where)
+        if isinstance(v, Mapping):
+            return {str(k): plain(x, f"{where}.{k}") for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [plain(x, f"{where}[{i}]") for i, x in enumerate(v)]
+        if v is None or isinstance(v, str | bool | int | float):
+            return v
+        raise ConfigError(
+            f"[world] {where} = {v!r} is not a plain value (a table, list, string, number or "
+            "boolean, or an object with to_dict())"
+        )
+
+    return {str(k): plain(v, str(k)) for k, v in params.items()}
+
+
 def _split_world(table: Mapping[str, Any]) -> dict[str, Any]:
     """``world``, ``world_factory`` and ``world_params`` of a ``[world]`` table."""
     if not isinstance(table, Mapping):
@@ -418,8 +448,11 @@ def _split_world(table: Mapping[str, Any]) -> dict[str, Any]:
 CONFIG_SUFFIXES = {".toml": "TOML", ".yaml": "YAML", ".yml": "YAML", ".json": "JSON"}
 
 
-def load_config(path: str | Path | None) -> RunConfig:
+def load_config(path: str | Path | None, world_factory: str | None = None) -> RunConfig:
     """Read a run configuration; ``None`` gives the defaults.
+
+    ``world_factory`` (``--world``) replaces ``factory`` in the file's ``[world]`` table
+    before the table is read, so the table's keys are taken as the new factory's.
 
     TOML (``.toml``), YAML (``.yaml``/``.yml``, needs PyYAML) or JSON (``.json``; the
     ``config.json`` that ``shapeservo run`` writes replays that run). Every problem (a
@@ -427,7 +460,9 @@ def load_config(path: str | Path | None) -> RunConfig:
     :class:`~shapeservo.errors.ConfigError` naming the file.
     """
     if path is None:
-        return RunConfig()
+        if world_factory is None:
+            return RunConfig()
+        return RunConfig.from_dict({"world": {"factory": world_factory}})
     if not str(path).strip():
         raise ConfigError("--config is empty; name a .toml, .yaml or .json file")
     p = Path(path)
@@ -474,6 +509,10 @@ def load_config(path: str | Path | None) -> RunConfig:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+    if world_factory is not None and isinstance(data, Mapping):
+        world = data.get("world") or {}
+        if isinstance(world, Mapping):
+            data = {**data, "world": {**world, "factory": world_factory}}
     try:
         return RunConfig.from_dict(data)
     except ConfigError as exc:

@@ -144,9 +144,8 @@ def camera_move_events(
     sc = config.disturbance
     if sc.camera_move_time is None:
         return []
-    missing = [
-        m for m in ("move_camera", "camera_intrinsics", "camera_pose") if not hasattr(world, m)
-    ]
+    need = ("move_camera", "camera_intrinsics", "camera_pose", "set_camera_pose")
+    missing = [m for m in need if not hasattr(world, m)]
     if missing:
         raise ConfigError(f"a camera move needs a world with {missing}")
     cam = config.loop.camera
@@ -256,7 +255,8 @@ def run_configured(
         if explore_cache is not None:
             key = cache_key(config, scenes, ctl, target, reset_seed)
         explored, cached = None, False
-        if key is not None and J0 is None and config.loop.explore:
+        restorable = hasattr(world, "snapshot") and hasattr(world, "restore")
+        if key is not None and J0 is None and config.loop.explore and restorable:
             explored, perceiver, cached = cached_exploration(
                 explore_cache, key, world, perceiver, fmap, ctl, config, dt
             )

@@ -23,9 +23,25 @@ from typing import Any, Literal
 
 from shapeservo.experiments.config import RunConfig
 from shapeservo.sim.config import WorldConfig
-from shapeservo.worlds import WorldFactory
+from shapeservo.worlds import WORLDS, WorldFactory
 
 __all__ = ["EpisodeScenes", "Role"]
+
+
+def _source_digest(obj: Any) -> str:
+    """SHA-256 of the source file of ``obj``'s module ("" when it has none)."""
+    import hashlib
+    import inspect
+
+    try:
+        path = inspect.getsourcefile(obj)
+    except TypeError:
+        path = None
+    if not path:
+        return ""
+    with open(path, "rb") as fh:
+        return hashlib.sha256(fh.read()).hexdigest()
+
 
 #: Which world of the episode.
 Role = Literal["episode", "target", "explore"]
@@ -105,6 +121,11 @@ class EpisodeScenes:
         return self.factory(getattr(self, role), self.params)
 
     def key(self) -> dict[str, Any]:
-        """What identifies the episode's world in a cache key (JSON-able)."""
+        """What identifies the episode's world in a cache key (JSON-able): its scene, the
+        factory's settings and name, and for a factory from outside this package the
+        SHA-256 of its module's source (the package's own is in every key already)."""
         scene = {} if self.episode is None else self.episode.to_dict()
-        return {**scene, **dict(self.params), "factory": self.factory.spec}
+        out = {**scene, **dict(self.params), "factory": self.factory.spec}
+        if self.factory.spec not in WORLDS:
+            out["factory_source"] = _source_digest(self.factory.make)
+        return out

@@ -107,8 +107,10 @@ def run(
     overwrite : bool
         Replace a previous run's files in ``out``.
     """
+    from shapeservo.experiments.episode_scenes import EpisodeScenes
     from shapeservo.report.run_report import format_summary, write_run_report
 
+    EpisodeScenes.check(config)  # a scenario the world cannot take: refused before any work
     say = print if verbose else (lambda *a, **k: None)
     wall0 = time.perf_counter()
     outp = None if out is None else claim_run_folder(out, overwrite)
