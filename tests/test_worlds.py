@@ -64,6 +64,8 @@ def test_world_table_splits_into_scene_factory_and_params(planar: str) -> None:
     assert cfg.world_factory == "mujoco" and not cfg.world_params
     with pytest.raises(ConfigError, match=r"unknown key\(s\) in \[world\]: \['settle_tme'\]"):
         RunConfig.from_dict({"world": {"settle_tme": 2.0}})
+    with pytest.raises(ConfigError, match="unexpected keyword argument 'n_link'"):
+        RunConfig.from_dict({"world": {"factory": planar, "n_link": 4}})  # refused on reading
     own = RunConfig.from_dict({"world": {"factory": planar, "n_links": 4}})
     assert own.world is None and dict(own.world_params) == {"n_links": 4}
     assert RunConfig.from_dict(own.to_dict()).to_dict() == own.to_dict()  # config.json replays

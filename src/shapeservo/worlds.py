@@ -82,19 +82,25 @@ class WorldFactory:
         if problems:
             raise ConfigError(f"world {self.spec!r} does not support: " + "; ".join(problems))
 
+    def refusal(self, scene: Any, params: Mapping[str, Any]) -> str | None:
+        """Why the factory's signature refuses ``scene`` (scene factories) and ``params``,
+        or ``None`` when it takes them (or has no signature to check: the call will tell)."""
+        args = (scene,) if self.takes_scene else ()
+        try:
+            inspect.signature(self.make).bind(*args, **dict(params))
+        except TypeError as exc:
+            return str(exc)
+        except ValueError:
+            return None
+        return None
+
     def __call__(self, scene: Any = None, params: Mapping[str, Any] | None = None) -> World:
         """A new world from ``scene`` (scene factories only) and ``params``."""
         kw = dict(params or {})
-        args = (scene,) if self.takes_scene else ()
-        try:
-            inspect.signature(self.make).bind(*args, **kw)
-        except TypeError as exc:
-            raise ConfigError(
-                f"world factory {self.spec!r} does not take its [world] table: {exc}"
-            ) from None
-        except ValueError:  # no signature to check (a builtin): the call will tell
-            pass
-        world = self.make(*args, **kw)
+        why = self.refusal(scene, kw)
+        if why is not None:
+            raise ConfigError(f"world factory {self.spec!r} does not take its [world] table: {why}")
+        world = self.make(*(scene,) if self.takes_scene else (), **kw)
         if not isinstance(world, World):
             need = ("q", "time", "reset", "step", "velocity_limits", "render", "close")
             missing = [m for m in need if not hasattr(world, m)]

@@ -234,8 +234,8 @@ class RunConfig:
                 f"world factory {self.world_factory!r} takes a scene; world must be a "
                 f"WorldConfig, got {type(self.world).__name__}"
             )
+        self._check_world_params()
         if takes_scene:
-            self._check_world_params()
             return
         if self.world is not None and self.world != WorldConfig.from_dict(DEFAULT_WORLD):
             raise ConfigError(
@@ -263,26 +263,27 @@ class RunConfig:
             )
 
     def _check_world_params(self) -> None:
-        """The scene factory must take the ``[world]`` keys that are not scene fields."""
+        """The factory must take the ``[world]`` keys that are not scene fields, so a
+        mistyped key is refused when the file is read, not when the world is built."""
         import inspect
 
-        make = self.factory.make
-        try:
-            inspect.signature(make).bind(self.world, **dict(self.world_params))
-        except TypeError:
-            scene_keys = sorted(f.name for f in fields(WorldConfig))
-            takes = [
-                p.name
-                for p in list(inspect.signature(make).parameters.values())[1:]
-                if p.kind is not p.VAR_KEYWORD
-            ]
-            raise ConfigError(
-                f"unknown key(s) in [world]: {sorted(self.world_params)}; world "
-                f"{self.world_factory!r} takes the scene keys {scene_keys}"
-                + (f" and {takes}" if takes else "")
-            ) from None
-        except ValueError:  # no signature (a builtin): the call will tell
-            pass
+        factory = self.factory
+        why = factory.refusal(self.world, self.world_params)
+        if why is None:
+            return
+        if not factory.takes_scene:
+            raise ConfigError(f"[world] of world {self.world_factory!r}: {why}")
+        scene_keys = sorted(f.name for f in fields(WorldConfig))
+        takes = [
+            p.name
+            for p in list(inspect.signature(factory.make).parameters.values())[1:]
+            if p.kind is not p.VAR_KEYWORD
+        ]
+        raise ConfigError(
+            f"unknown key(s) in [world]: {sorted(self.world_params)}; world "
+            f"{self.world_factory!r} takes the scene keys {scene_keys}"
+            + (f" and {takes}" if takes else "")
+        )
 
     def _check_frames_fit(self) -> None:
         """The frames kept for the animation must fit in memory (:data:`MAX_FRAME_BYTES`)."""

@@ -82,6 +82,18 @@ class ArmWorld:
     def close(self) -> None:  # pragma: no cover
         raise NotImplementedError
 
+    def state(self) -> dict[str, Any]:
+        """A small summary of the state (for logs): time, q, clip counters."""
+        return {
+            "time": self._time,
+            "q": self.q.tolist(),
+            "n_clipped_steps": self.n_clipped_steps,
+            "clip_counts": self.clip_counts.tolist(),
+            "n_position_limited": self.n_position_limited,
+            "n_reach_limited": self.n_reach_limited,
+            "n_camera_moves": self.n_camera_moves,
+        }
+
     def _start(self) -> None:
         """The end of ``reset``: the start perturbation (``config.reset_noise``), then the
         clock and the counters back to zero and the camera moves due at ``t = 0`` applied."""

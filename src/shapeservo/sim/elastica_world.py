@@ -613,18 +613,6 @@ class ElasticaWorld(ArmWorld):
             f"end={c.cable.end!r}, cameras={list(self.camera_names)})"
         )
 
-    def state(self) -> dict[str, Any]:
-        """A small summary of the state (for logs): time, q, clip counters."""
-        return {
-            "time": self._time,
-            "q": self._q.tolist(),
-            "n_clipped_steps": self.n_clipped_steps,
-            "clip_counts": self.clip_counts.tolist(),
-            "n_position_limited": self.n_position_limited,
-            "n_reach_limited": self.n_reach_limited,
-            "n_camera_moves": self.n_camera_moves,
-        }
-
 
 def make_world(
     scene: WorldConfig | Mapping[str, Any] | None = None,

@@ -487,17 +487,8 @@ class CableWorld(ArmWorld):
         )
 
     def state(self) -> dict[str, Any]:
-        """A small summary of the state (for logs): time, q, clip counters."""
-        return {
-            "time": self._time,
-            "q": self.q.tolist(),
-            "n_clipped_steps": self.n_clipped_steps,
-            "clip_counts": self.clip_counts.tolist(),
-            "n_position_limited": self.n_position_limited,
-            "n_reach_limited": self.n_reach_limited,
-            "n_drift_limited": self.n_drift_limited,
-            "n_camera_moves": self.n_camera_moves,
-        }
+        """:meth:`ArmWorld.state` and the drifting post's counter."""
+        return {**super().state(), "n_drift_limited": self.n_drift_limited}
 
 
 def make_world(scene: WorldConfig) -> CableWorld:
