@@ -16,14 +16,18 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shapeservo._kernels import all_finite, clip, damped_pinv_kernel, min_gap
+from shapeservo._kernels import all_finite, clip, min_gap
 from shapeservo._validate import as_matrix, as_vector, check_limits, check_positive
+from shapeservo.control.allocation import box_lsq, jacobi_pinv
 from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.estimation.base import JacobianEstimator
 from shapeservo.joint_limits import PositionLimits, position_box
 from shapeservo.saturation import SATURATIONS, Saturation, make_saturation
 
-__all__ = ["ControlOutput", "ControllerConfig", "JacobianController"]
+__all__ = ["ALLOCATIONS", "ControlOutput", "ControllerConfig", "JacobianController"]
+
+#: the ways a designed velocity outside the box reaches the joints (``ControllerConfig``)
+ALLOCATIONS = ("saturation", "box-lsq")
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,13 @@ class ControllerConfig:
     null_gain : float
         Gain (1/s, times the velocity limit) of the null-space term that moves the joints the
         task does not need towards the middle of their position range (only when ``p < q``).
+    allocation : str
+        How a designed ``v`` outside the box reaches the joints: ``saturation`` (the
+        saturation model, inside the position box with the limit avoidance above) or
+        ``box-lsq`` (:func:`~shapeservo.control.allocation.box_lsq`: the feature rate
+        ``J_hat v`` in least squares inside the velocity and position box, every joint's
+        headroom used; ``u = v`` when ``v`` fits). ``box-lsq`` applies to the laws that are
+        ``J_hat^+`` of a feature rate; the others keep ``saturation``.
     """
 
     u_min: tuple[float, ...]
@@ -60,6 +71,7 @@ class ControllerConfig:
     pinv_threshold: float = 1e-2
     limit_avoidance: bool = True
     null_gain: float = 0.5
+    allocation: str = "saturation"
 
     def __post_init__(self) -> None:
         lo, hi = check_limits(self.u_min, self.u_max)
@@ -73,6 +85,10 @@ class ControllerConfig:
         if not 0.0 < float(self.pinv_threshold) < 1.0:
             raise ConfigError(f"pinv_threshold must be in (0, 1), got {self.pinv_threshold}")
         check_positive(self.null_gain, "null_gain", allow_zero=True)
+        if self.allocation not in ALLOCATIONS:
+            raise ConfigError(
+                f"unknown allocation {self.allocation!r}; expected one of {list(ALLOCATIONS)}"
+            )
 
     @property
     def n_joints(self) -> int:
@@ -157,6 +173,11 @@ class JacobianController(ABC):
         self.u_executed = np.zeros(self.q)
         #: steps whose output was shaped by the joint-position box / limit avoidance
         self.n_position_limited = 0
+        self._box_lsq = config.allocation == "box-lsq" and self._pinv_law
+        self._lo_v = np.array(config.u_min)
+        self._hi_v = np.array(config.u_max)
+        #: the last allocation's scale ``||J_hat u|| / ||J_hat v||`` (1: the designed rate ran)
+        self.allocation_scale = 1.0
 
     def set_position_limits(self, limits: PositionLimits | None) -> None:
         """Plan inside the joint-position limits (``None``: velocity limits only).
@@ -344,20 +365,24 @@ class JacobianController(ABC):
         self._estimated = None
         e1 = s - self.s_d
         # the estimator guarantees a finite, contiguous J_hat: call the kernel directly
-        pinv, cond = damped_pinv_kernel(self.estimator._J, self.config.pinv_threshold)
+        pinv, cond = jacobi_pinv(self.estimator._J, self.config.pinv_threshold)
         if not cond <= self.estimator.cond_max:  # conditioning guard (also catches NaN/inf)
             self.estimator.floor_singular_values()
-            pinv, cond = damped_pinv_kernel(self.estimator._J, self.config.pinv_threshold)
+            pinv, cond = jacobi_pinv(self.estimator._J, self.config.pinv_threshold)
             est_reason = "floored"
         v = self._command(e1, sd_dot, pinv)
         if not all_finite(v):
             return self._fault("non-finite command", e1)
-        u_box = self._in_box(q, v) if self.position_limits is not None else None
+        if self._box_lsq:
+            u_box = self._allocate(q, v)
+        else:
+            u_box = self._in_box(q, v) if self.position_limits is not None else None
         if u_box is None:
             u = clip(self.saturation(v), self.u_min, self.u_max)  # safety net
         else:
             u = clip(u_box, self.u_min, self.u_max)
-            self.n_position_limited += 1
+            if not self._box_lsq:
+                self.n_position_limited += 1
         if not all_finite(u):
             return self._fault("non-finite saturated command", e1)
         self._after(e1, u, v)
@@ -366,6 +391,51 @@ class JacobianController(ABC):
         return ControlOutput(u=u, v=v, e1=e1, estimator=est_reason, cond=cond)
 
     # ------------------------------------------------------- position limits
+    def _allocate(
+        self, q: ArrayLike | None, v: NDArray[np.float64]
+    ) -> NDArray[np.float64] | None:
+        """``box-lsq`` allocation: ``v`` when it fits the box, else the box least squares of
+        the feature rate ``J_hat v`` (:func:`~shapeservo.control.allocation.box_lsq`).
+
+        The box is the velocity limits, narrowed by the position band with ``q`` (rad);
+        ``None`` (then the saturation model applies) when the solver failed.
+        """
+        lo, hi = self._lo_v, self._hi_v
+        J = self.estimator._J
+        limited = False
+        if self.position_limits is not None and q is not None:
+            try:
+                qa = np.asarray(q, dtype=np.float64)
+            except (TypeError, ValueError):
+                qa = None
+            if qa is not None and qa.shape == (self.q,) and all_finite(qa):
+                pl = self.position_limits
+                if self.p < self.q and self.config.null_gain > 0.0:
+                    v = v + self._null_term(qa, J)
+                if min_gap(qa, self._q_lo, self._q_hi) <= pl.margin + pl.band:
+                    lo, hi, _, _ = position_box(
+                        qa, self._q_lo, self._q_hi, -self.u_min, self.u_max, self.dt,
+                        pl.margin, pl.band,
+                    )
+                    limited = True
+        inside = True
+        for i in range(self.q):
+            if v[i] < lo[i] or v[i] > hi[i]:
+                inside = False
+                break
+        if inside:
+            self.allocation_scale = 1.0
+            return v
+        u, ok = box_lsq(J, J @ v, v, lo, hi)
+        if not ok or not all_finite(u):
+            return None
+        w = J @ v
+        ww = float(w @ w)
+        self.allocation_scale = float(w @ (J @ u)) / ww if ww > 0.0 else 1.0
+        if limited:
+            self.n_position_limited += 1
+        return u
+
     def _in_box(self, q: ArrayLike | None, v: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """The output inside the joint-position box, or ``None`` when the box does not bind.
 
