@@ -6,7 +6,7 @@ python examples/mujoco_world.py
 import shapeservo.sim  # noqa: F401  (selects headless rendering before MuJoCo loads)
 from shapeservo.control import make_controller
 from shapeservo.features import make_features
-from shapeservo.loop import LoopConfig, run_episode
+from shapeservo.loop import LoopConfig, Task, run_episode
 from shapeservo.sim import CableWorld, WorldConfig
 from shapeservo.sim.targets import make_targets
 
@@ -28,15 +28,13 @@ with CableWorld(config) as world:
         controller_params={"eps1": 1.0, "eta1_max": 1.0},
         estimator_params={"lambda2": 9.0, "k2": 0.0, "eps2": 1.0, "deadzone": 0.003},
     )
-    episode = run_episode(
-        world,
+    task = Task(
         target.centreline_px,
-        controller,
         features,
-        LoopConfig(duration=25.0, frame_every=0),
-        truth=world,  # the simulator knows the true cable: it scores the run
         target_3d=target.centreline_3d,
+        truth=world,  # the simulator knows the true cable: it scores the run
     )
+    episode = run_episode(world, task, controller, None, LoopConfig(duration=25.0, frame_every=0))
 
 s = episode.summary
 print(

@@ -16,8 +16,14 @@ class _Captured(Exception):
 def _capture(monkeypatch, cfg: RunConfig) -> dict:
     seen: dict = {}
 
-    def fake_run_episode(world, target_px, *args, **kw):
-        seen.update(kw, target_px=np.asarray(target_px))
+    def fake_run_episode(world, task, *args, **kw):
+        seen.update(
+            target_px=np.asarray(task.target_px),
+            target_measured=task.target_measured,
+            target_3d=task.target_3d,
+            events=task.events,
+            truth=task.truth,
+        )
         raise _Captured
 
     monkeypatch.setattr(episode_mod, "run_episode", fake_run_episode)

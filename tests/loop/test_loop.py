@@ -10,7 +10,7 @@ from fake_world import FakeWorld
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
 from shapeservo.features import make_features
-from shapeservo.loop import LoopConfig, Measurement, PerfectPerception, run_episode
+from shapeservo.loop import LoopConfig, Measurement, PerfectPerception, Start, Task, run_episode
 from shapeservo.polyline import resample
 from shapeservo.robot.interface import GroundTruthWorld
 
@@ -42,7 +42,7 @@ def test_converges_with_limits_held(name: str) -> None:
     w = FakeWorld()
     target = w.shape(Q_GOAL)
     cfg = LoopConfig(duration=25.0, perfect_perception=True, frame_every=5, explore_settle=0.0)
-    ep = run_episode(w, target, build(w, name), make_features("bezier3"), cfg, truth=w)
+    ep = run_episode(w, Task(target, make_features("bezier3"), truth=w), build(w, name), None, cfg)
     s = ep.summary
     assert s["converged"], s
     assert s["final_rms_px"] <= 2.0
@@ -61,7 +61,9 @@ def test_the_hold_is_honoured_when_the_budget_ends() -> None:
     w = FakeWorld()
     target = w.shape(Q_GOAL)
     base = LoopConfig(duration=25.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
-    first = run_episode(w, target, build(w), make_features("bezier3"), base, truth=w).summary
+    first = run_episode(
+        w, Task(target, make_features("bezier3"), truth=w), build(w), None, base
+    ).summary
     t_in = first["time_to_converge_s"]
     assert first["converged"] and t_in is not None
     # the same run, its budget ending 0.5 s after it entered the band: not held 1 s
@@ -69,7 +71,9 @@ def test_the_hold_is_honoured_when_the_budget_ends() -> None:
     short = LoopConfig(
         duration=t_in + 0.5, perfect_perception=True, frame_every=0, explore_settle=0.0
     )
-    s = run_episode(w, target, build(w), make_features("bezier3"), short, truth=w).summary
+    s = run_episode(
+        w, Task(target, make_features("bezier3"), truth=w), build(w), None, short
+    ).summary
     assert s["final_rms_px"] <= 2.0 and s["stopped_by"] == "time"
     assert not s["converged"] and s["time_to_converge_s"] is None, s
     assert s["success_metric"] == "px" and "image" in s["in_3d"]
@@ -105,7 +109,7 @@ def test_failed_frames_hold_the_arm() -> None:
         dq = np.zeros(6)
         dq[j] = 1e-4
         J0[:, j] = (f(w.shape(dq)) - f(w.shape(-dq))) / 2e-4
-    ep = run_episode(w, w.shape(Q_GOAL), ctl, f, cfg, Flaky(bad), J0=J0, truth=w)
+    ep = run_episode(w, Task(w.shape(Q_GOAL), f, truth=w), ctl, Flaky(bad), cfg, start=Start(J0))
     log = ep.log
     held = log.status != "ok"
     assert held.sum() == len(bad)
@@ -119,9 +123,8 @@ def test_failed_frames_hold_the_arm() -> None:
 def test_watchdog_stops_motion() -> None:
     w = FakeWorld()
     cfg = LoopConfig(duration=10.0, frame_every=0, explore_settle=0.0, watchdog_s=0.5)
-    ep = run_episode(
-        w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, Flaky(fail_after=120)
-    )
+    task = Task(w.shape(Q_GOAL), make_features("bezier3"))
+    ep = run_episode(w, task, build(w), Flaky(fail_after=120), cfg)
     assert ep.summary["stopped_by"] == "watchdog"
     # exploration uses 24 + 1 frames; the watchdog fires 0.5 s after the last valid frame
     assert 0.5 <= ep.log.t.iloc[-1] - ep.log.t[ep.log.status == "ok"].iloc[-1] <= 0.5 + 2 / 30
@@ -133,20 +136,14 @@ def test_controller_limits_wider_than_arm_refused() -> None:
         "classic", n_features=6, n_joints=6, dt=1 / 30, u_min=(-1.0,) * 6, u_max=(1.0,) * 6
     )
     with pytest.raises(ConfigError, match="wider"):
-        run_episode(
-            w,
-            w.shape(Q_GOAL),
-            ctl,
-            make_features("bezier3"),
-            LoopConfig(explore=False),
-            J0=np.eye(6),
-        )
+        task = Task(w.shape(Q_GOAL), make_features("bezier3"))
+        run_episode(w, task, ctl, None, LoopConfig(explore=False), start=Start(np.eye(6)))
 
 
 def test_feature_dimension_mismatch_refused() -> None:
     w = FakeWorld()
     with pytest.raises(ConfigError, match="p=6"):
-        run_episode(w, w.shape(Q_GOAL), build(w), make_features("points", n=4), LoopConfig())
+        run_episode(w, Task(w.shape(Q_GOAL), make_features("points", n=4)), build(w))
 
 
 def test_bad_loop_config() -> None:
@@ -178,7 +175,7 @@ def test_lyapunov_check_with_production_settings_can_fail() -> None:
             h, base = 1e-4, f(w.shape(np.zeros(6)))
             J = np.stack([(f(w.shape(h * e)) - base) / h for e in np.eye(6)], axis=1)
             J0 = J * np.array([1, 1, 1, 1, 1, -1])  # one column with the wrong sign
-        ep = run_episode(w, w.shape(Q_GOAL), ctl, f, cfg, J0=J0, truth=w)
+        ep = run_episode(w, Task(w.shape(Q_GOAL), f, truth=w), ctl, None, cfg, start=Start(J0))
         assert ep.summary["converged"]
         assert ep.lyapunov.parts == "sigma1" and ep.lyapunov.a == pytest.approx(0.5)
         assert ep.summary["lyapunov_rate"] == pytest.approx(0.5)
@@ -228,23 +225,15 @@ def test_runs_without_ground_truth_or_renderer() -> None:
     inner = FakeWorld()
     w = _Bare(inner)
     cfg = LoopConfig(duration=25.0, frame_every=0, explore_settle=0.0)
-    ep = run_episode(
-        w, inner.shape(Q_GOAL), build(inner), make_features("bezier3"), cfg, _Tracked(inner)
-    )
+    task = Task(inner.shape(Q_GOAL), make_features("bezier3"))
+    ep = run_episode(w, task, build(inner), _Tracked(inner), cfg)
     s, log = ep.summary, ep.log
     assert log["rms_px_true"].isna().all() and log["rms_mm_true"].isna().all()
     assert s["converged"] and s["final_rms_px"] == log["rms_px"].iloc[-1] <= 2.0
     assert ep.start_image is None and ep.final_image is None and not ep.frames
     # the same run with the truth given: scored by it (equal here: the perceiver is exact)
     inner = FakeWorld()
-    ep2 = run_episode(
-        inner,
-        inner.shape(Q_GOAL),
-        build(inner),
-        make_features("bezier3"),
-        cfg,
-        _Tracked(inner),
-        truth=inner,
-    )
+    task = Task(inner.shape(Q_GOAL), make_features("bezier3"), truth=inner)
+    ep2 = run_episode(inner, task, build(inner), _Tracked(inner), cfg)
     assert ep2.log["rms_px_true"].notna().all()
     np.testing.assert_allclose(ep2.log["rms_px_true"], ep2.log["rms_px"], atol=1e-9)

@@ -12,7 +12,14 @@ from test_loop import Q_GOAL, build
 
 from shapeservo.errors import ConfigError
 from shapeservo.features import make_features
-from shapeservo.loop import LoopConfig, Measurement, limit_position, run_episode
+from shapeservo.loop import (
+    LoopConfig,
+    Measurement,
+    PerfectPerception,
+    Task,
+    limit_position,
+    run_episode,
+)
 from shapeservo.perception.disturbed import DisturbedPerception, MeasurementDisturbance
 
 
@@ -96,7 +103,9 @@ class LimitedWorld(FakeWorld):
 def test_loop_respects_position_limits() -> None:
     w = LimitedWorld()
     cfg = LoopConfig(duration=10.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
-    ep = run_episode(w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, truth=w)
+    ep = run_episode(
+        w, Task(w.shape(Q_GOAL), make_features("bezier3"), truth=w), build(w), None, cfg
+    )
     q = ep.log[[f"q_{j}" for j in range(6)]].to_numpy()
     assert np.all(np.abs(q) <= 0.3 - 0.02 + 1e-9)
     # the goal lies beyond the limits: the controller plans inside the position box, so the
@@ -115,9 +124,8 @@ def test_loop_converges_with_noise_and_drops() -> None:
     cfg = LoopConfig(
         duration=25.0, perfect_perception=True, frame_every=0, explore_settle=0.0, hold_s=0.0
     )
-    ep = run_episode(
-        w, w.shape(Q_GOAL), build(w), make_features("bezier3"), cfg, disturbance=d, truth=w
-    )
+    task = Task(w.shape(Q_GOAL), make_features("bezier3"), truth=w)
+    ep = run_episode(w, task, build(w), d.wrap(PerfectPerception(0, 32)), cfg)
     s = ep.summary
     assert s["perception_failures"] > 0
     assert s["final_rms_px"] < 2.0, s

@@ -16,7 +16,7 @@ from fake_world import FakeWorld
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
 from shapeservo.features import make_features
-from shapeservo.loop import LoopConfig, run_episode
+from shapeservo.loop import LoopConfig, Task, run_episode
 from shapeservo.report import run_report
 from shapeservo.report.run_report import (
     CURRENT_RGB,
@@ -49,7 +49,7 @@ def episode():
         estimator_params={"lambda2": 9.0, "k2": 0.0, "deadzone": 0.003},
     )
     cfg = LoopConfig(duration=3.0, perfect_perception=True, frame_every=10, explore_settle=0.0)
-    return run_episode(w, w.shape(Q_GOAL), ctl, make_features("bezier3"), cfg, truth=w)
+    return run_episode(w, Task(w.shape(Q_GOAL), make_features("bezier3"), truth=w), ctl, None, cfg)
 
 
 def _has(img: np.ndarray, rgb: tuple[int, int, int]) -> bool:

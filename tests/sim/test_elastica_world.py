@@ -16,7 +16,7 @@ from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.features import make_features
 from shapeservo.frames import world_to_camera
-from shapeservo.loop import DepthPerception, ImagePerception, run_episode
+from shapeservo.loop import DepthPerception, ImagePerception, Task, run_episode
 from shapeservo.polyline import resample
 from shapeservo.robot.interface import GroundTruthWorld, World
 from shapeservo.sim import CableConfig, CableWorld, CameraConfig, OccluderConfig, WorldConfig
@@ -310,7 +310,7 @@ def test_smc_servos_to_a_nearby_target() -> None:
         )
         loop = replace(cfg.loop, duration=6.0, perfect_perception=True, frame_every=0)
         w.reset()
-        ep = run_episode(w, target.centreline_px, ctl, fmap, loop)
+        ep = run_episode(w, Task(target.centreline_px, fmap), ctl, None, loop)
         s = ep.summary
         assert s["final_rms_px"] < 0.5 * s["initial_rms_px"], s
         assert s["max_limit_violation"] == 0.0

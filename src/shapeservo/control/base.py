@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar, NamedTuple
+from typing import ClassVar, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,9 +21,10 @@ from shapeservo._validate import as_matrix, as_vector, check_limits, check_posit
 from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.estimation.base import JacobianEstimator
 from shapeservo.joint_limits import PositionLimits, position_box
+from shapeservo.lyapunov import LyapunovCheck
 from shapeservo.saturation import SATURATIONS, Saturation, make_saturation
 
-__all__ = ["ControlOutput", "ControllerConfig", "JacobianController"]
+__all__ = ["ControlOutput", "ControllerConfig", "JacobianController", "LyapunovHook"]
 
 
 @dataclass(frozen=True)
@@ -461,8 +462,36 @@ class JacobianController(ABC):
         z = -self.config.null_gain * level * (q - self._q_mid) / self._q_half
         return z - pinv @ (J @ z)
 
+    # ------------------------------------------------ what the loop asks (hooks)
+    def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
+        """The law's internal state after this step, for the log: name -> a float or a
+        (p,) array (feature units). Empty by default; the loop logs what it is given."""
+        return {}
+
+    def counters(self) -> dict[str, int]:
+        """Counts over the episode, for the summary (``n_faults``: steps refused)."""
+        return {"n_faults": int(self.n_faults)}
+
+    def lyapunov_monitor(self, dt: float) -> LyapunovHook | None:
+        """A monitor of the law's Lyapunov bound, recorded once per usable step and checked
+        at the end of the episode (``dt``: the control period, s); ``None`` when the law
+        has none (the default)."""
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(p={self.p}, q={self.q}, estimator={self.estimator!r})"
+
+
+class LyapunovHook(Protocol):
+    """What the loop needs of a controller's Lyapunov monitor: record this step's state
+    (read from the controller it watches), the number of recorded steps, and the check
+    over them (:class:`~shapeservo.lyapunov.LyapunovCheck`)."""
+
+    def record(self) -> None: ...
+
+    def __len__(self) -> int: ...
+
+    def check(self) -> LyapunovCheck: ...
 
 
 def check_p_le_q(p: int, q: int) -> None:

@@ -221,6 +221,10 @@ class MPCController(JacobianController):
         # the QP honours the box up to the solver tolerance: project the remainder away
         return np.minimum(np.maximum(np.array(x[:q], dtype=np.float64), self.u_min), self.u_max)
 
+    def counters(self) -> dict[str, int]:
+        """``n_faults`` and ``n_solver_failures`` (QP solves that gave no usable solution)."""
+        return {**super().counters(), "n_solver_failures": int(self.n_solver_failures)}
+
     def _solve(self) -> Any:
         if _OSQP_1:
             return self._solver.solve(raise_error=False)

@@ -32,6 +32,7 @@ from shapeservo._validate import check_positive
 from shapeservo.control.base import ControllerConfig, JacobianController, check_p_le_q
 from shapeservo.errors import ConfigError
 from shapeservo.estimation.base import JacobianEstimator
+from shapeservo.lyapunov import LyapunovCheck, LyapunovMonitor
 from shapeservo.robust import adaptive_gain_step, phi
 
 __all__ = ["ChatteringWarning", "IntegralSMC", "SMCConfig"]
@@ -167,6 +168,59 @@ class IntegralSMC(JacobianController):
             self.I1 = self.I1 - (self._a * self.dt) * (
                 self.estimator._J @ (u_executed - u_returned)
             )
+
+    def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
+        """``sigma1`` (p,) and the adaptive gain ``eta1`` after this step."""
+        return {"sigma1": self.sigma1, "eta1": float(self.eta1)}
+
+    def lyapunov_monitor(self, dt: float) -> SMCLyapunov:
+        """The section-6 bound's monitor of this controller and its estimator
+        (:class:`~shapeservo.lyapunov.LyapunovMonitor`; the design bounds are the adaptive
+        gains' caps ``eta1_max`` and the estimator's ``eta2_max``)."""
+        return SMCLyapunov(self, dt)
+
+
+class SMCLyapunov:
+    """The Lyapunov monitor of one :class:`IntegralSMC`: reads ``sigma1``, ``eta1`` and,
+    where the estimator has a sliding surface (the paper's law), ``sigma2``, ``eta2`` each
+    recorded step."""
+
+    def __init__(self, controller: IntegralSMC, dt: float) -> None:
+        c, est = controller.config, controller.estimator
+        part2 = est.lyapunov_terms()
+        self.controller = controller
+        self.has2 = part2 is not None
+        gains2 = part2 or {}
+        self.monitor = LyapunovMonitor(
+            dt,
+            k1=c.k1,
+            gamma1=c.gamma1,
+            eps1=c.eps1,
+            k2=gains2.get("k2"),
+            gamma2=gains2.get("gamma2"),
+            eps2=gains2.get("eps2"),
+            # the design bounds: the largest disturbances the adaptive gains can reach
+            eta1_bound=c.eta1_max,
+            eta2_bound=gains2.get("eta_max"),
+        )
+
+    def record(self) -> None:
+        """Record this step's sliding variables and adaptive gains."""
+        ctl = self.controller
+        d2 = ctl.estimator.diagnostics() if self.has2 else {}
+        self.monitor.record(
+            ctl.sigma1,
+            ctl.eta1,
+            d2["sigma2"] if self.monitor.has2 else None,
+            float(d2.get("eta2", math.nan)),  # type: ignore[arg-type]
+        )
+
+    def __len__(self) -> int:
+        return len(self.monitor)
+
+    def check(self) -> LyapunovCheck:
+        """The bound over the recorded steps."""
+        return self.monitor.check()
 
 
 @numba.njit(cache=True)

@@ -299,5 +299,28 @@ class JacobianEstimator(ABC):
     ) -> NDArray[np.float64] | None:
         """Return the new ``J_hat`` from the measured feature rate ``y`` and applied ``u``."""
 
+    # ------------------------------------------------ what the loop asks (hooks)
+    def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
+        """The law's internal state after this update, for the log: name -> a float or a
+        (p,) array (feature units). Empty by default."""
+        return {}
+
+    def counters(self) -> dict[str, int]:
+        """Counts over the episode, for the summary: updates made, skipped in the dead-zone,
+        rejected, down-weighted as noise, and singular-value floorings."""
+        return {
+            "n_updates": int(self.n_updates),
+            "n_deadzone": int(self.n_deadzone),
+            "n_rejected": int(self.n_rejected),
+            "n_noise": int(self.n_noise),
+            "n_floored": int(self.n_floored),
+        }
+
+    def lyapunov_terms(self) -> dict[str, float] | None:
+        """The gains of the law's own sliding surface for the Lyapunov bound (``k2``,
+        ``gamma2``, ``eps2`` and the adaptive gain's cap ``eta_max``), or ``None`` when the
+        law has no sliding surface (the default)."""
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(p={self.p}, q={self.q}, dt={self.dt})"

@@ -82,6 +82,14 @@ class PaperDiscrete(JacobianEstimator):
         self.sigma2 = np.zeros(self.p)
         self.eta2 = 0.0
 
+    def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
+        """``sigma2`` (p,) and the adaptive gain ``eta2`` after this update."""
+        return {"sigma2": self.sigma2, "eta2": float(self.eta2)}
+
+    def lyapunov_terms(self) -> dict[str, float]:
+        """``k2``, ``gamma2``, ``eps2`` and the cap ``eta_max = eta2_max``."""
+        return {"k2": self.k2, "gamma2": self.gamma2, "eps2": self.eps2, "eta_max": self.eta2_max}
+
     def _gains(self) -> tuple[float, float, float, float, float, float]:
         return (self.lambda2, self.k2, self.eps2, self.gamma2, self.dt, self.eta2_max)
 

@@ -32,7 +32,15 @@ from shapeservo.experiments.sensing import Sensing
 from shapeservo.features import FeatureMap, make_features
 from shapeservo.features.reduce import reduce_to_range
 from shapeservo.features.two_view import TwoViewFeatures
-from shapeservo.loop import Episode, Exploration, explore, initial_jacobian, run_episode
+from shapeservo.loop import (
+    Episode,
+    Exploration,
+    Start,
+    Task,
+    explore,
+    initial_jacobian,
+    run_episode,
+)
 from shapeservo.perception.disturbed import DisturbedPerception
 from shapeservo.worlds import ground_truth_of
 
@@ -260,20 +268,22 @@ def run_configured(
             explored, perceiver, cached = cached_exploration(
                 explore_cache, key, world, perceiver, fmap, ctl, config, dt
             )
+        task = Task(
+            target.centreline_px,
+            fmap,
+            target_measured=sensing.seen_target(world, explore_cache, key),
+            target_3d=target.centreline_3d,
+            events=events,
+            truth=ground_truth_of(world),
+        )
         ep = run_episode(
             world,
-            target.centreline_px,
+            task,
             ctl,
-            fmap,
-            config.loop,
             perceiver,
-            truth=ground_truth_of(world),
-            target_3d=target.centreline_3d,
-            J0=J0,
+            config.loop,
+            start=Start(J0=J0, explored=explored),
             progress=progress,
-            events=events,
-            target_measured=sensing.seen_target(world, explore_cache, key),
-            explored=explored,
         )
         ep.summary["explore_cached"] = cached
     finally:

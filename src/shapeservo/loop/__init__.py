@@ -8,7 +8,11 @@ the physics in substeps). The package reads top to bottom:
 - :mod:`.capture`: render only what a period needs; wait for the next usable frame;
 - :mod:`.exploration`: the initial Jacobian by exploratory moves (:func:`explore`);
 - :mod:`.safety`: the safety rules between the controller and the arm, one job each;
-- :mod:`.runner`: :func:`run_episode`, one step as named stages;
+- :mod:`.task`: :class:`Task` (the target, its features, scheduled events, the ground
+  truth that scores the run) and :class:`Start` (the initial Jacobian or exploration);
+- :mod:`.runner`: :func:`run_episode` (world, task, controller, perceiver, config, start),
+  one step as named stages; it asks the controller and its estimator for their
+  ``diagnostics()``, ``counters()`` and Lyapunov monitor instead of probing them;
 - :mod:`.result`: :class:`Episode` and its summary.
 
 The perceivers (:class:`PerfectPerception`, :class:`ImagePerception`, ...) live beside
@@ -34,8 +38,9 @@ from __future__ import annotations
 from shapeservo.loop.config import LoopConfig
 from shapeservo.loop.exploration import Exploration, explore, initial_jacobian
 from shapeservo.loop.result import Episode
-from shapeservo.loop.runner import GroundTruth, run_episode
+from shapeservo.loop.runner import run_episode
 from shapeservo.loop.safety import limit_position
+from shapeservo.loop.task import GroundTruth, ScheduledEvent, Start, Task
 from shapeservo.perception.perceivers import (
     DepthPerception,
     ImagePerception,
@@ -56,6 +61,9 @@ __all__ = [
     "Perceiver",
     "PerfectPerception",
     "PerfectPerception3D",
+    "ScheduledEvent",
+    "Start",
+    "Task",
     "explore",
     "initial_jacobian",
     "limit_position",

@@ -28,25 +28,23 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
 from shapeservo.control.base import ControlOutput, JacobianController
-from shapeservo.control.smc import IntegralSMC
 from shapeservo.errors import ConfigError
-from shapeservo.features import FeatureMap
 from shapeservo.joint_limits import PositionLimits
 from shapeservo.loop.capture import grab, next_valid
 from shapeservo.loop.config import LoopConfig
-from shapeservo.loop.exploration import Exploration, explore
+from shapeservo.loop.exploration import explore
 from shapeservo.loop.result import Episode, judged, summarise
 from shapeservo.loop.safety import Event, LimitBox, StepContext, apply_rules, default_rules
-from shapeservo.lyapunov import LyapunovMonitor
+from shapeservo.loop.task import GroundTruth, Start, Task
 from shapeservo.perception.perceivers import (
     ImagePerception,
     Measurement,
@@ -55,23 +53,9 @@ from shapeservo.perception.perceivers import (
 )
 from shapeservo.polyline import resample, rms_distance
 
-__all__ = ["GroundTruth", "run_episode"]
+__all__ = ["GroundTruth", "Start", "Task", "run_episode"]
 
 Array = NDArray[np.float64]
-
-
-class GroundTruth(Protocol):
-    """The true cable, apart from what perception sees (a simulator knows it; a real rig
-    may have a motion-capture system). It scores the episode; it never reaches the
-    controller. :class:`~shapeservo.robot.interface.GroundTruthWorld` is one."""
-
-    def centreline_px(self, camera: int | str = 0) -> Array:
-        """The centreline projected to ``camera`` (N x 2, px), gripper end first."""
-        ...
-
-    def centreline_3d(self) -> Array:
-        """The centreline in 3-D (N x 3, m, world frame), gripper end first."""
-        ...
 
 
 class _Errors:
@@ -107,22 +91,17 @@ class _Servo:
     def __init__(
         self,
         world: Any,
-        target_px: Array,
+        task: Task,
         controller: JacobianController,
-        features: FeatureMap,
-        cfg: LoopConfig,
         perceiver: Perceiver | None,
-        truth: GroundTruth | None,
-        target_3d: Array | None,
-        target_measured: Array | None,
-        disturbance: Any,
-        events: Sequence[tuple[float, Callable[[Any], Any]]],
+        cfg: LoopConfig,
         progress: Callable[[float, float], None] | None,
     ) -> None:
+        features = task.features
         self.world, self.controller, self.features, self.cfg = world, controller, features, cfg
-        self.truth, self.target_3d, self.progress = truth, target_3d, progress
+        self.truth, self.target_3d, self.progress = task.truth, task.target_3d, progress
         self.n, self.cam = int(cfg.n_points), cfg.camera
-        self.target_c = resample(np.asarray(target_px, dtype=np.float64), self.n)
+        self.target_c = resample(task.target_px, self.n)
         if perceiver is None:
             # the target is given gripper end first: its first point orients the first frame
             perceiver = (
@@ -130,13 +109,10 @@ class _Servo:
                 if cfg.perfect_perception
                 else ImagePerception(self.n, start_hint=self.target_c[0])
             )
-        if disturbance is not None:
-            perceiver = disturbance.wrap(perceiver)
         self.perceiver = perceiver
         self.needs_frame = bool(getattr(perceiver, "needs_frame", True))
-        self.target_m = (
-            self.target_c if target_measured is None else resample(target_measured, self.n)
-        )
+        measured = task.target_measured
+        self.target_m = self.target_c if measured is None else resample(measured, self.n)
         self.s_d = features(self.target_m)
         self.u_min, self.u_max = (np.asarray(a, dtype=np.float64) for a in world.velocity_limits())
         if controller.q != self.u_min.size or controller.p != features.dim:
@@ -150,7 +126,7 @@ class _Servo:
             raise ConfigError("the controller's limits are wider than the arm's velocity limits")
         self.dt = float(controller.dt)
         # 3-D runs are judged in mm (ground truth when known, else the perceived 3-D centreline)
-        self.in_mm = bool(getattr(features, "three_d", False))
+        self.in_mm = bool(features.three_d)
         self.threshold = float(cfg.converge_mm if self.in_mm else cfg.converge_px)
         q_lim = world.position_limits() if hasattr(world, "position_limits") else None
         box = None
@@ -168,7 +144,7 @@ class _Servo:
                 cfg.position_band,
             )
         self.rules = default_rules(self.u_min, self.u_max, box, cfg.stall_s, self.threshold)
-        self.pending = sorted(events, key=lambda e: e[0])
+        self.pending = list(task.events)
         self.alpha = 1.0 - math.exp(-self.dt / cfg.feature_tau) if cfg.feature_tau > 0 else 1.0
         self.rows: list[dict[str, Any]] = []
         self.frames: list[tuple[float, NDArray[np.uint8], Array | None]] = []
@@ -180,11 +156,10 @@ class _Servo:
         self.explore_s = self.explore_wall_s = 0.0
 
     # ---------------------------------------------------------------- setup
-    def start(
-        self, J0: Array | None, explored: Exploration | None, feature_noise: Array | None
-    ) -> None:
+    def start(self, start: Start) -> None:
         """The initial ``J_hat`` (given, cached or explored) and the start frame."""
         ctl, cfg = self.controller, self.cfg
+        J0, explored, feature_noise = start.J0, start.explored, start.feature_noise
         if J0 is None:
             if explored is None:
                 if not cfg.explore:
@@ -206,7 +181,7 @@ class _Servo:
         ctl.reset(s0, self.s_d, J0)
         self.start_px = self._truth_px() if self.truth is not None else m.pixels
         self.s_filt = s0.copy()
-        self.monitor = _lyapunov_monitor(ctl, self.dt)
+        self.monitor = ctl.lyapunov_monitor(self.dt)
 
     def _truth_px(self) -> Array:
         assert self.truth is not None
@@ -337,17 +312,15 @@ class _Servo:
         """The step's log row, its events and (every ``frame_every``-th step) its frame."""
         m, s, out, err, u = st.m, st.s, st.out, st.err, st.u
         assert m is not None and out is not None and err is not None and u is not None
-        ctl, est, p = self.controller, self.controller.estimator, self.controller.p
+        ctl, p = self.controller, self.controller.p
         v = out.v
         u_min, u_max = self.u_min, self.u_max
         # "saturated": the designed command reaches a limit (within 0.1 %)
         saturated = bool(np.any(np.abs(v) >= (1.0 - 1e-3) * np.where(v >= 0, u_max, -u_min)))
-        sigma1 = getattr(ctl, "sigma1", np.full(p, np.nan))
-        sigma2 = getattr(est, "sigma2", np.full(p, np.nan))
-        eta1 = float(getattr(ctl, "eta1", math.nan))
-        eta2 = float(getattr(est, "eta2", math.nan))
+        diag = {**ctl.diagnostics(), **ctl.estimator.diagnostics()}
+        nan_p = np.full(p, np.nan)
         if self.monitor is not None and s is not None:
-            self.monitor.record(sigma1, eta1, sigma2 if self.monitor.has2 else None, eta2)
+            self.monitor.record()
         row: dict[str, Any] = {
             "t": st.t,
             "rms_px": err.px,
@@ -361,8 +334,8 @@ class _Servo:
             "reason": out.reason,
             "estimator": out.estimator,
             "cond": out.cond,
-            "eta1": eta1,
-            "eta2": eta2,
+            "eta1": float(diag.pop("eta1", math.nan)),
+            "eta2": float(diag.pop("eta2", math.nan)),
             "saturated": saturated,
             "violation": st.safety_log["violation"],
             "position_scaled": st.safety_log.get("position_scaled", False),
@@ -371,8 +344,8 @@ class _Servo:
             ("s", s if s is not None else np.full(p, np.nan)),
             ("s_d", self.s_d),
             ("e1", out.e1),
-            ("sigma1", sigma1),
-            ("sigma2", sigma2),
+            ("sigma1", diag.pop("sigma1", nan_p)),
+            ("sigma2", diag.pop("sigma2", nan_p)),
             ("v", v),
             ("u", u),
             ("u_min", u_min),
@@ -382,6 +355,9 @@ class _Servo:
             row.update(_columns(name, np.asarray(vec, dtype=np.float64)))
         row["at_limit"] = st.safety_log.get("at_limit", 0)
         row["event"] = " ".join(e.name for e in st.events)
+        for name, value in diag.items():  # the laws' other diagnostics, after the fixed ones
+            x = np.asarray(value, dtype=np.float64)
+            row.update({name: float(x)} if x.ndim == 0 else _columns(name, x))
         self.events_log += [{"t": st.t, "event": e.name, **e.detail} for e in st.events]
         self.rows.append(row)
         if self.cfg.frame_every and self.frame is not None and st.k % self.cfg.frame_every == 0:
@@ -416,24 +392,17 @@ class _Servo:
         events = self.events_log
         summary.update(
             {
-                "controller": getattr(ctl, "label", ctl.name),
+                "controller": ctl.label,
                 "events": events,
                 "stall_events": sum(e["event"] == "stall_at_limit" for e in events),
                 "cond_guard_events": sum(e["event"] == "cond_guard" for e in events),
                 "estimator_name": est.name,
-                "features": getattr(self.features, "label", self.features.name),
+                "features": self.features.label,
                 "p": ctl.p,
                 "q": ctl.q,
                 "explore_s": self.explore_s,
-                "controller_stats": {
-                    k: int(getattr(ctl, k))
-                    for k in ("n_faults", "n_solver_failures")
-                    if hasattr(ctl, k)
-                },
-                "estimator_stats": {
-                    k: int(getattr(est, k))
-                    for k in ("n_updates", "n_deadzone", "n_rejected", "n_noise", "n_floored")
-                },
+                "controller_stats": ctl.counters(),
+                "estimator_stats": est.counters(),
                 "feature_noise": [float(x) for x in est.feature_noise],
                 "explore_wall_s": self.explore_wall_s,
                 "perfect_perception": not self.needs_frame,
@@ -452,100 +421,49 @@ class _Servo:
         )
 
 
-def _lyapunov_monitor(controller: JacobianController, dt: float) -> LyapunovMonitor | None:
-    """The Lyapunov bound's monitor of an integral SMC (``None`` for other controllers)."""
-    if not isinstance(controller, IntegralSMC):
-        return None
-    c, est = controller.config, controller.estimator
-    has2 = hasattr(est, "sigma2")
-    return LyapunovMonitor(
-        dt,
-        k1=c.k1,
-        gamma1=c.gamma1,
-        eps1=c.eps1,
-        k2=getattr(est, "k2", None) if has2 else None,
-        gamma2=getattr(est, "gamma2", None) if has2 else None,
-        eps2=getattr(est, "eps2", None) if has2 else None,
-        # the design bounds: the largest disturbances the adaptive gains can reach
-        eta1_bound=c.eta1_max,
-        eta2_bound=getattr(est, "eta2_max", None) if has2 else None,
-    )
-
-
 def _columns(prefix: str, x: Array) -> dict[str, float]:
     return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
 
 
 def run_episode(
     world: Any,
-    target_px: Array,
+    task: Task,
     controller: JacobianController,
-    features: FeatureMap,
-    config: LoopConfig | None = None,
     perceiver: Perceiver | None = None,
+    config: LoopConfig | None = None,
     *,
-    truth: GroundTruth | None = None,
-    target_3d: Array | None = None,
-    J0: Array | None = None,
+    start: Start | None = None,
     progress: Callable[[float, float], None] | None = None,
-    disturbance: Any = None,
-    events: Sequence[tuple[float, Callable[[Any], Any]]] = (),
-    target_measured: Array | None = None,
-    feature_noise: Array | None = None,
-    explored: Exploration | None = None,
 ) -> Episode:
-    """Servo the cable from its current shape to ``target_px``; return the logged episode.
+    """Servo the cable from its current shape to the task's target; return the episode.
 
     Parameters
     ----------
     world : World
         Arm + camera (:class:`~shapeservo.robot.interface.World`); with ``position_limits()``
         the position rules of :mod:`shapeservo.loop.safety` apply.
-    target_px : ndarray (N, 2)
-        Target centreline in the controller's camera, px, gripper end first.
+    task : Task
+        The target centreline (px, gripper end first), the feature map, the target as
+        perception sees it, scheduled events and the ground truth that scores the run
+        (:class:`~shapeservo.loop.task.Task`).
     controller : JacobianController
-        Controller with its estimator (``p = features.dim``).
-    features : FeatureMap
-        Centreline -> features.
-    config : LoopConfig
-        Episode settings.
+        Controller with its estimator (``p = task.features.dim``). The loop asks it for
+        ``diagnostics()`` (logged), ``counters()`` (summarised) and
+        ``lyapunov_monitor(dt)``.
     perceiver : Perceiver, optional
         Default: :class:`~shapeservo.perception.perceivers.PerfectPerception` if
         ``config.perfect_perception`` else
-        :class:`~shapeservo.perception.perceivers.ImagePerception`.
-    truth : GroundTruth, optional
-        The true cable (``centreline_px(camera)``, ``centreline_3d()``), apart from what
-        perception sees: it scores the run (the ``*_true`` columns, the start and final
-        shapes, the summary's errors) and never reaches the controller. A simulated world
-        is one (pass ``truth=world``). ``None``: no ground truth; the ``*_true`` columns
-        are NaN and the run is judged by what perception saw.
-    target_3d : ndarray (N, 3), optional
-        Target centreline in 3-D (m, world frame) for the true error in mm (with ``truth``).
-    J0 : ndarray (p, q), optional
-        Initial Jacobian; estimated by exploratory moves when ``None`` and
-        ``config.explore``, else zeros are refused.
+        :class:`~shapeservo.perception.perceivers.ImagePerception`. A measurement
+        disturbance is the caller's: pass ``DisturbedPerception(perceiver, ...)``
+        (:mod:`shapeservo.perception.disturbed`).
+    config : LoopConfig
+        Episode settings.
+    start : Start, optional
+        The initial Jacobian, or an exploration to start from, and the feature noise
+        (:class:`~shapeservo.loop.task.Start`); by default ``J_hat`` is explored at the
+        start (``config.explore``).
     progress : callable ``(t, rms_px)``, optional
         Called after each step (for a progress bar).
-    disturbance : MeasurementDisturbance, optional
-        Corrupts the measurements (noise, drops, delay, failures): the perceiver is
-        replaced by ``disturbance.wrap(perceiver)``; see :mod:`shapeservo.perception.disturbed`.
-    events : sequence of ``(t, callable(world))``
-        Called once when the servoing time reaches ``t`` s (e.g. move the camera). A
-        callable that returns an (N, 2) array gives a new target centreline (px) for the
-        rest of the episode, or a pair ``(px, measured)`` for 3-D perception (the controller
-        gets the new ``s_d``; nothing else is reset).
-    target_measured : ndarray (N, 3), optional
-        The target in the perceiver's space when it is not pixels (3-D perception: m,
-        camera frame); the features of the target are computed from it.
-    feature_noise : ndarray (p,), optional
-        Standard deviation of the feature noise (feature units), given to the estimator
-        unless it was configured with its own; measured by the exploration when ``J0`` is
-        explored here (:class:`~shapeservo.loop.exploration.Exploration`).
-    explored : Exploration, optional
-        Start from this exploration (the world and ``perceiver`` already in the state it
-        left them, see :func:`~shapeservo.loop.exploration.explore`) instead of exploring;
-        its ``J0`` and feature noise are used and its times are reported. Ignored when
-        ``J0`` is given.
 
     Returns
     -------
@@ -565,23 +483,13 @@ def run_episode(
     ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``; stage times
     ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_score``, ``ms_estimate``,
     ``ms_command``, ``ms_safety``, ``ms_physics``, ``ms_log`` and ``ms_control`` (the
-    controller's whole step: ``ms_estimate + ms_command``).
+    controller's whole step: ``ms_estimate + ms_command``). ``eta1``, ``eta2``,
+    ``sigma1_i`` and ``sigma2_i`` come from the controller's and the estimator's
+    ``diagnostics()`` (NaN where they give none); any other diagnostic they give is
+    logged after the fixed columns (a float as ``name``, a vector as ``name_i``).
     """
-    run = _Servo(
-        world,
-        target_px,
-        controller,
-        features,
-        config or LoopConfig(),
-        perceiver,
-        truth,
-        target_3d,
-        target_measured,
-        disturbance,
-        events,
-        progress,
-    )
-    run.start(J0, explored, feature_noise)
+    run = _Servo(world, task, controller, perceiver, config or LoopConfig(), progress)
+    run.start(start or Start())
     n_steps = max(1, math.ceil(run.cfg.duration / run.dt - 1e-9))
     stopped_by = "time"
     wall0 = time.perf_counter()
