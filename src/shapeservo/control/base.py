@@ -69,6 +69,17 @@ class ControllerConfig:
         ``J_hat v`` in least squares inside the velocity and position box, every joint's
         headroom used; ``u = v`` when ``v`` fits). ``box-lsq`` applies to the laws that are
         ``J_hat^+`` of a feature rate; the others keep ``saturation``.
+    innovation_gate : float
+        0 (off) or the ratio beyond which the innovation of a frame marks a jump: with
+        ``nu = (s_k - s_{k-1}) - dt J_hat u_{k-1}`` (feature units), its scale
+        ``m^2 + 2 ||sigma_f||^2 + (||dt J_hat u_{k-1}|| / 4)^2`` (``m^2`` a running mean of
+        ``||nu||^2`` over ``innovation_tau``, ``sigma_f`` the estimator's feature noise), a
+        frame with ``||nu|| > innovation_gate * scale`` is a change ``J_hat`` cannot have
+        caused (a camera move, a re-grasp): the estimator forgets its history and memory
+        without learning the jump (:meth:`~shapeservo.estimation.JacobianEstimator.forget`)
+        and the law restarts its state at the new features (counted in ``n_jumps``).
+    innovation_tau : float
+        Time constant of the running mean of the innovation, s.
     """
 
     u_min: tuple[float, ...]
@@ -79,6 +90,8 @@ class ControllerConfig:
     limit_avoidance: bool = True
     null_gain: float = 0.5
     allocation: str = "saturation"
+    innovation_gate: float = 0.0
+    innovation_tau: float = 0.5
 
     def __post_init__(self) -> None:
         lo, hi = check_limits(self.u_min, self.u_max)
@@ -92,6 +105,8 @@ class ControllerConfig:
         if not 0.0 < float(self.pinv_threshold) < 1.0:
             raise ConfigError(f"pinv_threshold must be in (0, 1), got {self.pinv_threshold}")
         check_positive(self.null_gain, "null_gain", allow_zero=True)
+        check_positive(self.innovation_gate, "innovation_gate", allow_zero=True)
+        check_positive(self.innovation_tau, "innovation_tau")
         if self.allocation not in ALLOCATIONS:
             raise ConfigError(
                 f"unknown allocation {self.allocation!r}; expected one of {list(ALLOCATIONS)}"
@@ -183,6 +198,12 @@ class JacobianController(ABC):
         self._box_lsq = config.allocation == "box-lsq" and self._pinv_law
         self._lo_v = np.array(config.u_min)
         self._hi_v = np.array(config.u_max)
+        #: frames the innovation gate took for a jump (see ``innovation_gate``)
+        self.n_jumps = 0
+        #: the last frame's innovation over its scale (see ``innovation_gate``)
+        self.innovation = 0.0
+        self._nu2 = 0.0
+        self._nu_alpha = 1.0 - float(np.exp(-config.dt / config.innovation_tau))
         #: the last allocation's scale ``||J_hat u|| / ||J_hat v||`` (1: the designed rate ran)
         self.allocation_scale = 1.0
 
@@ -227,6 +248,10 @@ class JacobianController(ABC):
         self.u_executed = np.zeros(self.q)
         self.n_faults = 0
         self.n_position_limited = 0
+        self.n_jumps = 0
+        self.innovation = 0.0
+        self._nu2 = 0.0
+        self.allocation_scale = 1.0
         self.s_last = s0
         self._reset_law(s0)
         self._ready = True
@@ -251,6 +276,10 @@ class JacobianController(ABC):
         pinv: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """Designed velocity ``v`` (rad/s) from the error and ``J_hat^+``."""
+
+    def _jump(self) -> None:  # noqa: B027 - optional hook
+        """Hook: the innovation gate took this frame for a jump (see ``innovation_gate``);
+        the law restarts its state at the new features."""
 
     def _after(  # noqa: B027 - optional hook
         self, e1: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]
@@ -356,12 +385,34 @@ class JacobianController(ABC):
                     self._executed(u_prev, ua)
                 u_prev = ua
         self.u_executed = u_prev
-        info = self.estimator.update(
-            s, u_prev if self.k > 0 else None, self.v_prev if self.k > 0 else None
-        )
+        if self.k > 0 and self.config.innovation_gate > 0.0 and self._is_jump(s, u_prev):
+            self.n_jumps += 1
+            self.estimator.forget()
+            info = self.estimator.update(s, None)  # stores s only: the jump is not learnt
+            self._jump()
+        else:
+            info = self.estimator.update(
+                s, u_prev if self.k > 0 else None, self.v_prev if self.k > 0 else None
+            )
         self.s_last = s
         self._estimated = (s, sd_dot, info.reason)
         return None
+
+    def _is_jump(self, s: NDArray[np.float64], u_prev: NDArray[np.float64]) -> bool:
+        """Whether the frame's innovation exceeds the gate (see ``innovation_gate``); a
+        frame that does not updates the running mean of the innovation."""
+        pred = self.dt * (self.estimator._J @ u_prev)
+        nu = (s - self.s_last) - pred
+        n2 = float(nu @ nu)
+        scale2 = self._nu2 + 2.0 * self.estimator._noise2 + 0.0625 * float(pred @ pred)
+        if not scale2 > 0.0:
+            scale2 = 1e-300
+        self.innovation = float(np.sqrt(n2 / scale2))
+        # the first frames build the running mean (a rough J0 would look like a jump)
+        if self.k > 5 and n2 > self.config.innovation_gate**2 * scale2:
+            return True
+        self._nu2 += self._nu_alpha * (n2 - self._nu2)
+        return False
 
     def command(self, q: ArrayLike | None = None) -> ControlOutput:
         """The second half of :meth:`step`: the law on the ``J_hat`` :meth:`estimate` just

@@ -136,11 +136,15 @@ class IntegralSMC(JacobianController):
         self.sigma1 = np.zeros(self.p)
         self.theta1 = np.zeros(self.p)
         self.eta1 = float(self.config.eta1_0)
+        self._restart = False
 
     def _retarget(self) -> None:
-        # Restart the surface at the current error so sigma1 is 0 again.
-        self.e1_0 = self.s_last - self.s_d
-        self.I1 = np.zeros(self.p)
+        # Restart the surface at the next frame's error so sigma1 is 0 again (the features
+        # of that frame, not the last ones: a camera move changes both s and s_d).
+        self._restart = True
+
+    def _jump(self) -> None:
+        self._restart = True
 
     def _command(
         self,
@@ -149,6 +153,10 @@ class IntegralSMC(JacobianController):
         pinv: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         c = self.config
+        if self._restart:
+            self._restart = False
+            self.e1_0 = e1.copy()
+            self.I1 = np.zeros(self.p)
         v, self.sigma1, self.theta1, self._r = _smc_command(
             e1, self.e1_0, self.I1, self.eta1, c.eps1, c.k1, c.lambda1, s_d_dot, pinv
         )

@@ -201,6 +201,16 @@ class JacobianEstimator(ABC):
         self.n_floored = self.n_noise = 0
         self._reset_law()
 
+    def forget(self) -> None:
+        """Forget what was learnt from the past, keep ``J_hat``: the stored features, the
+        window's history and the law's own memory (covariances, integrals). The next
+        :meth:`update` only stores its features. For a change the estimate no longer
+        predicts (e.g. a camera move: the feature jump must not be learnt as motion)."""
+        self._s_prev = None
+        self._s_hist.clear()
+        self._u_hist.clear()
+        self._reset_law()
+
     def _reset_law(self) -> None:  # noqa: B027 - optional hook
         """Reset the law's own state (covariances, integrals). Override when there is any."""
 
