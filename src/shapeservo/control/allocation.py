@@ -86,8 +86,11 @@ def _solve_free(H, g, free, x, out):  # type: ignore[no-untyped-def]  # pragma: 
 
 
 @numba.njit(cache=True)
-def box_lsq(J, w, v, lo, hi):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """``argmin_{lo <= u <= hi} ||J u - w||^2 + rho ||u - v||^2`` (see the module doc).
+def box_lsq(J, w, v, lo, hi, damping=0.0):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``argmin_{lo <= u <= hi} ||J u - w||^2 + rho ||u - v||^2 + mu^2 ||u||^2`` (module doc).
+
+    ``mu = damping * s_max(J)`` (``s_max`` bounded by the Frobenius norm): directions of
+    ``J`` weaker than ``mu`` are not worth the headroom.
 
     Parameters: ``J`` (p, q) feature units per rad, ``w`` (p,) feature units / s, ``v`` (q,)
     rad/s (the designed velocity; also the start point, clipped), ``lo <= 0 <= hi`` (q,)
@@ -101,8 +104,9 @@ def box_lsq(J, w, v, lo, hi):  # type: ignore[no-untyped-def]  # pragma: no cove
         tr += H[i, i]
     rho = RHO_REL * max(tr / q, 1e-300)
     g = J.T @ w
+    mu2 = damping * damping * tr  # tr = ||J||_F^2 >= s_max^2
     for i in range(q):
-        H[i, i] += rho
+        H[i, i] += rho + mu2
         g[i] += rho * v[i]
     x = np.empty(q)
     free = np.ones(q, dtype=np.bool_)

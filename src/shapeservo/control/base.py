@@ -69,6 +69,10 @@ class ControllerConfig:
         ``J_hat v`` in least squares inside the velocity and position box, every joint's
         headroom used; ``u = v`` when ``v`` fits). ``box-lsq`` applies to the laws that are
         ``J_hat^+`` of a feature rate; the others keep ``saturation``.
+    allocation_damping : float
+        ``box-lsq`` only: the ridge ``mu = allocation_damping * ||J_hat||_F`` on ``u`` in the
+        least squares, so that directions ``J_hat`` barely resolves do not take the headroom
+        (0: none).
     innovation_gate : float
         0 (off) or the ratio beyond which the innovation of a frame marks a jump: with
         ``nu = (s_k - s_{k-1}) - dt J_hat u_{k-1}`` (feature units), its scale
@@ -90,6 +94,7 @@ class ControllerConfig:
     limit_avoidance: bool = True
     null_gain: float = 0.5
     allocation: str = "saturation"
+    allocation_damping: float = 0.0
     innovation_gate: float = 0.0
     innovation_tau: float = 0.5
 
@@ -105,6 +110,7 @@ class ControllerConfig:
         if not 0.0 < float(self.pinv_threshold) < 1.0:
             raise ConfigError(f"pinv_threshold must be in (0, 1), got {self.pinv_threshold}")
         check_positive(self.null_gain, "null_gain", allow_zero=True)
+        check_positive(self.allocation_damping, "allocation_damping", allow_zero=True)
         check_positive(self.innovation_gate, "innovation_gate", allow_zero=True)
         check_positive(self.innovation_tau, "innovation_tau")
         if self.allocation not in ALLOCATIONS:
@@ -484,7 +490,7 @@ class JacobianController(ABC):
         if inside:
             self.allocation_scale = 1.0
             return v
-        u, ok = box_lsq(J, J @ v, v, lo, hi)
+        u, ok = box_lsq(J, J @ v, v, lo, hi, self.config.allocation_damping)
         if not ok or not all_finite(u):
             return None
         w = J @ v

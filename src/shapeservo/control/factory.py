@@ -22,7 +22,15 @@ __all__ = ["CONTROLLERS", "PRESETS", "make_controller"]
 PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
     "tuned": ({}, {}),
     "paper": (
-        {"k1": 1.0, "lambda1": 1.0, "eps1": 0.05, "gamma1": 0.5, "eta1_max": 1.0},
+        {
+            "k1": 1.0,
+            "lambda1": 1.0,
+            "eps1": 0.05,
+            "gamma1": 0.5,
+            "eta1_max": 1.0,
+            "robust": "fixed",
+            "innovation_gate": 0.0,
+        },
         {
             "paper": {
                 "lambda2": 1.0,
@@ -45,29 +53,39 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
     ),
 }
 
+#: The SMC variants' law on the real loop (docs/paper-notes.md, issue 22): unit-rate gains
+#: doubled (``lambda1 = k1 = 2``), the robust term sized from the noise and ``J0`` measured
+#: before the servoing, the innovation gate for changes ``J_hat`` cannot explain.
+SMC_LAW: dict[str, Any] = {
+    "lambda1": 2.0,
+    "k1": 2.0,
+    "robust": "measured",
+    "innovation_gate": 10.0,
+}
+
 #: name -> (description, default estimator, config overrides)
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "smc": (
-        "the paper's integral SMC, anti-windup, eq. 23 applied to the whole vector "
-        "(direction-preserving erf saturation; default)",
+        "the paper's integral SMC, anti-windup, the designed feature rate allocated by "
+        "box-constrained least squares inside the velocity and position limits (default)",
         "paper",
-        {},
+        {**SMC_LAW, "allocation": "box-lsq"},
     ),
     "smc-erf-joint": (
-        "the same with the paper's per-joint erf saturation (eq. 23 per joint)",
+        "the same law with the paper's per-joint erf saturation (eq. 23 per joint)",
         "paper",
-        {"saturation": "erf"},
+        {**SMC_LAW, "saturation": "erf"},
     ),
-    "smc-clip": ("the same with hard clipping", "paper", {"saturation": "clip"}),
+    "smc-clip": ("the same law with hard clipping", "paper", {**SMC_LAW, "saturation": "clip"}),
     "smc-paper": (
         "the paper's form: per-joint erf saturation, no anti-windup",
         "paper",
-        {"saturation": "erf", "anti_windup": False},
+        {**SMC_LAW, "saturation": "erf", "anti_windup": False},
     ),
     "smc-scaled": (
-        "the same with direction-preserving scaling instead of erf (not in the paper)",
+        "the same law with direction-preserving scaling instead of erf (not in the paper)",
         "paper",
-        {"saturation": "scaled"},
+        {**SMC_LAW, "saturation": "scaled"},
     ),
     "classic": ("v = -lambda J^+ e with Broyden and hard clip", "broyden", {}),
 }

@@ -70,6 +70,23 @@ class SMCConfig(ControllerConfig):
     anti_windup : bool
         ``True`` (default): the integral subtracts ``J_hat (u - v)`` so the saturation deficit
         does not wind it up. ``False``: the paper's surface.
+    robust : str
+        How the robust term is sized. ``fixed``: ``eps1`` and ``eta1_max`` as given.
+        ``measured``: at each :meth:`~IntegralSMC.reset`, from what was measured before the
+        servoing -- the feature noise ``sigma_f`` (the exploration's still frames, feature
+        units) and the initial estimate ``J0`` -- the disturbance bound on the sliding
+        surface ``eta1_max = model_error * s_max(J0) ||m|| + 3 sqrt(2) ||sigma_f|| / dt``
+        (``m_i = min(u_max,i, -u_min,i)``: the feature rate of a model error of that
+        fraction at the limits, plus the differentiated noise at three standard deviations)
+        and the boundary layer ``eps1 = max(eps1, 3 ||sigma_f||, dt eta1_max / (chattering_max
+        - k1 dt))``, so that ``dt (k1 + eta1_max / eps1) <= chattering_max`` holds by
+        construction; ``eps1`` and ``eta1_max`` of the config are then floors.
+    model_error : float
+        ``measured``: the fraction of the model's feature rate the robust term is sized to
+        reject (dimensionless).
+    chattering_max : float
+        ``measured``: the chattering number ``dt (k1 + eta1_max / eps1)`` the sizing aims
+        at, in (0, 1].
     """
 
     k1: float = 1.0
@@ -79,15 +96,28 @@ class SMCConfig(ControllerConfig):
     eta1_max: float = 1.0
     eta1_0: float = 0.0
     anti_windup: bool = True
+    robust: str = "fixed"
+    model_error: float = 0.5
+    chattering_max: float = 0.9
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("k1", "lambda1", "gamma1", "eta1_max", "eta1_0"):
+        for name in ("k1", "lambda1", "gamma1", "eta1_max", "eta1_0", "model_error"):
             check_positive(getattr(self, name), name, allow_zero=True)
         check_positive(self.eps1, "eps1")
         if self.eta1_0 > self.eta1_max:
             raise ConfigError(f"eta1_0 = {self.eta1_0} exceeds eta1_max = {self.eta1_max}")
-        if self.chattering_number > 1.0:
+        if self.robust not in ("fixed", "measured"):
+            raise ConfigError(f"robust must be 'fixed' or 'measured', got {self.robust!r}")
+        if not 0.0 < float(self.chattering_max) <= 1.0:
+            raise ConfigError(f"chattering_max must be in (0, 1], got {self.chattering_max}")
+        if self.robust == "measured":
+            if self.dt * self.k1 >= self.chattering_max:
+                raise ConfigError(
+                    f"dt k1 = {self.dt * self.k1:.3g} leaves no room under chattering_max = "
+                    f"{self.chattering_max} for the robust term; lower k1 or dt"
+                )
+        elif self.chattering_number > 1.0:
             warnings.warn(
                 f"dt (k1 + eta1_max / eps1) = {self.chattering_number:.3g} > 1: the discrete "
                 "loop will chatter once the adaptive gain grows; lower eta1_max or raise eps1",
@@ -137,6 +167,21 @@ class IntegralSMC(JacobianController):
         self.theta1 = np.zeros(self.p)
         self.eta1 = float(self.config.eta1_0)
         self._restart = False
+        self.eta1_max, self.eps1 = self._robust_size()
+
+    def _robust_size(self) -> tuple[float, float]:
+        """``(eta1_max, eps1)`` of this episode (see ``SMCConfig.robust``)."""
+        c = self.config
+        if c.robust == "fixed":
+            return float(c.eta1_max), float(c.eps1)
+        J = self.estimator._J
+        m = np.minimum(self.u_max, -self.u_min)
+        s_max = float(np.linalg.norm(J, 2)) if np.all(np.isfinite(J)) else 0.0
+        noise = float(np.sqrt(self.estimator._noise2))
+        eta = c.model_error * s_max * float(np.linalg.norm(m)) + 3.0 * np.sqrt(2.0) * noise / c.dt
+        eta = max(eta, float(c.eta1_max))
+        eps = max(float(c.eps1), 3.0 * noise, c.dt * eta / (c.chattering_max - c.k1 * c.dt))
+        return eta, eps
 
     def _retarget(self) -> None:
         # Restart the surface at the next frame's error so sigma1 is 0 again (the features
@@ -158,7 +203,7 @@ class IntegralSMC(JacobianController):
             self.e1_0 = e1.copy()
             self.I1 = np.zeros(self.p)
         v, self.sigma1, self.theta1, self._r = _smc_command(
-            e1, self.e1_0, self.I1, self.eta1, c.eps1, c.k1, c.lambda1, s_d_dot, pinv
+            e1, self.e1_0, self.I1, self.eta1, self.eps1, c.k1, c.lambda1, s_d_dot, pinv
         )
         return v
 
@@ -166,7 +211,9 @@ class IntegralSMC(JacobianController):
         self, e1: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]
     ) -> None:
         c = self.config
-        self.eta1 = adaptive_gain_step(self.eta1, self._r, c.gamma1, c.eps1, c.dt, c.eta1_max)
+        self.eta1 = adaptive_gain_step(
+            self.eta1, self._r, c.gamma1, self.eps1, c.dt, self.eta1_max
+        )
         self.I1 = _smc_integral(self.I1, e1, u, v, self.estimator._J, c.lambda1, self._a, c.dt)
 
     def _executed(self, u_returned: NDArray[np.float64], u_executed: NDArray[np.float64]) -> None:
@@ -178,8 +225,21 @@ class IntegralSMC(JacobianController):
             )
 
     def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
-        """``sigma1`` (p,) and the adaptive gain ``eta1`` after this step."""
-        return {"sigma1": self.sigma1, "eta1": float(self.eta1)}
+        """After this step: ``sigma1`` (p,), the adaptive gain ``eta1``, the episode's
+        robust sizing ``eta1_max`` and ``eps1`` (feature units / s, feature units), the
+        frame's ``innovation`` ratio and the ``allocation_scale`` (see the base class)."""
+        return {
+            "sigma1": self.sigma1,
+            "eta1": float(self.eta1),
+            "eta1_max": self.eta1_max,
+            "eps1": self.eps1,
+            "innovation": self.innovation,
+            "allocation_scale": self.allocation_scale,
+        }
+
+    def counters(self) -> dict[str, int]:
+        """``n_faults`` and ``n_jumps`` (frames the innovation gate took for a jump)."""
+        return {**super().counters(), "n_jumps": int(self.n_jumps)}
 
     def lyapunov_monitor(self, dt: float) -> SMCLyapunov:
         """The section-6 bound's monitor of this controller and its estimator
@@ -203,12 +263,13 @@ class SMCLyapunov:
             dt,
             k1=c.k1,
             gamma1=c.gamma1,
-            eps1=c.eps1,
+            eps1=controller.eps1,
             k2=gains2.get("k2"),
             gamma2=gains2.get("gamma2"),
             eps2=gains2.get("eps2"),
             # the design bounds: the largest disturbances the adaptive gains can reach
-            eta1_bound=c.eta1_max,
+            # (with robust = "measured": sized from the noise and J0 measured beforehand)
+            eta1_bound=controller.eta1_max,
             eta2_bound=gains2.get("eta_max"),
         )
 
