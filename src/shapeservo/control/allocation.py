@@ -181,9 +181,10 @@ def jacobi_pinv(J, rel_threshold):  # type: ignore[no-untyped-def]  # pragma: no
                     a += A[k, i] * A[k, i]
                     b += A[k, j] * A[k, j]
                     c += A[k, i] * A[k, j]
-                if c == 0.0 or abs(c) <= 1e-15 * np.sqrt(a * b):
+                ab = np.sqrt(a * b)
+                if c == 0.0 or not ab > 0.0 or abs(c) <= 1e-15 * ab:
                     continue
-                off = max(off, abs(c) / np.sqrt(a * b))
+                off = max(off, abs(c) / ab)
                 zeta = (b - a) / (2.0 * c)
                 t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
                 cs = 1.0 / np.sqrt(1.0 + t * t)

@@ -69,7 +69,7 @@ CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
         "the paper's integral SMC, anti-windup, the designed feature rate allocated by "
         "box-constrained least squares inside the velocity and position limits (default)",
         "paper",
-        {**SMC_LAW, "allocation": "box-lsq"},
+        {**SMC_LAW, "allocation": "box-lsq", "allocation_damping": 0.03},
     ),
     "smc-erf-joint": (
         "the same law with the paper's per-joint erf saturation (eq. 23 per joint)",
