@@ -8,9 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from shapeservo.control import IntegralSMC, JacobianPController, SMCConfig
-from shapeservo.control.classic import ClassicConfig
-from shapeservo.estimation import make_estimator
+from shapeservo.control import make_controller
 from shapeservo.io import format_table, write_json
 from shapeservo.plants import NonlinearPlant
 
@@ -30,13 +28,16 @@ def time_controller(
     """
     dt = 1.0 / 30.0
     plant = NonlinearPlant(6, 6, dt=dt, seed=seed)
-    est = make_estimator(estimator, 6, 6, dt=dt)
-    if controller == "smc":
-        ctl: IntegralSMC | JacobianPController = IntegralSMC(
-            SMCConfig(u_min=_U_MIN, u_max=_U_MAX, dt=dt), est
-        )
-    else:
-        ctl = JacobianPController(ClassicConfig(u_min=_U_MIN, u_max=_U_MAX, dt=dt), est)
+    # the controller as shipped (the factory's law: box allocation, innovation gate, ...)
+    ctl = make_controller(
+        controller,
+        n_features=6,
+        n_joints=6,
+        dt=dt,
+        u_min=_U_MIN,
+        u_max=_U_MAX,
+        estimator=estimator,
+    )
     rng = np.random.default_rng(seed)
     times = np.empty(n_steps)
     clock = time.perf_counter_ns

@@ -158,9 +158,10 @@ def test_bad_loop_config() -> None:
 
 
 def test_lyapunov_check_with_production_settings_can_fail() -> None:
-    """Library defaults (k2 = 0): the check covers sigma1 with rate min(2 k1, gamma1) > 0 and
-    the design bound eta1_max; it holds on a good run and fails when a wrong J0 makes the
-    disturbance exceed the design (the run still converges: the bound is the proof's)."""
+    """Library defaults (k2 = 0, robust = "measured"): the check covers sigma1 with rate
+    min(2 k1, gamma1) > 0 and the bound eta1_max sized before the run from the measured
+    noise and J0; it holds on a good run and fails when a J0 with every column flipped
+    makes the disturbance exceed it (the run still converges: the bound is the proof's)."""
     f = make_features("bezier3")
     cfg = LoopConfig(duration=15.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
     results = {}
@@ -174,16 +175,18 @@ def test_lyapunov_check_with_production_settings_can_fail() -> None:
         if case == "flipped":
             h, base = 1e-4, f(w.shape(np.zeros(6)))
             J = np.stack([(f(w.shape(h * e)) - base) / h for e in np.eye(6)], axis=1)
-            J0 = J * np.array([1, 1, 1, 1, 1, -1])  # one column with the wrong sign
+            J0 = -J  # every column with the wrong sign
         ep = run_episode(w, Task(w.shape(Q_GOAL), f, truth=w), ctl, None, cfg, start=Start(J0))
         assert ep.summary["converged"]
         assert ep.lyapunov.parts == "sigma1" and ep.lyapunov.a == pytest.approx(0.5)
         assert ep.summary["lyapunov_rate"] == pytest.approx(0.5)
-        results[case] = ep
-    assert results["explored"].summary["lyapunov_bound_holds"] is True
-    assert results["explored"].lyapunov.d1_max < ctl.config.eta1_max
-    assert results["flipped"].summary["lyapunov_bound_holds"] is False
-    assert results["flipped"].lyapunov.d1_max > 10 * ctl.config.eta1_max
+        results[case] = (ep, ctl.eta1_max)
+    good, eta_good = results["explored"]
+    bad, eta_bad = results["flipped"]
+    assert good.summary["lyapunov_bound_holds"] is True
+    assert good.lyapunov.d1_max < eta_good
+    assert bad.summary["lyapunov_bound_holds"] is False
+    assert bad.lyapunov.d1_max > 2 * eta_bad
 
 
 class _Bare:

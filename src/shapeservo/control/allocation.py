@@ -23,9 +23,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
 
-__all__ = ["allocate", "box_lsq", "jacobi_pinv"]
+__all__ = ["allocate", "box_lsq", "innovation", "jacobi_pinv"]
 
 #: regularisation towards ``v`` relative to ``trace(J^T J) / q`` (dimensionless)
 RHO_REL = 1e-8
@@ -97,7 +96,7 @@ def box_lsq(J, w, v, lo, hi, damping=0.0):  # type: ignore[no-untyped-def]  # pr
     rad/s. Returns ``(u, ok)``; ``ok`` is False when a sub-problem was not positive definite
     (then ``u`` is the last feasible iterate, still inside the box).
     """
-    p, q = J.shape
+    q = J.shape[1]
     H = J.T @ J
     tr = 0.0
     for i in range(q):
@@ -225,13 +224,40 @@ def jacobi_pinv(J, rel_threshold):  # type: ignore[no-untyped-def]  # pragma: no
     return out, (s_max / s_min if s_min > 0.0 else np.inf)
 
 
-def allocate(
-    J: NDArray[np.float64],
-    v: NDArray[np.float64],
-    lo: NDArray[np.float64],
-    hi: NDArray[np.float64],
-) -> NDArray[np.float64] | None:
-    """``u`` for the designed ``v`` (rad/s) inside ``lo <= u <= hi``: ``v`` itself when it
-    fits, else :func:`box_lsq` of the feature rate ``J v``; ``None`` when it failed."""
-    u, ok = box_lsq(J, J @ v, v, lo, hi)
-    return u if ok else None
+@numba.njit(cache=True)
+def allocate(J, v, lo, hi, damping):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``(u, ok, scale)`` for the designed ``v`` (rad/s) inside ``lo <= u <= hi``: ``v``
+    itself when it fits, else :func:`box_lsq` of the feature rate ``J v``; ``scale`` is the
+    executed share of the designed feature rate, ``w^T J u / ||w||^2`` (1 when ``v`` fits).
+    ``ok`` is False when the solver failed or gave a non-finite ``u``."""
+    inside = True
+    for i in range(v.size):
+        if not (lo[i] <= v[i] <= hi[i]):
+            inside = False
+            break
+    if inside:
+        return v.copy(), True, 1.0
+    w = J @ v
+    u, ok = box_lsq(J, w, v, lo, hi, damping)
+    for i in range(u.size):
+        if not np.isfinite(u[i]):
+            return u, False, 0.0
+    ww = np.dot(w, w)
+    scale = np.dot(w, J @ u) / ww if ww > 0.0 else 1.0
+    return u, ok, scale
+
+
+@numba.njit(cache=True)
+def innovation(J, s, s_last, u_prev, dt, nu2, noise2):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``(||nu||^2, scale^2)`` of one frame: ``nu = (s - s_last) - dt J u_prev`` and
+    ``scale^2 = nu2 + 2 noise2 + ||dt J u_prev||^2 / 16`` (feature units^2; see
+    ``ControllerConfig.innovation_gate``)."""
+    pred = dt * (J @ u_prev)
+    n2 = 0.0
+    pp = 0.0
+    for i in range(s.size):
+        x = s[i] - s_last[i] - pred[i]
+        n2 += x * x
+        pp += pred[i] * pred[i]
+    scale2 = nu2 + 2.0 * noise2 + 0.0625 * pp
+    return n2, (scale2 if scale2 > 0.0 else 1e-300)

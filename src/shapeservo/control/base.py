@@ -9,6 +9,7 @@ every call, whatever comes in.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple, Protocol
@@ -18,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._kernels import all_finite, clip, min_gap
 from shapeservo._validate import as_matrix, as_vector, check_limits, check_positive
-from shapeservo.control.allocation import box_lsq, jacobi_pinv
+from shapeservo.control.allocation import allocate, innovation, jacobi_pinv
 from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.estimation.base import JacobianEstimator
 from shapeservo.joint_limits import PositionLimits, position_box
@@ -407,13 +408,10 @@ class JacobianController(ABC):
     def _is_jump(self, s: NDArray[np.float64], u_prev: NDArray[np.float64]) -> bool:
         """Whether the frame's innovation exceeds the gate (see ``innovation_gate``); a
         frame that does not updates the running mean of the innovation."""
-        pred = self.dt * (self.estimator._J @ u_prev)
-        nu = (s - self.s_last) - pred
-        n2 = float(nu @ nu)
-        scale2 = self._nu2 + 2.0 * self.estimator._noise2 + 0.0625 * float(pred @ pred)
-        if not scale2 > 0.0:
-            scale2 = 1e-300
-        self.innovation = float(np.sqrt(n2 / scale2))
+        n2, scale2 = innovation(
+            self.estimator._J, s, self.s_last, u_prev, self.dt, self._nu2, self.estimator._noise2
+        )
+        self.innovation = math.sqrt(n2 / scale2)
         # the first frames build the running mean (a rough J0 would look like a jump)
         if self.k > 5 and n2 > self.config.innovation_gate**2 * scale2:
             return True
@@ -455,9 +453,7 @@ class JacobianController(ABC):
         return ControlOutput(u=u, v=v, e1=e1, estimator=est_reason, cond=cond)
 
     # ------------------------------------------------------- position limits
-    def _allocate(
-        self, q: ArrayLike | None, v: NDArray[np.float64]
-    ) -> NDArray[np.float64] | None:
+    def _allocate(self, q: ArrayLike | None, v: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """``box-lsq`` allocation: ``v`` when it fits the box, else the box least squares of
         the feature rate ``J_hat v`` (:func:`~shapeservo.control.allocation.box_lsq`).
 
@@ -478,25 +474,21 @@ class JacobianController(ABC):
                     v = v + self._null_term(qa, J)
                 if min_gap(qa, self._q_lo, self._q_hi) <= pl.margin + pl.band:
                     lo, hi, _, _ = position_box(
-                        qa, self._q_lo, self._q_hi, -self.u_min, self.u_max, self.dt,
-                        pl.margin, pl.band,
+                        qa,
+                        self._q_lo,
+                        self._q_hi,
+                        -self.u_min,
+                        self.u_max,
+                        self.dt,
+                        pl.margin,
+                        pl.band,
                     )
                     limited = True
-        inside = True
-        for i in range(self.q):
-            if v[i] < lo[i] or v[i] > hi[i]:
-                inside = False
-                break
-        if inside:
-            self.allocation_scale = 1.0
-            return v
-        u, ok = box_lsq(J, J @ v, v, lo, hi, self.config.allocation_damping)
-        if not ok or not all_finite(u):
+        u, ok, scale = allocate(J, v, lo, hi, self.config.allocation_damping)
+        if not ok:
             return None
-        w = J @ v
-        ww = float(w @ w)
-        self.allocation_scale = float(w @ (J @ u)) / ww if ww > 0.0 else 1.0
-        if limited:
+        self.allocation_scale = scale
+        if limited and scale < 1.0:
             self.n_position_limited += 1
         return u
 

@@ -211,9 +211,7 @@ class IntegralSMC(JacobianController):
         self, e1: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]
     ) -> None:
         c = self.config
-        self.eta1 = adaptive_gain_step(
-            self.eta1, self._r, c.gamma1, self.eps1, c.dt, self.eta1_max
-        )
+        self.eta1 = adaptive_gain_step(self.eta1, self._r, c.gamma1, self.eps1, c.dt, self.eta1_max)
         self.I1 = _smc_integral(self.I1, e1, u, v, self.estimator._J, c.lambda1, self._a, c.dt)
 
     def _executed(self, u_returned: NDArray[np.float64], u_executed: NDArray[np.float64]) -> None:
