@@ -25,7 +25,7 @@ import statistics
 import time
 from pathlib import Path
 
-from shapeservo.experiments.bench import BenchConfig, run_bench
+from shapeservo.bench.driver import BenchConfig, run_bench
 from shapeservo.experiments.config import RunConfig
 from shapeservo.io import atomic_write_text, format_table, write_json
 

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from shapeservo.io import atomic_write_bytes, atomic_write_text, format_table, write_json
-from shapeservo.perception.perf_extract import one_core
+from shapeservo.perf.perception import one_core
 from shapeservo.sim import CableConfig, CableWorld, WorldConfig
 from shapeservo.sim.targets import make_targets
 

@@ -1,6 +1,6 @@
 """The same controllers on two physics engines: the MuJoCo cable and the PyElastica rod.
 
-Runs ``shapeservo bench`` (:func:`shapeservo.experiments.bench.run_bench`) once per engine
+Runs ``shapeservo bench`` (:func:`shapeservo.bench.driver.run_bench`) once per engine
 (``--world mujoco`` and ``--world elastica``) with the same controllers, their default
 estimators, features, perception and time budget on ``--targets`` seeded reachable targets
 drawn in each world, then times each engine alone (seeded random joint motion at the
@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from shapeservo.bench.driver import BenchConfig, run_bench
 from shapeservo.errors import SimulationError
-from shapeservo.experiments.bench import BenchConfig, run_bench
 from shapeservo.experiments.config import RunConfig
 from shapeservo.io import atomic_write_text, format_table
 from shapeservo.sim.motion import RandomMotion

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from shapeservo.episode.assemble import run_configured
 from shapeservo.experiments.config import load_config
-from shapeservo.experiments.episode import run_configured
 from shapeservo.io import format_table, write_json
 
 SCENES = Path(__file__).parent / "scenes"

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from shapeservo.perception.perf_extract import perf_perception
+from shapeservo.perf.perception import perf_perception
 
 
 def main() -> None:

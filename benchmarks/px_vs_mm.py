@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from shapeservo.episode.assemble import run_configured
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode import run_configured
 from shapeservo.io import format_table, write_json
 from shapeservo.report.figures import px_mm_figure
 

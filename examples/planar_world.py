@@ -201,8 +201,8 @@ if __name__ == "__main__":
     import sys
     from pathlib import Path
 
+    from shapeservo.episode.assemble import run_configured
     from shapeservo.experiments.config import RunConfig
-    from shapeservo.experiments.episode import run_configured
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     config = RunConfig(world_factory="planar_world:make_world", world_params={"n_links": 3})

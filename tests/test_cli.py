@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from shapeservo.cli import main
-from shapeservo.control_perf import perf_control
+from shapeservo.perf.control import perf_control
 
 
 def test_figure_saturation(tmp_path: Path) -> None:
@@ -42,9 +42,9 @@ def test_unknown_subcommand_exits() -> None:
 # ---------------------------------------------------------------- first contact (issue 15)
 def _no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     """Make any episode, benchmark or measurement fail loudly: errors must come first."""
-    import shapeservo.control_perf as perf
-    import shapeservo.experiments.bench as bench
-    import shapeservo.experiments.run as run_mod
+    import shapeservo.bench.driver as bench
+    import shapeservo.episode.run as run_mod
+    import shapeservo.perf.control as perf
 
     def boom(*a: object, **k: object) -> None:
         raise AssertionError("work started before the inputs were checked")

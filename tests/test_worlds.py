@@ -97,8 +97,8 @@ def test_targets_for_any_number_of_joints(planar: str, n_links: int) -> None:
 
 
 def test_a_world_of_its_own_servos_from_images_and_caches(planar: str, tmp_path: Path) -> None:
-    from shapeservo.experiments.episode import run_configured
-    from shapeservo.experiments.explore_cache import ExploreCache
+    from shapeservo.episode.assemble import run_configured
+    from shapeservo.episode.explore_cache import ExploreCache
 
     cfg = RunConfig.from_dict({"world": {"factory": planar, "n_links": 6}, "seed": 2})
     cache = ExploreCache(tmp_path)
@@ -112,7 +112,7 @@ def test_a_world_of_its_own_servos_from_images_and_caches(planar: str, tmp_path:
 
 
 def test_bench_runs_a_world_of_its_own(planar: str, tmp_path: Path) -> None:
-    from shapeservo.experiments.bench import BenchConfig, run_bench
+    from shapeservo.bench.driver import BenchConfig, run_bench
 
     run = RunConfig.from_dict({"world": {"factory": planar}, "loop": {"frame_every": 0}})
     cfg = BenchConfig(n_targets=2, controllers=("smc", "classic"), run=run, timing_steps=50)
@@ -122,8 +122,8 @@ def test_bench_runs_a_world_of_its_own(planar: str, tmp_path: Path) -> None:
 
 
 def test_robustness_sweep_runs_a_world_of_its_own(planar: str, tmp_path: Path) -> None:
-    from shapeservo.experiments.bench import BenchConfig
-    from shapeservo.experiments.robustness import run_robustness
+    from shapeservo.bench.driver import BenchConfig
+    from shapeservo.bench.robustness import run_robustness
 
     run = RunConfig.from_dict({"world": {"factory": planar}, "loop": {"frame_every": 0}})
     cfg = BenchConfig(n_targets=2, controllers=("smc",), run=run, timing_steps=0)
@@ -137,7 +137,7 @@ def test_ground_truth_is_declared_not_guessed(planar: str, monkeypatch: pytest.M
     against itself: no true errors in the log, and no targets drawn in it."""
     from planar_world import PlanarWorld
 
-    from shapeservo.experiments.episode import run_configured
+    from shapeservo.episode.assemble import run_configured
     from shapeservo.sim.targets import make_targets
     from shapeservo.worlds import ground_truth_of
 
@@ -159,7 +159,7 @@ def test_ground_truth_is_declared_not_guessed(planar: str, monkeypatch: pytest.M
 
 def test_a_scenario_the_world_cannot_take_is_refused_before_any_work() -> None:
     pytest.importorskip("elastica")
-    from shapeservo.experiments.bench import BenchConfig
+    from shapeservo.bench.driver import BenchConfig
     from shapeservo.experiments.scenario import Scenario
 
     for sc, what in [
@@ -208,8 +208,8 @@ def test_world_params_are_kept_as_plain_values() -> None:
 def test_a_world_without_snapshots_explores_every_episode(planar: str, tmp_path: Path) -> None:
     from planar_world import PlanarWorld
 
-    from shapeservo.experiments.episode import run_configured
-    from shapeservo.experiments.explore_cache import ExploreCache
+    from shapeservo.episode.assemble import run_configured
+    from shapeservo.episode.explore_cache import ExploreCache
 
     skip = ("snapshot", "restore", "__dict__", "__weakref__")
     plain = type("NoSnapshots", (), {k: v for k, v in vars(PlanarWorld).items() if k not in skip})

@@ -8,3 +8,7 @@ velocities with an integral sliding mode controller under asymmetric velocity li
 from __future__ import annotations
 
 __version__ = "0.1.0"
+
+from shapeservo import _moved
+
+_moved.install()  # old module paths (before the bench/episode/perf packages) still import

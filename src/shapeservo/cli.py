@@ -32,32 +32,32 @@ def _perf(args: argparse.Namespace) -> int:
     json_path = None if args.json is None else check_out_file(args.json, "--json")
     runners: dict[str, Callable[..., Any]] = {}
     if args.what == "control":
-        from shapeservo.control_perf import perf_control
+        from shapeservo.perf.control import perf_control
 
         runners["control"] = perf_control
     elif args.what == "world":
-        from shapeservo.sim.world_perf import perf_world
+        from shapeservo.perf.world import perf_world
 
         runners["world"] = perf_world
     elif args.what == "perception" and getattr(args, "scenes", False):
-        from shapeservo.perception.perf_scenes import perf_scenes
+        from shapeservo.perf.scenes import perf_scenes
 
         runners["perception"] = perf_scenes
     elif args.what == "perception" and getattr(args, "multi", False):
-        from shapeservo.perception.perf_multi import perf_multi
+        from shapeservo.perf.multi import perf_multi
 
         runners["perception"] = perf_multi
     elif args.what == "perception" and getattr(args, "frame", False):
-        from shapeservo.perception.perf_frame import perf_frame
+        from shapeservo.perf.frame import perf_frame
 
         runners["perception"] = perf_frame
     elif args.what == "perception":
-        from shapeservo.perception.perf_extract import perf_perception
+        from shapeservo.perf.perception import perf_perception
 
         runners["perception"] = perf_perception
     elif args.what == "episode":
-        from shapeservo.experiments.bench import parse_seeds
-        from shapeservo.experiments.episode_perf import perf_episode
+        from shapeservo.bench.driver import parse_seeds
+        from shapeservo.perf.episode import perf_episode
 
         perf_episode(parse_seeds(args.seeds), json_path=json_path)
         return 0
@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
 
-    from shapeservo.perception.cli import add_subcommands as add_perception_subcommands
+    from shapeservo.experiments.perception_cli import add_subcommands as add_perception_subcommands
 
     add_perception_subcommands(sub)
 

@@ -1,7 +1,7 @@
 """When an episode counts as converged: under a threshold, and held there.
 
 One definition for the run summary (:func:`shapeservo.loop.run_episode`) and the benchmark
-metrics (:mod:`shapeservo.experiments.bench_metrics`): an error series ``E_k`` (one value per
+metrics (:mod:`shapeservo.bench.metrics`): an error series ``E_k`` (one value per
 control step, period ``dt``) has converged when its final stretch at or under the threshold
 lasts at least ``hold_s``, whether the episode stopped early after holding or its budget ran
 out. A last step that dips under the threshold after an excursion does not count.

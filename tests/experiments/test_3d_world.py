@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from shapeservo.episode.assemble import run_configured
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode import run_configured
 from shapeservo.loop import DepthPerception, PerfectPerception3D
 from shapeservo.polyline import resample
 from shapeservo.sim import CableWorld

@@ -10,9 +10,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from shapeservo.cli import main
-from shapeservo.errors import ConfigError
-from shapeservo.experiments.bench import (
+from shapeservo.bench.driver import (
     BENCH_CONTROLLERS,
     BenchConfig,
     error_record,
@@ -20,13 +18,15 @@ from shapeservo.experiments.bench import (
     parse_seeds,
     run_bench_episode,
 )
-from shapeservo.experiments.bench_metrics import (
+from shapeservo.bench.metrics import (
     bootstrap_interval,
     episode_metrics,
     summarise,
     wilson_interval,
 )
-from shapeservo.experiments.bench_store import EpisodeStore
+from shapeservo.bench.store import EpisodeStore
+from shapeservo.cli import main
+from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import DEFAULT_CONTROLLER_PARAMS, RunConfig
 from shapeservo.experiments.scenario import Scenario
 

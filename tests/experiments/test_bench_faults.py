@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from shapeservo.bench import executors as bench_exec
+from shapeservo.bench.config import MAX_SEEDS, BenchConfig, parse_seeds
 from shapeservo.cli import main
 from shapeservo.errors import ConfigError
-from shapeservo.experiments import bench_exec
-from shapeservo.experiments.bench_config import MAX_SEEDS, BenchConfig, parse_seeds
 
 SRC = str(Path(bench_exec.__file__).parents[2])
 
@@ -66,7 +66,7 @@ def test_pool_workers_and_resource_tracker_end_with_a_killed_parent(tmp_path: Pa
         import sys
         sys.path.insert(0, {str(tmp_path)!r})
         from slowmod import slow, crash
-        from shapeservo.experiments.bench_exec import run_local
+        from shapeservo.bench.executors import run_local
         specs = [{{"dir": {str(tmp_path)!r}}} for _ in range(2)]
         for _ in run_local(specs, slow, crash, workers=2):
             pass
@@ -98,7 +98,7 @@ def test_pool_workers_and_resource_tracker_end_with_a_killed_parent(tmp_path: Pa
 def test_parent_watch_ends_a_worker_whose_parent_is_gone() -> None:
     code = (
         "import time\n"
-        "from shapeservo.experiments.bench_exec import _die_with_parent\n"
+        "from shapeservo.bench.executors import _die_with_parent\n"
         "_die_with_parent(1, poll_s=0.05)\n"  # pid 1 is never our parent: exit at once
         "time.sleep(30)\n"
     )

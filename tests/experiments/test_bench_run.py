@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shapeservo.experiments.bench import TIMING_FIELDS, BenchConfig, run_bench
+from shapeservo.bench.driver import TIMING_FIELDS, BenchConfig, run_bench
 from shapeservo.experiments.config import RunConfig
 
 pytestmark = pytest.mark.slow
@@ -105,7 +105,7 @@ def test_local_run_writes_every_file(local_run) -> None:
 
 def test_same_spec_same_result_in_a_fresh_process(local_run) -> None:
     """One episode re-run in this process (not a pool worker) reproduces its record."""
-    from shapeservo.experiments.bench import make_specs, run_bench_episode
+    from shapeservo.bench.driver import make_specs, run_bench_episode
     from shapeservo.sim.targets import load_targets
 
     out, records = local_run
@@ -212,7 +212,7 @@ def test_resume_refuses_different_settings(local_run, tmp_path) -> None:
 
 def test_seed_seeds_the_disturbance(local_run) -> None:
     """With a noisy camera the episode seed changes the episode; the same seed repeats it."""
-    from shapeservo.experiments.bench import make_specs, run_bench_episode
+    from shapeservo.bench.driver import make_specs, run_bench_episode
     from shapeservo.experiments.scenario import Scenario
     from shapeservo.sim.targets import load_targets
 

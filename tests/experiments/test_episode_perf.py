@@ -6,7 +6,7 @@ import json
 from dataclasses import replace
 
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode_perf import time_episode
+from shapeservo.perf.episode import time_episode
 
 
 def _short() -> RunConfig:
@@ -38,7 +38,7 @@ def test_stages_add_up_to_the_wall_time(tmp_path) -> None:
 
 
 def test_perf_episode_writes_the_numbers(tmp_path, monkeypatch) -> None:
-    import shapeservo.experiments.episode_perf as mod
+    import shapeservo.perf.episode as mod
     from shapeservo.experiments import config as config_mod
 
     short = _short()

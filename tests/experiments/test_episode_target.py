@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shapeservo.experiments import episode as episode_mod
+from shapeservo.episode import assemble as episode_mod
 from shapeservo.experiments.config import RunConfig
 
 

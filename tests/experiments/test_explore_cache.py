@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from shapeservo.episode.assemble import run_configured
+from shapeservo.episode.explore_cache import ExploreCache, exploration_key
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode import run_configured
-from shapeservo.experiments.explore_cache import ExploreCache, exploration_key
 from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
 from shapeservo.sim import WorldConfig
@@ -82,7 +82,7 @@ def test_settings_after_the_start_keep_the_key() -> None:
 
 
 def test_a_change_of_the_code_changes_the_key(monkeypatch) -> None:
-    from shapeservo.experiments import explore_cache as mod
+    from shapeservo.episode import explore_cache as mod
 
     before = _key()
     monkeypatch.setattr(mod, "source_digest", lambda: "another program")

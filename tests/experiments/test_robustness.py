@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from shapeservo.bench.driver import BenchConfig
+from shapeservo.bench.robustness import run_robustness
 from shapeservo.errors import ConfigError
-from shapeservo.experiments.bench import BenchConfig
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.robustness import run_robustness
 
 
 def test_table_per_disturbance_and_controller(tmp_path: Path) -> None:

@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from shapeservo.episode.assemble import run_configured
 from shapeservo.experiments.config import DEFAULT_ESTIMATOR_PARAMS, RunConfig
-from shapeservo.experiments.episode import run_configured
 from shapeservo.experiments.scenario import parse_disturbance
 
 #: noise-free (perfect) perception: the paper's frame-to-frame pairing (window 1) learns best

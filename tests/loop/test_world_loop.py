@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from shapeservo.episode.run import run
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.run import run
 
 
 def test_default_run_converges_from_images(tmp_path: Path) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from shapeservo.perception.perf_extract import perf_perception
+from shapeservo.perf.perception import perf_perception
 
 
 def test_perf_perception_small_run(tmp_path: Path, capsys) -> None:

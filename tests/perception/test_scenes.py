@@ -8,7 +8,7 @@ import pytest
 from shapeservo.errors import ConfigError
 from shapeservo.perception import HSVSegmenter, Status, extract_centreline, synth
 from shapeservo.perception.metrics import evaluate
-from shapeservo.perception.perf_scenes import _calibrated
+from shapeservo.perf.scenes import _calibrated
 
 RAW = HSVSegmenter(min_blob_px=0, max_hole_px=0)
 

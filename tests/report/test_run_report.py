@@ -109,7 +109,7 @@ def test_video_format_follows_the_installed_writers(monkeypatch) -> None:
 
 # ----------------------------------------------------------------- a run owns its folder
 def test_claim_run_folder(tmp_path: Path) -> None:
-    from shapeservo.experiments.run import claim_run_folder
+    from shapeservo.episode.run import claim_run_folder
 
     out = tmp_path / "run"
     assert claim_run_folder(out) == out and out.is_dir()
@@ -124,7 +124,7 @@ def test_claim_run_folder(tmp_path: Path) -> None:
 
 
 def test_run_refuses_a_used_folder_before_any_work(tmp_path: Path, monkeypatch) -> None:
-    import shapeservo.experiments.run as run_mod
+    import shapeservo.episode.run as run_mod
     from shapeservo.experiments.config import RunConfig
 
     def boom(*a: object, **k: object) -> None:
@@ -138,8 +138,8 @@ def test_run_refuses_a_used_folder_before_any_work(tmp_path: Path, monkeypatch) 
 
 def test_compile_phase_announces_the_first_run(monkeypatch) -> None:
     from shapeservo import _jit
+    from shapeservo.episode.run import compile_phase
     from shapeservo.experiments.config import RunConfig
-    from shapeservo.experiments.run import compile_phase
 
     cfg = RunConfig().with_overrides(loop_perfect_perception=True)
     said: list[str] = []

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from shapeservo.perf.world import perf_world
 from shapeservo.sim import WorldConfig
-from shapeservo.sim.world_perf import perf_world
 
 
 def test_perf_world_writes_the_documented_keys(

@@ -7,12 +7,12 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from shapeservo.experiments.bench_cli import add_bench_parser, add_world_argument, positive_float
+from shapeservo.bench.cli import add_bench_parser, add_world_argument, positive_float
 
 
 def _run(args: argparse.Namespace) -> int:
+    from shapeservo.episode.run import run
     from shapeservo.experiments.config import load_config
-    from shapeservo.experiments.run import run
     from shapeservo.experiments.scenario import parse_disturbance
 
     scenario = None

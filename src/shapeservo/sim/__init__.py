@@ -6,7 +6,7 @@ Importing this package selects headless EGL rendering when there is no display (
 Main names: :class:`WorldConfig`, :class:`CableConfig`, :class:`CameraConfig`,
 :class:`CableWorld`; disturbances (:class:`OccluderConfig`, :class:`CameraMoveConfig`,
 :func:`perturbed`, :func:`occluder_hiding`) in :mod:`shapeservo.sim.disturbances`; targets
-live in :mod:`shapeservo.sim.targets`, the benchmark in :mod:`shapeservo.sim.world_perf`.
+live in :mod:`shapeservo.sim.targets`, the benchmark in :mod:`shapeservo.perf.world`.
 """
 
 from __future__ import annotations

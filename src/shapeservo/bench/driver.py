@@ -3,7 +3,7 @@
 The benchmark is the product ``targets x seeds x controllers``; each cell is one closed-loop
 episode (:func:`shapeservo.loop.run_episode`), run by the top-level worker
 :func:`run_bench_episode` in a local process pool or on Ray, and streamed to
-``DIR/episodes.jsonl`` one record per episode (see :mod:`.bench_store`). A killed run resumes
+``DIR/episodes.jsonl`` one record per episode (see :mod:`.store`). A killed run resumes
 where it stopped: finished episodes are read back and skipped. At the end the per-controller
 summary (``summary.csv``, ``summary.md``, ``summary.json``) and the plots are written
 atomically. See docs/benchmark.md for every metric and file.
@@ -12,7 +12,7 @@ Reproducibility: the targets are drawn once (``make_targets`` with the run's ``s
 saved to ``DIR/targets.npz``; the target itself travels inside each episode spec, so workers
 need no shared file system. An episode is exactly the episode ``shapeservo run`` would run
 with the same configuration and target
-(:func:`~shapeservo.experiments.episode.run_configured`), including the run's disturbance
+(:func:`~shapeservo.episode.assemble.run_configured`), including the run's disturbance
 scenario. The episode ``seed`` seeds the scenario's random measurement disturbances (noise,
 drops, failures) and, with ``reset_noise > 0``, the start configuration (``q0`` plus a uniform
 perturbation of that half-width, rad); without either it only labels the episode. The same
@@ -31,8 +31,7 @@ from typing import Any
 
 import shapeservo.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from shapeservo import _jit
-from shapeservo.errors import ConfigError, ShapeServoError
-from shapeservo.experiments.bench_config import (
+from shapeservo.bench.config import (
     BENCH_CONTROLLER_PARAMS,
     BENCH_CONTROLLERS,
     BENCH_ESTIMATORS,
@@ -43,25 +42,26 @@ from shapeservo.experiments.bench_config import (
     parse_controllers,
     parse_seeds,
 )
-from shapeservo.experiments.bench_episode import (
-    episode_run_config,
-    error_record,
-    run_bench_episode,
-)
-from shapeservo.experiments.bench_exec import EXECUTORS, run_local, run_ray
-from shapeservo.experiments.bench_metrics import (
+from shapeservo.bench.executors import EXECUTORS, run_local, run_ray
+from shapeservo.bench.metrics import (
     plot_error_distributions,
     plot_success_vs_time,
     summarise,
     table_rows,
 )
-from shapeservo.experiments.bench_store import (
+from shapeservo.bench.store import (
     EpisodeKey,
     EpisodeStore,
     episode_key,
     json_safe,
 )
-from shapeservo.experiments.bench_timing import time_step_micro
+from shapeservo.bench.timing import time_step_micro
+from shapeservo.bench.worker import (
+    episode_run_config,
+    error_record,
+    run_bench_episode,
+)
+from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.experiments.config import (
     DEFAULT_ESTIMATOR_PARAMS,
 )

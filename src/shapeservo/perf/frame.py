@@ -30,8 +30,8 @@ import numpy as np
 from shapeservo.io import format_table, write_json
 from shapeservo.perception.centreline import extract_centreline, resample
 from shapeservo.perception.config import PerceptionConfig
-from shapeservo.perception.perf_extract import _stats, one_core
 from shapeservo.perception.segment import HSVSegmenter
+from shapeservo.perf.perception import _stats, one_core
 
 GOAL_FRAME_MS = 3.0
 

@@ -14,8 +14,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from shapeservo.bench.driver import BenchConfig, run_bench
 from shapeservo.errors import ConfigError
-from shapeservo.experiments.bench import BenchConfig, run_bench
 from shapeservo.experiments.scenario import parse_disturbance
 from shapeservo.io import atomic_write_text, format_table, write_json
 
@@ -58,7 +58,7 @@ def run_robustness(
     out : path
         Results folder; each disturbance gets its own resumable sub-folder.
     **run_kw
-        Passed to :func:`~shapeservo.experiments.bench.run_bench` (executor, workers, ...).
+        Passed to :func:`~shapeservo.bench.driver.run_bench` (executor, workers, ...).
     """
     if not disturbances:
         raise ConfigError("give at least one disturbance, e.g. none,noise=1")

@@ -154,8 +154,8 @@ def bench_command(args: argparse.Namespace) -> int:
     """Handler of ``shapeservo bench``."""
     from pathlib import Path
 
-    from shapeservo.experiments.bench import BenchConfig, run_bench
-    from shapeservo.experiments.bench_exec import check_ray
+    from shapeservo.bench.driver import BenchConfig, run_bench
+    from shapeservo.bench.executors import check_ray
     from shapeservo.experiments.config import load_config
     from shapeservo.io import prepare_out_dir
 
@@ -194,7 +194,7 @@ def bench_command(args: argparse.Namespace) -> int:
         "verbose": not args.quiet,
     }
     if len(sweep) > 1:
-        from shapeservo.experiments.robustness import run_robustness
+        from shapeservo.bench.robustness import run_robustness
 
         rows = run_robustness(cfg, sweep, Path(args.out), **run_kw)
         print((Path(args.out) / "robustness.md").read_text())

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import shapeservo.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
-from shapeservo.experiments.bench_config import BENCH_ESTIMATORS, BenchConfig
+from shapeservo.bench.config import BENCH_ESTIMATORS, BenchConfig
 from shapeservo.experiments.config import (
     DEFAULT_ESTIMATOR_PARAMS,
 )

@@ -12,10 +12,10 @@ from typing import Any
 
 import shapeservo.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from shapeservo._validate import check_positive
-from shapeservo.errors import ConfigError
-from shapeservo.experiments.bench_store import (
+from shapeservo.bench.store import (
     json_safe,
 )
+from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import (
     DEFAULT_CONTROLLER_PARAMS,
     DEFAULT_ESTIMATOR_PARAMS,
@@ -176,7 +176,7 @@ class BenchConfig:
         Steps of the side-by-side SMC / MPC micro-benchmark (0 skips it).
     explore_cache : bool
         Explore once per target and seed and start every controller's episode from it
-        (``DIR/explore/``, see :mod:`shapeservo.experiments.explore_cache`); the episodes are
+        (``DIR/explore/``, see :mod:`shapeservo.episode.explore_cache`); the episodes are
         bit-identical to exploring in each.
     """
 
@@ -206,7 +206,7 @@ class BenchConfig:
             )
         if not isinstance(self.run, RunConfig):
             raise ConfigError(f"run must be a RunConfig, got {type(self.run).__name__}")
-        from shapeservo.experiments.episode_scenes import EpisodeScenes
+        from shapeservo.episode.scenes import EpisodeScenes
 
         EpisodeScenes.check(self.run)  # a world that cannot take the scenario fails here
         check_positive(self.reset_noise, "reset_noise", allow_zero=True)

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from shapeservo.episode.explore_cache import ExploreCache
+from shapeservo.episode.scenes import EpisodeScenes
 from shapeservo.errors import ShapeServoError
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode_scenes import EpisodeScenes
-from shapeservo.experiments.explore_cache import ExploreCache
 from shapeservo.frames import world_to_camera
 from shapeservo.loop import (
     DepthPerception,

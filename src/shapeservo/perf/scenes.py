@@ -32,9 +32,9 @@ from shapeservo.perception import synth
 from shapeservo.perception.centreline import extract_centreline
 from shapeservo.perception.config import learn_colour_range
 from shapeservo.perception.metrics import evaluate
-from shapeservo.perception.perf_extract import _single_core, _stats
 from shapeservo.perception.segment import HSVSegmenter, LabSegmenter
 from shapeservo.perception.types import Status
+from shapeservo.perf.perception import _single_core, _stats
 
 
 def _calibrated(sc: synth.Scene) -> Any:

@@ -4,10 +4,10 @@ Given a :class:`~shapeservo.experiments.config.RunConfig` this makes the episode
 through the run's world factory, draws (or takes) a reachable target, and runs
 :func:`shapeservo.loop.run_episode`, each in a piece of its own:
 
-- :class:`~shapeservo.experiments.episode_scenes.EpisodeScenes`: the worlds of the episode
+- :class:`~shapeservo.episode.scenes.EpisodeScenes`: the worlds of the episode
   under its disturbance scenario (where it servos, where the target is made, where the
   initial Jacobian is explored);
-- :class:`~shapeservo.experiments.sensing.Sensing`: the perceivers, and the target the
+- :class:`~shapeservo.episode.sensing.Sensing`: the perceivers, and the target the
   controller servos to, measured through the episode's own perception (a twin world at the
   target configuration, observed; ground truth with perfect perception), so the
   perception's bias cancels; the ground truth scores the episode;
@@ -24,11 +24,11 @@ from typing import Any
 import numpy as np
 
 from shapeservo.control import make_controller
+from shapeservo.episode.explore_cache import ExploreCache, exploration_key
+from shapeservo.episode.scenes import EpisodeScenes
+from shapeservo.episode.sensing import Sensing
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode_scenes import EpisodeScenes
-from shapeservo.experiments.explore_cache import ExploreCache, exploration_key
-from shapeservo.experiments.sensing import Sensing
 from shapeservo.features import FeatureMap, make_features
 from shapeservo.features.reduce import reduce_to_range
 from shapeservo.features.two_view import TwoViewFeatures

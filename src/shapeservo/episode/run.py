@@ -18,9 +18,9 @@ from typing import Any
 
 from tqdm import tqdm
 
+from shapeservo.episode.assemble import run_configured
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode import run_configured
 from shapeservo.io import LOCK_NAME, folder_lock, prepare_out_dir
 from shapeservo.loop import Episode
 
@@ -107,7 +107,7 @@ def run(
     overwrite : bool
         Replace a previous run's files in ``out``.
     """
-    from shapeservo.experiments.episode_scenes import EpisodeScenes
+    from shapeservo.episode.scenes import EpisodeScenes
     from shapeservo.report.run_report import format_summary, write_run_report
 
     EpisodeScenes.check(config)  # a scenario the world cannot take: refused before any work

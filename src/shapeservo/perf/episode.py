@@ -66,7 +66,7 @@ def time_episode(config: Any, report_dir: Path | None = None) -> dict[str, Any]:
     report_dir : Path, optional
         Also write the run's report there and time it.
     """
-    from shapeservo.experiments.episode import run_configured
+    from shapeservo.episode.assemble import run_configured
 
     t0 = time.perf_counter()
     ep, _ = run_configured(config)

@@ -27,7 +27,7 @@ from shapeservo.io import format_table, write_json
 from shapeservo.perception import synth
 from shapeservo.perception.metrics import evaluate
 from shapeservo.perception.multi import extract_centrelines, pick_cable
-from shapeservo.perception.perf_extract import _stats, one_core
+from shapeservo.perf.perception import _stats, one_core
 
 GOALS = {"median_ms": 6.0, "ordered_fraction": 0.98, "mean_error_px": 1.0}
 MBEST = {"ordered_fraction": 0.977, "ms_4_10_cables": 12.0}

@@ -3,7 +3,7 @@
 :func:`run_bench_episode` is the top-level function the local pool or Ray calls; it never
 raises (an exception becomes an error record, see :func:`error_record`). The episode is
 exactly what ``shapeservo run`` would run with the same configuration and target
-(:func:`~shapeservo.experiments.episode.run_configured`).
+(:func:`~shapeservo.episode.assemble.run_configured`).
 """
 
 from __future__ import annotations
@@ -18,16 +18,16 @@ from typing import Any
 
 import shapeservo.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from shapeservo import _jit
-from shapeservo.experiments.bench_metrics import (
+from shapeservo.bench.metrics import (
     episode_metrics,
 )
-from shapeservo.experiments.bench_store import (
+from shapeservo.bench.store import (
     json_safe,
 )
+from shapeservo.episode.explore_cache import ExploreCache
 from shapeservo.experiments.config import (
     RunConfig,
 )
-from shapeservo.experiments.explore_cache import ExploreCache
 from shapeservo.perception.config import PerceptionConfig
 
 __all__ = ["episode_run_config", "error_record", "run_bench_episode"]
@@ -143,7 +143,7 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
 
 
 def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
-    from shapeservo.experiments.episode import run_configured
+    from shapeservo.episode.assemble import run_configured
     from shapeservo.polyline import rms_distance
     from shapeservo.sim.targets import Target
 
