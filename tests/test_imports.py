@@ -81,3 +81,107 @@ def test_no_import_circles_deferred_imports_included() -> None:
     graph = import_graph()
     assert len(graph) > 50 and graph["shapeservo.loop.runner"]
     assert cycles(graph) == []
+
+
+# ------------------------------------------------------------------------------------ layers
+
+#: The four layers, lowest first: each top-level module or package of ``shapeservo`` is in
+#: one. A module imports its own layer and the ones below it, never one above; see
+#: docs/architecture.md.
+LAYERS: dict[str, tuple[str, ...]] = {
+    "base": (
+        "shapeservo",
+        "_moved",
+        "_jit",
+        "_kernels",
+        "_validate",
+        "convergence",
+        "errors",
+        "frames",
+        "io",
+        "polyline",
+        "robust",
+        "roi",
+    ),
+    "domain": (
+        "robot",
+        "features",
+        "estimation",
+        "control",
+        "saturation",
+        "joint_limits",
+        "lyapunov",
+        "plants",
+        "perception",
+        "sim",
+    ),
+    "loop": ("loop",),
+    "application": ("experiments", "bench", "episode", "perf", "report", "cli", "worlds"),
+}
+
+#: Rooms of one layer that must not import each other (either way).
+SIBLINGS_APART = (("perception", "sim"),)
+
+
+def room_of(module: str) -> str:
+    """``shapeservo.perception.centreline`` -> ``perception``; the package itself -> itself."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def layer_of(module: str) -> int:
+    room = room_of(module)
+    for rank, rooms in enumerate(LAYERS.values()):
+        if room in rooms:
+            return rank
+    raise KeyError(f"{module}: room {room!r} is in no layer of LAYERS (add it there)")
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Each import that runs up a layer or across :data:`SIBLINGS_APART`, as ``a -> b``."""
+    names = list(LAYERS)
+    out = []
+    for m in sorted(graph):
+        for d in sorted(graph[m]):
+            if layer_of(d) > layer_of(m):
+                out.append(f"{m} ({names[layer_of(m)]}) -> {d} ({names[layer_of(d)]})")
+            elif any({room_of(m), room_of(d)} == set(pair) for pair in SIBLINGS_APART):
+                out.append(f"{m} -> {d} (siblings kept apart)")
+    return out
+
+
+def test_every_module_has_a_layer() -> None:
+    unplaced = sorted({room_of(m) for m in _modules()} - {r for rs in LAYERS.values() for r in rs})
+    assert unplaced == []
+
+
+def test_the_layer_check_sees_an_upward_a_sideways_and_a_deferred_import() -> None:
+    graph = {
+        "shapeservo.sim.targets": {"shapeservo.worlds"},
+        "shapeservo.perception.x": {"shapeservo.sim.world"},
+        "shapeservo.loop.runner": {"shapeservo.control.smc", "shapeservo.errors"},
+        "shapeservo.bench.driver": {"shapeservo.loop"},
+    }
+    assert layer_violations(graph) == [
+        "shapeservo.perception.x -> shapeservo.sim.world (siblings kept apart)",
+        "shapeservo.sim.targets (domain) -> shapeservo.worlds (application)",
+    ]
+    # import_graph reads imports inside functions too (the "deferred" ones)
+    assert "shapeservo.experiments.config" in import_graph()["shapeservo.episode.assemble"]
+
+
+def test_imports_run_only_downward_deferred_imports_included() -> None:
+    assert layer_violations(import_graph()) == []
+
+
+def test_moved_modules_answer_at_their_old_path_and_nothing_inside_uses_it() -> None:
+    import importlib
+
+    from shapeservo._moved import MOVED
+
+    mods = _modules()
+    for old, new in MOVED.items():
+        assert new in mods and old not in mods, (old, new)
+        assert importlib.import_module(old) is importlib.import_module(new)
+    users = {m: sorted(set(MOVED) & deps) for m, deps in import_graph().items()}
+    assert {m: u for m, u in users.items() if u} == {}

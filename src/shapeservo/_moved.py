@@ -42,6 +42,7 @@ MOVED: dict[str, str] = {
     "shapeservo.perception.cli": "shapeservo.experiments.perception_cli",
     "shapeservo.sim.world_perf": "shapeservo.perf.world",
     "shapeservo.control_perf": "shapeservo.perf.control",
+    "shapeservo.stereo": "shapeservo.perception.stereo",
 }
 
 

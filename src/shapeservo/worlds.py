@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from shapeservo.errors import ConfigError
-from shapeservo.robot.interface import World
+from shapeservo.robot.interface import World, ground_truth_of
 
 __all__ = ["WORLDS", "WorldFactory", "ground_truth_of", "load_factory"]
 
@@ -109,28 +109,6 @@ class WorldFactory:
                 f"shapeservo.robot.interface.World (missing {missing})"
             )
         return world
-
-
-def ground_truth_of(world: Any) -> Any | None:
-    """The ground truth ``world`` declares (``world.ground_truth()``), or ``None``.
-
-    The source has ``centreline_px(camera)`` and ``centreline_3d()``
-    (:class:`~shapeservo.loop.runner.GroundTruth`). A world without a ``ground_truth``
-    method has none, whatever else it offers: a ``centreline_px`` method alone may be a
-    measurement, and scoring a world against its own measurement would prove nothing.
-    """
-    declare = getattr(world, "ground_truth", None)
-    if declare is None:
-        return None
-    truth = declare()
-    if truth is not None and not all(
-        callable(getattr(truth, m, None)) for m in ("centreline_px", "centreline_3d")
-    ):
-        raise ConfigError(
-            f"{type(world).__name__}.ground_truth() returned {type(truth).__name__}, which "
-            "lacks centreline_px(camera) / centreline_3d()"
-        )
-    return truth
 
 
 def load_factory(spec: str) -> WorldFactory:

@@ -7,10 +7,10 @@ import numpy as np
 from shapeservo.episode.assemble import run_configured
 from shapeservo.experiments.config import RunConfig
 from shapeservo.loop import DepthPerception, PerfectPerception3D
+from shapeservo.perception.stereo import PerfectStereoPerception, StereoPerception
 from shapeservo.polyline import resample
 from shapeservo.sim import CableWorld
 from shapeservo.sim.depth_sensor import DepthSensor, DepthSensorConfig
-from shapeservo.stereo import PerfectStereoPerception, StereoPerception
 
 
 def test_lifting_through_the_sensor_model_recovers_the_axis() -> None:
@@ -55,7 +55,7 @@ def test_two_views_converge_in_3d_with_perfect_perception() -> None:
 
 
 def test_the_kernel_warm_up_takes_more_features_than_joints() -> None:
-    from shapeservo import _jit
+    from shapeservo.episode.warmup import warm_up
 
     for sensing in ("depth", "stereo"):  # points3d: 9 features, projected on q = 6 in a run
-        _jit.warm_up(RunConfig(features="points3d", sensing=sensing), image_perception=False)
+        warm_up(RunConfig(features="points3d", sensing=sensing), image_perception=False)

@@ -223,6 +223,20 @@ def test_episode_settings_change_with_what_matters() -> None:
     assert BenchConfig(run=RunConfig().with_overrides(seed=3)).episode_settings() != a
 
 
+def test_the_preset_reaches_the_episodes_the_warm_up_and_the_timing() -> None:
+    from shapeservo.bench.config import BENCH_ESTIMATORS
+    from shapeservo.bench.worker import controller_run_config
+
+    assert "preset" not in BenchConfig().episode_settings()  # default manifests unchanged
+    paper = BenchConfig(run=RunConfig(preset="paper"))
+    assert paper.episode_settings()["preset"] == "paper"
+    for c in ("smc", "classic"):
+        run = controller_run_config(paper, c)
+        assert (run.preset, run.controller, run.estimator_name) == ("paper", c, BENCH_ESTIMATORS[c])
+        assert dict(run.controller_params) == paper.params_of(c)
+    assert controller_run_config(BenchConfig(), "smc").preset == "tuned"
+
+
 def test_reset_noise_goes_into_the_episode_settings() -> None:
     w = BenchConfig(reset_noise=0.01).episode_settings()["world"]
     assert w["reset_noise"] == 0.01

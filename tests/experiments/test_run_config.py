@@ -129,3 +129,11 @@ def test_sensing_kinds_and_the_depth_sensor(tmp_path: Path) -> None:
     p.write_text("[depth_sensor]\nnoise = 1\n")
     with pytest.raises(ConfigError, match="depth_sensor"):
         load_config(p)
+
+
+def test_image_noise_on_3d_depth_features_is_refused_when_the_config_is_made() -> None:
+    from shapeservo.experiments.scenario import Scenario
+
+    with pytest.raises(ConfigError, match=r"noise_px = 1\.0 is image noise in px"):
+        RunConfig(features="points3d", disturbance=Scenario(noise_px=1.0))
+    RunConfig(features="points3d", sensing="stereo", disturbance=Scenario(noise_px=1.0))

@@ -263,6 +263,8 @@ class BenchConfig:
             seen["depth_sensor"] = r.depth_sensor.to_dict()
         if r.perception != PerceptionConfig():
             seen["perception"] = r.perception.to_dict()
+        if r.preset != "tuned":  # idem for the parameter preset
+            seen["preset"] = r.preset
         if r.world_factory != "mujoco" or r.world_params:  # idem for the world's source
             seen["world_factory"] = r.world_factory
             seen["world_params"] = dict(r.world_params)

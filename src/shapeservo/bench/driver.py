@@ -25,7 +25,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,6 @@ from shapeservo import _jit
 from shapeservo.bench.config import (
     BENCH_CONTROLLER_PARAMS,
     BENCH_CONTROLLERS,
-    BENCH_ESTIMATORS,
     FORMAT,
     TIMING_FIELDS,
     VERSION,
@@ -57,14 +56,13 @@ from shapeservo.bench.store import (
 )
 from shapeservo.bench.timing import time_step_micro
 from shapeservo.bench.worker import (
+    controller_run_config,
     episode_run_config,
     error_record,
     run_bench_episode,
 )
+from shapeservo.episode.warmup import warm_up
 from shapeservo.errors import ConfigError, ShapeServoError
-from shapeservo.experiments.config import (
-    DEFAULT_ESTIMATOR_PARAMS,
-)
 from shapeservo.io import atomic_write_bytes, atomic_write_text, format_table, write_json
 
 __all__ = [
@@ -367,15 +365,7 @@ def _compile_phase(config: BenchConfig, say: Callable[[str], None]) -> None:
     if cold:
         say("compiling the numba kernels (first run only: cached on disk afterwards) ...")
     for c in config.controllers:
-        est = BENCH_ESTIMATORS[c]
-        run = replace(
-            config.run,
-            controller=c,
-            estimator=est,
-            controller_params=config.params_of(c),
-            estimator_params=DEFAULT_ESTIMATOR_PARAMS.get(est, {}),
-        )
-        _jit.warm_up(run)
+        warm_up(controller_run_config(config, c))
     if cold:
         say(f"  compiled in {time.perf_counter() - t0:.1f} s")
 

@@ -8,10 +8,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import shapeservo.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
-from shapeservo.bench.config import BENCH_ESTIMATORS, BenchConfig
-from shapeservo.experiments.config import (
-    DEFAULT_ESTIMATOR_PARAMS,
-)
+from shapeservo.bench.config import BenchConfig
+from shapeservo.bench.worker import controller_run_config
 
 __all__ = ["time_step_micro"]
 
@@ -34,7 +32,7 @@ def time_step_micro(
     """
     import numpy as np
 
-    from shapeservo.control import make_controller
+    from shapeservo.episode import parts
     from shapeservo.plants import LinearPlant
 
     r = config.run
@@ -48,18 +46,7 @@ def time_step_micro(
     ctls = {}
     plants = {}
     for c in controllers:
-        est = BENCH_ESTIMATORS[c]
-        ctls[c] = make_controller(
-            c,
-            n_features=6,
-            n_joints=6,
-            dt=dt,
-            u_min=tuple(lo),
-            u_max=tuple(hi),
-            estimator=est,
-            controller_params=config.params_of(c),
-            estimator_params=DEFAULT_ESTIMATOR_PARAMS.get(est, {}),
-        )
+        ctls[c] = parts.controller(controller_run_config(config, c), 6, lo, hi, dt)
     starts = [rng.normal(size=6) * 20.0 for _ in range(n_steps // 300 + 2)]
     state: dict[str, Any] = {c: None for c in controllers}
     clock = time.perf_counter_ns

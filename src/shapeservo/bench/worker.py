@@ -17,7 +17,6 @@ from collections.abc import Mapping
 from typing import Any
 
 import shapeservo.sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
-from shapeservo import _jit
 from shapeservo.bench.metrics import (
     episode_metrics,
 )
@@ -25,12 +24,13 @@ from shapeservo.bench.store import (
     json_safe,
 )
 from shapeservo.episode.explore_cache import ExploreCache
+from shapeservo.episode.warmup import warm_up
 from shapeservo.experiments.config import (
     RunConfig,
 )
 from shapeservo.perception.config import PerceptionConfig
 
-__all__ = ["episode_run_config", "error_record", "run_bench_episode"]
+__all__ = ["controller_run_config", "episode_run_config", "error_record", "run_bench_episode"]
 
 
 def _base_record(spec: Mapping[str, Any]) -> dict[str, Any]:
@@ -139,7 +139,16 @@ def episode_run_config(spec: Mapping[str, Any]) -> RunConfig:
         sensing=st.get("sensing", "auto"),
         depth_sensor=DepthSensorConfig.from_dict(st.get("depth_sensor", {})),
         perception=PerceptionConfig.from_dict(st.get("perception")),
+        preset=st.get("preset", "tuned"),
     )
+
+
+def controller_run_config(config: Any, controller: str) -> RunConfig:
+    """The :class:`RunConfig` of ``controller``'s episodes in the benchmark ``config`` (a
+    :class:`~shapeservo.bench.config.BenchConfig`): what its warm-up compiles and its
+    timing times, from the same settings as the episodes themselves."""
+    spec = {"controller": controller, "seed": 0, "settings": config.episode_settings()}
+    return episode_run_config(spec)
 
 
 def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
@@ -157,7 +166,7 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
         camera=tgt["camera"],
         meta=tgt["meta"],
     )
-    _jit.warm_up(cfg)  # compile before the clock of the episode starts
+    warm_up(cfg)  # compile before the clock of the episode starts
     kw: dict[str, Any] = {}
     if cfg.world is not None and cfg.world.reset_noise > 0:
         kw["reset_seed"] = int(spec["seed"])

@@ -11,7 +11,8 @@ through the run's world factory, draws (or takes) a reachable target, and runs
   controller servos to, measured through the episode's own perception (a twin world at the
   target configuration, observed; ground truth with perfect perception), so the
   perception's bias cancels; the ground truth scores the episode;
-- here: the initial Jacobian of a changed scene, the controller, the camera-move event
+- :mod:`~shapeservo.episode.parts`: the features, the controller, the perceiver's disturbance;
+- here: the initial Jacobian of a changed scene, the camera-move event
   (at the scenario's time the camera moves and the target centreline is re-expressed in
   the new view; the controller is not told), and the exploration taken from the cache.
 """
@@ -23,36 +24,18 @@ from typing import Any
 
 import numpy as np
 
-from shapeservo.control import make_controller
+from shapeservo.episode import parts
 from shapeservo.episode.explore_cache import ExploreCache, exploration_key
 from shapeservo.episode.scenes import EpisodeScenes
 from shapeservo.episode.sensing import Sensing
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import RunConfig
-from shapeservo.features import FeatureMap, make_features
+from shapeservo.features import FeatureMap
 from shapeservo.features.reduce import reduce_to_range
-from shapeservo.features.two_view import TwoViewFeatures
 from shapeservo.loop import Episode, Exploration, explore, initial_jacobian, run_episode
-from shapeservo.perception.disturbed import DisturbedPerception
 from shapeservo.worlds import ground_truth_of
 
 __all__ = ["run_configured"]
-
-
-def _make_controller(config: RunConfig, n_features: int, lo: Any, hi: Any, dt: float) -> Any:
-    """The configured controller with its estimator for ``n_features`` and the arm's limits."""
-    return make_controller(
-        config.controller,
-        n_features=n_features,
-        n_joints=lo.size,
-        dt=dt,
-        u_min=tuple(lo),
-        u_max=tuple(hi),
-        estimator=config.estimator_name,
-        controller_params=config.resolved_controller_params,
-        estimator_params=config.resolved_estimator_params,
-        preset=config.preset,
-    )
 
 
 def control_period(scenes: EpisodeScenes, world: Any) -> float:
@@ -87,20 +70,6 @@ def draw_target(config: RunConfig, scenes: EpisodeScenes, world: Any) -> Any:
     finally:
         if twin is not world:
             twin.close()
-
-
-def episode_features(config: RunConfig) -> FeatureMap:
-    """The feature map; for two views each view's 2-D features (``fourier1`` for points3d)."""
-    fmap = make_features(config.features, **dict(config.feature_params))
-    if config.sensing_kind == "stereo":
-        fmap = TwoViewFeatures(make_features("fourier1") if fmap.three_d else fmap)
-    if config.sensing_kind == "depth" and config.disturbance.measurement.noise_px > 0:
-        raise ConfigError(
-            f"noise_px = {config.disturbance.measurement.noise_px} is image noise in px and "
-            "would be added to 3-D points in m; depth noise is the [depth_sensor] model's "
-            "noise_at_1m"
-        )
-    return fmap
 
 
 def nominal_jacobian(
@@ -238,19 +207,17 @@ def run_configured(
     try:
         if target is None:
             target = draw_target(config, scenes, world)
-        fmap = episode_features(config)
+        fmap = parts.features(config)
         sensing = Sensing(config, scenes, target, fmap.three_d)
         lo, hi = world.velocity_limits()
         dt = control_period(scenes, world)
         fmap, J0, explore_s = nominal_jacobian(
             config, scenes, sensing, fmap, (lo, hi), dt, reset_seed
         )
-        ctl = _make_controller(config, fmap.dim, lo, hi, dt)
+        ctl = parts.controller(config, fmap.dim, lo, hi, dt)
         events = camera_move_events(config, sensing, world)
         world.reset(seed=reset_seed)
-        perceiver = sensing.perceiver(world)
-        if sc.measurement.active:
-            perceiver = DisturbedPerception(perceiver, sc.measurement)
+        perceiver = parts.with_disturbance(sensing.perceiver(world), config)
         key = None
         if explore_cache is not None:
             key = cache_key(config, scenes, ctl, target, reset_seed)

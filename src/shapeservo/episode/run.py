@@ -61,6 +61,7 @@ def compile_phase(config: RunConfig, say: Any = print) -> float:
     wall time spent, s.
     """
     from shapeservo import _jit
+    from shapeservo.episode.warmup import warm_up
 
     t0 = time.perf_counter()
     cold = _jit.uncached_modules()
@@ -69,7 +70,7 @@ def compile_phase(config: RunConfig, say: Any = print) -> float:
             "compiling the numba kernels (first run only: they are cached on disk "
             "afterwards; roughly 10-60 s) ..."
         )
-    _jit.warm_up(config)
+    warm_up(config)
     dt = time.perf_counter() - t0
     if cold:
         say(f"  compiled in {dt:.1f} s")

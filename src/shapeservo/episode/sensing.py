@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from shapeservo.episode import parts
 from shapeservo.episode.explore_cache import ExploreCache
 from shapeservo.episode.scenes import EpisodeScenes
 from shapeservo.errors import ShapeServoError
@@ -22,12 +23,11 @@ from shapeservo.experiments.config import RunConfig
 from shapeservo.frames import world_to_camera
 from shapeservo.loop import (
     DepthPerception,
-    ImagePerception,
     PerfectPerception,
     PerfectPerception3D,
 )
+from shapeservo.perception.stereo import PerfectStereoPerception, StereoPerception
 from shapeservo.sim.depth_sensor import DepthSensor
-from shapeservo.stereo import PerfectStereoPerception, StereoPerception
 
 __all__ = ["Sensing", "episode_cameras"]
 
@@ -107,7 +107,7 @@ class Sensing:
             )
         if self.perfect:
             return PerfectPerception(cam, n)
-        return ImagePerception(n, start_hint=hint, perception=cfg.perception)
+        return parts.image_perceiver(cfg, hint)
 
     def measure_target(self, world: Any) -> np.ndarray | None:
         """The target as the episode's own perception sees it from ``world``'s cameras.

@@ -200,8 +200,14 @@ class RunConfig:
                 f"sensing 'depth' lifts to 3-D features; got 2-D features {self.features!r} "
                 "(use features = 'points3d')"
             )
+        if kind == "depth" and self.disturbance.noise_px > 0:
+            raise ConfigError(
+                f"noise_px = {self.disturbance.noise_px} is image noise in px and "
+                "would be added to 3-D points in m; depth noise is the [depth_sensor] model's "
+                "noise_at_1m"
+            )
         if kind == "stereo" and self.world is not None:
-            from shapeservo.stereo import with_side_camera
+            from shapeservo.sim.config import with_side_camera
 
             object.__setattr__(self, "world", with_side_camera(self.world))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:

@@ -8,7 +8,7 @@
 - :class:`DepthPerception`: the image centreline lifted to 3-D with a depth image.
 
 Any callable with the :class:`Perceiver` signature can replace them in
-:func:`shapeservo.loop.run_episode`; two-view perception is in :mod:`shapeservo.stereo`,
+:func:`shapeservo.loop.run_episode`; two-view perception is in :mod:`shapeservo.perception.stereo`,
 disturbed measurements in :mod:`shapeservo.perception.disturbed`.
 """
 
@@ -47,7 +47,7 @@ class Measurement:
     centreline : ndarray (N, 2), (N, 3) or (N, 4), or None
         Ordered centreline, gripper end first: px for 2-D perception, m in the camera frame
         for depth perception, two views' px side by side for two-view perception
-        (:mod:`shapeservo.stereo`); ``None`` when unusable.
+        (:mod:`shapeservo.perception.stereo`); ``None`` when unusable.
     status : str
         ``"ok"`` or the reason it is unusable.
     confidence : float

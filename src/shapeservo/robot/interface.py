@@ -13,10 +13,12 @@ exposes them.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from shapeservo.errors import ConfigError
 
 
 @runtime_checkable
@@ -96,3 +98,25 @@ class SettlingWorld(World, Protocol):
         """Hold still until no centreline point moves more than ``tol`` m in ``chunk`` s;
         return the simulated seconds waited."""
         ...
+
+
+def ground_truth_of(world: Any) -> Any | None:
+    """The ground truth ``world`` declares (``world.ground_truth()``), or ``None``.
+
+    The source has ``centreline_px(camera)`` and ``centreline_3d()``
+    (:class:`~shapeservo.loop.runner.GroundTruth`). A world without a ``ground_truth``
+    method has none, whatever else it offers: a ``centreline_px`` method alone may be a
+    measurement, and scoring a world against its own measurement would prove nothing.
+    """
+    declare = getattr(world, "ground_truth", None)
+    if declare is None:
+        return None
+    truth = declare()
+    if truth is not None and not all(
+        callable(getattr(truth, m, None)) for m in ("centreline_px", "centreline_3d")
+    ):
+        raise ConfigError(
+            f"{type(world).__name__}.ground_truth() returned {type(truth).__name__}, which "
+            "lacks centreline_px(camera) / centreline_3d()"
+        )
+    return truth

@@ -582,3 +582,20 @@ class WorldConfig:
                     raise ConfigError(f"{key} must be a list of tables, got {items!r}")
                 kw[key] = tuple(sub.from_dict(x) if isinstance(x, Mapping) else x for x in items)
         return cls(**kw)
+
+
+#: The second camera of the two-view scene (m, world frame; see docs/closed-loop.md): it looks
+#: at the cable from the side, about 80 degrees from the main camera's viewing direction, so
+#: that what the main camera sees along its rays the side camera sees across its image.
+SIDE_CAMERA = CameraConfig(
+    name="side", position=(0.62, 0.80, 0.62), lookat=(0.62, 0.12, 0.36), fovy=50.0
+)
+
+
+def with_side_camera(world: WorldConfig) -> WorldConfig:
+    """``world`` with :data:`SIDE_CAMERA` added when it has a single camera."""
+    from dataclasses import replace
+
+    if len(world.cameras) >= 2:
+        return world
+    return replace(world, cameras=(*world.cameras, SIDE_CAMERA))

@@ -23,7 +23,7 @@ from shapeservo._validate import as_matrix, as_vector, check_positive
 from shapeservo.errors import ConfigError, ShapeError, ShapeServoError
 from shapeservo.io import atomic_write_bytes, write_json
 from shapeservo.polyline import rms_distance
-from shapeservo.robot.interface import SettlingWorld
+from shapeservo.robot.interface import SettlingWorld, ground_truth_of
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.world import CableWorld
 
@@ -238,8 +238,6 @@ def make_targets(
 
 def _check_target_world(w: Any) -> Any:
     """``w``'s ground truth; ``w`` must be able to settle at joint positions."""
-    from shapeservo.worlds import ground_truth_of
-
     need = (
         "reset",
         "q",

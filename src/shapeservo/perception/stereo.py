@@ -7,9 +7,7 @@ returns them side by side (an (N, 4) measurement, px); the features are each vie
 Neither perception nor the controller uses intrinsics, poses, a fundamental matrix or point
 correspondences: the two cameras only have to see the cable.
 
-:data:`SIDE_CAMERA` is the simulator's default second camera, looking at the cable from the
-side, about 80 degrees from the main camera's viewing direction, so that what the main
-camera sees along its rays the side camera sees across its image.
+The simulator's default second camera is :data:`shapeservo.sim.config.SIDE_CAMERA`.
 """
 
 from __future__ import annotations
@@ -22,23 +20,8 @@ from numpy.typing import NDArray
 from shapeservo.features.two_view import stack_views
 from shapeservo.perception.perceivers import ImagePerception, Measurement
 from shapeservo.polyline import resample
-from shapeservo.sim.config import CameraConfig, WorldConfig
 
-__all__ = ["SIDE_CAMERA", "PerfectStereoPerception", "StereoPerception", "with_side_camera"]
-
-#: The second camera of the two-view scene (m, world frame; see docs/closed-loop.md).
-SIDE_CAMERA = CameraConfig(
-    name="side", position=(0.62, 0.80, 0.62), lookat=(0.62, 0.12, 0.36), fovy=50.0
-)
-
-
-def with_side_camera(world: WorldConfig) -> WorldConfig:
-    """``world`` with :data:`SIDE_CAMERA` added when it has a single camera."""
-    from dataclasses import replace
-
-    if len(world.cameras) >= 2:
-        return world
-    return replace(world, cameras=(*world.cameras, SIDE_CAMERA))
+__all__ = ["PerfectStereoPerception", "StereoPerception"]
 
 
 class StereoPerception:
