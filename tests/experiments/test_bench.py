@@ -10,9 +10,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from shapeservo.cli import main
-from shapeservo.errors import ConfigError
-from shapeservo.experiments.bench import (
+from shapeservo.bench.driver import (
     BENCH_CONTROLLERS,
     BenchConfig,
     error_record,
@@ -20,13 +18,15 @@ from shapeservo.experiments.bench import (
     parse_seeds,
     run_bench_episode,
 )
-from shapeservo.experiments.bench_metrics import (
+from shapeservo.bench.metrics import (
     bootstrap_interval,
     episode_metrics,
     summarise,
     wilson_interval,
 )
-from shapeservo.experiments.bench_store import EpisodeStore
+from shapeservo.bench.store import EpisodeStore
+from shapeservo.cli import main
+from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import DEFAULT_CONTROLLER_PARAMS, RunConfig
 from shapeservo.experiments.scenario import Scenario
 
@@ -221,6 +221,20 @@ def test_episode_settings_change_with_what_matters() -> None:
     b = BenchConfig(run=noisy).episode_settings()
     assert b["disturbance"]["noise_px"] == 1.0 and "seed" not in b["disturbance"]
     assert BenchConfig(run=RunConfig().with_overrides(seed=3)).episode_settings() != a
+
+
+def test_the_preset_reaches_the_episodes_the_warm_up_and_the_timing() -> None:
+    from shapeservo.bench.config import BENCH_ESTIMATORS
+    from shapeservo.bench.worker import controller_run_config
+
+    assert "preset" not in BenchConfig().episode_settings()  # default manifests unchanged
+    paper = BenchConfig(run=RunConfig(preset="paper"))
+    assert paper.episode_settings()["preset"] == "paper"
+    for c in ("smc", "classic"):
+        run = controller_run_config(paper, c)
+        assert (run.preset, run.controller, run.estimator_name) == ("paper", c, BENCH_ESTIMATORS[c])
+        assert dict(run.controller_params) == paper.params_of(c)
+    assert controller_run_config(BenchConfig(), "smc").preset == "tuned"
 
 
 def test_reset_noise_goes_into_the_episode_settings() -> None:
