@@ -39,7 +39,9 @@ def test_camera_moved_mid_run_converges_again() -> None:
 def test_occluded_fifth_of_the_cable_converges_from_images() -> None:
     ep, _ = run_configured(configured("occlusion=0.2"))
     log = ep.log
-    assert (log.status == "gap").sum() >= 10  # the occluder really splits the cable
+    # the occluder really splits the cable (8 frames with the issue-22 SMC, which leaves
+    # the occluded region in about 1 s; 10+ before)
+    assert (log.status == "gap").sum() >= 5
     s = ep.summary
     # one episode of the paper's SMC from images is not a success rate (see the
     # robustness benchmark); here: the loop keeps servoing through the occlusion
