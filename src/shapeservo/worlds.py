@@ -5,6 +5,8 @@ The ``[world]`` table of a run configuration names its factory and holds its set
     [world]
     factory = "mujoco"                  # the built-in MuJoCo cable (default)
     # factory = "elastica"              # the built-in PyElastica Cosserat rod
+    # factory = "ur"                    # a real UR arm through ur-rtde (docs/lab.md)
+    # factory = "ur-sim"                # the UR adapter on a simulated controller
     # factory = "mylab.sim:make_world"  # your own: "package.module:callable"
     u_max = [0.06, 0.06, 0.08, 0.12, 0.12, 0.15]
 
@@ -49,6 +51,8 @@ __all__ = ["WORLDS", "WorldFactory", "ground_truth_of", "load_factory"]
 WORLDS: dict[str, str] = {
     "mujoco": "shapeservo.sim.world:make_world",
     "elastica": "shapeservo.sim.elastica_world:make_world",
+    "ur": "shapeservo.ur.world:make_world",
+    "ur-sim": "shapeservo.ur.sim:make_world",
 }
 
 

@@ -44,8 +44,10 @@ from shapeservo.joint_limits import PositionLimits
 from shapeservo.loop.capture import grab, next_valid
 from shapeservo.loop.config import LoopConfig
 from shapeservo.loop.exploration import Exploration, explore
+from shapeservo.loop.pacing import Pacer
 from shapeservo.loop.result import Episode, judged, summarise
 from shapeservo.loop.safety import Event, LimitBox, StepContext, apply_rules, default_rules
+from shapeservo.loop.stopping import arm_stopped
 from shapeservo.lyapunov import LyapunovMonitor
 from shapeservo.perception.perceivers import (
     ImagePerception,
@@ -178,6 +180,8 @@ class _Servo:
         self.converged_since: float | None = None
         self.ms: dict[str, float] = {}
         self.explore_s = self.explore_wall_s = 0.0
+        # a world on a real-time clock paces itself; its pacer counts the deadline misses
+        self.pacer: Pacer | None = getattr(world, "pacer", None)
 
     # ---------------------------------------------------------------- setup
     def start(
@@ -329,9 +333,13 @@ class _Servo:
         st.u, st.events, st.safety_log = apply_rules(self.rules, out.u, ctx)
 
     def apply(self, st: _Step) -> None:
-        """The world executes the safe command for one period; the controller is told."""
+        """The world executes the safe command for one period; the controller is told.
+        A world on a real-time clock waits for the end of the period on its pacer
+        (:mod:`.pacing`): its lateness is logged (``late_ms``)."""
         self.world.step(st.u, self.dt)
         self.u_applied = st.u
+        if self.pacer is not None:
+            self.ms["late_ms"] = 1e3 * self.pacer.late_s
 
     def log(self, st: _Step) -> None:
         """The step's log row, its events and (every ``frame_every``-th step) its frame."""
@@ -581,13 +589,21 @@ def run_episode(
         events,
         progress,
     )
-    run.start(J0, explored, feature_noise)
-    n_steps = max(1, math.ceil(run.cfg.duration / run.dt - 1e-9))
-    stopped_by = "time"
-    wall0 = time.perf_counter()
-    for k in range(n_steps):
-        stop = run.step(k)
-        if stop is not None:
-            stopped_by = stop
-            break
-    return run.finish(stopped_by, time.perf_counter() - wall0)
+    with arm_stopped(world):  # a real arm stops on every way out (loop/stopping.py)
+        run.start(J0, explored, feature_noise)
+        n_steps = max(1, math.ceil(run.cfg.duration / run.dt - 1e-9))
+        stopped_by = "time"
+        wall0 = time.perf_counter()
+        missed0 = run.pacer.n_misses if run.pacer is not None else 0
+        for k in range(n_steps):
+            stop = run.step(k)
+            if stop is None and run.pacer is not None and run.pacer.overrun:
+                stop = "deadline"
+            if stop is not None:
+                stopped_by = stop
+                break
+    ep = run.finish(stopped_by, time.perf_counter() - wall0)
+    if run.pacer is not None:
+        ep.summary["deadline_misses"] = run.pacer.n_misses - missed0
+        ep.summary["worst_late_ms"] = 1e3 * run.pacer.worst_late_s
+    return ep

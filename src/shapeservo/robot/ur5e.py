@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shapeservo.robot.kinematics import DHChain
+from shapeservo.robot.kinematics import DHChain, dh_transform
 
 #: Link offsets d_i (m).
 UR5E_D: tuple[float, ...] = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)
@@ -51,3 +51,12 @@ def jacobian(q: ArrayLike, tool: ArrayLike | None = None) -> NDArray[np.float64]
     Rows 0-2: linear velocity (m/s), rows 3-5: angular velocity (rad/s), per joint rad/s.
     """
     return UR5E.jacobian(q, tool)
+
+
+def tool_position(q: NDArray[np.float64], tool_length: float) -> NDArray[np.float64]:
+    """Fast (unvalidated) UR5e forward kinematics of the tool point (m, base frame): the
+    flange origin moved ``tool_length`` m along the flange's ``z`` axis; ``q`` in rad."""
+    T = np.eye(4)
+    for i in range(6):
+        T = T @ dh_transform(q[i], UR5E.d[i], UR5E.a[i], UR5E.alpha[i])
+    return T[:3, 3] + tool_length * T[:3, 2]

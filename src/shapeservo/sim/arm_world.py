@@ -25,8 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from shapeservo._validate import as_vector, check_positive
 from shapeservo.errors import ConfigError
-from shapeservo.robot.kinematics import dh_transform
-from shapeservo.robot.ur5e import UR5E
+from shapeservo.robot.ur5e import UR5E, tool_position
 from shapeservo.sim import camera as cam
 from shapeservo.sim.rotations import rotvec_deg_to_matrix
 
@@ -35,14 +34,6 @@ __all__ = ["ARM_REACH", "ArmWorld", "tool_position"]
 #: Upper bound (m) on the distance from any arm joint axis to the flange: the sum of the
 #: UR5e's link lengths and offsets (the tool point adds ``tool_length``).
 ARM_REACH = float(sum(abs(v) for v in UR5E.a) + sum(abs(v) for v in UR5E.d))
-
-
-def tool_position(q: NDArray[np.float64], tool_length: float) -> NDArray[np.float64]:
-    """Fast (unvalidated) UR5e forward kinematics of the tool point (m)."""
-    T = np.eye(4)
-    for i in range(6):
-        T = T @ dh_transform(q[i], UR5E.d[i], UR5E.a[i], UR5E.alpha[i])
-    return T[:3, 3] + tool_length * T[:3, 2]
 
 
 class ArmWorld:
