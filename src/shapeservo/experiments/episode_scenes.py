@@ -7,7 +7,8 @@ different ways for each of these:
 - another cable: the target is made on the episode's cable, the Jacobian is explored on
   the *nominal* cable;
 - an occluder or a drifting clamp: present while servoing, absent when the target is made;
-  the drift starts with the servoing (the exploration sees a still clamp).
+  the drift starts with the servoing (the exploration sees a still clamp);
+- the arm's actuators (latency, acceleration limit, lag): in every world of the episode.
 
 :class:`EpisodeScenes` holds the three scenes and makes a fresh world of each through the
 run's world factory (:mod:`shapeservo.worlds`). A factory without a scene gets its own
@@ -79,6 +80,8 @@ class EpisodeScenes:
         if nominal is None:
             return cls(factory, params, None, None, None)
         sc = config.disturbance
+        if sc.actuators:  # the arm's actuators act in every world of the episode
+            nominal = replace(nominal, **sc.actuators)
         episode = (
             perturbed(nominal, sc.stiffness_scale, sc.length_scale) if sc.cable_changed else nominal
         )
@@ -108,6 +111,7 @@ class EpisodeScenes:
             nominal,
             occluders=occluders or nominal.occluders,
             post_drift=sc.post_drift if any(sc.post_drift) else nominal.post_drift,
+            **sc.actuators,
         )
         config.factory.check(probe)
 

@@ -14,7 +14,13 @@ by default. ``name=level`` strings (``--disturbance noise=1``) build the standar
 ``drift=mm/s``  the clamped far end drifts sideways at this speed (unmodelled)
 ``stiffness=x`` the cable is x times as stiff as the one the initial J_hat came from
 ``length=x``    the cable is x times as long as the one the initial J_hat came from
+``latency=k``   every command acts k control periods late (a real arm's command latency)
+``accel=a``     joint speeds change at most a rad/s^2 (leading axis, as a UR ``speedj``)
+``lag=tau``     the joints follow the command as a first-order lag of tau s
 ==============  =========================================================================
+
+Scenarios combine with ``+``: ``latency=2+accel=1.5`` is both at once (what a UR arm does
+to every controller; see :mod:`shapeservo.sim.actuator`).
 """
 
 from __future__ import annotations
@@ -61,6 +67,9 @@ class Scenario:
         Velocity of the clamped far end, m/s, world frame.
     stiffness_scale, length_scale : float
         Cable of the episode relative to the nominal one used for the initial Jacobian.
+    command_latency, accel_limit, tracking_tau : int, float, float
+        The arm's actuators (whole periods, rad/s^2, s; 0: ideal), see
+        :class:`~shapeservo.sim.config.WorldConfig`.
     seed : int
         Seed of the random measurement disturbances.
     """
@@ -77,6 +86,9 @@ class Scenario:
     post_drift: tuple[float, float, float] = (0.0, 0.0, 0.0)
     stiffness_scale: float = 1.0
     length_scale: float = 1.0
+    command_latency: int = 0
+    accel_limit: float = 0.0
+    tracking_tau: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -95,6 +107,20 @@ class Scenario:
             v = check_positive(getattr(self, name), name)
             if not 0.1 <= v <= 10.0:
                 raise ConfigError(f"{name} must be in [0.1, 10], got {v}")
+        lat = self.command_latency
+        if isinstance(lat, bool) or not isinstance(lat, int) or not 0 <= lat <= 100:
+            raise ConfigError(f"command_latency must be a whole number in [0, 100], got {lat!r}")
+        for name in ("accel_limit", "tracking_tau"):
+            object.__setattr__(self, name, check_positive(getattr(self, name), name, True))
+
+    @property
+    def actuators(self) -> dict[str, Any]:
+        """The actuator settings that differ from an ideal arm, as WorldConfig fields."""
+        return {
+            k: getattr(self, k)
+            for k in ("command_latency", "accel_limit", "tracking_tau")
+            if getattr(self, k)
+        }
 
     @property
     def measurement(self) -> MeasurementDisturbance:
@@ -159,11 +185,30 @@ DISTURBANCES: dict[str, Any] = {
     "drift": lambda level: Scenario(post_drift=(0.0, float(level) / 1000.0, 0.0)),
     "stiffness": lambda level: Scenario(stiffness_scale=float(level)),
     "length": lambda level: Scenario(length_scale=float(level)),
+    "latency": lambda level: Scenario(command_latency=_whole(level, "latency")),
+    "accel": lambda level: Scenario(accel_limit=float(level)),
+    "lag": lambda level: Scenario(tracking_tau=float(level)),
 }
 
 
 def parse_disturbance(text: str, seed: int = 0) -> tuple[str, Scenario]:
-    """``"noise=1"`` -> (``"noise=1"``, Scenario); ``"none"`` is the undisturbed case."""
+    """``"noise=1"`` -> (``"noise=1"``, Scenario); ``"none"`` is the undisturbed case;
+    ``"latency=2+accel=1.5"`` combines scenarios (each part sets its own fields)."""
+    parts = [p for p in text.split("+")]
+    if len(parts) > 1:
+        merged: dict[str, Any] = {}
+        base = asdict(Scenario())
+        for part in parts:
+            if not part.strip():
+                raise ConfigError(
+                    f"empty part in the disturbance {text!r}; expected NAME=LEVEL+..."
+                )
+            changed = {k: v for k, v in asdict(parse_disturbance(part)[1]).items() if v != base[k]}
+            twice = sorted(set(changed) & set(merged))
+            if twice:
+                raise ConfigError(f"disturbance {text!r} sets {twice} twice")
+            merged.update(changed)
+        return text.strip(), replace(Scenario(**merged), seed=seed)
     name, _, level = text.strip().partition("=")
     if name not in DISTURBANCES:
         raise ConfigError(f"unknown disturbance {name!r}; expected one of {sorted(DISTURBANCES)}")

@@ -27,9 +27,14 @@ from shapeservo._validate import as_vector, check_positive
 from shapeservo.errors import ConfigError
 from shapeservo.robot.ur5e import UR5E, tool_position
 from shapeservo.sim import camera as cam
+from shapeservo.sim.actuator import actuate
 from shapeservo.sim.rotations import rotvec_deg_to_matrix
 
-__all__ = ["ARM_REACH", "ArmWorld", "tool_position"]
+__all__ = ["ACTUATOR_STATE", "ARM_REACH", "ArmWorld", "tool_position"]
+
+#: The attributes holding the actuator model's state (:mod:`shapeservo.sim.actuator`), which
+#: a world's snapshot keeps.
+ACTUATOR_STATE = ("_v_actual", "_pending")
 
 #: Upper bound (m) on the distance from any arm joint axis to the flange: the sum of the
 #: UR5e's link lengths and offsets (the tool point adds ``tool_length``).
@@ -96,6 +101,8 @@ class ArmWorld:
             self.move_to(q)
             self.settle(self.config.settle_time)
         self._time = 0.0
+        self._v_actual = np.zeros(6)  # the joints' speed (rad/s) under sim/actuator.py's model
+        self._pending = np.zeros((self.config.command_latency, 6))  # commands not yet acting
         self.n_clipped_steps = 0
         self.clip_counts[:] = 0
         self.n_position_limited = 0
@@ -132,7 +139,9 @@ class ArmWorld:
 
         The command is clipped to ``[u_min, u_max]`` (counted in :attr:`n_clipped_steps`
         and :attr:`clip_counts`); a joint reaching a position limit stops there (counted in
-        :attr:`n_position_limited`). Otherwise ``q(t + dt) = q(t) + u dt`` exactly.
+        :attr:`n_position_limited`). Otherwise ``q(t + dt) = q(t) + u dt`` exactly, unless
+        the scene models a real arm's actuators (``command_latency``, ``accel_limit``,
+        ``tracking_tau``: :mod:`shapeservo.sim.actuator`), which then execute it.
 
         Parameters
         ----------
@@ -156,7 +165,19 @@ class ArmWorld:
             self.n_clipped_steps += 1
             self.clip_counts += over
             uv = np.clip(uv, self._u_min, self._u_max)
-        self._advance(uv, duration)
+        c = self.config
+        if c.command_latency:  # the command of this step acts `command_latency` steps later
+            uv, self._pending = self._pending[0].copy(), np.vstack([self._pending[1:], uv])
+        if c.accel_limit > 0.0 or c.tracking_tau > 0.0:
+            n = max(1, int(np.ceil(duration / c.timestep - 1e-9)))
+            h = duration / n
+            for _ in range(n):
+                v0 = self._v_actual
+                self._v_actual = actuate(v0, uv, h, c.accel_limit, c.tracking_tau)
+                self._advance(0.5 * (v0 + self._v_actual), h)
+        else:
+            self._v_actual = uv
+            self._advance(uv, duration)
 
     def settle(self, seconds: float) -> None:
         """Hold the arm still for ``seconds`` of simulated time (the cable relaxes)."""

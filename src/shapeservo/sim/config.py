@@ -421,6 +421,15 @@ class WorldConfig:
         Disturbance: scheduled camera moves during an episode (default none).
     occluders : tuple of OccluderConfig
         Disturbance: static visual objects hiding part of the cable (default none).
+    command_latency : int
+        A real arm's actuators (:mod:`shapeservo.sim.actuator`): the command of a step acts
+        this many steps (control periods) later; 0 (default): at once.
+    accel_limit : float
+        Largest change of the joint speeds, rad/s^2 on the leading axis (every joint
+        arriving together, as a UR ``speedj``); 0 (default): unbounded.
+    tracking_tau : float
+        Time constant (s) of the joints' first-order lag behind the command; 0 (default):
+        none.
     """
 
     dt: float = 1.0 / 30.0
@@ -445,6 +454,9 @@ class WorldConfig:
     post_drift_start: float = 0.0
     camera_moves: tuple[CameraMoveConfig, ...] = ()
     occluders: tuple[OccluderConfig, ...] = ()
+    command_latency: int = 0
+    accel_limit: float = 0.0
+    tracking_tau: float = 0.0
 
     def __post_init__(self) -> None:
         dt = check_positive(self.dt, "dt")
@@ -529,6 +541,14 @@ class WorldConfig:
         object.__setattr__(self, "camera_moves", moves)
         occ = _tuple_of(self.occluders, OccluderConfig, "occluders")
         object.__setattr__(self, "occluders", occ)
+        lat = self.command_latency
+        if isinstance(lat, bool) or not isinstance(lat, int | np.integer) or not 0 <= lat <= 100:
+            raise ConfigError(
+                f"command_latency must be a whole number of control periods in [0, 100], got {lat!r}"
+            )
+        object.__setattr__(self, "command_latency", int(lat))
+        for name in ("accel_limit", "tracking_tau"):
+            object.__setattr__(self, name, check_positive(getattr(self, name), name, True))
 
     @property
     def has_disturbances(self) -> bool:

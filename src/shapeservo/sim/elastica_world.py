@@ -38,7 +38,7 @@ from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.robot.ur5e import UR5E
 from shapeservo.roi import ROI, black_outside
 from shapeservo.sim import camera as cam
-from shapeservo.sim.arm_world import ARM_REACH, ArmWorld, tool_position
+from shapeservo.sim.arm_world import ACTUATOR_STATE, ARM_REACH, ArmWorld, tool_position
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.scene import camera_xyaxes, initial_vertices, resample_polyline, tool_transform
 from shapeservo.sim.tube_render import floor_depth, render_tube, render_tube_depth
@@ -61,6 +61,7 @@ _SNAPSHOT_ATTRS = (
     "n_position_limited",
     "n_reach_limited",
     "n_camera_moves",
+    *ACTUATOR_STATE,
     "_cam_T",
 )
 

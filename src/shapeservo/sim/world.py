@@ -27,7 +27,7 @@ from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.robot.ur5e import UR5E
 from shapeservo.roi import ROI
 from shapeservo.sim import camera as cam
-from shapeservo.sim.arm_world import ARM_REACH, ArmWorld, tool_position
+from shapeservo.sim.arm_world import ACTUATOR_STATE, ARM_REACH, ArmWorld, tool_position
 from shapeservo.sim.config import CameraMoveConfig, WorldConfig
 from shapeservo.sim.render import FrameRenderer
 from shapeservo.sim.rotations import matrix_to_quat
@@ -54,6 +54,7 @@ _SNAPSHOT_ATTRS = (
     "n_reach_limited",
     "n_drift_limited",
     "n_camera_moves",
+    *ACTUATOR_STATE,
 )
 
 

@@ -20,8 +20,8 @@ from typing import Any, Protocol, runtime_checkable
 from shapeservo.errors import ConfigError, ShapeServoError
 
 __all__ = [
-    "RTDE_PORT",
     "ROBOT_MODE_RUNNING",
+    "RTDE_PORT",
     "SAFETY_MODE_NORMAL",
     "RTDEControl",
     "RTDEReceive",
