@@ -544,7 +544,7 @@ class WorldConfig:
         lat = self.command_latency
         if isinstance(lat, bool) or not isinstance(lat, int | np.integer) or not 0 <= lat <= 100:
             raise ConfigError(
-                f"command_latency must be a whole number of control periods in [0, 100], got {lat!r}"
+                f"command_latency must be a whole number of periods in [0, 100], got {lat!r}"
             )
         object.__setattr__(self, "command_latency", int(lat))
         for name in ("accel_limit", "tracking_tau"):
