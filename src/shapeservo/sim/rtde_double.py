@@ -116,7 +116,7 @@ class SimulatedUR:
     def command(self) -> bool:
         """Sync, then whether a command is accepted now (connected, script running)."""
         self.sync()
-        return self.connected and self.running and not self.frozen
+        return self.connected and self.running
 
     def input_update(self) -> None:
         self.last_input = self.t

@@ -70,7 +70,9 @@ class URConfig:
         control periods (a stalled loop, a dead process).
     max_late_periods : float
         A period whose work overran its deadline by more than this many periods stops the
-        episode (``stopped_by = "deadline"``) and the arm.
+        episode (``stopped_by = "deadline"``) and the arm. Keep it below
+        ``watchdog_periods - 1`` (a period starts with a watchdog kick, its command
+        follows its work), else the watchdog stops a late loop first.
     connect_timeout_s : float
         Longest wait for the controller to answer when connecting, s.
     read_timeout_s : float
@@ -99,7 +101,7 @@ class URConfig:
     move_acceleration: float = 0.5
     settle_s: float = 2.0
     watchdog_periods: float = 2.0
-    max_late_periods: float = 2.0
+    max_late_periods: float = 0.5
     connect_timeout_s: float = 2.0
     read_timeout_s: float = 0.5
     dry_run: bool = False

@@ -173,13 +173,18 @@ def _probe(host: str, port: int, timeout_s: float) -> None:
         ) from None
 
 
-def connect(host: str, frequency: float = -1.0, timeout_s: float = 2.0) -> tuple[Any, Any]:
+def connect(
+    host: str, control: bool = True, frequency: float = -1.0, timeout_s: float = 2.0
+) -> tuple[Any, Any]:
     """``(control, receive)``: ur-rtde's interfaces to the controller at ``host``.
 
     Parameters
     ----------
     host : str
         Controller's address.
+    control : bool
+        Open the control interface too (it uploads ur-rtde's script); ``False``: only the
+        receive interface (``control`` is then ``None``), for a dry run.
     frequency : float
         RTDE update rate, Hz (-1: the controller's default, 500 Hz on e-Series).
     timeout_s : float
@@ -203,10 +208,10 @@ def connect(host: str, frequency: float = -1.0, timeout_s: float = 2.0) -> tuple
     receive = None
     try:
         receive = rtde_receive.RTDEReceiveInterface(host, frequency)
-        control = rtde_control.RTDEControlInterface(host, frequency)
+        ctl = rtde_control.RTDEControlInterface(host, frequency) if control else None
     except RuntimeError as exc:
         if receive is not None:
             receive.disconnect()
         first = " ".join(str(exc).split()) or type(exc).__name__
         raise RobotConnectionError(f"ur-rtde could not connect to {host}: {first}") from None
-    return control, receive
+    return ctl, receive

@@ -79,6 +79,14 @@ class URSimWorld(URWorld):
     def camera_pose(self, camera: int | str = 0) -> NDArray[np.float64]:
         return self.sim.camera_pose(camera)
 
+    def centreline_px(self, camera: int | str = 0) -> NDArray[np.float64]:
+        """The true centreline in ``camera`` (px), for perfect perception and scoring."""
+        return self._truth.centreline_px(camera)
+
+    def centreline_3d(self) -> NDArray[np.float64]:
+        """The true centreline (m, world frame)."""
+        return self._truth.centreline_3d()
+
 
 def tool_box_of(scene: WorldConfig, margin: float = 0.1) -> tuple[tuple[float, ...], ...]:
     """The box (m) the tool point spans over the corners of the scene's joint box, grown

@@ -269,6 +269,7 @@ class URWorld:
             self._kick()
             left -= self.config.dt
         self.pacer.wait(left)
+        self._kick()  # a new period begins: the watchdog counts from here
 
     def _arm_watchdog(self) -> None:
         """Arm the controller's RTDE watchdog (once, at the first command: from then on a
@@ -437,23 +438,24 @@ def make_world(**table: Any) -> URWorld:
     cfg = URConfig.from_dict(table)
     if not cfg.host:
         raise ConfigError("the UR arm's [world] table must set host (the controller's address)")
-    src = _camera_source(camera)
-    control, receive = connect(cfg.host, timeout_s=cfg.connect_timeout_s)
+    if not isinstance(camera, dict):
+        raise ConfigError(
+            "the UR arm's [world] table must describe its camera in a [world.camera] table "
+            f"(see docs/lab.md), got {camera!r}"
+        )
+    # a dry run opens no control interface: no script is uploaded, nothing can move
+    control, receive = connect(cfg.host, not cfg.dry_run, timeout_s=cfg.connect_timeout_s)
     try:
-        return URWorld(None if cfg.dry_run else control, receive, cfg, src)
+        return URWorld(control, receive, cfg, _camera_source(camera))
     except BaseException:
-        for end in (control.disconnect, receive.disconnect):
-            end()
+        for end in (getattr(control, "disconnect", None), receive.disconnect):
+            if end is not None:
+                end()
         raise
 
 
-def _camera_source(spec: Any) -> Any:
+def _camera_source(spec: dict[str, Any]) -> Any:
     """The camera of a real arm from its ``[world.camera]`` table."""
-    if spec is None:
-        raise ConfigError(
-            "the UR arm's [world] table must name its camera: a [world.camera] table "
-            "(see docs/lab.md)"
-        )
     raise ConfigError(  # the camera sources land with issue 21's camera work
-        f"no camera source can be built from {spec!r} yet: see docs/lab.md"
+        f"no camera source can be built from [world.camera] = {spec!r} yet: see docs/lab.md"
     )
