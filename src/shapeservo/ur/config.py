@@ -52,8 +52,8 @@ class URConfig:
     acceleration : float
         ``speedJ``'s acceleration of the leading axis, rad/s^2.
     stop_deceleration : float
-        ``speedStop``'s deceleration of the leading axis, rad/s^2; also the deceleration
-        the limit checks count on.
+        ``speedStop``'s deceleration of the leading axis, rad/s^2. The limit checks count
+        on the smaller of this and ``acceleration`` (a zero ``speedJ`` stops at the latter).
     tool_length : float
         The tool point lies this far (m) along the flange's ``z`` axis (the TCP offset set
         on the controller must match, checked at connection within ``fk_tolerance_m``).

@@ -8,7 +8,8 @@ Each :meth:`URWorld.step` is one control period, in this order:
    :class:`~shapeservo.ur.rtde.RobotConnectionError`) is raised;
 2. the command is made safe *before* it is sent: clipped to the velocity limits, scaled
    down so that no joint passes its position limit within the period plus the distance
-   the arm needs to stop (at ``stop_deceleration``), and replaced by zero when it would
+   the arm needs to stop (at the smaller of ``acceleration`` and ``stop_deceleration``),
+   and replaced by zero when it would
    take the tool point out of the tool box (or further out);
 3. one ``speedJ(u, acceleration, dt)`` and a watchdog kick (in a dry run: the command is
    logged instead, nothing is sent);
@@ -219,8 +220,9 @@ class URWorld:
         speed = float(np.max(np.abs(safe)))
         if speed == 0.0:
             return safe
-        # q + s u (dt + s speed / (2 a)) stays inside the limits: the largest s in [0, 1]
-        a, dt = cfg.stop_deceleration, cfg.dt
+        # q + s u (dt + s speed / (2 a)) stays inside the limits: the largest s in [0, 1];
+        # a: the slower of the two ways the arm is brought to rest (a zero speedJ, speedStop)
+        a, dt = min(cfg.acceleration, cfg.stop_deceleration), cfg.dt
         room = np.where(safe > 0, self._q_max - q, q - self._q_min).clip(min=0.0)
         au = np.abs(safe)
         A, B = au * speed / (2.0 * a), au * dt
