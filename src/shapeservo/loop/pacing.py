@@ -111,7 +111,9 @@ class Pacer:
     ) -> None:
         self.clock = clock
         self.period = check_positive(period, "period")
-        self.max_late_s = check_positive(max_late_s, "max_late_s")
+        self.max_late_s = (
+            math.inf if max_late_s == math.inf else check_positive(max_late_s, "max_late_s")
+        )
         self.tolerance_s = check_positive(tolerance_s, "tolerance_s", allow_zero=True)
         self.restart()
 
