@@ -8,7 +8,7 @@ import numpy as np
 
 from shapeservo.control import make_controller
 from shapeservo.features import make_features
-from shapeservo.loop import LoopConfig, PerfectPerception, run_episode
+from shapeservo.loop import LoopConfig, PerfectPerception, Start, Task, run_episode
 from shapeservo.sim.config import WorldConfig
 from shapeservo.ur.sim import make_world
 
@@ -50,7 +50,8 @@ def episode(world: Any, perceiver: Any, duration: float = 1.0, **loop: Any) -> A
     J0 = rng.normal(0.0, 50.0, size=(fmap.dim, 6))
     target = world.centreline_px(0) + np.array([25.0, -15.0])
     cfg = LoopConfig(duration=duration, explore=False, frame_every=0, hold_s=0.5, **loop)
-    return run_episode(world, target, ctl, fmap, cfg, perceiver, truth=world, J0=J0)
+    task = Task(target_px=target, features=fmap, truth=world)
+    return run_episode(world, task, ctl, perceiver, cfg, start=Start(J0=J0))
 
 
 def stop_reasons(world: Any) -> list[str]:
