@@ -34,7 +34,7 @@ def test_parse(text: str, field: str, value: object) -> None:
 def test_none_and_every_name_builds() -> None:
     assert not parse_disturbance("none")[1].active
     for name in DISTURBANCES:
-        level = "2" if name == "delay" else "0.5"  # delay counts frames
+        level = "2" if name in ("delay", "latency") else "0.5"  # they count frames
         parse_disturbance(name if name == "none" else f"{name}={level}")
 
 
