@@ -140,8 +140,7 @@ def test_a_refused_connection_is_one_clean_line(tmp_path) -> None:
         "tool_box_min = [0.2, -0.4, 0.1]\n"
         "tool_box_max = [0.7, 0.4, 0.6]\n"
         "[world.camera]\n"
-        'kind = "opencv"\n'
-        "device = 0\n"
+        'source = "0"\n'
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     t0 = time.monotonic()

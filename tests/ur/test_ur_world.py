@@ -124,3 +124,29 @@ def test_the_config_has_no_default_limits() -> None:
         URConfig.from_dict({"q_home": [0] * 6, "q_min": [-1] * 6, "q_max": [1] * 6})
     with pytest.raises(ConfigError, match="unknown key"):
         URConfig.from_dict({"q_hom": [0] * 6})
+
+
+def test_a_camera_source_renders_its_frames_and_an_ended_source_is_an_error() -> None:
+    from types import SimpleNamespace
+
+    from shapeservo.errors import ShapeServoError
+    from shapeservo.ur.world import SourceCamera
+
+    class Two:
+        def __init__(self) -> None:
+            self.frames = [SimpleNamespace(rgb=np.full((4, 4, 3), k, np.uint8)) for k in (1, 2)]
+            self.closed = False
+
+        def read(self) -> object:
+            return self.frames.pop(0) if self.frames else None
+
+        def close(self) -> None:
+            self.closed = True
+
+    src = Two()
+    cam = SourceCamera(src)
+    assert cam.render()[0, 0, 0] == 1 and cam.render(0)[0, 0, 0] == 2
+    with pytest.raises(ShapeServoError, match="no frame"):
+        cam.render()
+    cam.close()
+    assert src.closed

@@ -51,7 +51,7 @@ from shapeservo.ur.rtde import (
     RobotFault,
 )
 
-__all__ = ["URWorld"]
+__all__ = ["SourceCamera", "URWorld", "make_world"]
 
 log = logging.getLogger("shapeservo.ur")
 
@@ -456,8 +456,39 @@ def make_world(**table: Any) -> URWorld:
         raise
 
 
-def _camera_source(spec: dict[str, Any]) -> Any:
-    """The camera of a real arm from its ``[world.camera]`` table."""
-    raise ConfigError(  # the camera sources land with issue 21's camera work
-        f"no camera source can be built from [world.camera] = {spec!r} yet: see docs/lab.md"
-    )
+class SourceCamera:
+    """A camera source (:mod:`shapeservo.cameras`: ``read() -> Frame | None``) as the
+    world's ``render``: each render is the source's next frame; a source that ends (or
+    returns nothing) is an error, the arm being stopped on the way out."""
+
+    def __init__(self, source: Any) -> None:
+        self.source = source
+        self.last: Any = None
+
+    def render(self, camera: int | str = 0) -> NDArray[np.uint8]:
+        frame = self.source.read()
+        if frame is None:
+            raise ShapeServoError(f"the camera {self.source!r} delivered no frame (it ended)")
+        self.last = frame
+        return frame.rgb
+
+    def close(self) -> None:
+        self.source.close()
+
+
+def _camera_source(spec: dict[str, Any]) -> SourceCamera:
+    """The camera of a real arm from its ``[world.camera]`` table: ``source`` as
+    ``shapeservo track`` takes it (``"0"``, ``"realsense"``, a video, ...), the other keys
+    the source's options."""
+    options = dict(spec)
+    source = options.pop("source", None)
+    if source is None:
+        raise ConfigError(
+            '[world.camera] must name its source, e.g. source = "0" (a camera device) or '
+            'source = "realsense"'
+        )
+    try:
+        from shapeservo.cameras import open_source
+    except ImportError as exc:
+        raise ConfigError(f"this installation has no camera sources ({exc})") from None
+    return SourceCamera(open_source(str(source), **options))
