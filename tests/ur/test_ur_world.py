@@ -150,3 +150,22 @@ def test_a_camera_source_renders_its_frames_and_an_ended_source_is_an_error() ->
         cam.render()
     cam.close()
     assert src.closed
+
+
+def test_the_lab_example_configuration_is_a_valid_ur_arm() -> None:
+    import tomllib
+    from pathlib import Path
+
+    from shapeservo.experiments.config import load_config
+    from shapeservo.robot.ur5e import tool_position
+
+    path = Path(__file__).parents[2] / "examples" / "lab.toml"
+    config = load_config(path)
+    assert config.world_factory == "ur"
+    table = dict(tomllib.loads(path.read_text())["world"])
+    table.pop("factory")
+    assert "source" in table.pop("camera")
+    cfg = URConfig.from_dict(table)
+    assert cfg.dry_run  # the first run moves nothing
+    home = tool_position(np.array(cfg.q_home), cfg.tool_length)
+    assert np.all(home > cfg.tool_box_min) and np.all(home < cfg.tool_box_max)
