@@ -124,11 +124,11 @@ class Pacer:
         self.late_s = self.worst_late_s = 0.0
         self.overrun = False
 
-    def wait(self, seconds: float | None = None) -> float:
+    def wait(self) -> float:
         """Sleep until the end of the current period; return how late it was, s.
 
-        ``seconds`` (default :attr:`period`) is this period's length. On a miss the
-        schedule restarts from now (late periods are not made up by a burst of short ones).
+        On a miss the schedule restarts from now (late periods are not made up by a burst
+        of short ones).
         """
         now = self.clock.now()
         late = now - self.deadline
@@ -143,12 +143,12 @@ class Pacer:
             self.late_s = 0.0
             self.clock.sleep_until(self.deadline)
             start = self.deadline
-        self.deadline = start + (self.period if seconds is None else float(seconds))
+        self.deadline = start + self.period
         return max(late, 0.0)
 
-    def begin_period(self, seconds: float | None = None) -> None:
+    def begin_period(self) -> None:
         """Start a new period now when the current one has long ended (after a pause: a
         blocking move, a reset), so the pause is not counted as a miss."""
         now = self.clock.now()
         if now > self.deadline:
-            self.deadline = now + (self.period if seconds is None else float(seconds))
+            self.deadline = now + self.period

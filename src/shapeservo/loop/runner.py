@@ -502,16 +502,21 @@ def run_episode(
         n_steps = max(1, math.ceil(run.cfg.duration / run.dt - 1e-9))
         stopped_by = "time"
         wall0 = time.perf_counter()
-        missed0 = run.pacer.n_misses if run.pacer is not None else 0
+        pacer = run.pacer
+        if pacer is not None:  # the set-up's own pace is not the loop's
+            pacer.begin_period()
+            missed0, worst0 = pacer.n_misses, pacer.worst_late_s
+            pacer.worst_late_s = 0.0
         for k in range(n_steps):
             stop = run.step(k)
-            if stop is None and run.pacer is not None and run.pacer.overrun:
+            if stop is None and pacer is not None and pacer.late_s > pacer.max_late_s:
                 stop = "deadline"
             if stop is not None:
                 stopped_by = stop
                 break
     ep = run.finish(stopped_by, time.perf_counter() - wall0)
-    if run.pacer is not None:
-        ep.summary["deadline_misses"] = run.pacer.n_misses - missed0
-        ep.summary["worst_late_ms"] = 1e3 * run.pacer.worst_late_s
+    if pacer is not None:
+        ep.summary["deadline_misses"] = pacer.n_misses - missed0
+        ep.summary["worst_late_ms"] = 1e3 * pacer.worst_late_s
+        pacer.worst_late_s = max(pacer.worst_late_s, worst0)
     return ep

@@ -22,6 +22,7 @@ library's).
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, Protocol
 
 import numpy as np
@@ -86,6 +87,7 @@ class SimulatedUR:
         now = self.clock.now()
         if now - self.t < self.min_step:
             return
+        spent = time.perf_counter()
         while self.t < now - 1e-12:
             h = min(self.h, now - self.t)
             if self.running and self.watchdog_s is not None:
@@ -98,6 +100,14 @@ class SimulatedUR:
             self.v = self._ramp(v0, h)
             self.world.step(0.5 * (v0 + self.v), h)
             self.t += h
+        self._hide(time.perf_counter() - spent)
+
+    def _hide(self, seconds: float) -> None:
+        """Tell a clock that can hide it (``hide(s)``) how long the simulation took: a
+        real controller costs the loop nothing."""
+        hide = getattr(self.clock, "hide", None)
+        if hide is not None:
+            hide(seconds)
 
     def _ramp(self, v: Array, h: float) -> Array:
         gap = self.target - v
@@ -124,6 +134,7 @@ class SimulatedUR:
     def move_to(self, q: Array, speed: float) -> None:
         """A blocking straight joint-space move at ``speed`` (rad/s, leading axis, within the
         velocity limits); the clock waits for its duration."""
+        spent = time.perf_counter()
         self.v = np.zeros(6)
         self.target = np.zeros(6)
         dq = q - self.world.q
@@ -137,6 +148,7 @@ class SimulatedUR:
                 self.world.step(u, self.h)
             if duration - n_full * self.h > 1e-12:
                 self.world.step(u, duration - n_full * self.h)
+        self._hide(time.perf_counter() - spent)
         self.clock.sleep_until(self.t + duration)
         self.t = max(self.t + duration, self.clock.now())
         self.last_input = self.t

@@ -10,12 +10,14 @@ ground truth (the simulator's, for scoring) come from the simulation.
 
 ``clock = "sim"`` (default) runs on simulated time, as fast as the CPU allows and
 deterministic; ``clock = "wall"`` paces the loop by the wall clock, as a real arm does
-(deadline misses then count the CPU's real lateness).
+(deadline misses then count the CPU's real lateness), less the time the simulation itself
+takes (:class:`SimulationFreeClock`: a real controller costs the loop nothing).
 """
 
 from __future__ import annotations
 
 import itertools
+import time
 from typing import Any, Literal
 
 import numpy as np
@@ -54,6 +56,24 @@ class _SyncedView:
 
     def close(self) -> None:
         self.sim.close()
+
+
+class SimulationFreeClock(WallClock):
+    """The wall clock without the time spent simulating the controller and the cable
+    (``hide``): a real controller runs beside the loop, not inside it, so only the loop's
+    own work (rendering, perception, control, the adapter) counts against its periods."""
+
+    def __init__(self) -> None:
+        self.hidden = 0.0
+
+    def now(self) -> float:
+        return time.monotonic() - self.hidden
+
+    def sleep_until(self, t: float) -> None:
+        super().sleep_until(t + self.hidden)
+
+    def hide(self, seconds: float) -> None:
+        self.hidden += seconds
 
 
 class URSimWorld(URWorld):
@@ -143,7 +163,7 @@ def make_world(
     )
     sim = CableWorld(scene)
     try:
-        ticks = SimClock() if clock == "sim" else WallClock()
+        ticks = SimClock() if clock == "sim" else SimulationFreeClock()
         robot = SimulatedUR(sim, ticks)
         view = _SyncedView(robot, sim)
         world = URSimWorld(

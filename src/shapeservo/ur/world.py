@@ -249,8 +249,8 @@ class URWorld:
     def step(self, u: ArrayLike, dt: float | None = None) -> None:
         """Command joint velocity ``u`` (rad/s) for one period and wait for its end.
 
-        ``dt`` (s) other than the control period lengthens this period: the command holds
-        until its end (the watchdog is kicked every period meanwhile).
+        A ``dt`` (s) longer than the control period holds the command for
+        ``ceil(dt / period)`` periods (the watchdog is kicked every period meanwhile).
 
         Raises
         ------
@@ -265,13 +265,9 @@ class URWorld:
         self._arm_watchdog()
         safe = self.safe_command(self.q, uv)
         self._send(safe)
-        left = period
-        while left > self.config.dt * (1.0 + 1e-9):  # a long hold: kick every period
+        for _ in range(max(1, math.ceil(period / self.config.dt - 1e-9))):
             self.pacer.wait()
-            self._kick()
-            left -= self.config.dt
-        self.pacer.wait(left)
-        self._kick()  # a new period begins: the watchdog counts from here
+            self._kick()  # a new period begins: the watchdog counts from here
 
     def _arm_watchdog(self) -> None:
         """Arm the controller's RTDE watchdog (once, at the first command: from then on a
