@@ -21,7 +21,11 @@ the threshold, or the camera is lost. One step is a row of short stages, in orde
 Each stage's wall time is logged as ``ms_<stage>`` (``ms_render`` and ``ms_perceive`` for
 the first; ``ms_physics`` for ``apply``); ``ms_control`` is the controller's whole step,
 ``ms_estimate + ms_command``. After the step the stop conditions are checked: converged
-(under the threshold for ``hold_s``) and the watchdog (no usable frame for ``watchdog_s``).
+(under the threshold for ``hold_s``), the watchdog (no usable frame for ``watchdog_s``) and,
+for a world on a real-time clock (``world.pacer``, :mod:`.pacing`), a period later than the
+pacer's ``max_late_s`` (``"deadline"``; ``late_ms`` is logged per step, the summary counts
+``deadline_misses``). A world that moves a real arm is stopped (``world.stop()``) on every
+way out of the episode, exceptions and signals included (:mod:`.stopping`).
 """
 
 from __future__ import annotations

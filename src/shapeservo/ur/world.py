@@ -12,9 +12,12 @@ Each :meth:`URWorld.step` is one control period, in this order:
    and replaced by zero when it would
    take the tool point out of the tool box (or further out);
 3. one ``speedJ(u, acceleration, dt)`` and a watchdog kick (in a dry run: the command is
-   logged instead, nothing is sent);
+   logged instead, nothing is sent); the first command arms the controller's RTDE
+   watchdog (``setWatchdog``), so the set-up before it (targets, homing) cannot trip it;
 4. the world waits on its :class:`~shapeservo.loop.pacing.Pacer` for the end of the
-   period (ur-rtde's ``initPeriod``/``waitPeriod`` pattern), counting deadline misses.
+   period (ur-rtde's ``initPeriod``/``waitPeriod`` pattern), counting deadline misses,
+   and kicks the watchdog as the next period begins. Waits at rest (settling after a
+   ``moveJ``) kick it every period.
 
 The arm stops (``speedStop``) on every way out: :meth:`URWorld.stop` (the loop calls it
 when an episode ends, by any path: convergence, time, the perception watchdog, a deadline
