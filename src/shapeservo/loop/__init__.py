@@ -13,6 +13,8 @@ the physics in substeps). The package reads top to bottom:
 - :mod:`.runner`: :func:`run_episode` (world, task, controller, perceiver, config, start),
   one step as named stages; it asks the controller and its estimator for their
   ``diagnostics()``, ``counters()`` and Lyapunov monitor instead of probing them;
+- :mod:`.pacing`: clocks and the pacer of a world on a real-time clock (deadline misses);
+- :mod:`.stopping`: every way out of an episode stops a real arm;
 - :mod:`.result`: :class:`Episode` and its summary.
 
 The perceivers (:class:`PerfectPerception`, :class:`ImagePerception`, ...) live beside
