@@ -59,3 +59,6 @@ print(
     f"{s['initial_rms_px']:.1f} -> {s['final_rms_px']:.2f} px, "
     f"deadline misses {s.get('deadline_misses', 0)}"
 )
+if world.config.dry_run:  # nothing moved: the target is the start shape; read the commands
+    u = np.array([c for _, c in world.commands])
+    print(f"dry run: {len(u)} commands logged, largest |u| per joint {np.abs(u).max(0).round(3)}")
