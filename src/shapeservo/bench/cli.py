@@ -58,8 +58,10 @@ def add_world_argument(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FACTORY",
         help="where the world comes from: mujoco (the built-in MuJoCo cable, default), "
-        "elastica (a PyElastica Cosserat rod, pip install 'shapeservo[elastica]') or "
-        "package.module:callable (see docs/world.md); replaces [world] factory",
+        "elastica (a PyElastica Cosserat rod, pip install 'shapeservo[elastica]'), ur (a "
+        "real UR arm, pip install 'shapeservo[ur]', docs/lab.md), ur-sim (the UR adapter on "
+        "a simulated controller) or package.module:callable (see docs/world.md); replaces "
+        "[world] factory",
     )
 
 
