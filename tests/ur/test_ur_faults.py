@@ -154,3 +154,14 @@ def test_a_refused_connection_is_one_clean_line(tmp_path) -> None:
     assert len(lines) == 1 and lines[0].startswith("shapeservo: error:"), out.stderr
     assert "127.0.0.1" in lines[0] and "Traceback" not in out.stderr
     assert time.monotonic() - t0 < 60
+
+
+def test_a_silent_host_is_one_line_within_the_connect_timeout() -> None:
+    pytest.importorskip("rtde_receive", reason="ur-rtde is not installed")
+    from shapeservo.ur.rtde import connect
+
+    t0 = time.monotonic()
+    with pytest.raises(RobotConnectionError) as info:
+        connect("10.255.255.1", timeout_s=0.3)  # a non-routable address: nobody answers
+    assert time.monotonic() - t0 < 3.0
+    assert "10.255.255.1" in str(info.value) and "\n" not in str(info.value)
