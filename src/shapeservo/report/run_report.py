@@ -302,6 +302,11 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"simulated {summary['sim_time_s']:.1f} s in {summary['wall_s']:.1f} s wall "
         f"(+ {summary['explore_s']:.1f} s exploration)",
     ]
+    if "deadline_misses" in summary:  # a world on a real-time clock (loop/pacing.py)
+        lines.append(
+            f"deadline misses:      {summary['deadline_misses']} "
+            f"(worst {summary['worst_late_ms']:.1f} ms late)"
+        )
     return "\n".join(lines)
 
 
