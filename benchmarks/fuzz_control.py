@@ -77,7 +77,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args()
-    rows = [fuzz(name, a.steps, a.seed) for name in [*sorted(CONTROLLERS), "mpc"]]
+    rows = [fuzz(name, a.steps, a.seed) for name in sorted(CONTROLLERS)]
     print(format_table(rows, floatfmt=".1f"))
     bad = sum(int(r["escaped"]) + int(r["outside_limits"]) + int(r["non_finite"]) for r in rows)
     print(

@@ -24,7 +24,7 @@ values = st.one_of(
 )
 
 
-@pytest.mark.parametrize("name", [*sorted(CONTROLLERS), "mpc"])
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
 @settings(max_examples=40, deadline=None)
 @given(
     J0=arrays(np.float64, (6, 6), elements=st.floats(-1e6, 1e6)),

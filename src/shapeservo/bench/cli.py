@@ -1,4 +1,5 @@
-"""The ``shapeservo bench`` subcommand: argument parser and handler (imports nothing heavy)."""
+"""The ``shapeservo bench`` subcommand: argument parser and handler (the benchmark itself is
+imported when it runs)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,6 @@ from typing import Any
 
 __all__ = ["add_bench_parser", "add_world_argument", "bench_command"]
 
-_CONTROLLERS = "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = BENCH_CONTROLLERS
 MAX_TARGETS = 10_000  # = bench_config.MAX_TARGETS
 MAX_SEEDS = 10_000  # = bench_config.MAX_SEEDS
 MAX_WORKERS = 1024
@@ -65,6 +65,9 @@ def add_world_argument(p: argparse.ArgumentParser) -> None:
 
 def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``bench`` on the CLI's subparsers; returns its parser."""
+    from shapeservo.control import CONTROLLERS  # the parser of `run` imports it too
+
+    every = ",".join(CONTROLLERS)  # = bench.config.BENCH_CONTROLLERS
     b = sub.add_parser(
         "bench",
         help="controllers side by side over many seeded targets (local processes or Ray)",
@@ -79,8 +82,8 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
     )
     b.add_argument(
         "--controllers",
-        default=_CONTROLLERS,
-        help=f"comma-separated controllers (default {_CONTROLLERS})",
+        default=every,
+        help=f"comma-separated controllers (default {every})",
     )
     b.add_argument(
         "--seeds",

@@ -15,6 +15,7 @@ from shapeservo._validate import check_positive
 from shapeservo.bench.store import (
     json_safe,
 )
+from shapeservo.control import CONTROLLERS
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import (
     DEFAULT_CONTROLLER_PARAMS,
@@ -32,33 +33,18 @@ __all__ = [
     "parse_seeds",
 ]
 
-#: Controllers of the benchmark, in table order.
-BENCH_CONTROLLERS = (
-    "smc",
-    "smc-erf-joint",
-    "smc-clip",
-    "smc-paper",
-    "smc-scaled",
-    "classic",
-    "mpc",
-)
+#: Controllers of the benchmark, in table order: every registered one
+#: (:data:`shapeservo.control.CONTROLLERS`).
+BENCH_CONTROLLERS = tuple(CONTROLLERS)
 
 #: Default controller parameters per controller: the same as ``shapeservo run``'s.
 BENCH_CONTROLLER_PARAMS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
     {name: dict(DEFAULT_CONTROLLER_PARAMS[name]) for name in BENCH_CONTROLLERS}
 )
 
-#: Estimator of each controller (the factory's defaults, spelled out for the record).
+#: Estimator of each controller (the registry's defaults, spelled out for the record).
 BENCH_ESTIMATORS: Mapping[str, str] = MappingProxyType(
-    {
-        "smc": "paper",
-        "smc-erf-joint": "paper",
-        "smc-clip": "paper",
-        "smc-paper": "paper",
-        "smc-scaled": "paper",
-        "classic": "broyden",
-        "mpc": "broyden",
-    }
+    {name: CONTROLLERS[name][1] for name in BENCH_CONTROLLERS}
 )
 
 #: Record fields that are wall-clock measurements (differ between identical runs).

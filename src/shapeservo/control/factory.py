@@ -45,7 +45,10 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
     ),
 }
 
-#: name -> (description, default estimator, config overrides)
+#: The registry of controllers: name -> (description, default estimator, config overrides).
+#: Everything that lists controller names (the CLI's choices, the run's validation, the
+#: benchmark's default set, the configuration reference) reads it; :func:`make_controller`
+#: builds every entry (``mpc``'s module, which needs OSQP, is imported only when built).
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "smc": (
         "the paper's integral SMC, anti-windup, eq. 23 applied to the whole vector "
@@ -70,6 +73,7 @@ CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
         {"saturation": "scaled"},
     ),
     "classic": ("v = -lambda J^+ e with Broyden and hard clip", "broyden", {}),
+    "mpc": ("model-predictive baseline over the estimated Jacobian (OSQP)", "broyden", {}),
 }
 
 
@@ -91,9 +95,8 @@ def make_controller(
     Parameters
     ----------
     name : str
-        ``smc``, ``smc-erf-joint``, ``smc-clip``, ``smc-paper``, ``smc-scaled``, ``classic``
-        (``mpc`` from
-        :mod:`shapeservo.control.mpc` when available).
+        A key of :data:`CONTROLLERS`: ``smc``, ``smc-erf-joint``, ``smc-clip``,
+        ``smc-paper``, ``smc-scaled``, ``classic``, ``mpc`` (:mod:`shapeservo.control.mpc`).
     n_features, n_joints : int
         ``p`` and ``q``.
     dt : float
@@ -111,8 +114,10 @@ def make_controller(
     """
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
+    if name not in CONTROLLERS:
+        raise ConfigError(f"unknown controller {name!r}; expected one of {sorted(CONTROLLERS)}")
     p_ctl, p_est = PRESETS[preset]
-    est_name = estimator or (CONTROLLERS[name][1] if name in CONTROLLERS else "broyden")
+    est_name = estimator or CONTROLLERS[name][1]
     is_smc = name.startswith("smc")
     cparams = {**(p_ctl if is_smc else {}), **dict(controller_params or {})}
     eparams = {**p_est.get(est_name, {}), **dict(estimator_params or {})}
@@ -127,9 +132,6 @@ def make_controller(
         ctl: JacobianController = MPCController(mcfg, est)
         ctl.label = name
         return ctl
-    if name not in CONTROLLERS:
-        known = [*sorted(CONTROLLERS), "mpc"]
-        raise ConfigError(f"unknown controller {name!r}; expected one of {known}")
     _, default_est, overrides = CONTROLLERS[name]
     est = make_estimator(estimator or default_est, n_features, n_joints, dt=dt, **eparams)
     kwargs = {"u_min": tuple(u_min), "u_max": tuple(u_max), "dt": dt, **overrides, **cparams}

@@ -15,11 +15,17 @@ through the run's world factory, draws (or takes) a reachable target, and runs
 - here: the initial Jacobian of a changed scene, the camera-move event
   (at the scenario's time the camera moves and the target centreline is re-expressed in
   the new view; the controller is not told), and the exploration taken from the cache.
+
+:func:`assembled` resolves the configuration once into the parts of the episode (world,
+task, controller, perceiver, start: an :class:`Assembled`); :func:`run_configured` runs
+them and adds the run's settings to the summary.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -43,7 +49,7 @@ from shapeservo.loop import (
 )
 from shapeservo.worlds import ground_truth_of
 
-__all__ = ["run_configured"]
+__all__ = ["Assembled", "assembled", "run_configured"]
 
 
 def control_period(scenes: EpisodeScenes, world: Any) -> float:
@@ -185,31 +191,53 @@ def cached_exploration(
     return explored, explored.perceiver, True
 
 
-def run_configured(
+@dataclass(frozen=True)
+class Assembled:
+    """The parts of one configured episode, ready for :func:`~shapeservo.loop.run_episode`.
+
+    Attributes
+    ----------
+    world : World
+        The episode's world (reset, or restored to where the cached exploration left it).
+    task : Task
+        Target (as drawn and as the episode's perception measures it), features, events
+        (the scenario's camera move), ground truth.
+    controller : JacobianController
+        The configured controller with its estimator.
+    perceiver : callable
+        The episode's perceiver under the scenario's measurement disturbance.
+    start : Start
+        ``J0`` explored in the nominal scene, or the cached exploration.
+    target : Target
+        The target drawn (or given).
+    dt : float
+        Control period, s.
+    explore_s : float
+        Simulated seconds of an exploration outside the episode (0 when none).
+    cached : bool
+        Whether the exploration came from the cache.
+    """
+
+    world: Any
+    task: Task
+    controller: Any
+    perceiver: Any
+    start: Start
+    target: Any
+    dt: float
+    explore_s: float
+    cached: bool
+
+
+@contextmanager
+def assembled(
     config: RunConfig,
     target: Any = None,
-    progress: Callable[[float, float], None] | None = None,
     reset_seed: int | None = None,
     explore_cache: ExploreCache | None = None,
-) -> tuple[Episode, Any]:
-    """Run the episode described by ``config``; return it and its target.
-
-    Parameters
-    ----------
-    config : RunConfig
-        World, loop, controller, estimator, features, disturbance scenario, seed.
-    target : shapeservo.sim.targets.Target, optional
-        Use this target instead of drawing one from ``config.seed``.
-    progress : callable ``(t, rms_px)``, optional
-        Per-step callback.
-    reset_seed : int, optional
-        Seed of the world's start perturbation (``world.reset_noise``); the same seed gives
-        the same start.
-    explore_cache : ExploreCache, optional
-        Take the exploration from this cache when it holds it (the episode is then
-        bit-identical to one that explored), else explore and store it there.
-    """
-    sc = config.disturbance
+) -> Iterator[Assembled]:
+    """The parts of the episode described by ``config`` (see :func:`run_configured` for the
+    parameters); the episode's world is closed on leaving the ``with`` block."""
     scenes = EpisodeScenes.of(config)
     world = scenes.make("episode")
     try:
@@ -243,24 +271,54 @@ def run_configured(
             events=events,
             truth=ground_truth_of(world),
         )
-        ep = run_episode(
-            world,
-            task,
-            ctl,
-            perceiver,
-            config.loop,
-            start=Start(J0=J0, explored=explored),
-            progress=progress,
-        )
-        ep.summary["explore_cached"] = cached
+        start = Start(J0=J0, explored=explored)
+        yield Assembled(world, task, ctl, perceiver, start, target, dt, explore_s, cached)
     finally:
         world.close()
-    if explore_s:
-        ep.summary["explore_s"] = explore_s
+
+
+def run_configured(
+    config: RunConfig,
+    target: Any = None,
+    progress: Callable[[float, float], None] | None = None,
+    reset_seed: int | None = None,
+    explore_cache: ExploreCache | None = None,
+) -> tuple[Episode, Any]:
+    """Run the episode described by ``config``; return it and its target.
+
+    Parameters
+    ----------
+    config : RunConfig
+        World, loop, controller, estimator, features, disturbance scenario, seed.
+    target : shapeservo.sim.targets.Target, optional
+        Use this target instead of drawing one from ``config.seed``.
+    progress : callable ``(t, rms_px)``, optional
+        Per-step callback.
+    reset_seed : int, optional
+        Seed of the world's start perturbation (``world.reset_noise``); the same seed gives
+        the same start.
+    explore_cache : ExploreCache, optional
+        Take the exploration from this cache when it holds it (the episode is then
+        bit-identical to one that explored), else explore and store it there.
+    """
+    with assembled(config, target, reset_seed, explore_cache) as a:
+        ep = run_episode(
+            a.world,
+            a.task,
+            a.controller,
+            a.perceiver,
+            config.loop,
+            start=a.start,
+            progress=progress,
+        )
+    sc = config.disturbance
+    ep.summary["explore_cached"] = a.cached
+    if a.explore_s:
+        ep.summary["explore_s"] = a.explore_s
     ep.summary["perception"] = config.sensing_kind
     ep.summary["world"] = config.world_factory
-    ep.summary["dt"] = dt
+    ep.summary["dt"] = a.dt
     ep.summary["target_seed"] = config.seed
-    ep.summary["target_rms_px_from_start"] = float(target.meta.get("rms_px_from_start", np.nan))
+    ep.summary["target_rms_px_from_start"] = float(a.target.meta.get("rms_px_from_start", np.nan))
     ep.summary["disturbance"] = sc.to_dict() if sc.active else None
-    return ep, target
+    return ep, a.target

@@ -60,7 +60,7 @@ def add_run_parser(sub: Any) -> argparse.ArgumentParser:
         help="replace the previous run's files in --out (without it, a non-empty --out is refused)",
     )
     p.add_argument("--seed", type=int, default=None, help="seed of the target")
-    p.add_argument("--controller", choices=[*sorted(CONTROLLERS), "mpc"], default=None)
+    p.add_argument("--controller", choices=sorted(CONTROLLERS), default=None)
     p.add_argument("--estimator", choices=sorted(ESTIMATORS), default=None)
     p.add_argument("--features", choices=sorted(FEATURES), default=None)
     p.add_argument("--duration", type=positive_float, default=None, help="time budget, s")

@@ -45,7 +45,9 @@ from types import MappingProxyType
 from typing import Any
 
 from shapeservo._validate import check_positive
+from shapeservo.control import CONTROLLERS, PRESETS
 from shapeservo.errors import ConfigError
+from shapeservo.estimation import ESTIMATORS
 from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
 from shapeservo.perception.config import PerceptionConfig
@@ -68,15 +70,10 @@ DEFAULT_WORLD = {
 #: Controller parameters of the default scene, per controller: none beyond the library's
 #: own defaults (the tuned settings live in ``SMCConfig`` and the estimators; the paper's
 #: literal gains are ``preset = "paper"``). Kept as the place to add scene-specific ones.
-DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
-    name: {}
-    for name in ("smc", "smc-erf-joint", "smc-clip", "smc-paper", "smc-scaled", "classic", "mpc")
-}
+DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {name: {} for name in CONTROLLERS}
 #: Estimator parameters of the default scene: the library defaults (see
 #: :class:`~shapeservo.estimation.JacobianEstimator`: a 5-frame window for the learning laws).
-DEFAULT_ESTIMATOR_PARAMS: dict[str, dict[str, Any]] = {
-    name: {} for name in ("paper", "paper-literal", "broyden", "rls", "kalman", "fixed")
-}
+DEFAULT_ESTIMATOR_PARAMS: dict[str, dict[str, Any]] = {name: {} for name in ESTIMATORS}
 
 
 #: Largest memory the frames kept for a run's animation may take, bytes.
@@ -161,14 +158,11 @@ class RunConfig:
     depth_sensor: DepthSensorConfig = field(default_factory=DepthSensorConfig)
 
     def __post_init__(self) -> None:
-        from shapeservo.control import CONTROLLERS
-        from shapeservo.estimation import ESTIMATORS
         from shapeservo.features import FEATURES
 
-        if self.controller not in [*CONTROLLERS, "mpc"]:
+        if self.controller not in CONTROLLERS:
             raise ConfigError(
-                f"unknown controller {self.controller!r}; expected one of "
-                f"{[*sorted(CONTROLLERS), 'mpc']}"
+                f"unknown controller {self.controller!r}; expected one of {sorted(CONTROLLERS)}"
             )
         if self.estimator is not None and self.estimator not in ESTIMATORS:
             raise ConfigError(
@@ -178,8 +172,6 @@ class RunConfig:
             raise ConfigError(
                 f"unknown feature map {self.features!r}; expected one of {sorted(FEATURES)}"
             )
-        from shapeservo.control import PRESETS
-
         if self.preset not in PRESETS:
             raise ConfigError(f"unknown preset {self.preset!r}; expected one of {sorted(PRESETS)}")
         if self.sensing not in SENSING:
@@ -329,9 +321,7 @@ class RunConfig:
         """The estimator actually used (the controller's default when not set)."""
         if self.estimator is not None:
             return self.estimator
-        from shapeservo.control import CONTROLLERS
-
-        return CONTROLLERS[self.controller][1] if self.controller in CONTROLLERS else "broyden"
+        return CONTROLLERS[self.controller][1]
 
     @property
     def resolved_controller_params(self) -> dict[str, Any]:

@@ -39,9 +39,11 @@ from shapeservo.perception.segment import (
     load_segmenter,
 )
 
-__all__ = ["PerceptionConfig", "learn_colour_range", "read_image"]
+__all__ = ["SEGMENTERS", "PerceptionConfig", "learn_colour_range", "read_image"]
 
-_BUILTIN = ("hsv", "lab", "background")
+#: The registry of built-in segmenters (:meth:`PerceptionConfig.make_segmenter` builds each);
+#: ``"package.module:function"`` names a user's own.
+SEGMENTERS = ("hsv", "lab", "background")
 _TRACKER_KEYS = ("max_slide_px", "max_motion_px", "max_misses", "min_length_fraction")
 
 
@@ -123,9 +125,9 @@ class PerceptionConfig:
 
     def __post_init__(self) -> None:
         seg = self.segmenter
-        if not isinstance(seg, str) or (seg not in _BUILTIN and ":" not in seg):
+        if not isinstance(seg, str) or (seg not in SEGMENTERS and ":" not in seg):
             raise ConfigError(
-                f"perception.segmenter must be one of {list(_BUILTIN)} or "
+                f"perception.segmenter must be one of {list(SEGMENTERS)} or "
                 f"'package.module:function', got {seg!r}"
             )
         object.__setattr__(self, "lower", _triple(self.lower, "lower"))
