@@ -98,7 +98,8 @@ def test_an_unknown_name_is_one_error_listing_the_registry(build, kind, names) -
 
 def _choices(parser: argparse.ArgumentParser, command: str, option: str) -> list[str] | str:
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    action = next(a for a in sub.choices[command]._actions if option in a.option_strings)
+    actions = sub.choices[command]._actions
+    action = next(a for a in actions if option in a.option_strings or a.dest == option)
     return list(action.choices) if action.choices is not None else action.default
 
 
@@ -119,3 +120,21 @@ def test_what_lists_names_reads_the_registries() -> None:
     assert list(DEFAULT_ESTIMATOR_PARAMS) == list(ESTIMATORS)
     ref = reference_markdown()
     assert all(f"| `{name}` |" in ref for name in (*CONTROLLERS, *ESTIMATORS))
+
+
+def test_every_perf_measurement_resolves_and_the_cli_offers_each() -> None:
+    import inspect
+
+    from shapeservo.cli import build_parser
+    from shapeservo.perf import MEASUREMENTS, measurement
+    from shapeservo.perf.multi import perf_multi
+
+    for key in MEASUREMENTS:
+        what, *flags = key.split()
+        fn = measurement(what, tuple(flags))
+        assert fn.__name__ == MEASUREMENTS[key].split(":")[1]
+        assert "json_path" in inspect.signature(fn).parameters
+    assert measurement("perception", ("--multi", "--frame")) is perf_multi  # the first one
+    assert measurement("control", ("--multi",)).__name__ == "perf_control"  # no such variant
+    offered = _choices(build_parser(), "perf", "what")
+    assert offered == list(dict.fromkeys(k.split()[0] for k in MEASUREMENTS))

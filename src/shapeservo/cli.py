@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from shapeservo import __version__
@@ -28,40 +28,16 @@ from shapeservo.errors import ConfigError, ShapeServoError
 
 def _perf(args: argparse.Namespace) -> int:
     from shapeservo.io import check_out_file
+    from shapeservo.perf import measurement
 
     json_path = None if args.json is None else check_out_file(args.json, "--json")
-    runners: dict[str, Callable[..., Any]] = {}
-    if args.what == "control":
-        from shapeservo.perf.control import perf_control
+    flags = tuple(f"--{f}" for f in ("scenes", "multi", "frame") if getattr(args, f, False))
+    kw: dict[str, Any] = {}
+    if args.what == "episode":
+        from shapeservo.bench.config import parse_seeds
 
-        runners["control"] = perf_control
-    elif args.what == "world":
-        from shapeservo.perf.world import perf_world
-
-        runners["world"] = perf_world
-    elif args.what == "perception" and getattr(args, "scenes", False):
-        from shapeservo.perf.scenes import perf_scenes
-
-        runners["perception"] = perf_scenes
-    elif args.what == "perception" and getattr(args, "multi", False):
-        from shapeservo.perf.multi import perf_multi
-
-        runners["perception"] = perf_multi
-    elif args.what == "perception" and getattr(args, "frame", False):
-        from shapeservo.perf.frame import perf_frame
-
-        runners["perception"] = perf_frame
-    elif args.what == "perception":
-        from shapeservo.perf.perception import perf_perception
-
-        runners["perception"] = perf_perception
-    elif args.what == "episode":
-        from shapeservo.bench.driver import parse_seeds
-        from shapeservo.perf.episode import perf_episode
-
-        perf_episode(parse_seeds(args.seeds), json_path=json_path)
-        return 0
-    runners[args.what](json_path=json_path)
+        kw["seeds"] = parse_seeds(args.seeds)
+    measurement(args.what, flags)(json_path=json_path, **kw)
     return 0
 
 
@@ -92,6 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     Each subcommand registers itself on ``sub`` with ``set_defaults(func=handler)``; the
     handler takes the parsed arguments and returns the exit status.
     """
+    from shapeservo.perf import MEASUREMENTS
+
     parser = argparse.ArgumentParser(prog="shapeservo", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"shapeservo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -102,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     fig.set_defaults(func=_figure)
 
     perf = sub.add_parser("perf", help="micro-benchmarks (print a table, optionally write JSON)")
-    perf.add_argument("what", choices=["control", "world", "perception", "episode"])
+    perf.add_argument("what", choices=list(dict.fromkeys(k.split()[0] for k in MEASUREMENTS)))
     perf.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     perf.add_argument(
         "--frame",
@@ -124,12 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_perception_subcommands(sub)
 
-    try:
-        from shapeservo.experiments.cli import add_subcommands
-    except ImportError:  # pragma: no cover - only while the closed loop is being built
-        pass
-    else:
-        add_subcommands(sub)
+    from shapeservo.experiments.cli import add_subcommands
+
+    add_subcommands(sub)
     return parser
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from shapeservo.control import IntegralSMC, JacobianPController, SMCConfig
 from shapeservo.control.classic import ClassicConfig
 from shapeservo.estimation import make_estimator
-from shapeservo.io import format_table, write_json
+from shapeservo.perf.output import publish
 from shapeservo.plants import NonlinearPlant
 
 __all__ = ["perf_control", "time_controller"]
@@ -70,8 +70,6 @@ def perf_control(json_path: Path | None = None, n_steps: int = 20000) -> dict[st
     ]:
         r = time_controller(controller, estimator, n_steps)
         rows.append({"controller": controller, "estimator": estimator, **r})
-    print(f"one controller + estimator step, p = 6, q = 6, {n_steps} steps, one core")
-    print(format_table(rows, floatfmt=".2f"))
     head = rows[0]
     result: dict[str, Any] = {
         "controller": "smc",
@@ -81,8 +79,12 @@ def perf_control(json_path: Path | None = None, n_steps: int = 20000) -> dict[st
         "goal_median_us": 30.0,
         "rows": rows,
     }
-    print(f"goal: median <= 30 us -> {'met' if head['median_us'] <= 30.0 else 'NOT met'}")
-    if json_path is not None:
-        write_json(json_path, result)
-        print(f"wrote {json_path}")
+    publish(
+        result,
+        rows,
+        title=f"one controller + estimator step, p = 6, q = 6, {n_steps} steps, one core",
+        notes=[f"goal: median <= 30 us -> {'met' if head['median_us'] <= 30.0 else 'NOT met'}"],
+        json_path=json_path,
+        floatfmt=".2f",
+    )
     return result

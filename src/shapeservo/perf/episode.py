@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from shapeservo.io import format_table, write_json
+from shapeservo.perf.output import publish
 
 __all__ = ["perf_episode", "time_episode"]
 
@@ -151,13 +151,16 @@ def perf_episode(
         "episodes": episodes,
         "stages": rows,
     }
-    table = format_table(rows, floatfmt=".3g")
-    say(table)
-    say(
-        f"episode wall time: median {result['median_s']:.2f} s, p90 {result['p90_s']:.2f} s; "
-        f"{result['realtime_factor']:.2f} simulated s per wall s "
-        "(report timed on the first seed only)"
+    publish(
+        result,
+        rows,
+        notes=[
+            f"episode wall time: median {result['median_s']:.2f} s, p90 {result['p90_s']:.2f} s; "
+            f"{result['realtime_factor']:.2f} simulated s per wall s "
+            "(report timed on the first seed only)"
+        ],
+        json_path=json_path,
+        say=say,
+        table_in_json=True,
     )
-    if json_path is not None:
-        write_json(json_path, {**result, "table_md": table})
     return result

@@ -27,10 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from shapeservo.io import format_table, write_json
 from shapeservo.perception.centreline import extract_centreline, resample
 from shapeservo.perception.config import PerceptionConfig
 from shapeservo.perception.segment import HSVSegmenter
+from shapeservo.perf.output import publish
 from shapeservo.perf.perception import _stats, one_core
 
 GOAL_FRAME_MS = 3.0
@@ -174,16 +174,16 @@ def perf_frame(
             "total_s": time.perf_counter() - t_all,
         },
     )
-    if verbose:
-        print(f"perception of whole 640x480 RGB frames ({n_frames} rendered, arm moving), one core")
-        print(format_table(rows, floatfmt=".3g"))
-        print(
+    publish(
+        out,
+        rows,
+        title=f"perception of whole 640x480 RGB frames ({n_frames} rendered, arm moving), one core",
+        notes=[
             f"goal <= {GOAL_FRAME_MS} ms median per frame: "
             f"{'met' if out['goal_met'] else 'NOT met'}; region-of-interest centrelines within "
             f"{out['roi_vs_whole_image_max_px']:.2f} px of the whole-image ones"
-        )
-    if json_path is not None:
-        write_json(json_path, out)
-        if verbose:
-            print(f"wrote {json_path}")
+        ],
+        json_path=json_path,
+        say=print if verbose else None,
+    )
     return out

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from shapeservo.io import format_table, write_json
 from shapeservo.perception import synth
 from shapeservo.perception.metrics import evaluate
 from shapeservo.perception.multi import extract_centrelines, pick_cable
+from shapeservo.perf.output import publish
 from shapeservo.perf.perception import _stats, one_core
 
 GOALS = {"median_ms": 6.0, "ordered_fraction": 0.98, "mean_error_px": 1.0}
@@ -43,6 +43,92 @@ def _best(cables, truth: np.ndarray, width: float):
     return best
 
 
+def make_cases(
+    rng: np.random.Generator, counts: tuple[int, ...], per_count: int, n_touch: int
+) -> list[tuple[int, synth.MultiCase]]:
+    """``per_count`` masks of each number of cables in ``counts``, then ``n_touch`` of each
+    where the last cable touches another side by side (keyed ``-n``, reported apart)."""
+    cases = [(n, synth.make_multi(rng, n)) for n in counts for _ in range(per_count)]
+    cases += [(-n, synth.make_multi(rng, n, touching=True)) for n in counts for _ in range(n_touch)]
+    return cases
+
+
+def _time(
+    cases: list[tuple[int, synth.MultiCase]], keys: list[int], n_points: int, repeats: int
+) -> tuple[list[Any], dict[int, list[float]], dict[int, list[float]]]:
+    """One warm-up pass, then ``repeats`` timed passes of :func:`extract_centrelines`: the
+    results of the first timed pass, wall and thread-CPU ms per mask by case key."""
+    times: dict[int, list[float]] = {n: [] for n in keys}
+    cpu: dict[int, list[float]] = {n: [] for n in keys}
+    results = []
+    for _, c in cases:  # warm-up
+        extract_centrelines(c.mask, n_points)
+    for rep in range(repeats):
+        for n, c in cases:
+            c0 = time.thread_time()
+            t0 = time.perf_counter()
+            r = extract_centrelines(c.mask, n_points)
+            times[n].append((time.perf_counter() - t0) * 1e3)
+            cpu[n].append((time.thread_time() - c0) * 1e3)
+            if rep == 0:
+                results.append(r)
+    return results, times, cpu
+
+
+def _score(
+    cases: list[tuple[int, synth.MultiCase]], results: list[Any], n: int, rng: np.random.Generator
+) -> tuple[list[bool], list[float], list[bool], list[int]]:
+    """For the masks keyed ``n``: per true cable whether it came out ordered (and its error
+    when it did), per mask whether picking at a random true cable's first point (drawn from
+    ``rng``) returned that cable ordered, and the number of cables found."""
+    ordered, errs, picks, found = [], [], [], []
+    for (m, c), r in zip(cases, results, strict=True):
+        if m != n:
+            continue
+        found.append(len(r.cables))
+        for truth in c.centrelines:
+            a = _best(r.cables, truth, c.width)
+            ok = a is not None and a.ordered
+            ordered.append(ok)
+            if ok:
+                errs.append(a.mean_error_px)
+        k = int(rng.integers(len(c.centrelines)))
+        truth = c.centrelines[k]
+        p = pick_cable(r, start_hint=truth[0])
+        picks.append(p is not None and evaluate(p.points, truth, c.width).ordered)
+    return ordered, errs, picks, found
+
+
+def _table(per: dict[int, dict[str, Any]], out: dict[str, Any], n_masks: int) -> list[dict]:
+    """The printed table: one row per number of cables (touching apart) and one for all."""
+    rows: list[dict[str, Any]] = [
+        {
+            "cables": n if n > 0 else f"{-n}, touching",
+            "masks": v["n_masks"],
+            "median ms": v["median_ms"],
+            "p90 ms": v["p90_ms"],
+            "cpu median ms": v["cpu_median_ms"],
+            "ordered %": 100 * v["ordered_fraction"],
+            "error px": v["mean_error_px"],
+            "picked right %": 100 * v["picked_right_fraction"],
+        }
+        for n, v in per.items()
+    ]
+    rows.append(
+        {
+            "cables": "all (no touching)",
+            "masks": n_masks,
+            "median ms": out["median_ms"],
+            "p90 ms": out["p90_ms"],
+            "cpu median ms": out["cpu_median_ms"],
+            "ordered %": 100 * out["ordered_fraction"],
+            "error px": out["mean_error_px"],
+            "picked right %": 100 * out["picked_right_fraction"],
+        }
+    )
+    return rows
+
+
 def perf_multi(
     json_path: Path | None = None,
     per_count: int = 30,
@@ -55,49 +141,20 @@ def perf_multi(
     """Run the multi-cable benchmark; print a table, optionally write JSON; return it."""
     t_all = time.perf_counter()
     rng = np.random.default_rng(seed)
-    cases = [(n, synth.make_multi(rng, n)) for n in counts for _ in range(per_count)]
-    # touching pairs: the last cable touches another side by side (reported apart)
     n_touch = max(1, per_count // 5)
-    cases += [(-n, synth.make_multi(rng, n, touching=True)) for n in counts for _ in range(n_touch)]
+    cases = make_cases(rng, counts, per_count, n_touch)
     t_gen = time.perf_counter() - t_all
-    restore, pin_note = one_core()
     keys = [*counts, *(-n for n in counts)]
-    times: dict[int, list[float]] = {n: [] for n in keys}
-    cpu: dict[int, list[float]] = {n: [] for n in keys}
-    results = []
+    restore, pin_note = one_core()
     try:
-        for _, c in cases:  # warm-up
-            extract_centrelines(c.mask, n_points)
-        for rep in range(repeats):
-            for n, c in cases:
-                c0 = time.thread_time()
-                t0 = time.perf_counter()
-                r = extract_centrelines(c.mask, n_points)
-                times[n].append((time.perf_counter() - t0) * 1e3)
-                cpu[n].append((time.thread_time() - c0) * 1e3)
-                if rep == 0:
-                    results.append(r)
+        results, times, cpu = _time(cases, keys, n_points, repeats)
     finally:
         restore()
     per: dict[int, dict[str, Any]] = {}
     all_ordered, all_err, all_pick = [], [], []
     touch_ordered: list[bool] = []
     for n in keys:
-        ordered, errs, picks, found = [], [], [], []
-        for (m, c), r in zip(cases, results, strict=True):
-            if m != n:
-                continue
-            found.append(len(r.cables))
-            for truth in c.centrelines:
-                a = _best(r.cables, truth, c.width)
-                ok = a is not None and a.ordered
-                ordered.append(ok)
-                if ok:
-                    errs.append(a.mean_error_px)
-            k = int(rng.integers(len(c.centrelines)))
-            truth = c.centrelines[k]
-            p = pick_cable(r, start_hint=truth[0])
-            picks.append(p is not None and evaluate(p.points, truth, c.width).ordered)
+        ordered, errs, picks, found = _score(cases, results, n, rng)
         med, p90 = _stats(times[n])
         per[n] = {
             "n_masks": per_count if n > 0 else n_touch,
@@ -153,42 +210,17 @@ def perf_multi(
         "ordered_fraction": out["ordered_fraction"] >= GOALS["ordered_fraction"],
         "mean_error_px": out["mean_error_px"] <= GOALS["mean_error_px"],
     }
-    if verbose:
-        rows = [
-            {
-                "cables": n if n > 0 else f"{-n}, touching",
-                "masks": v["n_masks"],
-                "median ms": v["median_ms"],
-                "p90 ms": v["p90_ms"],
-                "cpu median ms": v["cpu_median_ms"],
-                "ordered %": 100 * v["ordered_fraction"],
-                "error px": v["mean_error_px"],
-                "picked right %": 100 * v["picked_right_fraction"],
-            }
-            for n, v in per.items()
-        ]
-        rows.append(
-            {
-                "cables": "all (no touching)",
-                "masks": len(cases) - n_touch * len(counts),
-                "median ms": med,
-                "p90 ms": p90,
-                "cpu median ms": cmed,
-                "ordered %": 100 * out["ordered_fraction"],
-                "error px": out["mean_error_px"],
-                "picked right %": 100 * out["picked_right_fraction"],
-            }
-        )
-        print("perception: several cables per 640x480 mask, one core")
-        print(format_table(rows, floatfmt=".3g"))
-        met = ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["goals_met"].items())
-        print(
+    met = ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["goals_met"].items())
+    publish(
+        out,
+        _table(per, out, len(cases) - n_touch * len(counts)),
+        title="perception: several cables per 640x480 mask, one core",
+        notes=[
             f"goals (<= {GOALS['median_ms']} ms median, >= {100 * GOALS['ordered_fraction']:.0f} "
             f"% ordered, <= {GOALS['mean_error_px']} px): {met}; "
             f"total {out['settings']['total_s']:.0f} s"
-        )
-    if json_path is not None:
-        write_json(json_path, out)
-        if verbose:
-            print(f"wrote {json_path}")
+        ],
+        json_path=json_path,
+        say=print if verbose else None,
+    )
     return out

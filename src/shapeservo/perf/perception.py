@@ -20,16 +20,17 @@ import os
 import platform
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
-from shapeservo.io import format_table, write_json
 from shapeservo.perception import synth
 from shapeservo.perception.centreline import extract_centreline, resample
 from shapeservo.perception.metrics import evaluate
+from shapeservo.perf.output import publish
 
 GOALS = {"median_ms": 2.0, "p90_ms": 4.0, "ordered_fraction": 0.995, "mean_error_px": 0.5}
 MBEST = {"median_ms": 6.0, "p90_ms": 7.7, "ordered_fraction": 0.995, "mean_error_px": 1.05}
@@ -124,6 +125,134 @@ def _stats(x: list[float]) -> tuple[float, float]:
     return float(np.median(a)), float(np.percentile(a, 90))
 
 
+@dataclass
+class _Timings:
+    """Per case name: wall and thread-CPU milliseconds per mask, over all repeats."""
+
+    wall: dict[str, list[float]] = field(default_factory=dict)
+    cpu: dict[str, list[float]] = field(default_factory=dict)
+
+    def add(self, name: str, wall_ms: float, cpu_ms: float | None = None) -> None:
+        self.wall.setdefault(name, []).append(wall_ms)
+        if cpu_ms is not None:
+            self.cpu.setdefault(name, []).append(cpu_ms)
+
+
+def make_cases(n_scale: float = 1.0, seed: int = 0) -> list[tuple[str, synth.SynthCase]]:
+    """The generated masks of :data:`CASES` (``n_scale`` times each count), named by kind."""
+    rng = np.random.default_rng(seed)
+    cases: list[tuple[str, synth.SynthCase]] = []
+    for name, kind, count, kw in CASES:
+        for _ in range(max(1, round(count * n_scale))):
+            cases.append((name, synth.make_case(rng, kind, **kw)))
+    return cases
+
+
+def _time_extractor(
+    cases: list[tuple[str, synth.SynthCase]], n_points: int, repeats: int
+) -> tuple[list[Any], _Timings]:
+    """One warm-up pass (JIT, caches), then ``repeats`` timed passes of the extractor; the
+    results of the first timed pass."""
+    for _, c in cases:
+        extract_centreline(c.mask, n_points, start_hint=c.centreline[0])
+    results, t = [], _Timings()
+    for rep in range(repeats):
+        for name, c in cases:
+            hint = c.centreline[0]
+            c0 = time.thread_time()
+            t0 = time.perf_counter()
+            r = extract_centreline(c.mask, n_points, start_hint=hint)
+            dt = (time.perf_counter() - t0) * 1e3
+            t.add(name, dt, (time.thread_time() - c0) * 1e3)
+            if rep == 0:
+                results.append(r)
+    return results, t
+
+
+def _time_baseline(
+    cases: list[tuple[str, synth.SynthCase]], n_points: int, repeats: int
+) -> tuple[list[np.ndarray], _Timings]:
+    """The same for :func:`baseline_centreline` (warmed up on three masks)."""
+    for _, c in cases[:3]:
+        baseline_centreline(c.mask, n_points, c.centreline[0])
+    points, t = [], _Timings()
+    for rep in range(repeats):
+        for name, c in cases:
+            t0 = time.perf_counter()
+            p = baseline_centreline(c.mask, n_points, c.centreline[0])
+            t.add(name, (time.perf_counter() - t0) * 1e3)
+            if rep == 0:
+                points.append(p)
+    return points, t
+
+
+def _summarise(
+    sel: list[int],
+    name: str,
+    results: list[Any],
+    acc: list[Any],
+    t: _Timings,
+    b_acc: list[Any] | None,
+    bt: _Timings | None,
+) -> dict[str, Any]:
+    """The numbers of the masks ``sel`` (of case ``name``, or ``"all"``)."""
+    keys = [name] if name != "all" else list(t.wall)
+    med, p90 = _stats([x for k in keys for x in t.wall[k]])
+    cmed, cp90 = _stats([x for k in keys for x in t.cpu[k]])
+    ordered = [acc[i].ordered for i in sel]
+    errs = [acc[i].mean_error_px for i in sel if acc[i].ordered]
+    row: dict[str, Any] = {
+        "n_masks": len(sel),
+        "median_ms": med,
+        "p90_ms": p90,
+        "cpu_median_ms": cmed,
+        "cpu_p90_ms": cp90,
+        "ordered_fraction": float(np.mean(ordered)),
+        "mean_error_px": float(np.mean(errs)) if errs else float("nan"),
+        "statuses": {
+            s: int(sum(results[i].status.value == s for i in sel))
+            for s in sorted({results[i].status.value for i in sel})
+        },
+    }
+    if b_acc is not None and bt is not None:
+        bmed, bp90 = _stats(
+            [x for k in ([name] if name != "all" else list(bt.wall)) for x in bt.wall[k]]
+        )
+        berr = [b_acc[i].mean_error_px for i in sel if b_acc[i].ordered]
+        row.update(
+            baseline_median_ms=bmed,
+            baseline_p90_ms=bp90,
+            baseline_ordered_fraction=float(np.mean([b_acc[i].ordered for i in sel])),
+            baseline_mean_error_px=float(np.mean(berr)) if berr else float("nan"),
+        )
+    return row
+
+
+def _table(per_case: dict[str, Any], overall: dict[str, Any], baseline: bool) -> list[dict]:
+    """The printed table: one row per case and one for all masks."""
+    rows = []
+    for name, row in [*per_case.items(), ("all", overall)]:
+        r = {
+            "case": name,
+            "masks": row["n_masks"],
+            "median ms": row["median_ms"],
+            "p90 ms": row["p90_ms"],
+            "cpu p90 ms": row["cpu_p90_ms"],
+            "ordered %": 100 * row["ordered_fraction"],
+            "error px": row["mean_error_px"],
+        }
+        if baseline:
+            r.update(
+                {
+                    "baseline median ms": row["baseline_median_ms"],
+                    "baseline ordered %": 100 * row["baseline_ordered_fraction"],
+                    "baseline error px": row["baseline_mean_error_px"],
+                }
+            )
+        rows.append(r)
+    return rows
+
+
 def perf_perception(
     json_path: Path | None = None,
     n_scale: float = 1.0,
@@ -165,93 +294,32 @@ def perf_perception(
         except ImportError:
             print("perception: skan is not installed; running without the baseline")
             baseline = False
-    rng = np.random.default_rng(seed)
-    cases: list[tuple[str, synth.SynthCase]] = []
-    for name, kind, count, kw in CASES:
-        for _ in range(max(1, round(count * n_scale))):
-            cases.append((name, synth.make_case(rng, kind, **kw)))
+    cases = make_cases(n_scale, seed)
     t_gen = time.perf_counter() - t_all
 
     restore, pin_note = one_core()
     try:
-        results = []
-        for _, c in cases:  # warm-up (JIT, caches)
-            extract_centreline(c.mask, n_points, start_hint=c.centreline[0])
-        times: dict[str, list[float]] = {}
-        cpu: dict[str, list[float]] = {}
-        for rep in range(repeats):
-            for name, c in cases:
-                hint = c.centreline[0]
-                c0 = time.thread_time()
-                t0 = time.perf_counter()
-                r = extract_centreline(c.mask, n_points, start_hint=hint)
-                dt = (time.perf_counter() - t0) * 1e3
-                cpu.setdefault(name, []).append((time.thread_time() - c0) * 1e3)
-                times.setdefault(name, []).append(dt)
-                if rep == 0:
-                    results.append(r)
-        b_times: dict[str, list[float]] = {}
-        b_points = []
-        if baseline:
-            for _, c in cases[:3]:
-                baseline_centreline(c.mask, n_points, c.centreline[0])
-            for rep in range(repeats):
-                for name, c in cases:
-                    t0 = time.perf_counter()
-                    p = baseline_centreline(c.mask, n_points, c.centreline[0])
-                    b_times.setdefault(name, []).append((time.perf_counter() - t0) * 1e3)
-                    if rep == 0:
-                        b_points.append(p)
+        results, t = _time_extractor(cases, n_points, repeats)
+        b_points, bt = _time_baseline(cases, n_points, repeats) if baseline else ([], None)
     finally:
         restore()
 
-    acc = [
-        evaluate(r.points, c.centreline, c.width) for r, (_, c) in zip(results, cases, strict=True)
-    ]
+    truth = [c for _, c in cases]
+    acc = [evaluate(r.points, c.centreline, c.width) for r, c in zip(results, truth, strict=True)]
     b_acc = (
-        [evaluate(p, c.centreline, c.width) for p, (_, c) in zip(b_points, cases, strict=True)]
+        [evaluate(p, c.centreline, c.width) for p, c in zip(b_points, truth, strict=True)]
         if baseline
-        else []
+        else None
     )
-
-    def summarise(sel: list[int], name: str) -> dict[str, Any]:
-        keys = [name] if name != "all" else list(times)
-        med, p90 = _stats([t for k in keys for t in times[k]])
-        cmed, cp90 = _stats([t for k in keys for t in cpu[k]])
-        ordered = [acc[i].ordered for i in sel]
-        errs = [acc[i].mean_error_px for i in sel if acc[i].ordered]
-        row: dict[str, Any] = {
-            "n_masks": len(sel),
-            "median_ms": med,
-            "p90_ms": p90,
-            "cpu_median_ms": cmed,
-            "cpu_p90_ms": cp90,
-            "ordered_fraction": float(np.mean(ordered)),
-            "mean_error_px": float(np.mean(errs)) if errs else float("nan"),
-            "statuses": {
-                s: int(sum(results[i].status.value == s for i in sel))
-                for s in sorted({results[i].status.value for i in sel})
-            },
-        }
-        if baseline:
-            bt = [t for k in ([name] if name != "all" else list(b_times)) for t in b_times[k]]
-            bmed, bp90 = _stats(bt)
-            berr = [b_acc[i].mean_error_px for i in sel if b_acc[i].ordered]
-            row.update(
-                baseline_median_ms=bmed,
-                baseline_p90_ms=bp90,
-                baseline_ordered_fraction=float(np.mean([b_acc[i].ordered for i in sel])),
-                baseline_mean_error_px=float(np.mean(berr)) if berr else float("nan"),
-            )
-        return row
-
-    per_case: dict[str, Any] = {}
-    for name, *_ in CASES:
-        sel = [i for i, (n, _) in enumerate(cases) if n == name]
-        per_case[name] = summarise(sel, name)
-    crossing = [i for i, (_, c) in enumerate(cases) if c.n_crossings > 0]
-    no_cross = [i for i, (_, c) in enumerate(cases) if c.n_crossings == 0]
-    overall = summarise(list(range(len(cases))), "all")
+    per_case = {
+        name: _summarise(
+            [i for i, (n, _) in enumerate(cases) if n == name], name, results, acc, t, b_acc, bt
+        )
+        for name, *_ in CASES
+    }
+    crossing = [i for i, c in enumerate(truth) if c.n_crossings > 0]
+    no_cross = [i for i, c in enumerate(truth) if c.n_crossings == 0]
+    overall = _summarise(list(range(len(cases))), "all", results, acc, t, b_acc, bt)
     out: dict[str, Any] = {
         "median_ms": overall["median_ms"],
         "p90_ms": overall["p90_ms"],
@@ -293,42 +361,20 @@ def perf_perception(
             "total_s": time.perf_counter() - t_all,
         },
     }
-    if verbose:
-        rows = []
-        for name, row in [*per_case.items(), ("all", overall)]:
-            r = {
-                "case": name,
-                "masks": row["n_masks"],
-                "median ms": row["median_ms"],
-                "p90 ms": row["p90_ms"],
-                "cpu p90 ms": row["cpu_p90_ms"],
-                "ordered %": 100 * row["ordered_fraction"],
-                "error px": row["mean_error_px"],
-            }
-            if baseline:
-                r.update(
-                    {
-                        "baseline median ms": row["baseline_median_ms"],
-                        "baseline ordered %": 100 * row["baseline_ordered_fraction"],
-                        "baseline error px": row["baseline_mean_error_px"],
-                    }
-                )
-            rows.append(r)
-        print("perception: ordered centreline of one cable, 640x480 masks, one core")
-        print(format_table(rows, floatfmt=".3g"))
-        met = ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["goals_met"].items())
-        print(
+    met = ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["goals_met"].items())
+    publish(
+        out,
+        _table(per_case, overall, baseline),
+        title="perception: ordered centreline of one cable, 640x480 masks, one core",
+        notes=[
             f"goals (<= {GOALS['median_ms']} ms median, <= {GOALS['p90_ms']} ms p90, "
             f">= {100 * GOALS['ordered_fraction']:.1f} % ordered, "
-            f"<= {GOALS['mean_error_px']} px): {met}"
-        )
-        print(
+            f"<= {GOALS['mean_error_px']} px): {met}",
             f"crossing cases ordered {100 * out['ordered_fraction_crossing']:.1f} %, "
             f"others {100 * out['ordered_fraction_no_crossing']:.1f} %; "
-            f"total {out['settings']['total_s']:.0f} s"
-        )
-    if json_path is not None:
-        write_json(json_path, out)
-        if verbose:
-            print(f"wrote {json_path}")
+            f"total {out['settings']['total_s']:.0f} s",
+        ],
+        json_path=json_path,
+        say=print if verbose else None,
+    )
     return out

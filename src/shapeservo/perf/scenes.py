@@ -27,13 +27,13 @@ import cv2
 import numpy as np
 
 from shapeservo.errors import ConfigError
-from shapeservo.io import format_table, write_json
 from shapeservo.perception import synth
 from shapeservo.perception.centreline import extract_centreline
 from shapeservo.perception.config import learn_colour_range
 from shapeservo.perception.metrics import evaluate
 from shapeservo.perception.segment import HSVSegmenter, LabSegmenter
 from shapeservo.perception.types import Status
+from shapeservo.perf.output import publish
 from shapeservo.perf.perception import _single_core, _stats
 
 
@@ -134,16 +134,16 @@ def perf_scenes(
             "total_s": time.perf_counter() - t_all,
         },
     }
-    if verbose:
-        print("perception: RGB scenes of one cable (segmentation + extraction), per scene type")
-        print(format_table(table, floatfmt=".3g"))
-        print(
+    publish(
+        out,
+        table,
+        title="perception: RGB scenes of one cable (segmentation + extraction), per scene type",
+        notes=[
             f"usable but wrong (silent wrong answers) overall: "
             f"{100 * out['usable_but_wrong_fraction']:.1f} %; "
             f"total {out['settings']['total_s']:.0f} s"
-        )
-    if json_path is not None:
-        write_json(json_path, out)
-        if verbose:
-            print(f"wrote {json_path}")
+        ],
+        json_path=json_path,
+        say=print if verbose else None,
+    )
     return out

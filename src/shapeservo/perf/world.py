@@ -15,7 +15,7 @@ from typing import Any
 import mujoco
 
 from shapeservo._validate import check_positive
-from shapeservo.io import format_table, write_json
+from shapeservo.perf.output import publish
 from shapeservo.sim.config import WorldConfig
 from shapeservo.sim.motion import RandomMotion
 from shapeservo.sim.world import CableWorld
@@ -134,15 +134,16 @@ def perf_world(
             "render ms": cam["render_ms"],
         },
     ]
-    if not quiet:
-        print(format_table(rows))
-        verdict = "meets" if result["meets_goal"] else "MISSES"
-        print(
+    verdict = "meets" if result["meets_goal"] else "MISSES"
+    publish(
+        result,
+        rows,
+        notes=[
             f"goal >= {GOAL_REALTIME_FACTOR:g}x realtime with the camera: {verdict} "
             f"({cam['realtime_factor']:.2f}x)"
-        )
-    if json_path is not None:
-        write_json(json_path, result)
-        if not quiet:
-            print(f"wrote {json_path}")
+        ],
+        json_path=json_path,
+        say=None if quiet else print,
+        floatfmt=".4g",
+    )
     return result
