@@ -116,7 +116,16 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "sim",
     ),
     "loop": ("loop",),
-    "application": ("experiments", "bench", "episode", "perf", "report", "cli", "worlds"),
+    "application": (
+        "experiments",
+        "bench",
+        "episode",
+        "perf",
+        "report",
+        "cli",
+        "worlds",
+        "testing",
+    ),
 }
 
 #: Rooms of one layer that must not import each other (either way).

@@ -21,8 +21,6 @@ import pytest
 from shapeservo.bench.driver import TIMING_FIELDS, BenchConfig, run_bench
 from shapeservo.experiments.config import RunConfig
 
-pytestmark = pytest.mark.slow
-
 LOOP = {
     "loop_perfect_perception": True,
     "loop_duration": 2.0,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from fake_world import FakeWorld
 
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
@@ -13,6 +12,7 @@ from shapeservo.features import make_features
 from shapeservo.loop import LoopConfig, Measurement, PerfectPerception, Start, Task, run_episode
 from shapeservo.polyline import resample
 from shapeservo.robot.interface import GroundTruthWorld
+from shapeservo.testing import FakeWorld
 
 Q_GOAL = np.array([0.5, -0.4, 0.3, -0.5, 0.4, 0.3])
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fake_world import FakeWorld
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -21,6 +20,7 @@ from shapeservo.loop import (
     run_episode,
 )
 from shapeservo.perception.disturbed import DisturbedPerception, MeasurementDisturbance
+from shapeservo.testing import FakeWorld
 
 
 class Constant:

@@ -3,15 +3,11 @@ a folder owned by its run."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "loop"))
-from fake_world import FakeWorld
 
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
@@ -25,6 +21,7 @@ from shapeservo.report.run_report import (
     draw_centrelines,
     write_run_report,
 )
+from shapeservo.testing import FakeWorld
 
 Q_GOAL = np.array([0.5, -0.4, 0.3, -0.5, 0.4, 0.3])
 

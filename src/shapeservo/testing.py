@@ -1,14 +1,23 @@
-"""A fake arm + camera (analytic shape model) for fast closed-loop tests."""
+"""A fake arm and camera for fast closed-loop tests and examples: no simulator, no renderer.
+
+:class:`FakeWorld` implements :class:`~shapeservo.robot.interface.World` with ground truth
+(``centreline_px``, ``centreline_3d``); the "cable" is an analytic curve of the joint
+positions, so an episode runs in milliseconds and its Jacobian is known in closed form.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["FakeWorld"]
+
 
 class FakeWorld:
     """Implements the World interface with ground truth; the 'cable' is an analytic curve.
 
-    centreline(q) = base(t) + sum_j modes_j(t) * g(q_j), with a mild nonlinearity g.
+    centreline(q) = base(t) + sum_j modes_j(t) * g(q_j) (px), with a mild nonlinearity g;
+    six joints (rad), asymmetric velocity limits (rad/s), control period 1/30 s. A command
+    outside the limits raises AssertionError: the loop must never send one.
     """
 
     def __init__(self, n: int = 40, seed: int = 0) -> None:
@@ -45,7 +54,8 @@ class FakeWorld:
 
     def step(self, u: np.ndarray, dt: float | None = None) -> None:
         u = np.asarray(u, dtype=float)
-        assert np.all(u >= self.u_min) and np.all(u <= self.u_max), u
+        if not (np.all(u >= self.u_min) and np.all(u <= self.u_max)):
+            raise AssertionError(f"command outside the velocity limits: {u}")
         self.applied.append(u.copy())
         self.qpos = self.qpos + u * (dt or 1 / 30)
         self._t += dt or 1 / 30
