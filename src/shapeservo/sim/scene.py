@@ -221,28 +221,88 @@ def build_scene(config: WorldConfig) -> SceneInfo:
     # Composite vertices are expressed in the frame of the body that holds it (the tool).
     R, p = T_tool[:3, :3], T_tool[:3, 3]
     verts_tool = (verts_world - p) @ R
+    arm_xml, chain = _arm_xml(config, q0, verts_tool)
+    post_xml, equality_xml = _post_xml(end, verts_world) if cable.end == "post" else ("", "")
+    xml = _mujoco_xml(config, arm_xml, post_xml, equality_xml, chain)
+    return SceneInfo(
+        xml=xml,
+        joint_names=JOINT_NAMES,
+        flange_body="flange",
+        tool_site="tool_site",
+        post_body="post" if cable.end == "post" else None,
+        vertices=verts_world,
+        tool=tool,
+        cable_joints=() if chain is None else chain.joints,
+        cable_qpos0=np.zeros((0, 4)) if chain is None else chain.qpos0,
+    )
 
-    # --- arm: nested bodies, body k has DH frame k-1 at home and joint k about its z ---
+
+_IND = "    "
+
+
+def _arm_xml(
+    config: WorldConfig, q0: NDArray[np.float64], verts_tool: NDArray[np.float64]
+) -> tuple[str, _CableXml | None]:
+    """The arm's nested bodies, the flange with the gripper, the tool and the cable it holds
+    (``None`` for the composite cable, else its chain)."""
+    lines, A_prev = _link_bodies_xml(config, q0, depth=2)
+    depth = 2 + 6
+    # flange (DH frame 6) with the gripper and the cable
+    pos, quat = A_prev[:3, 3], _mat2quat(A_prev[:3, :3])
+    lines.append(
+        f"{_IND * depth}<body name='flange' pos='{_fmt(pos)}' quat='{_fmt(quat)}' gravcomp='1'>"
+    )
+    depth += 1
+    tl = config.tool_length
+    gl = max(tl, 0.02)
+    lines.append(
+        f"{_IND * depth}<geom type='box' pos='0 0 {gl / 2:.6g}' size='0.03 0.045 {gl / 2:.6g}' "
+        f"rgba='{_fmt(GRIPPER_RGBA)}' mass='0.1'/>"
+    )
+    lines.append(f"{_IND * depth}<body name='tool' pos='0 0 {tl:.9g}' gravcomp='1'>")
+    depth += 1
+    lines.append(f"{_IND * depth}<site name='tool_site' size='0.005' group='5'/>")
+    if config.cable.model == "composite":
+        if _MUJOCO_MAJOR >= 4:
+            raise ConfigError(
+                f"cable.model = 'composite' needs MuJoCo 3 (the composite and its elasticity "
+                f"plugin were removed in MuJoCo 4), found MuJoCo {mujoco.__version__}; "
+                "use cable.model = 'chain'"
+            )
+        chain = None
+        lines.append(_cable_composite_xml(config, verts_tool, _IND * depth))
+    else:
+        chain = _cable_chain_xml(config, verts_tool, _IND * depth)
+        lines.append(chain.xml)
+    for _ in range(8):
+        depth -= 1
+        lines.append(f"{_IND * depth}</body>")
+    return "\n".join(lines), chain
+
+
+def _link_bodies_xml(
+    config: WorldConfig, q0: NDArray[np.float64], depth: int
+) -> tuple[list[str], NDArray[np.float64]]:
+    """The six link bodies, opened and left open (nested from ``depth``): body k has DH frame
+    k-1 at home and joint k about its z. Also the pose of frame 6 in body 6 (at home)."""
     lines: list[str] = []
-    ind = "    "
-    depth = 2
     A_prev = np.eye(4)  # pose of body k relative to body k-1 (at home)
     for k in range(6):
         name = JOINT_NAMES[k]
         pos, quat = A_prev[:3, 3], _mat2quat(A_prev[:3, :3])
         lines.append(
-            f"{ind * depth}<body name={quoteattr(name)} pos='{_fmt(pos)}' "
+            f"{_IND * depth}<body name={quoteattr(name)} pos='{_fmt(pos)}' "
             f"quat='{_fmt(quat)}' gravcomp='1'>"
         )
         depth += 1
         lines.append(
-            f"{ind * depth}<joint name={quoteattr(name)} type='hinge' axis='0 0 1' "
+            f"{_IND * depth}<joint name={quoteattr(name)} type='hinge' axis='0 0 1' "
             f"ref='{q0[k]:.12g}' armature='{ARM_ARMATURE}' damping='0' "
             f"range='{config.q_min[k]:.12g} {config.q_max[k]:.12g}'/>"
         )
         # joint housing along the joint axis
         lines.append(
-            f"{ind * depth}<geom type='cylinder' size='{JOINT_RADIUS} 0.06' "
+            f"{_IND * depth}<geom type='cylinder' size='{JOINT_RADIUS} 0.06' "
             f"rgba='{_fmt(JOINT_RGBA)}' mass='0.1'/>"
         )
         A = dh_transform(q0[k], UR5E.d[k], UR5E.a[k], UR5E.alpha[k])
@@ -252,83 +312,61 @@ def build_scene(config: WorldConfig) -> SceneInfo:
         for a, b in ((np.zeros(3), p1), (p1, p2)):
             if np.linalg.norm(b - a) > 1e-6:
                 lines.append(
-                    f"{ind * depth}<geom type='capsule' fromto='{_fmt(a)} {_fmt(b)}' "
+                    f"{_IND * depth}<geom type='capsule' fromto='{_fmt(a)} {_fmt(b)}' "
                     f"size='{LINK_RADIUS}' rgba='{_fmt(ARM_RGBA)}' mass='0.1'/>"
                 )
         A_prev = A
-    # flange (DH frame 6) with the gripper and the cable
-    pos, quat = A_prev[:3, 3], _mat2quat(A_prev[:3, :3])
-    lines.append(
-        f"{ind * depth}<body name='flange' pos='{_fmt(pos)}' quat='{_fmt(quat)}' gravcomp='1'>"
-    )
-    depth += 1
-    tl = config.tool_length
-    gl = max(tl, 0.02)
-    lines.append(
-        f"{ind * depth}<geom type='box' pos='0 0 {gl / 2:.6g}' size='0.03 0.045 {gl / 2:.6g}' "
-        f"rgba='{_fmt(GRIPPER_RGBA)}' mass='0.1'/>"
-    )
-    lines.append(f"{ind * depth}<body name='tool' pos='0 0 {tl:.9g}' gravcomp='1'>")
-    depth += 1
-    lines.append(f"{ind * depth}<site name='tool_site' size='0.005' group='5'/>")
-    if cable.model == "composite":
-        if _MUJOCO_MAJOR >= 4:
-            raise ConfigError(
-                f"cable.model = 'composite' needs MuJoCo 3 (the composite and its elasticity "
-                f"plugin were removed in MuJoCo 4), found MuJoCo {mujoco.__version__}; "
-                "use cable.model = 'chain'"
-            )
-        chain = None
-        lines.append(_cable_composite_xml(config, verts_tool, ind * depth))
-    else:
-        chain = _cable_chain_xml(config, verts_tool, ind * depth)
-        lines.append(chain.xml)
-    for _ in range(8):
-        depth -= 1
-        lines.append(f"{ind * depth}</body>")
-    arm_xml = "\n".join(lines)
+    return lines, A_prev
 
-    # --- post ---
-    post_xml = ""
-    equality_xml = ""
-    post_body = None
-    if cable.end == "post":
-        post_body = "post"
-        h = float(end[2])
-        last_dir = verts_world[-1] - verts_world[-2]
-        last_dir /= np.linalg.norm(last_dir)
-        post_xml = (
-            f"    <body name='post' pos='{_fmt(end)}' mocap='true'>\n"
-            f"      <geom type='cylinder' pos='{_fmt(0.03 * last_dir - [0, 0, h / 2])}' "
-            f"size='0.02 {max(h / 2 - 0.02, 0.01):.6g}' rgba='{_fmt(POST_RGBA)}'/>\n"
-            f"      <geom type='box' pos='{_fmt(0.03 * last_dir)}' size='0.03 0.03 0.03' "
-            f"rgba='{_fmt(POST_RGBA)}'/>\n"
-            "    </body>"
-        )
-        equality_xml = (
-            "  <equality>\n"
-            f"    <weld name='{POST_WELD}' body1='{CABLE_PREFIX}B_last' body2='post' "
-            "solref='0.01 1'/>\n"
-            "  </equality>"
-        )
 
-    cams_xml = []
-    for cam in config.cameras:
+def _post_xml(end: NDArray[np.float64], verts_world: NDArray[np.float64]) -> tuple[str, str]:
+    """The clamp post at ``end`` (m, a mocap body) and the weld of the cable's last body to
+    it: ``(body xml, equality xml)``."""
+    h = float(end[2])
+    last_dir = verts_world[-1] - verts_world[-2]
+    last_dir /= np.linalg.norm(last_dir)
+    post_xml = (
+        f"    <body name='post' pos='{_fmt(end)}' mocap='true'>\n"
+        f"      <geom type='cylinder' pos='{_fmt(0.03 * last_dir - [0, 0, h / 2])}' "
+        f"size='0.02 {max(h / 2 - 0.02, 0.01):.6g}' rgba='{_fmt(POST_RGBA)}'/>\n"
+        f"      <geom type='box' pos='{_fmt(0.03 * last_dir)}' size='0.03 0.03 0.03' "
+        f"rgba='{_fmt(POST_RGBA)}'/>\n"
+        "    </body>"
+    )
+    equality_xml = (
+        "  <equality>\n"
+        f"    <weld name='{POST_WELD}' body1='{CABLE_PREFIX}B_last' body2='post' "
+        "solref='0.01 1'/>\n"
+        "  </equality>"
+    )
+    return post_xml, equality_xml
+
+
+def _cameras_xml(cameras: tuple[CameraConfig, ...]) -> str:
+    """One ``<camera>`` per camera, looking at its ``lookat`` point."""
+    out = []
+    for cam in cameras:
         xa, ya = camera_xyaxes(cam)
-        cams_xml.append(
+        out.append(
             f"    <camera name={quoteattr(cam.name)} pos='{_fmt(cam.position)}' "
             f"xyaxes='{_fmt(xa)} {_fmt(ya)}' fovy='{cam.fovy:.9g}'/>"
         )
+    return "\n".join(out)
+
+
+def _mujoco_xml(
+    config: WorldConfig, arm_xml: str, post_xml: str, equality_xml: str, chain: _CableXml | None
+) -> str:
+    """The whole model: options, rendering, lights, floor, cameras, arm, post, occluders."""
     occluder_xml = "\n".join(occluder_geom_xml(i, o) for i, o in enumerate(config.occluders))
     offw = max(c.width for c in config.cameras)
     offh = max(c.height for c in config.cameras)
-
     extension_xml = (
         '  <extension>\n    <plugin plugin="mujoco.elasticity.cable"/>\n  </extension>\n'
         if chain is None
         else ""
     )
-    xml = f"""<mujoco model="shapeservo_cable_world">
+    return f"""<mujoco model="shapeservo_cable_world">
   <compiler angle="radian" autolimits="true"/>
 {extension_xml}  <option timestep="{config.timestep:.9g}" integrator="implicitfast" solver="CG"
           jacobian="dense"
@@ -347,7 +385,7 @@ def build_scene(config: WorldConfig) -> SceneInfo:
     <geom name="floor" type="plane" size="2 2 0.5" rgba="{_fmt(FLOOR_RGBA)}"/>
     <geom name="robot_base" type="cylinder" pos="0 0 0.04" size="0.07 0.04"
           rgba="{_fmt(JOINT_RGBA)}"/>
-{chr(10).join(cams_xml)}
+{_cameras_xml(config.cameras)}
 {arm_xml}
 {post_xml}
 {occluder_xml}
@@ -356,17 +394,6 @@ def build_scene(config: WorldConfig) -> SceneInfo:
 {"" if chain is None else chain.extra_xml}
 </mujoco>
 """
-    return SceneInfo(
-        xml=xml,
-        joint_names=JOINT_NAMES,
-        flange_body="flange",
-        tool_site="tool_site",
-        post_body=post_body,
-        vertices=verts_world,
-        tool=tool,
-        cable_joints=() if chain is None else chain.joints,
-        cable_qpos0=np.zeros((0, 4)) if chain is None else chain.qpos0,
-    )
 
 
 def occluder_geom_xml(index: int, occ: OccluderConfig) -> str:

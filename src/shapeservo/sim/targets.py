@@ -159,17 +159,7 @@ def make_targets(
     ShapeServoError
         If fewer than ``n`` candidates pass within ``max_tries``.
     """
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ConfigError(f"n must be a positive integer, got {n!r}")
-    min_rms = check_positive(min_rms_px, "min_rms_px", allow_zero=True)
-    max_rms = np.inf if max_rms_px is None else check_positive(max_rms_px, "max_rms_px")
-    if max_rms <= min_rms:
-        raise ConfigError(f"max_rms_px = {max_rms_px} must exceed min_rms_px = {min_rms_px}")
-    margin = check_positive(margin_px, "margin_px", allow_zero=True)
-    tries = 50 * int(n) if max_tries is None else int(max_tries)
-    if tries < n:
-        raise ConfigError(f"max_tries = {max_tries} must be >= n = {n}")
-
+    min_rms, max_rms, margin, tries = _check_counts(n, min_rms_px, max_rms_px, margin_px, max_tries)
     own = world is None
     w = CableWorld(config) if world is None else world
     try:
@@ -177,41 +167,23 @@ def make_targets(
         cam_index = w.camera_index(camera)
         names = tuple(getattr(w, "camera_names", ()))
         cam_name = names[cam_index] if cam_index < len(names) else str(camera)
-        width, height = w.image_size(cam_index)
+        size = w.image_size(cam_index)
         w.reset()
         start_px = truth.centreline_px(cam_index)
         scene = getattr(w, "config", None)
         q0 = np.array(scene.q0) if isinstance(scene, WorldConfig) else w.q
         q_min, q_max = w.position_limits()
-        if max_joint_offset is None:
-            max_joint_offset = DEFAULT_MAX_JOINT_OFFSET if q0.size == 6 else OTHER_ARM_JOINT_OFFSET
-        try:
-            offset = np.broadcast_to(np.asarray(max_joint_offset, dtype=float), q0.shape).copy()
-        except ValueError:
-            raise ConfigError(
-                f"max_joint_offset must be one value or {q0.size} (one per joint), got "
-                f"{np.size(max_joint_offset)}"
-            ) from None
-        if not np.all(np.isfinite(offset)) or np.any(offset < 0) or not np.any(offset > 0):
-            raise ConfigError(f"max_joint_offset must be >= 0 and not all zero, got {offset}")
+        offset = _joint_offset(max_joint_offset, q0)
         rng = np.random.default_rng(seed)
         out: list[Target] = []
         for k in range(tries):
             if len(out) == n:
                 break
             q = np.clip(q0 + rng.uniform(-offset, offset), q_min, q_max)
-            w.reset()
-            w.set_joint_positions(q)
-            w.wait_until_still(tol=1e-4, max_seconds=5.0)
-            if _held_back(w) or not np.allclose(w.q, q, rtol=0.0, atol=1e-6):
+            px, c3, dist = _settle_and_look(w, truth, q, cam_index, start_px)
+            if px is None or not (min_rms <= dist <= max_rms):
                 continue
-            px = truth.centreline_px(cam_index)
-            c3 = truth.centreline_3d()
-            _, depth = _project_depth(w, c3, cam_index)
-            dist = rms_px(px, start_px)
-            if not (min_rms <= dist <= max_rms) or np.any(depth <= 0.0):
-                continue
-            if not inside_image(px, width, height, margin):
+            if not inside_image(px, *size, margin):
                 continue
             meta = {
                 "seed": int(seed),
@@ -234,6 +206,61 @@ def make_targets(
     finally:
         if own:
             w.close()
+
+
+def _check_counts(
+    n: Any, min_rms_px: float, max_rms_px: float | None, margin_px: float, max_tries: int | None
+) -> tuple[float, float, float, int]:
+    """``(min_rms, max_rms, margin, tries)`` of :func:`make_targets`' arguments, checked."""
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise ConfigError(f"n must be a positive integer, got {n!r}")
+    min_rms = check_positive(min_rms_px, "min_rms_px", allow_zero=True)
+    max_rms = np.inf if max_rms_px is None else check_positive(max_rms_px, "max_rms_px")
+    if max_rms <= min_rms:
+        raise ConfigError(f"max_rms_px = {max_rms_px} must exceed min_rms_px = {min_rms_px}")
+    margin = check_positive(margin_px, "margin_px", allow_zero=True)
+    tries = 50 * int(n) if max_tries is None else int(max_tries)
+    if tries < n:
+        raise ConfigError(f"max_tries = {max_tries} must be >= n = {n}")
+    return min_rms, max_rms, margin, tries
+
+
+def _joint_offset(
+    max_joint_offset: float | Sequence[float] | None, q0: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The half-range (rad) of the random offset of each joint: the default for the arm's
+    number of joints, or the one value / one per joint given; checked."""
+    if max_joint_offset is None:
+        max_joint_offset = DEFAULT_MAX_JOINT_OFFSET if q0.size == 6 else OTHER_ARM_JOINT_OFFSET
+    try:
+        offset = np.broadcast_to(np.asarray(max_joint_offset, dtype=float), q0.shape).copy()
+    except ValueError:
+        raise ConfigError(
+            f"max_joint_offset must be one value or {q0.size} (one per joint), got "
+            f"{np.size(max_joint_offset)}"
+        ) from None
+    if not np.all(np.isfinite(offset)) or np.any(offset < 0) or not np.any(offset > 0):
+        raise ConfigError(f"max_joint_offset must be >= 0 and not all zero, got {offset}")
+    return offset
+
+
+def _settle_and_look(
+    w: Any, truth: Any, q: NDArray[np.float64], cam_index: int, start_px: NDArray[np.float64]
+) -> tuple[Any, Any, float]:
+    """Send the arm from home to ``q`` (rad) and let the cable settle; ``(px, c3, rms_px
+    from the start shape)`` of the true cable, or ``(None, None, nan)`` when the arm did not
+    get there or part of the cable is behind the camera."""
+    w.reset()
+    w.set_joint_positions(q)
+    w.wait_until_still(tol=1e-4, max_seconds=5.0)
+    if _held_back(w) or not np.allclose(w.q, q, rtol=0.0, atol=1e-6):
+        return None, None, float("nan")
+    px = truth.centreline_px(cam_index)
+    c3 = truth.centreline_3d()
+    _, depth = _project_depth(w, c3, cam_index)
+    if np.any(depth <= 0.0):
+        return None, None, float("nan")
+    return px, c3, rms_px(px, start_px)
 
 
 def _check_target_world(w: Any) -> Any:
