@@ -22,6 +22,8 @@ from __future__ import annotations
 import os
 import platform
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +58,71 @@ def render_sequence(n_frames: int = 150, seed: int = 0) -> tuple[list[np.ndarray
     return frames, truth
 
 
+@dataclass
+class _Passes:
+    """Per pipeline: wall and thread-CPU ms per frame (all timed passes), and the centrelines
+    and status counts of the first timed pass (the tracking pipelines only)."""
+
+    times: dict[str, list[float]]
+    cpu: dict[str, list[float]]
+    pts: dict[str, list[np.ndarray]]
+    statuses: dict[str, dict[str, int]]
+
+
+def _time_pipelines(
+    frames: list[np.ndarray],
+    masks: list[np.ndarray],
+    trackers: dict[str, Callable[[], Any]],
+    hint: np.ndarray,
+    n_points: int,
+    repeats: int,
+) -> _Passes:
+    """A warm-up pass, then ``repeats`` timed passes of the mask-only extraction over
+    ``masks`` and of each tracker (made fresh per pass by ``trackers``) over ``frames``."""
+    times: dict[str, list[float]] = {"mask only": [], **{k: [] for k in trackers}}
+    out = _Passes(
+        times, {k: [] for k in times}, {k: [] for k in trackers}, {k: {} for k in trackers}
+    )
+    for rep in range(repeats + 1):  # the first pass warms up
+        prev = None
+        for m in masks:
+            c0 = time.thread_time()
+            t0 = time.perf_counter()
+            r = extract_centreline(m, n_points, hint, prev)
+            dt = (time.perf_counter() - t0) * 1e3
+            dc = (time.thread_time() - c0) * 1e3
+            prev = r.points if r.has_points else None
+            if rep:
+                out.times["mask only"].append(dt)
+                out.cpu["mask only"].append(dc)
+        for name, make in trackers.items():
+            tr = make()
+            for f in frames:
+                c0 = time.thread_time()
+                t0 = time.perf_counter()
+                r = tr.update(f)
+                dt = (time.perf_counter() - t0) * 1e3
+                dc = (time.thread_time() - c0) * 1e3
+                if rep:
+                    out.times[name].append(dt)
+                    out.cpu[name].append(dc)
+                if rep == 1:
+                    out.pts[name].append(np.asarray(r.points))
+                    st = out.statuses[name]
+                    st[r.status.value] = st.get(r.status.value, 0) + 1
+    return out
+
+
+def _error_vs_truth(pts: list[np.ndarray], truth: list, n_points: int) -> float:
+    """Median over frames of the mean distance (px) of a pipeline's points to the truth."""
+    e = [
+        float(np.mean(np.hypot(*(p - resample(t, n_points)).T)))
+        for p, t in zip(pts, truth, strict=True)
+        if np.isfinite(p).all()
+    ]
+    return float(np.median(e)) if e else float("nan")
+
+
 def perf_frame(
     json_path: Path | None = None,
     n_frames: int = 150,
@@ -78,52 +145,19 @@ def perf_frame(
         tr.segmenter = HSVSegmenter()  # with its own clean-up, as before
         return tr
 
+    trackers = {
+        "frame": lambda: fast_cfg.make_tracker(n_points, hint),
+        "frame, whole image": ref_tracker,
+    }
     restore, pin_note = one_core()
-    times: dict[str, list[float]] = {"mask only": [], "frame": [], "frame, whole image": []}
-    cpu: dict[str, list[float]] = {k: [] for k in times}
-    pts: dict[str, list[np.ndarray]] = {"frame": [], "frame, whole image": []}
-    statuses: dict[str, dict[str, int]] = {"frame": {}, "frame, whole image": {}}
     try:
-        for rep in range(repeats + 1):  # the first pass warms up
-            prev = None
-            for m in masks:
-                c0 = time.thread_time()
-                t0 = time.perf_counter()
-                r = extract_centreline(m, n_points, hint, prev)
-                dt = (time.perf_counter() - t0) * 1e3
-                dc = (time.thread_time() - c0) * 1e3
-                prev = r.points if r.has_points else None
-                if rep:
-                    times["mask only"].append(dt)
-                    cpu["mask only"].append(dc)
-            for name, make in (
-                ("frame", lambda: fast_cfg.make_tracker(n_points, hint)),
-                ("frame, whole image", ref_tracker),
-            ):
-                tr = make()
-                for f in frames:
-                    c0 = time.thread_time()
-                    t0 = time.perf_counter()
-                    r = tr.update(f)
-                    dt = (time.perf_counter() - t0) * 1e3
-                    dc = (time.thread_time() - c0) * 1e3
-                    if rep:
-                        times[name].append(dt)
-                        cpu[name].append(dc)
-                    if rep == 1:
-                        pts[name].append(np.asarray(r.points))
-                        st = statuses[name]
-                        st[r.status.value] = st.get(r.status.value, 0) + 1
+        passes = _time_pipelines(frames, masks, trackers, hint, n_points, repeats)
     finally:
         restore()
+    times, cpu, pts, statuses = passes.times, passes.cpu, passes.pts, passes.statuses
 
     def err_truth(name: str) -> float:
-        e = [
-            float(np.mean(np.hypot(*(p - resample(t, n_points)).T)))
-            for p, t in zip(pts[name], truth, strict=True)
-            if np.isfinite(p).all()
-        ]
-        return float(np.median(e)) if e else float("nan")
+        return _error_vs_truth(pts[name], truth, n_points)
 
     both = [
         float(np.mean(np.hypot(*(a - b).T)))

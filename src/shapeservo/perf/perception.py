@@ -253,6 +253,38 @@ def _table(per_case: dict[str, Any], overall: dict[str, Any], baseline: bool) ->
     return rows
 
 
+def _result(
+    per_case: dict[str, Any], overall: dict[str, Any], acc: list[Any], truth: list[Any]
+) -> dict[str, Any]:
+    """The numbers of the whole run: over all masks, crossing cases apart, the goals met."""
+    crossing = [i for i, c in enumerate(truth) if c.n_crossings > 0]
+    no_cross = [i for i, c in enumerate(truth) if c.n_crossings == 0]
+    return {
+        "median_ms": overall["median_ms"],
+        "p90_ms": overall["p90_ms"],
+        "cpu_median_ms": overall["cpu_median_ms"],
+        "cpu_p90_ms": overall["cpu_p90_ms"],
+        "baseline_median_ms": overall.get("baseline_median_ms", float("nan")),
+        "baseline_p90_ms": overall.get("baseline_p90_ms", float("nan")),
+        "ordered_fraction": overall["ordered_fraction"],
+        "mean_error_px": overall["mean_error_px"],
+        "baseline_ordered_fraction": overall.get("baseline_ordered_fraction", float("nan")),
+        "baseline_mean_error_px": overall.get("baseline_mean_error_px", float("nan")),
+        "ordered_fraction_crossing": float(np.mean([acc[i].ordered for i in crossing])),
+        "ordered_fraction_no_crossing": float(np.mean([acc[i].ordered for i in no_cross])),
+        "n_masks": len(truth),
+        "per_case": per_case,
+        "goals": GOALS,
+        "mbest_reported": MBEST,
+        "goals_met": {
+            "median_ms": overall["median_ms"] <= GOALS["median_ms"],
+            "p90_ms": overall["p90_ms"] <= GOALS["p90_ms"],
+            "ordered_fraction": overall["ordered_fraction"] >= GOALS["ordered_fraction"],
+            "mean_error_px": overall["mean_error_px"] <= GOALS["mean_error_px"],
+        },
+    }
+
+
 def perf_perception(
     json_path: Path | None = None,
     n_scale: float = 1.0,
@@ -317,49 +349,24 @@ def perf_perception(
         )
         for name, *_ in CASES
     }
-    crossing = [i for i, c in enumerate(truth) if c.n_crossings > 0]
-    no_cross = [i for i, c in enumerate(truth) if c.n_crossings == 0]
     overall = _summarise(list(range(len(cases))), "all", results, acc, t, b_acc, bt)
-    out: dict[str, Any] = {
-        "median_ms": overall["median_ms"],
-        "p90_ms": overall["p90_ms"],
-        "cpu_median_ms": overall["cpu_median_ms"],
-        "cpu_p90_ms": overall["cpu_p90_ms"],
-        "baseline_median_ms": overall.get("baseline_median_ms", float("nan")),
-        "baseline_p90_ms": overall.get("baseline_p90_ms", float("nan")),
-        "ordered_fraction": overall["ordered_fraction"],
-        "mean_error_px": overall["mean_error_px"],
-        "baseline_ordered_fraction": overall.get("baseline_ordered_fraction", float("nan")),
-        "baseline_mean_error_px": overall.get("baseline_mean_error_px", float("nan")),
-        "ordered_fraction_crossing": float(np.mean([acc[i].ordered for i in crossing])),
-        "ordered_fraction_no_crossing": float(np.mean([acc[i].ordered for i in no_cross])),
-        "n_masks": len(cases),
-        "per_case": per_case,
-        "goals": GOALS,
-        "mbest_reported": MBEST,
-        "goals_met": {
-            "median_ms": overall["median_ms"] <= GOALS["median_ms"],
-            "p90_ms": overall["p90_ms"] <= GOALS["p90_ms"],
-            "ordered_fraction": overall["ordered_fraction"] >= GOALS["ordered_fraction"],
-            "mean_error_px": overall["mean_error_px"] <= GOALS["mean_error_px"],
-        },
-        "settings": {
-            "frame": [640, 480],
-            "widths_px": [3, 15],
-            "repeats": repeats,
-            "seed": seed,
-            "n_points": n_points,
-            "threads": "cv2 1, numba 1",
-            "timing": "wall clock (perf_counter) per frame; cpu_* = thread CPU time per frame, "
-            "which excludes time the process waited for the core (machine load)",
-            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
-            "cpu": pin_note,
-            "machine": platform.processor() or platform.machine(),
-            "error_metric": "mean point-to-curve distance of the output points (ordered results)",
-            "ordered_metric": "each point within max(2, w/2) px of the true curve near its arc",
-            "generation_s": t_gen,
-            "total_s": time.perf_counter() - t_all,
-        },
+    out = _result(per_case, overall, acc, truth)
+    out["settings"] = {
+        "frame": [640, 480],
+        "widths_px": [3, 15],
+        "repeats": repeats,
+        "seed": seed,
+        "n_points": n_points,
+        "threads": "cv2 1, numba 1",
+        "timing": "wall clock (perf_counter) per frame; cpu_* = thread CPU time per frame, "
+        "which excludes time the process waited for the core (machine load)",
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "cpu": pin_note,
+        "machine": platform.processor() or platform.machine(),
+        "error_metric": "mean point-to-curve distance of the output points (ordered results)",
+        "ordered_metric": "each point within max(2, w/2) px of the true curve near its arc",
+        "generation_s": t_gen,
+        "total_s": time.perf_counter() - t_all,
     }
     met = ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in out["goals_met"].items())
     publish(
