@@ -194,3 +194,9 @@ def test_moved_modules_answer_at_their_old_path_and_nothing_inside_uses_it() -> 
         assert importlib.import_module(old) is importlib.import_module(new)
     users = {m: sorted(set(MOVED) & deps) for m, deps in import_graph().items()}
     assert {m: u for m, u in users.items() if u} == {}
+
+
+def test_the_structure_page_names_every_room_of_every_layer() -> None:
+    page = (SRC.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    rooms = [r for rs in LAYERS.values() for r in rs if r != "shapeservo"]
+    assert [r for r in rooms if f"`{r}" not in page and f" {r}/" not in page] == []

@@ -1,1 +1,2 @@
-"""Experiments: run configuration, the ``run`` command, the benchmark harness."""
+"""Experiments: the run configuration (``config``, ``scenario``, the generated reference
+``config_doc``) and the ``run``/``config`` and perception subcommands (docs/architecture.md)."""
