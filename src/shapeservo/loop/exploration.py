@@ -38,7 +38,7 @@ class Exploration:
     world_state : object or None
         ``world.snapshot()`` after the exploration (``None`` when the world has none): with
         it and ``perceiver`` the same exploration can start other episodes (e.g. other
-        controllers on the same target; see :mod:`shapeservo.experiments.explore_cache`).
+        controllers on the same target; see :mod:`shapeservo.episode.explore_cache`).
     perceiver : Perceiver or None
         The perceiver as the exploration left it (its tracker has seen the last frame).
     """
