@@ -18,6 +18,7 @@ through the run's world factory, draws (or takes) a reachable target, and runs
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -194,18 +195,29 @@ def cached_exploration(
 ) -> tuple[Exploration, Any, bool]:
     """``(exploration, perceiver, cached)``: explore once per key (locked across workers).
 
-    On a hit the world is restored to the state the exploration left it in and the
-    exploration's perceiver (with its tracker state) replaces ``perceiver``; the episode
-    is then bit-identical to one that explored.
+    On a hit the world is restored to the state the exploration left it in and
+    ``perceiver`` (built fresh from the configuration) takes the state the exploration left
+    its perceiver in (plain data, see :mod:`.explore_cache`); the episode is then
+    bit-identical to one that explored. An entry the world refuses is explored again.
     """
+    template = Exploration(np.zeros(0), np.zeros(0), perceiver=perceiver)
     with cache.locked(key):
-        explored = cache.get(key)
-        if explored is None:
-            explored = explore(world, perceiver, fmap, ctl.u_min, ctl.u_max, config.loop, dt)
-            cache.put(key, explored)
-            return explored, perceiver, False
-    world.restore(explored.world_state)
-    return explored, explored.perceiver, True
+        explored = cache.get(key, template)
+        if explored is not None:
+            try:
+                world.restore(explored.world_state)
+            except (ConfigError, KeyError, TypeError, ValueError) as exc:
+                warnings.warn(
+                    f"exploration cache in {cache.folder}: an entry the world refuses "
+                    f"({exc}); exploring again",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            else:
+                return explored, explored.perceiver, True
+        explored = explore(world, perceiver, fmap, ctl.u_min, ctl.u_max, config.loop, dt)
+        cache.put(key, explored, template)
+    return explored, perceiver, False
 
 
 def run_configured(
