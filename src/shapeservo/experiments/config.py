@@ -44,7 +44,14 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from shapeservo._validate import check_positive
+from shapeservo._validate import (
+    MAX_JOINT_SPEED,
+    check_at_most,
+    check_limits,
+    check_positive,
+    check_table,
+    short,
+)
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
@@ -81,6 +88,10 @@ DEFAULT_ESTIMATOR_PARAMS: dict[str, dict[str, Any]] = {
 
 #: Largest memory the frames kept for a run's animation may take, bytes.
 MAX_FRAME_BYTES = 2 * 2**30
+#: Longest episode a configuration may ask for, s (simulated).
+MAX_DURATION_S = 3600.0
+#: Largest start perturbation of the joints (``[world] reset_noise``, half-width), rad.
+MAX_RESET_NOISE = 0.5
 
 
 def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -184,7 +195,13 @@ class RunConfig:
             raise ConfigError(f"unknown preset {self.preset!r}; expected one of {sorted(PRESETS)}")
         if self.sensing not in SENSING:
             raise ConfigError(f"unknown sensing {self.sensing!r}; expected one of {list(SENSING)}")
+        if not isinstance(self.loop, LoopConfig):
+            raise ConfigError(f"loop must be a LoopConfig, got {type(self.loop).__name__}")
+        check_at_most(self.loop.duration, MAX_DURATION_S, "loop.duration", " s")
         self._check_world()
+        if self.world is not None:
+            check_at_most(self.world.reset_noise, MAX_RESET_NOISE, "world.reset_noise", " rad")
+            check_limits(self.world.u_min, self.world.u_max, max_speed=MAX_JOINT_SPEED)
         if isinstance(self.depth_sensor, Mapping):
             object.__setattr__(self, "depth_sensor", DepthSensorConfig.from_dict(self.depth_sensor))
         if not isinstance(self.depth_sensor, DepthSensorConfig):
@@ -386,6 +403,13 @@ class RunConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ConfigError(f"unknown key(s) {unknown}; expected some of {sorted(known)}")
+        tables = ("world", "loop", "disturbance", "perception", "depth_sensor")
+        for name in tables:
+            if name in d and not isinstance(d[name], Mapping):
+                raise ConfigError(
+                    f"{name} must be a table ([{name}] in TOML), got {short(d[name])}"
+                )
+        check_table(cls, {k: v for k, v in d.items() if k not in tables})
         kw = dict(d)
         kw.update(_split_world(kw.pop("world", {}) or {}))
         loop = kw.pop("loop", {}) or {}
@@ -395,10 +419,21 @@ class RunConfig:
             raise ConfigError(
                 f"unknown key(s) in [loop]: {bad}; expected some of {sorted(loop_known)}"
             )
+        check_table(LoopConfig, loop, "loop")
         kw["loop"] = LoopConfig(**loop)
-        kw["disturbance"] = Scenario.from_dict(dict(kw.pop("disturbance", {}) or {}))
-        kw["perception"] = PerceptionConfig.from_dict(kw.pop("perception", None))
-        kw["depth_sensor"] = DepthSensorConfig.from_dict(dict(kw.pop("depth_sensor", {}) or {}))
+        disturbance = dict(kw.pop("disturbance", {}) or {})
+        check_table(Scenario, disturbance, "disturbance")
+        kw["disturbance"] = Scenario.from_dict(disturbance)
+        perception = kw.pop("perception", None)
+        if perception is not None:
+            from shapeservo.perception.centreline import ExtractorConfig
+
+            check_table(PerceptionConfig, perception, "perception")
+            check_table(ExtractorConfig, perception, "perception")
+        kw["perception"] = PerceptionConfig.from_dict(perception)
+        depth = dict(kw.pop("depth_sensor", {}) or {})
+        check_table(DepthSensorConfig, depth, "depth_sensor")
+        kw["depth_sensor"] = DepthSensorConfig.from_dict(depth)
         try:
             return cls(**kw)
         except TypeError as exc:
@@ -433,16 +468,40 @@ def _split_world(table: Mapping[str, Any]) -> dict[str, Any]:
         raise ConfigError(f"[world] must be a table, got {type(table).__name__}")
     rest = dict(table)
     spec = rest.pop("factory", "mujoco")
+    if not isinstance(spec, str):
+        raise ConfigError(f"world.factory must be a string, got {short(spec)}")
     if not load_factory(spec).takes_scene:
         return {"world": None, "world_factory": spec, "world_params": rest}
     scene_keys = {f.name for f in fields(WorldConfig)}
     params = {k: rest.pop(k) for k in sorted(set(rest) - scene_keys)}
+    check_table(WorldConfig, rest, "world")
     scene = {**DEFAULT_WORLD, **rest}
     return {
         "world": WorldConfig.from_dict(scene),
         "world_factory": spec,
         "world_params": params,
     }
+
+
+def _yaml_loader() -> Any:
+    """PyYAML's SafeLoader with YAML 1.2 booleans: only true/false (``yes``, ``no``, ``on``
+    and ``off`` stay strings, which a boolean key then refuses)."""
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    bool_tag = "tag:yaml.org,2002:bool"
+    Loader.yaml_implicit_resolvers = {
+        ch: [(tag, rx) for tag, rx in rs if tag != bool_tag]
+        for ch, rs in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+    Loader.add_implicit_resolver(
+        bool_tag, re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF")
+    )
+    return Loader
 
 
 #: Suffixes of configuration files and their formats.
@@ -491,7 +550,7 @@ def load_config(path: str | Path | None, world_factory: str | None = None) -> Ru
         except ImportError:
             raise ConfigError("YAML configuration needs PyYAML: pip install pyyaml") from None
         try:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=_yaml_loader())  # a SafeLoader subclass
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""

@@ -19,23 +19,39 @@ by default. ``name=level`` strings (``--disturbance noise=1``) build the standar
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-from shapeservo._validate import check_positive
+from shapeservo._validate import check_at_most, check_positive, short
 from shapeservo.errors import ConfigError
 from shapeservo.perception.disturbed import MeasurementDisturbance
 
 __all__ = ["DISTURBANCES", "Scenario", "parse_disturbance"]
 
 
-def _vec3(value: Any, name: str) -> tuple[float, float, float]:
+#: Bounds of the levels a scenario may ask for (larger ones are no longer a disturbance the
+#: loop could meet, and would only fail after the work started).
+MAX_NOISE_PX = 100.0
+MAX_DELAY_FRAMES = 1000
+MAX_CAMERA_SHIFT_M = 1.0
+MAX_CAMERA_ROTATION_DEG = 180.0
+MAX_POST_DRIFT_M_S = 0.1
+MAX_TIME_S = 3600.0
+
+
+def _vec3(value: Any, name: str, bound: float, unit: str) -> tuple[float, float, float]:
+    """``value`` as 3 finite floats, each within ``+-bound``."""
     try:
         t = tuple(float(v) for v in value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be 3 numbers, got {value!r}") from None
+        raise ConfigError(f"{name} must be 3 numbers, got {short(value)}") from None
     if len(t) != 3:
-        raise ConfigError(f"{name} must be 3 numbers, got {value!r}")
+        raise ConfigError(f"{name} must be 3 numbers, got {short(value)}")
+    if not all(math.isfinite(v) and abs(v) <= bound for v in t):
+        raise ConfigError(
+            f"{name} must be 3 finite numbers within +-{bound:g} {unit}, got {short(value)}"
+        )
     return (t[0], t[1], t[2])
 
 
@@ -81,6 +97,10 @@ class Scenario:
 
     def __post_init__(self) -> None:
         _ = self.measurement  # validates the measurement part
+        check_at_most(self.noise_px, MAX_NOISE_PX, "noise_px", " px")
+        check_at_most(self.delay_frames, MAX_DELAY_FRAMES, "delay_frames", " frames")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {short(self.seed)}")
         occ = check_positive(self.occlusion, "occlusion", allow_zero=True)
         if occ >= 0.8:
             raise ConfigError(f"occlusion must be in [0, 0.8), got {occ}")
@@ -89,8 +109,13 @@ class Scenario:
             raise ConfigError(f"occlusion_where must be in [0, 1], got {where}")
         if self.camera_move_time is not None:
             check_positive(self.camera_move_time, "camera_move_time", allow_zero=True)
-        for name in ("camera_translation", "camera_rotation_deg", "post_drift"):
-            object.__setattr__(self, name, _vec3(getattr(self, name), name))
+            check_at_most(self.camera_move_time, MAX_TIME_S, "camera_move_time", " s")
+        for name, bound, unit in (
+            ("camera_translation", MAX_CAMERA_SHIFT_M, "m"),
+            ("camera_rotation_deg", MAX_CAMERA_ROTATION_DEG, "degrees"),
+            ("post_drift", MAX_POST_DRIFT_M_S, "m/s"),
+        ):
+            object.__setattr__(self, name, _vec3(getattr(self, name), name, bound, unit))
         for name in ("stiffness_scale", "length_scale"):
             v = check_positive(getattr(self, name), name)
             if not 0.1 <= v <= 10.0:
