@@ -34,9 +34,9 @@ def test_bad_config_is_a_clean_error(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "unknown controller 'pid'" in capsys.readouterr().err
 
 
-def test_unknown_subcommand_exits() -> None:
-    with pytest.raises(SystemExit):
-        main(["fly"])
+def test_unknown_subcommand_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["fly"]) == 2
+    assert "invalid choice: 'fly'" in _one_error_line(capsys)
 
 
 # ---------------------------------------------------------------- first contact (issue 15)

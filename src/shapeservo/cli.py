@@ -10,16 +10,25 @@ Subcommands::
     shapeservo track      the centreline of every frame of a video, image folder or camera
     shapeservo config     the run configuration: a commented template or the key reference
 
-Every bad input (an unknown option value, a bad configuration file, an output path that
-cannot be written, ...) is one ``shapeservo: error: ...`` line on stderr and exit status 2,
-reported before any work starts.
+Every bad input (an unknown option value, an option given twice, a bad configuration file,
+an output path that cannot be written, ...) is one ``shapeservo: error: ...`` line on stderr
+and exit status 2, reported before any work starts. The user sees only shapeservo's own
+messages: its warnings are one ``shapeservo: warning: ...`` line each, third-party warnings
+(numpy's floating-point warnings, ...) are not shown, and a closed pipe (``shapeservo ... |
+head``) ends the command quietly.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import os
+import re
 import sys
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from shapeservo import __version__
@@ -86,13 +95,59 @@ def _figure(args: argparse.Namespace) -> int:
 FIGURE_FORMATS = ("png", "pdf", "svg")
 
 
+class UsageError(ConfigError):
+    """A command line argparse refuses (raised instead of argparse's usage text + exit)."""
+
+
+#: Longest error message shown, characters (a huge value is cut, not echoed whole).
+MAX_MESSAGE = 300
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (:class:`UsageError`), not usage text."""
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        where = self.prog.removeprefix("shapeservo").strip()
+        hint = f"see shapeservo {where + ' ' if where else ''}--help"
+        raise UsageError(f"{where + ': ' if where else ''}{message} ({hint})")
+
+
+@functools.cache
+def _once_class(cls: type) -> type:
+    def __call__(
+        self: Any, parser: Any, namespace: Any, values: Any, option_string: Any = None
+    ) -> None:
+        seen = namespace.__dict__.setdefault("_options_given", set())
+        if self.dest in seen:
+            parser.error(f"{option_string or self.dest} is given twice; give it once")
+        seen.add(self.dest)
+        cls.__call__(self, parser, namespace, values, option_string)
+
+    return type(f"Once{cls.__name__}", (cls,), {"__call__": __call__})
+
+
+def _refuse_repeats(parser: argparse.ArgumentParser) -> None:
+    """Make every option that takes a value refuse to be given twice (the second would
+    silently replace the first), in ``parser`` and its subcommands."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in {id(p): p for p in action.choices.values()}.values():
+                _refuse_repeats(sub)
+        elif (
+            action.option_strings
+            and action.nargs != 0
+            and type(action).__call__ in (argparse._StoreAction.__call__,)
+        ):
+            action.__class__ = _once_class(type(action))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of the ``shapeservo`` command.
 
     Each subcommand registers itself on ``sub`` with ``set_defaults(func=handler)``; the
     handler takes the parsed arguments and returns the exit status.
     """
-    parser = argparse.ArgumentParser(prog="shapeservo", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="shapeservo", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"shapeservo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -130,6 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     else:
         add_subcommands(sub)
+    _refuse_repeats(parser)
     return parser
 
 
@@ -139,27 +195,95 @@ def _os_message(exc: OSError) -> str:
     return f"{where}: {why}" if where else why
 
 
+def _one_line(text: str) -> str:
+    """``text`` on one line, at most :data:`MAX_MESSAGE` characters."""
+    line = " ".join(str(text).split())
+    return line if len(line) <= MAX_MESSAGE else line[: MAX_MESSAGE - 4] + " ..."
+
+
+#: Numpy's floating-point warnings ("invalid value encountered in divide", ...): the code
+#: that meets them handles the NaN or inf; they say nothing a user can act on.
+_FP_WARNING = re.compile(
+    r"(invalid value|divide by zero|overflow|underflow) encountered|Mean of empty slice|"
+    r"Degrees of freedom <= 0|All-NaN"
+)
+_PACKAGE = str(Path(__file__).resolve().parent)
+
+
+@contextmanager
+def _own_warnings_only() -> Iterator[None]:
+    """shapeservo's warnings as one ``shapeservo: warning: ...`` line each (once per
+    message); every other warning (third-party libraries, numpy's floating-point ones) is
+    not shown. The previous warning settings come back afterwards."""
+    shown: set[str] = set()
+
+    def show(message: Any, category: Any, filename: str, lineno: int, *rest: Any) -> None:
+        text = str(message)
+        try:
+            ours = str(Path(filename).resolve()).startswith(_PACKAGE)
+        except (OSError, ValueError):
+            ours = False
+        if not ours or _FP_WARNING.search(text) or text in shown:
+            return
+        shown.add(text)
+        print(f"shapeservo: warning: {_one_line(text)}", file=sys.stderr)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = show
+        yield
+
+
+def _quiet_native_libraries() -> None:
+    """OpenCV's and FFmpeg's own log lines (printed by C code, e.g. for a file that is not
+    a video) stay off the console: shapeservo says what went wrong itself."""
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET
+    cv2 = sys.modules.get("cv2")
+    if cv2 is not None:
+        try:
+            cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+        except AttributeError:  # pragma: no cover - an OpenCV without the logging module
+            pass
+
+
+def _closed_pipe() -> int:
+    """The reader of our output went away (``| head``): stop quietly, as ``cat`` does."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes at exit
+    except (OSError, ValueError):
+        pass
+    return 141  # 128 + SIGPIPE, what a shell reports for a command its pipe closed
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``shapeservo`` console script; returns the exit status.
 
     0: done; 1: done, but some episodes failed (``bench``); 2: bad input or a file that
     could not be read or written (one ``shapeservo: error: ...`` line, no traceback);
-    130: interrupted (Ctrl-C).
+    130: interrupted (Ctrl-C); 141: the output's pipe was closed (quietly).
     """
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    _quiet_native_libraries()
+    with _own_warnings_only():
+        try:
+            args = build_parser().parse_args(argv)
+            return int(args.func(args))
+        except ShapeServoError as exc:
+            msg = str(exc)
+        except UnicodeError as exc:
+            msg = f"cannot decode a file as text: {exc}"
+        except BrokenPipeError:
+            return _closed_pipe()
+        except OSError as exc:
+            msg = _os_message(exc)
+        except KeyboardInterrupt:
+            print("shapeservo: interrupted", file=sys.stderr)
+            return 130
     try:
-        return int(args.func(args))
-    except ShapeServoError as exc:
-        msg = str(exc)
-    except UnicodeError as exc:
-        msg = f"cannot decode a file as text: {exc}"
-    except OSError as exc:
-        msg = _os_message(exc)
-    except KeyboardInterrupt:
-        print("shapeservo: interrupted", file=sys.stderr)
-        return 130
-    print(f"shapeservo: error: {msg}", file=sys.stderr)
+        print(f"shapeservo: error: {_one_line(msg)}", file=sys.stderr)
+    except BrokenPipeError:  # pragma: no cover - stderr closed as well
+        pass
     return 2
 
 

@@ -155,3 +155,94 @@ def test_compile_phase_announces_the_first_run(monkeypatch) -> None:
         _jit.kernels(m) and any(d.signatures for d in _jit.kernels(m))
         for m in ("shapeservo._kernels", "shapeservo.control.smc", "shapeservo.estimation.paper")
     )
+
+
+# ------------------------------------------------ a results folder is complete or says so
+def test_summaries_are_written_last(episode, tmp_path: Path, monkeypatch) -> None:
+    import shapeservo.io as io_mod
+
+    order: list[str] = []
+    real = io_mod.atomic_write_bytes
+
+    def spy(path, data):  # type: ignore[no-untyped-def]
+        order.append(Path(path).name)
+        return real(path, data)
+
+    monkeypatch.setattr(io_mod, "atomic_write_bytes", spy)
+    monkeypatch.setattr(run_report, "atomic_write_bytes", spy)
+    write_run_report(episode, tmp_path, {"controller_params": {}})
+    assert order[0] == "INCOMPLETE.txt" and order[-2:] == ["summary.txt", "summary.json"]
+    assert {"config.json", "log.csv", "gains_lyapunov.png"} <= set(order[1:-2])
+    assert not (tmp_path / "INCOMPLETE.txt").exists()
+
+
+@pytest.mark.parametrize("fails", ["log.csv", "joints.png", "summary.txt", "summary.json"])
+def test_a_failed_write_names_the_file_and_marks_the_folder(
+    fails: str, episode, tmp_path: Path, monkeypatch
+) -> None:
+    import errno
+
+    import shapeservo.io as io_mod
+    from shapeservo.errors import ShapeServoError
+    from shapeservo.experiments.run import claim_run_folder
+
+    write_run_report(episode, tmp_path)  # a previous, complete run
+    real = io_mod.atomic_write_bytes
+
+    def full(path, data):  # type: ignore[no-untyped-def]
+        if Path(path).name == fails:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(path, data)
+
+    monkeypatch.setattr(io_mod, "atomic_write_bytes", full)
+    monkeypatch.setattr(run_report, "atomic_write_bytes", full)
+    with pytest.raises(ShapeServoError, match=f"incomplete.*cannot write {fails}: No space"):
+        write_run_report(episode, tmp_path)
+    # nothing is mistaken for the previous run: no summary, a note saying why
+    assert not (tmp_path / "summary.json").exists() and not (tmp_path / "summary.txt").exists()
+    assert f"cannot write {fails}" in (tmp_path / "INCOMPLETE.txt").read_text()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+    with pytest.raises(ConfigError, match="holds an incomplete run"):
+        claim_run_folder(tmp_path)
+    monkeypatch.undo()
+    claim_run_folder(tmp_path, overwrite=True)  # --overwrite replaces it
+    write_run_report(episode, tmp_path)
+    assert (tmp_path / "summary.json").is_file() and not (tmp_path / "INCOMPLETE.txt").exists()
+
+
+_FSIZE_SCRIPT = """
+import resource, sys
+from pathlib import Path
+sys.path[:0] = [{tests!r}, {loop!r}]
+from test_run_report import GreyWorld, Q_GOAL
+from shapeservo.control import make_controller
+from shapeservo.features import make_features
+from shapeservo.loop import LoopConfig, run_episode
+from shapeservo.report.run_report import write_run_report
+w = GreyWorld()
+lo, hi = w.velocity_limits()
+ctl = make_controller("classic", n_features=6, n_joints=6, dt=1 / 30, u_min=tuple(lo),
+                      u_max=tuple(hi))
+cfg = LoopConfig(duration=1.0, perfect_perception=True, frame_every=5, explore_settle=0.0)
+ep = run_episode(w, w.shape(Q_GOAL), ctl, make_features("bezier3"), cfg, truth=w)
+resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+write_run_report(ep, Path(sys.argv[1]), {{"seed": 0}})
+"""
+
+
+def test_a_file_size_limit_leaves_a_folder_that_says_it_is_incomplete(tmp_path: Path) -> None:
+    import subprocess
+
+    script = tmp_path / "limited.py"
+    here = Path(__file__).parent
+    script.write_text(_FSIZE_SCRIPT.format(tests=str(here), loop=str(here.parent / "loop")))
+    out = tmp_path / "run"
+    res = subprocess.run(
+        [sys.executable, str(script), str(out)], capture_output=True, text=True, timeout=300
+    )
+    assert res.returncode != 0
+    last = res.stderr.strip().splitlines()[-1]
+    assert "ShapeServoError: the results in" in last and "File too large" in last, res.stderr
+    assert not (out / "summary.json").exists()
+    assert (out / "INCOMPLETE.txt").is_file() and (out / "config.json").is_file()
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]

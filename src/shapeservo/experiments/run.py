@@ -34,7 +34,7 @@ def claim_run_folder(out: str | Path, overwrite: bool = False, what: str = "--ou
     when it holds files that are not a run's (nothing is ever deleted there), or when it
     holds a previous run's files and ``overwrite`` is false.
     """
-    from shapeservo.report.run_report import RUN_FILES
+    from shapeservo.report.run_report import INCOMPLETE, RUN_FILES
 
     p = prepare_out_dir(out, what)
     names = sorted(x.name for x in p.iterdir() if x.name != LOCK_NAME)
@@ -44,6 +44,12 @@ def claim_run_folder(out: str | Path, overwrite: bool = False, what: str = "--ou
         raise ConfigError(
             f"{what} {str(p)!r} holds files that are not a run's ({shown}); a run owns its "
             "folder: choose an empty or new one"
+        )
+    if INCOMPLETE in names and not overwrite:
+        raise ConfigError(
+            f"{what} {str(p)!r} holds an incomplete run ({INCOMPLETE}: its report was cut "
+            "short, there is no summary.json); pass --overwrite to replace it, or choose "
+            "another folder"
         )
     if names and not overwrite:
         raise ConfigError(
@@ -79,7 +85,7 @@ def compile_phase(config: RunConfig, say: Any = print) -> float:
 def _files_to_open(files: dict[str, Path]) -> str:
     from shapeservo.report.run_report import RUN_FILES
 
-    order = {n: i for i, n in enumerate(RUN_FILES)}
+    order = {n: i for i, n in enumerate(RUN_FILES)}  # summary.txt first, though written last
     paths = sorted(files.values(), key=lambda f: order.get(f.name, len(order)))
     return "\n".join(f"  {f}" for f in paths)
 
@@ -150,9 +156,11 @@ def run(
             if bar is not None:
                 bar.close()
         ep.summary["total_wall_s"] = time.perf_counter() - wall0
+        files = None
+        if outp is not None:  # written before the summary is told: it may fail (a full disk)
+            files = write_run_report(ep, outp, config.to_dict(), config.loop.converge_px)
         say(f"target: {ep.summary['target_rms_px_from_start']:.1f} px RMS from the start shape")
         say(format_summary(ep.summary))
-        if outp is not None:
-            files = write_run_report(ep, outp, config.to_dict(), config.loop.converge_px)
+        if files is not None:
             say(f"results in {outp}/; open:\n{_files_to_open(files)}")
     return ep

@@ -1,9 +1,13 @@
 """The results folder of one episode: plots, overlays, an animation, the log and summary.json.
 
-Every file is written atomically (temporary file + rename), so a killed run never leaves a
-half-written result. The files a report can write are :data:`RUN_FILES`; a report removes
-those of a previous run that it does not write again (an old ``animation.gif`` beside a run
-without frames), and nothing else.
+A results folder is complete or says it is not. ``summary.json`` (and ``summary.txt`` just
+before it) are written last, after every other file, so their presence means a complete
+run; while the report is written (and whenever it was cut short: a full disk, a file-size
+limit, a kill) the folder holds ``INCOMPLETE.txt`` and no summary of a previous run. Every
+file is written atomically (temporary file + rename), so no file is ever half-written; a
+write that fails is an error naming the file. The files a report can write are
+:data:`RUN_FILES`; a report removes those of a previous run that it does not write again
+(an old ``animation.gif`` beside a run without frames), and nothing else.
 """
 
 from __future__ import annotations
@@ -23,10 +27,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
+from shapeservo.errors import ShapeServoError
 from shapeservo.io import atomic_write_bytes, atomic_write_text, figure_bytes, write_json
 from shapeservo.loop import Episode
 
-__all__ = ["RUN_FILES", "draw_centrelines", "format_summary", "write_run_report"]
+__all__ = ["INCOMPLETE", "RUN_FILES", "draw_centrelines", "format_summary", "write_run_report"]
 
 TARGET_RGB = (0, 200, 255)
 CURRENT_RGB = (40, 220, 40)
@@ -44,7 +49,12 @@ RUN_FILES = (
     "log.csv",
     "summary.json",
     "config.json",
+    "INCOMPLETE.txt",
 )
+#: The file that marks a results folder whose report is being written or was cut short.
+INCOMPLETE = "INCOMPLETE.txt"
+#: The files that mark a complete run, written last (in this order).
+SUMMARY_FILES = ("summary.txt", "summary.json")
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -250,9 +260,10 @@ def _animation(ep: Episode, out: Path, fps: float) -> Path | None:
     if fmt == "mp4":
         try:
             buf = iio.imwrite("<bytes>", imgs, extension=".mp4", fps=fps)
-            return atomic_write_bytes(out / "animation.mp4", buf)
         except Exception:  # a broken video writer: fall back to a GIF
-            pass
+            buf = None
+        if buf is not None:
+            return atomic_write_bytes(out / "animation.mp4", buf)
     return atomic_write_bytes(out / "animation.gif", gif_bytes(imgs, fps))
 
 
@@ -305,19 +316,81 @@ def format_summary(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _incomplete_note(out: Path, why: str = "") -> str:
+    import os
+    import time
+
+    return (
+        f"This folder's run report is incomplete: shapeservo run (pid {os.getpid()}, "
+        f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}) "
+        + (
+            f"could not finish writing it: {why}.\n"
+            if why
+            else "is writing it, or was cut short.\n"
+        )
+        + "summary.json is written last: without it, nothing here is a finished run. "
+        "Run again with --overwrite to replace this folder.\n"
+    )
+
+
 def write_run_report(
     ep: Episode, out: Path, config: dict[str, Any] | None = None, converge_px: float = 2.0
 ) -> dict[str, Path]:
     """Write the results folder of ``ep`` into ``out``; return the files by role.
 
-    Files of :data:`RUN_FILES` left by an earlier run that this report does not write are
-    removed; no other file is touched.
+    ``summary.txt`` and ``summary.json`` are written last; until then (and for good when a
+    write fails) the folder holds :data:`INCOMPLETE` and no previous summary. Files of
+    :data:`RUN_FILES` left by an earlier run that this report does not write are removed; no
+    other file is touched.
+
+    Raises
+    ------
+    ShapeServoError
+        When a file cannot be written (a full disk, a file-size limit, ...): the message
+        names the file and says the folder is incomplete.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    marker = out / INCOMPLETE
     files: dict[str, Path] = {}
-    files["summary"] = write_json(out / "summary.json", ep.summary)
-    files["text"] = atomic_write_text(out / "summary.txt", format_summary(ep.summary) + "\n")
+    try:
+        atomic_write_text(marker, _incomplete_note(out))
+        for name in SUMMARY_FILES:  # a previous run's summaries go first
+            (out / name).unlink(missing_ok=True)
+        _write_files(ep, out, config, converge_px, files)
+        written = {p.name for p in files.values()} | set(SUMMARY_FILES) | {INCOMPLETE}
+        for name in RUN_FILES:
+            stale = out / name
+            if name not in written and stale.is_file():
+                stale.unlink()
+        files["text"] = atomic_write_text(out / "summary.txt", format_summary(ep.summary) + "\n")
+        marker.unlink()
+        files["summary"] = write_json(out / "summary.json", ep.summary)
+    except OSError as exc:
+        name = Path(exc.filename).name if exc.filename else "a file"
+        why = f"cannot write {name}: {exc.strerror or exc}"
+        try:
+            (out / "summary.txt").unlink(missing_ok=True)
+            atomic_write_text(marker, _incomplete_note(out, why))
+        except OSError:
+            pass  # a full disk: the missing summary.json still says it
+        raise ShapeServoError(
+            f"the results in {out} are incomplete (no summary.json): {why}"
+        ) from None
+    return files
+
+
+def _write_files(
+    ep: Episode,
+    out: Path,
+    config: dict[str, Any] | None,
+    converge_px: float,
+    files: dict[str, Path],
+) -> None:
+    """Every file of the report but the summaries, into ``files`` by role."""
+    if config is not None:
+        files["config"] = write_json(out / "config.json", config)
+    files["log"] = atomic_write_text(out / "log.csv", ep.log.to_csv(index=False))
     files["error"] = _error(ep, out / "error.png", converge_px)
     for role, image, curve in (
         ("start", ep.start_image, ep.start_px),
@@ -338,12 +411,3 @@ def write_run_report(
     est_params = dict((config or {}).get("estimator_params", {}))
     caps = {"eta1": params.get("eta1_max"), "eta2": est_params.get("eta2_max")}
     files["gains"] = _gains(ep, out / "gains_lyapunov.png", caps)
-    files["log"] = atomic_write_text(out / "log.csv", ep.log.to_csv(index=False))
-    if config is not None:
-        files["config"] = write_json(out / "config.json", config)
-    written = {p.name for p in files.values()}
-    for name in RUN_FILES:
-        stale = out / name
-        if name not in written and stale.is_file():
-            stale.unlink()
-    return files

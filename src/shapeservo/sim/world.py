@@ -37,6 +37,23 @@ from shapeservo.sim.scene import CABLE_PREFIX, SceneInfo, build_scene, resample_
 MAX_CABLE_SPEED = 500.0
 
 
+def _quiet_mujoco() -> None:
+    """MuJoCo's own warnings neither go to the console nor to ``MUJOCO_LOG.TXT`` in the
+    working directory: the world reads them from ``data.warning`` and reports them itself
+    (an unstable simulation is a :class:`~shapeservo.errors.SimulationError`)."""
+    log_config = getattr(mujoco, "MjLogConfig", None)  # MuJoCo >= 3.4
+    if log_config is None:
+        mujoco.set_mju_user_warning(lambda msg: None)
+        return
+    cfg = log_config.get()
+    cfg.logto_file = False
+    cfg.logto_console = False
+    cfg.set()
+
+
+_quiet_mujoco()
+
+
 def _close_renderers(renderers: dict[tuple[int, int], FrameRenderer]) -> None:
     for r in renderers.values():
         r.close()
