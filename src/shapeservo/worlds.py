@@ -40,7 +40,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from shapeservo.errors import ConfigError
+from shapeservo.errors import ConfigError, ShapeServoError
 from shapeservo.robot.interface import World
 
 __all__ = ["WORLDS", "WorldFactory", "ground_truth_of", "load_factory"]
@@ -100,7 +100,14 @@ class WorldFactory:
         why = self.refusal(scene, kw)
         if why is not None:
             raise ConfigError(f"world factory {self.spec!r} does not take its [world] table: {why}")
-        world = self.make(*(scene,) if self.takes_scene else (), **kw)
+        try:
+            world = self.make(*(scene,) if self.takes_scene else (), **kw)
+        except ShapeServoError:
+            raise
+        except Exception as exc:  # a user's factory: one line naming it, not a traceback
+            raise ConfigError(
+                f"world factory {self.spec!r} failed: {type(exc).__name__}: {exc}"
+            ) from exc
         if not isinstance(world, World):
             need = ("q", "time", "reset", "step", "velocity_limits", "render", "close")
             missing = [m for m in need if not hasattr(world, m)]

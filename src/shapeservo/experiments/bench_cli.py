@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from shapeservo.cli_args import int_in, number_in
+
 __all__ = ["add_bench_parser", "add_world_argument", "bench_command"]
 
 _CONTROLLERS = "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = BENCH_CONTROLLERS
@@ -14,41 +16,13 @@ MAX_WORKERS = 1024
 MAX_TIMING_STEPS = 1_000_000
 
 
-def _int_in(lo: int, hi: int) -> Any:
-    """An argparse type: an integer in ``[lo, hi]``."""
-    want = f"an integer in [{lo}, {hi}]"
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}") from None
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}")
-        return v
-
-    return parse
-
-
-def positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
-    if not v > 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return v
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return v
+_int_in = int_in
+#: Longest time budget of an episode, s (= config.MAX_DURATION_S).
+MAX_DURATION_S = 3600.0
+#: Largest start perturbation, rad (= config.MAX_RESET_NOISE).
+MAX_RESET_NOISE = 0.5
+positive_float = number_in(0.0, MAX_DURATION_S, low_open=True)
+_nonneg_float = number_in(0.0, MAX_RESET_NOISE)
 
 
 def add_world_argument(p: argparse.ArgumentParser) -> None:
@@ -105,7 +79,12 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         "--config", default=None, help="TOML, YAML or JSON run configuration (scene, loop)"
     )
     b.add_argument("--duration", type=positive_float, default=None, help="time budget, s")
-    b.add_argument("--converge-px", type=positive_float, default=None, help="success threshold, px")
+    b.add_argument(
+        "--converge-px",
+        type=number_in(0.0, 1000.0, low_open=True),
+        default=None,
+        help="success threshold, px",
+    )
     b.add_argument(
         "--perfect-perception",
         action="store_true",
@@ -115,7 +94,8 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         "--reset-noise",
         type=_nonneg_float,
         default=0.0,
-        help="half-width (rad) of the seeded start perturbation (default 0: none)",
+        help="half-width (rad) of the seeded start perturbation (default 0: none, at most "
+        f"{MAX_RESET_NOISE:g})",
     )
     b.add_argument(
         "--disturbance",

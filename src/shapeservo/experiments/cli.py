@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from shapeservo.cli_args import int_in
 from shapeservo.experiments.bench_cli import add_bench_parser, add_world_argument, positive_float
 
 
@@ -59,7 +60,7 @@ def add_run_parser(sub: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="replace the previous run's files in --out (without it, a non-empty --out is refused)",
     )
-    p.add_argument("--seed", type=int, default=None, help="seed of the target")
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1), default=None, help="seed of the target")
     p.add_argument("--controller", choices=[*sorted(CONTROLLERS), "mpc"], default=None)
     p.add_argument("--estimator", choices=sorted(ESTIMATORS), default=None)
     p.add_argument("--features", choices=sorted(FEATURES), default=None)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
+from shapeservo.cli_args import int_in, number_in
 from shapeservo.errors import ConfigError
 
 
@@ -31,16 +33,20 @@ def _perception_from(path: str | None) -> Any:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
-    from shapeservo.io import atomic_write_text
+    from shapeservo.io import atomic_write_text, check_out_file
     from shapeservo.perception.config import learn_colour_range, read_image
 
+    out = check_out_file(args.out, "--out")  # both outputs are checked before any work
+    if out.suffix.lower() != ".toml":
+        raise ConfigError(f"--out must be a .toml file, got {out.name!r}")
+    if args.preview is not None:
+        preview = check_out_file(args.preview, "--preview")
+        if preview.suffix.lower() != ".png":
+            raise ConfigError(f"--preview must be a .png file, got {preview.name!r}")
     img = read_image(args.image)
     lower, upper, rep = learn_colour_range(img, args.roi, args.space)
     space = rep["space"]
     cfg = _perception_from(None).with_colour(space, lower, upper)
-    out = Path(args.out)
-    if out.suffix.lower() != ".toml":
-        raise ConfigError(f"--out must be a .toml file, got {out.name!r}")
     header = (
         f"# learned by `shapeservo perception calibrate {args.image} --roi "
         f"{','.join(map(str, args.roi))} --space {args.space}`\n"
@@ -94,6 +100,13 @@ def _track(args: argparse.Namespace) -> int:
     )
     if n:
         print(f"perception time median {table['ms'].median():.2f} ms per frame")
+    failed = table.loc[table["status"] == "bad_input", "message"] if n else []
+    if len(failed):
+        why = failed.value_counts()
+        print(
+            f"shapeservo: warning: {int(why.iloc[0])} of {n} frames: {why.index[0]}",
+            file=sys.stderr,
+        )
     print(f"results in {args.out}/ (track.csv, centrelines.npz, overlay video)")
     return 0
 
@@ -130,7 +143,9 @@ def add_subcommands(sub: Any) -> None:
     t.add_argument("source", help="video file, folder of images, or camera index (0, 1, ...)")
     t.add_argument("--config", default=None, help="run configuration with a [perception] section")
     t.add_argument("--out", required=True, help="results folder")
-    t.add_argument("--n-points", type=int, default=32, help="points per centreline")
+    t.add_argument(
+        "--n-points", type=int_in(4, 1000), default=32, help="points per centreline (4-1000)"
+    )
     t.add_argument(
         "--start-hint",
         type=lambda s: _ints(s, 2, "--start-hint"),
@@ -138,8 +153,18 @@ def add_subcommands(sub: Any) -> None:
         metavar="X,Y",
         help="pixel near the gripper end (orients the first frame)",
     )
-    t.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
-    t.add_argument("--fps", type=float, default=30.0, help="frame rate of an image folder")
+    t.add_argument(
+        "--max-frames",
+        type=int_in(1, 10**8),
+        default=None,
+        help="stop after this many frames",
+    )
+    t.add_argument(
+        "--fps",
+        type=number_in(0.0, 1000.0, low_open=True),
+        default=30.0,
+        help="frame rate of an image folder (> 0, at most 1000)",
+    )
     t.add_argument("--no-overlay", action="store_true", help="do not write the overlay video")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_track)

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from shapeservo.errors import ConfigError, ShapeError
+from shapeservo.errors import ConfigError, ShapeError, ShapeServoError
 from shapeservo.perception import _core
 
 #: Default HSV range of the simulated orange-red cable (hue wraps through 0).
@@ -290,7 +290,12 @@ class FunctionSegmenter:
     pixelwise = False
 
     def __call__(self, rgb: NDArray[np.uint8]) -> NDArray[np.bool_]:
-        m = np.asarray(self.function(rgb))
+        try:
+            m = np.asarray(self.function(rgb))
+        except Exception as exc:  # the user's code: say whose it is
+            raise ShapeServoError(
+                f"segmenter {self.name or self.function!r} raised {type(exc).__name__}: {exc}"
+            ) from exc
         if m.shape != rgb.shape[:2]:
             raise ShapeError(
                 f"segmenter {self.name or self.function!r} returned shape {m.shape}, "
