@@ -35,7 +35,9 @@ def test_bad_config_is_a_clean_error(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 
 def test_unknown_subcommand_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["fly"]) == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["fly"])
+    assert exc.value.code == 2
     assert "invalid choice: 'fly'" in _one_error_line(capsys)
 
 

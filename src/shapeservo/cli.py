@@ -95,21 +95,20 @@ def _figure(args: argparse.Namespace) -> int:
 FIGURE_FORMATS = ("png", "pdf", "svg")
 
 
-class UsageError(ConfigError):
-    """A command line argparse refuses (raised instead of argparse's usage text + exit)."""
-
-
 #: Longest error message shown, characters (a huge value is cut, not echoed whole).
 MAX_MESSAGE = 300
 
 
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line (:class:`UsageError`), not usage text."""
+    """An argument parser whose errors are one ``shapeservo: error:`` line (exit status 2,
+    as argparse's), not its usage text."""
 
     def error(self, message: str) -> Any:  # type: ignore[override]
         where = self.prog.removeprefix("shapeservo").strip()
         hint = f"see shapeservo {where + ' ' if where else ''}--help"
-        raise UsageError(f"{where + ': ' if where else ''}{message} ({hint})")
+        text = _one_line(f"{where + ': ' if where else ''}{message} ({hint})")
+        print(f"shapeservo: error: {text}", file=sys.stderr)
+        raise SystemExit(2)
 
 
 @functools.cache
@@ -261,13 +260,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``shapeservo`` console script; returns the exit status.
 
     0: done; 1: done, but some episodes failed (``bench``); 2: bad input or a file that
-    could not be read or written (one ``shapeservo: error: ...`` line, no traceback);
-    130: interrupted (Ctrl-C); 141: the output's pipe was closed (quietly).
+    could not be read or written (one ``shapeservo: error: ...`` line, no traceback; a bad
+    command line raises ``SystemExit(2)`` after that line, as argparse does); 130:
+    interrupted (Ctrl-C); 141: the output's pipe was closed (quietly).
     """
     _quiet_native_libraries()
+    args = build_parser().parse_args(argv)  # a bad command line: one line and exit 2
     with _own_warnings_only():
         try:
-            args = build_parser().parse_args(argv)
             return int(args.func(args))
         except ShapeServoError as exc:
             msg = str(exc)

@@ -36,6 +36,8 @@ def int_in(lo: int, hi: int) -> Callable[[str], int]:
 def number_in(lo: float, hi: float, *, low_open: bool = False) -> Callable[[str], float]:
     """An argparse type: a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``low_open``)."""
     want = f"a number in {'(' if low_open else '['}{lo:g}, {hi:g}]"
+    if low_open and lo == 0:
+        want = f"a positive number (at most {hi:g})"
 
     def parse(text: str) -> float:
         try:
