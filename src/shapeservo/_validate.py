@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -110,6 +111,13 @@ def check_at_most(value: float, limit: float, name: str, unit: str = "") -> floa
     return float(value)
 
 
+#: Largest magnitude of a finite number in a configuration file (a Young's modulus of steel
+#: is 2e11 Pa); larger ones are typos or attacks, refused before any work.
+MAX_CONFIG_NUMBER = 1e12
+#: Largest magnitude of an integer in a configuration file (a 64-bit seed).
+MAX_CONFIG_INT = 2**63 - 1
+
+
 def _expected(value: Any, hint: Any, name: str) -> str | None:
     """What ``hint`` expects when ``value`` does not match it, else ``None``.
 
@@ -123,11 +131,22 @@ def _expected(value: Any, hint: Any, name: str) -> str | None:
         return None if isinstance(value, bool | np.bool_) else "true or false"
     if hint is int:
         ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
+        if ok and abs(int(value)) > MAX_CONFIG_INT:
+            return f"an integer of at most {MAX_CONFIG_INT} in size"
         return None if ok else "an integer"
     if hint is float:
         ok = isinstance(value, int | float | np.integer | np.floating)
-        return None if ok and not isinstance(value, bool) else "a number"
+        if not ok or isinstance(value, bool):
+            return "a number"
+        v = float(value) if not isinstance(value, int) or abs(value) < 2**1000 else math.inf
+        if math.isfinite(v) and abs(v) > MAX_CONFIG_NUMBER:
+            return f"a number of at most {MAX_CONFIG_NUMBER:g} in size"
+        if isinstance(value, int) and abs(value) > MAX_CONFIG_INT:
+            return f"a number of at most {MAX_CONFIG_NUMBER:g} in size"
+        return None
     if hint is str:
+        if isinstance(value, str) and not value.strip():
+            return "a non-empty string"
         return None if isinstance(value, str) else "a string"
     if hint is type(None):
         return None if value is None else "none"

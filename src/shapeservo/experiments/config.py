@@ -92,6 +92,24 @@ MAX_FRAME_BYTES = 2 * 2**30
 MAX_DURATION_S = 3600.0
 #: Largest start perturbation of the joints (``[world] reset_noise``, half-width), rad.
 MAX_RESET_NOISE = 0.5
+#: Upper bounds of the settings whose large values would hang a run (a time spent before
+#: the servoing starts) or take the machine's memory (a kernel or filter size), checked with
+#: the rest before any work: ``key -> (largest value, unit)``. The other sizes have bounds
+#: of their own classes; every number of a file is at most ``MAX_CONFIG_NUMBER``.
+BOUNDS: dict[str, tuple[float, str]] = {
+    "loop.explore_duration": (60.0, "s"),
+    "loop.explore_settle": (60.0, "s"),
+    "loop.feature_tau": (60.0, "s"),
+    "loop.hold_s": (MAX_DURATION_S, "s"),
+    "loop.stall_s": (MAX_DURATION_S, "s"),
+    "world.dt": (1.0, "s"),
+    "world.settle_time": (60.0, "s"),
+    "world.post_drift_start": (MAX_DURATION_S, "s"),
+    "perception.open_px": (50, "px"),
+    "perception.extractor.max_components": (1000, ""),
+    "depth_sensor.noise_corr_px": (50, "px"),
+    "depth_sensor.edge_px": (50, "px"),
+}
 
 
 def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -199,6 +217,7 @@ class RunConfig:
             raise ConfigError(f"loop must be a LoopConfig, got {type(self.loop).__name__}")
         check_at_most(self.loop.duration, MAX_DURATION_S, "loop.duration", " s")
         self._check_world()
+        self._check_bounds()
         if self.world is not None:
             check_at_most(self.world.reset_noise, MAX_RESET_NOISE, "world.reset_noise", " rad")
             check_limits(self.world.u_min, self.world.u_max, max_speed=MAX_JOINT_SPEED)
@@ -229,6 +248,7 @@ class RunConfig:
             raise ConfigError("target_max_rms_px must exceed target_min_rms_px")
         if not isinstance(self.perception, PerceptionConfig):
             raise ConfigError(f"perception must be a PerceptionConfig, got {self.perception!r}")
+        self._check_camera()
         self._check_frames_fit()
         object.__setattr__(self, "controller_params", _frozen(self.controller_params))
         object.__setattr__(self, "feature_params", _frozen(self.feature_params))
@@ -301,6 +321,33 @@ class RunConfig:
             f"{self.world_factory!r} takes the scene keys {scene_keys}"
             + (f" and {takes}" if takes else "")
         )
+
+    def _check_bounds(self) -> None:
+        """Every setting of :data:`BOUNDS` within its bound."""
+        for key, (limit, unit) in BOUNDS.items():
+            obj: Any = self
+            for part in key.split("."):
+                obj = getattr(obj, part, None)
+            if isinstance(obj, int | float) and not isinstance(obj, bool):
+                shown = key.replace("extractor.", "")
+                check_at_most(obj, limit, shown, f" {unit}" if unit else "")
+
+    def _check_camera(self) -> None:
+        """``loop.camera`` names a camera of the scene (an index or a name)."""
+        if self.world is None:
+            return
+        names = [c.name for c in self.world.cameras]
+        cam = self.loop.camera
+        ok = (
+            cam in names
+            if isinstance(cam, str)
+            else not isinstance(cam, bool) and isinstance(cam, int) and 0 <= cam < len(names)
+        )
+        if not ok:
+            raise ConfigError(
+                f"loop.camera = {short(cam)} is not a camera of the scene; expected an index "
+                f"0..{len(names) - 1} or one of {names}"
+            )
 
     def _check_frames_fit(self) -> None:
         """The frames kept for the animation must fit in memory (:data:`MAX_FRAME_BYTES`)."""
