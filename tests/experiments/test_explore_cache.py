@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from shapeservo.episode.assemble import run_configured
+from shapeservo.episode.explore_cache import ExploreCache, exploration_key
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode import run_configured
-from shapeservo.experiments.explore_cache import ExploreCache, exploration_key
 from shapeservo.experiments.scenario import Scenario
 from shapeservo.loop import LoopConfig
 from shapeservo.sim import WorldConfig
@@ -82,7 +82,7 @@ def test_settings_after_the_start_keep_the_key() -> None:
 
 
 def test_a_change_of_the_code_changes_the_key(monkeypatch) -> None:
-    from shapeservo.experiments import explore_cache as mod
+    from shapeservo.episode import explore_cache as mod
 
     before = _key()
     monkeypatch.setattr(mod, "source_digest", lambda: "another program")
@@ -174,7 +174,7 @@ def test_a_forged_entry_builds_nothing_outside_the_package(tmp_path, value) -> N
 def test_state_round_trips_into_a_template() -> None:
     from collections import deque
 
-    from shapeservo.experiments.explore_cache import decode_state, encode_state
+    from shapeservo.episode.explore_cache import decode_state, encode_state
     from shapeservo.perception.types import Status
 
     class Holder:  # not a shapeservo class: kept from the template
@@ -197,7 +197,7 @@ def test_state_round_trips_into_a_template() -> None:
     assert got["t"][:2] == (1, 2.5) and np.isnan(got["t"][2])
     assert type(got["t"][3]) is np.float64 and got["s"] is Status.GAP
     assert got["rng"].random() == rng.random() and got["seg"] is seg and got["ints"] == {1: "a"}
-    from shapeservo.experiments.explore_cache import BadEntry
+    from shapeservo.episode.explore_cache import BadEntry
 
     with pytest.raises(BadEntry, match="template"):
         decode_state(doc, arrays)  # the Holder is only in the template
