@@ -39,6 +39,9 @@ def _perf(args: argparse.Namespace) -> int:
     from shapeservo.io import check_out_file
 
     json_path = None if args.json is None else check_out_file(args.json, "--json")
+    from shapeservo.bench.driver import parse_seeds
+
+    seeds = parse_seeds(args.seeds)  # checked whatever is measured
     runners: dict[str, Callable[..., Any]] = {}
     if args.what == "control":
         from shapeservo.perf.control import perf_control
@@ -65,10 +68,9 @@ def _perf(args: argparse.Namespace) -> int:
 
         runners["perception"] = perf_perception
     elif args.what == "episode":
-        from shapeservo.bench.driver import parse_seeds
         from shapeservo.perf.episode import perf_episode
 
-        perf_episode(parse_seeds(args.seeds), json_path=json_path)
+        perf_episode(seeds, json_path=json_path)
         return 0
     runners[args.what](json_path=json_path)
     return 0
@@ -265,7 +267,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     interrupted (Ctrl-C); 141: the output's pipe was closed (quietly).
     """
     _quiet_native_libraries()
-    args = build_parser().parse_args(argv)  # a bad command line: one line and exit 2
+    parser = build_parser()
+    if any("\x00" in a for a in argv or ()):  # only in-process: no OS passes a NUL byte
+        parser.error("an argument holds a NUL byte")
+    args = parser.parse_args(argv)  # a bad command line: one line and exit 2
     with _own_warnings_only():
         try:
             return int(args.func(args))

@@ -29,6 +29,12 @@ def _why(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+def check_path_text(path: str | os.PathLike[str], what: str) -> None:
+    """Refuse a path no file system can hold (a NUL byte) with a ConfigError naming it."""
+    if "\x00" in str(path):
+        raise ConfigError(f"{what} {str(path)[:60]!r} holds a NUL byte; name a real path")
+
+
 def prepare_out_dir(path: str | os.PathLike[str], what: str = "--out") -> Path:
     """Make sure ``path`` is a folder this process can write into; create it if missing.
 
@@ -38,6 +44,7 @@ def prepare_out_dir(path: str | os.PathLike[str], what: str = "--out") -> Path:
     """
     if not str(path).strip():
         raise ConfigError(f"{what} is empty; name a results folder, e.g. {what} results/run")
+    check_path_text(path, what)
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ConfigError(f"{what} {str(p)!r} exists and is not a folder")
@@ -62,6 +69,7 @@ def check_out_file(path: str | os.PathLike[str], what: str = "--json") -> Path:
     """
     if not str(path).strip():
         raise ConfigError(f"{what} is empty; name a file, e.g. {what} out.json")
+    check_path_text(path, what)
     p = Path(path)
     if p.is_dir() or str(path).endswith(os.sep):
         raise ConfigError(f"{what} {str(p)!r} is a folder; name a file in it")

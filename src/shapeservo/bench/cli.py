@@ -136,11 +136,16 @@ def bench_command(args: argparse.Namespace) -> int:
 
     from shapeservo.bench.driver import BenchConfig, run_bench
     from shapeservo.bench.executors import check_ray
+    from shapeservo.errors import ConfigError
     from shapeservo.experiments.config import load_config
     from shapeservo.io import prepare_out_dir
 
     scenario = None
     sweep = [d for d in (args.disturbance or "").split(",") if d.strip()]
+    if args.disturbance is not None and not sweep:
+        raise ConfigError(f"--disturbance {args.disturbance!r} names no disturbance")
+    if args.address is not None and args.executor != "ray":
+        raise ConfigError("--address is the Ray cluster's: it needs --executor ray")
     if len(sweep) == 1:
         from shapeservo.experiments.scenario import parse_disturbance
 

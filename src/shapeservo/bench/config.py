@@ -125,7 +125,8 @@ def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
                 lo, hi = (int(a), int(b)) if "-" in p else (int(p), int(p))
             except ValueError:
                 raise ConfigError(
-                    f"bad seed {p!r} in {text!r}; expected non-negative integers or ranges like 0-9"
+                    f"bad seed {p[:40]!r} in {str(text)[:60]!r}; expected non-negative "
+                    "integers or ranges like 0-9"
                 ) from None
             if hi < lo:
                 raise ConfigError(f"empty seed range {p!r} in {text!r}")
@@ -140,6 +141,8 @@ def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
     neg = [s for s in out if s < 0]
     if neg:
         raise ConfigError(f"seeds must be >= 0, got {neg[:10]}")
+    if max(out) > 2**63 - 1:
+        raise ConfigError(f"seeds must be at most 2^63 - 1, got {str(max(out))[:30]}...")
     dup = sorted(s for s, k in Counter(out).items() if k > 1)
     if dup:
         raise ConfigError(f"seed(s) {dup[:10]} named twice in {text!r}")

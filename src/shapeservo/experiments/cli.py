@@ -17,7 +17,7 @@ def _run(args: argparse.Namespace) -> int:
     from shapeservo.experiments.scenario import parse_disturbance
 
     scenario = None
-    if args.disturbance:
+    if args.disturbance is not None:
         scenario = parse_disturbance(args.disturbance, seed=args.seed or 0)[1]
     cfg = load_config(args.config, world_factory=args.world).with_overrides(
         disturbance=scenario,

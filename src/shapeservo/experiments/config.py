@@ -578,6 +578,9 @@ def load_config(path: str | Path | None, world_factory: str | None = None) -> Ru
         return RunConfig.from_dict({"world": {"factory": world_factory}})
     if not str(path).strip():
         raise ConfigError("--config is empty; name a .toml, .yaml or .json file")
+    from shapeservo.io import check_path_text
+
+    check_path_text(path, "--config")
     p = Path(path)
     kind = CONFIG_SUFFIXES.get(p.suffix.lower())
     if kind is None:

@@ -78,12 +78,16 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _track(args: argparse.Namespace) -> int:
+    from shapeservo.io import prepare_out_dir
     from shapeservo.perception.track import track
+
+    perception = _perception_from(args.config)
+    prepare_out_dir(args.out, "--out")  # after the inputs, before any frame is read
 
     table = track(
         args.source,
         Path(args.out),
-        _perception_from(args.config),
+        perception,
         n_points=args.n_points,
         start_hint=args.start_hint,
         max_frames=args.max_frames,
