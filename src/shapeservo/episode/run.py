@@ -83,6 +83,32 @@ def compile_phase(config: RunConfig, say: Any = print) -> float:
     return dt
 
 
+def gain_caps(config: RunConfig, ep: Episode) -> dict[str, float | None]:
+    """The caps of the adaptive gains the episode's controller ran with: ``eta1_max`` of the
+    SMC, ``eta2_max`` of the paper's Jacobian law (``None``: the part has no cap). Read from
+    the controller the configuration builds, so defaults and presets count."""
+    from shapeservo.episode import parts
+
+    q = sum(1 for c in ep.log.columns if c.startswith("u_min_"))
+    if q == 0 or len(ep.log) == 0:
+        return {"eta1": None, "eta2": None}
+    row = ep.log.iloc[0]
+    lo = [float(row[f"u_min_{j}"]) for j in range(q)]
+    hi = [float(row[f"u_max_{j}"]) for j in range(q)]
+    n = parts.features(config).dim
+    try:
+        ctl = parts.controller(config, n, lo, hi, float(ep.summary.get("dt", 1 / 30)))
+    except Exception:  # a cap is a drawing aid: never fail the report
+        return {"eta1": None, "eta2": None}
+    cap1 = getattr(getattr(ctl, "config", None), "eta1_max", None)
+    cap2 = getattr(getattr(ctl, "estimator", None), "eta2_max", None)
+    return {"eta1": _num(cap1), "eta2": _num(cap2)}
+
+
+def _num(x: Any) -> float | None:
+    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) else None
+
+
 def _files_to_open(files: dict[str, Path]) -> str:
     from shapeservo.report.run_report import RUN_FILES
 
@@ -157,11 +183,12 @@ def run(
             if bar is not None:
                 bar.close()
         ep.summary["total_wall_s"] = time.perf_counter() - wall0
+        ep.summary["gain_caps"] = gain_caps(config, ep)
         files = None
         if outp is not None:  # written before the summary is told: it may fail (a full disk)
             files = write_run_report(ep, outp, config.to_dict(), config.loop.converge_px)
         say(f"target: {ep.summary['target_rms_px_from_start']:.1f} px RMS from the start shape")
-        say(format_summary(ep.summary))
+        say(format_summary(ep.summary, ep.lyapunov))
         if files is not None:
             say(f"results in {outp}/; open:\n{_files_to_open(files)}")
     return ep

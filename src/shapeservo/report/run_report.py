@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from shapeservo.errors import ShapeServoError
 from shapeservo.io import atomic_write_bytes, atomic_write_text, figure_bytes, write_json
 from shapeservo.loop import Episode
+from shapeservo.report.lyapunov_story import lyapunov_story
 
 __all__ = ["INCOMPLETE", "RUN_FILES", "draw_centrelines", "format_summary", "write_run_report"]
 
@@ -186,10 +187,10 @@ def _at_cap(name: str, eta: Any, cap: float | None) -> str:
 
 def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
     log = ep.log
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
     names = []
     for key, what in (("eta1", "controller"), ("eta2", "Jacobian law")):
-        if not log[key].notna().any():
+        if key not in log or not log[key].notna().any():
             continue
         (line,) = a1.plot(log.t, log[key], label=f"{key} ({what})")
         cap = caps.get(key)
@@ -203,16 +204,23 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
         a1.legend(fontsize=8, loc="lower right")
     a1.grid(alpha=0.3)
     ly = ep.lyapunov
-    if ly is not None:
+    story = lyapunov_story(ep.summary, ly)
+    if ly is not None and story is not None:
         a2.semilogy(ly.t, np.maximum(ly.V, 1e-12), label="V(t), logged")
         a2.semilogy(ly.t, np.maximum(ly.bound, 1e-12), "--", label="bound of section 6")
-        ratio = ly.bound / np.maximum(ly.V, 1e-300)
-        verdict = "V <= bound at every step" if ly.holds else "bound VIOLATED"
-        a2.set_title(
-            f"Lyapunov check: {verdict}\nthe bound is loose: {ratio[-1]:.1f} x V at the end "
-            f"(median {np.median(ratio):.1f} x); a consistency check, not a rate",
-            fontsize=9,
-        )
+        over = np.asarray(ly.V) > np.asarray(ly.bound)
+        if over.any():
+            a2.fill_between(
+                ly.t,
+                np.maximum(ly.bound, 1e-12),
+                np.maximum(ly.V, 1e-12),
+                where=over,
+                color="C3",
+                alpha=0.2,
+                label="V above the bound",
+            )
+        lines = [f"Lyapunov check: {story.verdict}", *story.lines()[1:]]
+        a2.set_title("\n".join(_wrap(line, 80) for line in lines), fontsize=8)
         a2.set_ylabel("V (feature units^2)")
         a2.legend(fontsize=8)
     else:
@@ -222,6 +230,12 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
     a2.grid(alpha=0.3, which="both")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def video_format() -> str:
@@ -293,8 +307,10 @@ def gif_bytes(frames: NDArray[np.uint8], fps: float) -> bytes:
     return buf.getvalue()
 
 
-def format_summary(summary: dict[str, Any]) -> str:
-    """Short human-readable summary of an episode."""
+def format_summary(summary: dict[str, Any], lyapunov: Any = None) -> str:
+    """Short human-readable summary of an episode (``lyapunov``: the episode's
+    :class:`~shapeservo.lyapunov.LyapunovCheck`, for where and by how much a bound that
+    did not hold was exceeded)."""
     ttc = summary.get("time_to_converge_s")
     unit = summary.get("success_metric", "px")
     thr = summary.get("converge_threshold")
@@ -313,6 +329,10 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"simulated {summary['sim_time_s']:.1f} s in {summary['wall_s']:.1f} s wall "
         f"(+ {summary['explore_s']:.1f} s exploration)",
     ]
+    story = lyapunov_story(summary, lyapunov)
+    if story is not None:
+        lines += [f"Lyapunov check:       {story.verdict}"]
+        lines += [f"                      {story.why}"] if story.why else []
     return "\n".join(lines)
 
 
@@ -363,7 +383,9 @@ def write_run_report(
             stale = out / name
             if name not in written and stale.is_file():
                 stale.unlink()
-        files["text"] = atomic_write_text(out / "summary.txt", format_summary(ep.summary) + "\n")
+        files["text"] = atomic_write_text(
+            out / "summary.txt", format_summary(ep.summary, ep.lyapunov) + "\n"
+        )
         marker.unlink()
         files["summary"] = write_json(out / "summary.json", ep.summary)
     except OSError as exc:
@@ -410,4 +432,5 @@ def _write_files(
     params = dict((config or {}).get("controller_params", {}))
     est_params = dict((config or {}).get("estimator_params", {}))
     caps = {"eta1": params.get("eta1_max"), "eta2": est_params.get("eta2_max")}
+    caps.update({k: v for k, v in dict(ep.summary.get("gain_caps") or {}).items() if v is not None})
     files["gains"] = _gains(ep, out / "gains_lyapunov.png", caps)
