@@ -10,9 +10,6 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "loop"))
-from fake_world import FakeWorld
-
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
 from shapeservo.features import make_features
@@ -25,6 +22,7 @@ from shapeservo.report.run_report import (
     draw_centrelines,
     write_run_report,
 )
+from shapeservo.testing import FakeWorld
 
 Q_GOAL = np.array([0.5, -0.4, 0.3, -0.5, 0.4, 0.3])
 
@@ -212,6 +210,7 @@ def test_a_failed_write_names_the_file_and_marks_the_folder(
 
 _FSIZE_SCRIPT = """
 import resource, sys
+import sys
 from pathlib import Path
 sys.path[:0] = [{tests!r}, {loop!r}]
 from test_run_report import GreyWorld, Q_GOAL

@@ -8,7 +8,7 @@ import argparse
 from typing import Any
 
 from shapeservo.bench.cli import add_bench_parser, add_world_argument, positive_float
-from shapeservo.cli_args import int_in
+from shapeservo.experiments.cli_args import int_in
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -61,7 +61,7 @@ def add_run_parser(sub: Any) -> argparse.ArgumentParser:
         help="replace the previous run's files in --out (without it, a non-empty --out is refused)",
     )
     p.add_argument("--seed", type=int_in(0, 2**63 - 1), default=None, help="seed of the target")
-    p.add_argument("--controller", choices=[*sorted(CONTROLLERS), "mpc"], default=None)
+    p.add_argument("--controller", choices=sorted(CONTROLLERS), default=None)
     p.add_argument("--estimator", choices=sorted(ESTIMATORS), default=None)
     p.add_argument("--features", choices=sorted(FEATURES), default=None)
     p.add_argument("--duration", type=positive_float, default=None, help="time budget, s")

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from shapeservo.cli_args import int_in, number_in
 from shapeservo.errors import ConfigError
+from shapeservo.experiments.cli_args import int_in, number_in
 
 
 def _ints(text: str, n: int, what: str) -> tuple[int, ...]:
