@@ -52,7 +52,7 @@ WORK = [
     ("shapeservo.perf.perception", "perf_perception"),
     ("shapeservo.perf.episode", "perf_episode"),
     ("shapeservo.report.figures", "saturation_figure"),
-    ("shapeservo.perception.track", "track"),
+    ("shapeservo.perception.config", "PerceptionConfig.make_tracker"),  # track's frames
     ("shapeservo.perception.config", "learn_colour_range"),
 ]
 
@@ -178,7 +178,11 @@ def sandbox(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     for i in range(2):
         iio.imwrite(frames / f"{i:03d}.png", np.full((24, 32, 3), 100, np.uint8))
     for module, attr in WORK:
-        monkeypatch.setattr(importlib.import_module(module), attr, _work)
+        owner: Any = importlib.import_module(module)
+        *path, name = attr.split(".")
+        for part in path:
+            owner = getattr(owner, part)
+        monkeypatch.setattr(owner, name, _work)
     monkeypatch.chdir(tmp_path)
     return tmp_path
 

@@ -35,6 +35,18 @@ def check_path_text(path: str | os.PathLike[str], what: str) -> None:
         raise ConfigError(f"{what} {str(path)[:60]!r} holds a NUL byte; name a real path")
 
 
+def check_out_dir_name(path: str | os.PathLike[str], what: str = "--out") -> Path:
+    """The checks of :func:`prepare_out_dir` that write nothing: ``path`` is not empty, holds
+    no NUL byte, and is a folder if it exists. Raises :class:`~shapeservo.errors.ConfigError`."""
+    if not str(path).strip():
+        raise ConfigError(f"{what} is empty; name a results folder, e.g. {what} results/run")
+    check_path_text(path, what)
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"{what} {str(p)!r} exists and is not a folder")
+    return p
+
+
 def prepare_out_dir(path: str | os.PathLike[str], what: str = "--out") -> Path:
     """Make sure ``path`` is a folder this process can write into; create it if missing.
 
@@ -42,12 +54,7 @@ def prepare_out_dir(path: str | os.PathLike[str], what: str = "--out") -> Path:
     path is empty, exists and is not a folder, cannot be created, or is not writable (a
     read-only or immutable folder, ``/proc``, ...). Nothing else is written.
     """
-    if not str(path).strip():
-        raise ConfigError(f"{what} is empty; name a results folder, e.g. {what} results/run")
-    check_path_text(path, what)
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(f"{what} {str(p)!r} exists and is not a folder")
+    p = check_out_dir_name(path, what)
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

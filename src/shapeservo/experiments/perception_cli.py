@@ -78,11 +78,11 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _track(args: argparse.Namespace) -> int:
-    from shapeservo.io import prepare_out_dir
+    from shapeservo.io import check_out_dir_name
     from shapeservo.perception.track import track
 
     perception = _perception_from(args.config)
-    prepare_out_dir(args.out, "--out")  # after the inputs, before any frame is read
+    check_out_dir_name(args.out, "--out")  # made by track() once the source opens
 
     table = track(
         args.source,

@@ -186,9 +186,10 @@ def track(
     if max_frames is not None and (isinstance(max_frames, bool) or max_frames < 1):
         raise ConfigError(f"max_frames must be an integer >= 1, got {max_frames!r}")
     frames, n_known, rate = frames_from(str(source), fps)
+    from shapeservo.io import prepare_out_dir
+
+    out = prepare_out_dir(out, "--out")  # the source opens: now the results folder
     tracker = cfg.make_tracker(n_points, start_hint)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     total = min(n_known, max_frames) if n_known and max_frames else (n_known or max_frames)
     bar = tqdm(total=total, unit="frame", desc="tracking", disable=not progress, leave=False)
     rows: list[dict[str, Any]] = []
