@@ -44,7 +44,14 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from shapeservo._validate import check_positive
+from shapeservo._validate import (
+    MAX_JOINT_SPEED,
+    check_at_most,
+    check_limits,
+    check_positive,
+    check_table,
+    short,
+)
 from shapeservo.control import CONTROLLERS, PRESETS
 from shapeservo.errors import ConfigError
 from shapeservo.estimation import ESTIMATORS
@@ -78,6 +85,28 @@ DEFAULT_ESTIMATOR_PARAMS: dict[str, dict[str, Any]] = {name: {} for name in ESTI
 
 #: Largest memory the frames kept for a run's animation may take, bytes.
 MAX_FRAME_BYTES = 2 * 2**30
+#: Longest episode a configuration may ask for, s (simulated).
+MAX_DURATION_S = 3600.0
+#: Largest start perturbation of the joints (``[world] reset_noise``, half-width), rad.
+MAX_RESET_NOISE = 0.5
+#: Upper bounds of the settings whose large values would hang a run (a time spent before
+#: the servoing starts) or take the machine's memory (a kernel or filter size), checked with
+#: the rest before any work: ``key -> (largest value, unit)``. The other sizes have bounds
+#: of their own classes; every number of a file is at most ``MAX_CONFIG_NUMBER``.
+BOUNDS: dict[str, tuple[float, str]] = {
+    "loop.explore_duration": (60.0, "s"),
+    "loop.explore_settle": (60.0, "s"),
+    "loop.feature_tau": (60.0, "s"),
+    "loop.hold_s": (MAX_DURATION_S, "s"),
+    "loop.stall_s": (MAX_DURATION_S, "s"),
+    "world.dt": (1.0, "s"),
+    "world.settle_time": (60.0, "s"),
+    "world.post_drift_start": (MAX_DURATION_S, "s"),
+    "perception.open_px": (50, "px"),
+    "perception.extractor.max_components": (1000, ""),
+    "depth_sensor.noise_corr_px": (50, "px"),
+    "depth_sensor.edge_px": (50, "px"),
+}
 
 
 def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
@@ -176,7 +205,14 @@ class RunConfig:
             raise ConfigError(f"unknown preset {self.preset!r}; expected one of {sorted(PRESETS)}")
         if self.sensing not in SENSING:
             raise ConfigError(f"unknown sensing {self.sensing!r}; expected one of {list(SENSING)}")
+        if not isinstance(self.loop, LoopConfig):
+            raise ConfigError(f"loop must be a LoopConfig, got {type(self.loop).__name__}")
+        check_at_most(self.loop.duration, MAX_DURATION_S, "loop.duration", " s")
         self._check_world()
+        self._check_bounds()
+        if self.world is not None:
+            check_at_most(self.world.reset_noise, MAX_RESET_NOISE, "world.reset_noise", " rad")
+            check_limits(self.world.u_min, self.world.u_max, max_speed=MAX_JOINT_SPEED)
         if isinstance(self.depth_sensor, Mapping):
             object.__setattr__(self, "depth_sensor", DepthSensorConfig.from_dict(self.depth_sensor))
         if not isinstance(self.depth_sensor, DepthSensorConfig):
@@ -210,6 +246,7 @@ class RunConfig:
             raise ConfigError("target_max_rms_px must exceed target_min_rms_px")
         if not isinstance(self.perception, PerceptionConfig):
             raise ConfigError(f"perception must be a PerceptionConfig, got {self.perception!r}")
+        self._check_camera()
         self._check_frames_fit()
         object.__setattr__(self, "controller_params", _frozen(self.controller_params))
         object.__setattr__(self, "feature_params", _frozen(self.feature_params))
@@ -282,6 +319,33 @@ class RunConfig:
             f"{self.world_factory!r} takes the scene keys {scene_keys}"
             + (f" and {takes}" if takes else "")
         )
+
+    def _check_bounds(self) -> None:
+        """Every setting of :data:`BOUNDS` within its bound."""
+        for key, (limit, unit) in BOUNDS.items():
+            obj: Any = self
+            for part in key.split("."):
+                obj = getattr(obj, part, None)
+            if isinstance(obj, int | float) and not isinstance(obj, bool):
+                shown = key.replace("extractor.", "")
+                check_at_most(obj, limit, shown, f" {unit}" if unit else "")
+
+    def _check_camera(self) -> None:
+        """``loop.camera`` names a camera of the scene (an index or a name)."""
+        if self.world is None:
+            return
+        names = [c.name for c in self.world.cameras]
+        cam = self.loop.camera
+        ok = (
+            cam in names
+            if isinstance(cam, str)
+            else not isinstance(cam, bool) and isinstance(cam, int) and 0 <= cam < len(names)
+        )
+        if not ok:
+            raise ConfigError(
+                f"loop.camera = {short(cam)} is not a camera of the scene; expected an index "
+                f"0..{len(names) - 1} or one of {names}"
+            )
 
     def _check_frames_fit(self) -> None:
         """The frames kept for the animation must fit in memory (:data:`MAX_FRAME_BYTES`)."""
@@ -382,6 +446,13 @@ class RunConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ConfigError(f"unknown key(s) {unknown}; expected some of {sorted(known)}")
+        tables = ("world", "loop", "disturbance", "perception", "depth_sensor")
+        for name in tables:
+            if name in d and not isinstance(d[name], Mapping):
+                raise ConfigError(
+                    f"{name} must be a table ([{name}] in TOML), got {short(d[name])}"
+                )
+        check_table(cls, {k: v for k, v in d.items() if k not in tables})
         kw = dict(d)
         kw.update(_split_world(kw.pop("world", {}) or {}))
         loop = kw.pop("loop", {}) or {}
@@ -391,10 +462,21 @@ class RunConfig:
             raise ConfigError(
                 f"unknown key(s) in [loop]: {bad}; expected some of {sorted(loop_known)}"
             )
+        check_table(LoopConfig, loop, "loop")
         kw["loop"] = LoopConfig(**loop)
-        kw["disturbance"] = Scenario.from_dict(dict(kw.pop("disturbance", {}) or {}))
-        kw["perception"] = PerceptionConfig.from_dict(kw.pop("perception", None))
-        kw["depth_sensor"] = DepthSensorConfig.from_dict(dict(kw.pop("depth_sensor", {}) or {}))
+        disturbance = dict(kw.pop("disturbance", {}) or {})
+        check_table(Scenario, disturbance, "disturbance")
+        kw["disturbance"] = Scenario.from_dict(disturbance)
+        perception = kw.pop("perception", None)
+        if perception is not None:
+            from shapeservo.perception.centreline import ExtractorConfig
+
+            check_table(PerceptionConfig, perception, "perception")
+            check_table(ExtractorConfig, perception, "perception")
+        kw["perception"] = PerceptionConfig.from_dict(perception)
+        depth = dict(kw.pop("depth_sensor", {}) or {})
+        check_table(DepthSensorConfig, depth, "depth_sensor")
+        kw["depth_sensor"] = DepthSensorConfig.from_dict(depth)
         try:
             return cls(**kw)
         except TypeError as exc:
@@ -429,16 +511,40 @@ def _split_world(table: Mapping[str, Any]) -> dict[str, Any]:
         raise ConfigError(f"[world] must be a table, got {type(table).__name__}")
     rest = dict(table)
     spec = rest.pop("factory", "mujoco")
+    if not isinstance(spec, str):
+        raise ConfigError(f"world.factory must be a string, got {short(spec)}")
     if not load_factory(spec).takes_scene:
         return {"world": None, "world_factory": spec, "world_params": rest}
     scene_keys = {f.name for f in fields(WorldConfig)}
     params = {k: rest.pop(k) for k in sorted(set(rest) - scene_keys)}
+    check_table(WorldConfig, rest, "world")
     scene = {**DEFAULT_WORLD, **rest}
     return {
         "world": WorldConfig.from_dict(scene),
         "world_factory": spec,
         "world_params": params,
     }
+
+
+def _yaml_loader() -> Any:
+    """PyYAML's SafeLoader with YAML 1.2 booleans: only true/false (``yes``, ``no``, ``on``
+    and ``off`` stay strings, which a boolean key then refuses)."""
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    bool_tag = "tag:yaml.org,2002:bool"
+    Loader.yaml_implicit_resolvers = {
+        ch: [(tag, rx) for tag, rx in rs if tag != bool_tag]
+        for ch, rs in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+    Loader.add_implicit_resolver(
+        bool_tag, re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF")
+    )
+    return Loader
 
 
 #: Suffixes of configuration files and their formats.
@@ -462,6 +568,9 @@ def load_config(path: str | Path | None, world_factory: str | None = None) -> Ru
         return RunConfig.from_dict({"world": {"factory": world_factory}})
     if not str(path).strip():
         raise ConfigError("--config is empty; name a .toml, .yaml or .json file")
+    from shapeservo.io import check_path_text
+
+    check_path_text(path, "--config")
     p = Path(path)
     kind = CONFIG_SUFFIXES.get(p.suffix.lower())
     if kind is None:
@@ -487,7 +596,7 @@ def load_config(path: str | Path | None, world_factory: str | None = None) -> Ru
         except ImportError:
             raise ConfigError("YAML configuration needs PyYAML: pip install pyyaml") from None
         try:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=_yaml_loader())  # a SafeLoader subclass
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
