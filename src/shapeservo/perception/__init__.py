@@ -10,6 +10,8 @@ Main entry points
 :func:`segment_hsv`, :class:`HSVSegmenter`, :class:`LabSegmenter`,
 :class:`BackgroundSegmenter`, :func:`load_segmenter`, :class:`Segmenter`
     RGB -> mask (default: the simulated orange-red cable); plug in any other segmenter;
+:class:`LearnedSegmenter`
+    RGB -> mask of every cable whatever its colour (a small shipped network, CPU);
     :mod:`shapeservo.perception.config` holds the ``[perception]`` settings.
 :class:`CentrelineTracker`
     frame after frame, keeps the orientation and rejects flips and jumps.
@@ -29,6 +31,7 @@ from shapeservo.perception.centreline import (
     extract_centreline,
     resample,
 )
+from shapeservo.perception.learned import LearnedSegmenter
 from shapeservo.perception.lift import (
     fundamental_from_projections,
     lift_depth,
@@ -65,6 +68,7 @@ __all__ = [
     "FunctionSegmenter",
     "HSVSegmenter",
     "LabSegmenter",
+    "LearnedSegmenter",
     "Segmenter",
     "Status",
     "clean_mask",

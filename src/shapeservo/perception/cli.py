@@ -74,10 +74,16 @@ def _calibrate(args: argparse.Namespace) -> int:
 def _track(args: argparse.Namespace) -> int:
     from shapeservo.perception.track import track
 
+    if args.config is None:  # a real camera: the learned segmenter marks any cable colour
+        from shapeservo.perception.config import PerceptionConfig
+
+        perception = PerceptionConfig(segmenter="learned")
+    else:
+        perception = _perception_from(args.config)
     table = track(
         args.source,
         Path(args.out),
-        _perception_from(args.config),
+        perception,
         n_points=args.n_points,
         start_hint=args.start_hint,
         max_frames=args.max_frames,
@@ -128,7 +134,11 @@ def add_subcommands(sub: Any) -> None:
         "track", help="the ordered centreline of every frame of a video, image folder or camera"
     )
     t.add_argument("source", help="video file, folder of images, or camera index (0, 1, ...)")
-    t.add_argument("--config", default=None, help="run configuration with a [perception] section")
+    t.add_argument(
+        "--config",
+        default=None,
+        help="run configuration with a [perception] section (default: the learned segmenter)",
+    )
     t.add_argument("--out", required=True, help="results folder")
     t.add_argument("--n-points", type=int, default=32, help="points per centreline")
     t.add_argument(

@@ -3,7 +3,7 @@
 Example (TOML)::
 
     [perception]
-    segmenter = "hsv"              # hsv, lab, background, or "package.module:function"
+    segmenter = "hsv"              # hsv, lab, background, learned, or "package.module:function"
     lower = [170, 110, 50]         # colour box (OpenCV HSV or 8-bit Lab), inclusive
     upper = [22, 255, 255]         # hue lower > upper wraps through red
     min_confidence = 0.5           # any ExtractorConfig field may be set here
@@ -41,7 +41,7 @@ from shapeservo.perception.segment import (
 
 __all__ = ["PerceptionConfig", "learn_colour_range", "read_image"]
 
-_BUILTIN = ("hsv", "lab", "background")
+_BUILTIN = ("hsv", "lab", "background", "learned")
 _TRACKER_KEYS = ("max_slide_px", "max_motion_px", "max_misses", "min_length_fraction")
 
 
@@ -75,7 +75,10 @@ class PerceptionConfig:
     segmenter : str
         ``"hsv"`` or ``"lab"`` (a colour box, :class:`HSVSegmenter` / :class:`LabSegmenter`),
         ``"background"`` (difference to an image of the empty scene,
-        :class:`BackgroundSegmenter`), or ``"package.module:function"``, a user function
+        :class:`BackgroundSegmenter`), ``"learned"`` (the shipped network marking every
+        cable whatever its colour, :class:`~shapeservo.perception.learned.LearnedSegmenter`;
+        the default of ``shapeservo track`` on a real camera), or
+        ``"package.module:function"``, a user function
         ``function(rgb (H, W, 3) uint8) -> mask (H, W)``.
     lower, upper : (3,) int or None
         The colour box, inclusive: HSV (h 0..179, s, v 0..255; ``lower[0] > upper[0]`` wraps
@@ -86,6 +89,8 @@ class PerceptionConfig:
         ``"hsv"`` or ``"lab"``: the space of ``lower``/``upper`` with ``"background"``.
     background : str or None
         Image file of the empty scene (``"background"`` only).
+    model : str or None
+        ONNX file of the network with ``"learned"``; ``None``: the shipped one.
     background_threshold : int
         0..255: a pixel differing from the background by more than this in some channel is
         foreground.
@@ -111,6 +116,7 @@ class PerceptionConfig:
     upper: tuple[int, int, int] | None = None
     space: str = "hsv"
     background: str | None = None
+    model: str | None = None
     background_threshold: int = 30
     open_px: int = 0
     roi_margin_px: float = 30.0
@@ -141,6 +147,11 @@ class PerceptionConfig:
             )
         if seg == "background" and not self.background:
             raise ConfigError("perception.segmenter = 'background' needs perception.background")
+        if self.model is not None and (seg != "learned" or not isinstance(self.model, str)):
+            raise ConfigError(
+                f"perception.model (a file name) goes with segmenter = 'learned', got "
+                f"model={self.model!r} with segmenter={seg!r}"
+            )
         for name in ("background_threshold", "open_px", "max_misses"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -197,6 +208,10 @@ class PerceptionConfig:
                 self._colour(),
                 open_px=self.open_px,
             )
+        if self.segmenter == "learned":
+            from shapeservo.perception.learned import DEFAULT_MODEL, LearnedSegmenter
+
+            return LearnedSegmenter(self.model or DEFAULT_MODEL, open_px=self.open_px)
         return load_segmenter(self.segmenter)
 
     def make_tracker(self, n_points: int = 32, start_hint: Any = None) -> Any:

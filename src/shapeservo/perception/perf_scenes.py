@@ -2,14 +2,19 @@
 
 Generated 640 x 480 RGB scenes of one cable (:func:`~shapeservo.perception.synth.make_scene`:
 ``plain``, ``textured`` table, orange-red ``distractors``, dim and uneven ``lighting``, other
-cable ``colours``, very thin or thick cables (``thickness``), ``motion_blur``), each
-perceived from the RGB image to the centreline (segmentation, clean-up, extraction), with
-two segmenters:
+cable ``colours``, very thin or thick cables (``thickness``), ``motion_blur``, and the hard
+``clutter`` desk: wood, paper, shadows, other cables and distractors of the cable's colour,
+highlights, connectors, cables off the frame, blur, JPEG), each perceived from the RGB image
+to the centreline (segmentation, clean-up, extraction), with three segmenters:
 
 * ``default``: the out-of-the-box HSV range of the simulated orange cable;
 * ``calibrated``: the range learned from the scene itself and a 60 x 60 px region around
   the cable's middle (:func:`~shapeservo.perception.config.learn_colour_range`, space
-  ``auto``), as ``shapeservo perception calibrate`` does.
+  ``auto``), as ``shapeservo perception calibrate`` does;
+* ``learned``: the mask of all cables by the learned segmenter
+  (:class:`~shapeservo.perception.learned.LearnedSegmenter`), the cable picked from it by
+  the start hint (:func:`~shapeservo.perception.extract_centrelines` then
+  :func:`~shapeservo.perception.pick_cable`; no pick counts as refused).
 
 Per scene type and segmenter: fraction usable (``ok``/``gap``), fraction ordered right,
 **usable but wrong** (a silent wrong answer: usable status, not ordered), mean error of the
@@ -31,7 +36,9 @@ from shapeservo.io import format_table, write_json
 from shapeservo.perception import synth
 from shapeservo.perception.centreline import extract_centreline
 from shapeservo.perception.config import learn_colour_range
+from shapeservo.perception.learned import LearnedSegmenter
 from shapeservo.perception.metrics import evaluate
+from shapeservo.perception.multi import extract_centrelines, pick_cable
 from shapeservo.perception.perf_extract import _single_core, _stats
 from shapeservo.perception.segment import HSVSegmenter, LabSegmenter
 from shapeservo.perception.types import Status
@@ -58,8 +65,10 @@ def perf_scenes(
     """Run the scene benchmark; print a table, optionally write JSON; return it."""
     t_all = time.perf_counter()
     rng = np.random.default_rng(seed)
-    scenes = [synth.make_scene(rng, k) for k in synth.SCENES for _ in range(per_kind)]
+    kinds = synth.SCENES + synth.HARD_SCENES
+    scenes = [synth.make_scene(rng, k) for k in kinds for _ in range(per_kind)]
     default = HSVSegmenter(min_blob_px=0, max_hole_px=0)
+    learned = LearnedSegmenter()
     segs = [(sc, default, _calibrated(sc)) for sc in scenes]
     prev_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
@@ -68,7 +77,7 @@ def perf_scenes(
     try:
         extract_centreline(default(scenes[0].rgb))  # warm-up
         for sc, d, c in segs:
-            for name, seg in (("default", d), ("calibrated", c)):
+            for name, seg in (("default", d), ("calibrated", c), ("learned", learned)):
                 keys = ("usable", "ordered", "wrong", "err", "ms", "cpu")
                 acc = rows.setdefault((sc.kind, name), {k: [] for k in keys})
                 if seg is None:  # calibration failed: nothing stands out
@@ -77,9 +86,18 @@ def perf_scenes(
                     continue
                 c0 = time.thread_time()
                 t0 = time.perf_counter()
-                r = extract_centreline(seg(sc.rgb), n_points, start_hint=sc.centreline[0])
+                if seg is learned:
+                    r = pick_cable(
+                        extract_centrelines(seg(sc.rgb), n_points), start_hint=sc.centreline[0]
+                    )
+                else:
+                    r = extract_centreline(seg(sc.rgb), n_points, start_hint=sc.centreline[0])
                 acc["ms"].append((time.perf_counter() - t0) * 1e3)
                 acc["cpu"].append((time.thread_time() - c0) * 1e3)
+                if r is None:  # no cable end near the hint: refused
+                    for k in ("usable", "ordered", "wrong"):
+                        acc[k].append(False)
+                    continue
                 usable = r.status in (Status.OK, Status.GAP)
                 a = evaluate(r.points, sc.centreline, sc.width)
                 acc["usable"].append(usable)
@@ -123,7 +141,7 @@ def perf_scenes(
         "per_scene": per,
         "usable_but_wrong_fraction": float(np.mean(wrong)),
         "settings": {
-            "scenes": list(synth.SCENES),
+            "scenes": list(kinds),
             "per_kind": per_kind,
             "seed": seed,
             "n_points": n_points,

@@ -419,6 +419,8 @@ def rgb_scene(
 
 #: Scene types of :func:`make_scene`.
 SCENES = ("plain", "textured", "distractors", "lighting", "colours", "thickness", "motion_blur")
+#: Harder scene types of :func:`make_scene`, closer to real desks (see ``"clutter"``).
+HARD_SCENES = ("clutter",)
 #: Cable colours of the ``"colours"`` scenes (RGB).
 CABLE_COLOURS = {
     "green": (40, 150, 60),
@@ -463,9 +465,22 @@ def make_scene(rng: np.random.Generator, kind: str, shape: tuple[int, int] = (48
     a strong left-right gradient; ``colours``: a green, blue, black, white or yellow cable;
     ``thickness``: a 3-4 px or 16-20 px cable; ``motion_blur``: linear blur of 5-15 px at a
     random angle.
+
+    ``clutter`` (:data:`HARD_SCENES`): the orange cable (6-12 px, wholly in the frame) on a
+    randomised desk of :func:`shapeservo.perception.desk.desk_scene`: wood grain, paper,
+    cloth, cast shadows, 1-4 other cables and distractors mostly of a colour near the
+    cable's own, highlights, stripes, connectors, cables running off the frame, blur, JPEG.
     """
-    if kind not in SCENES:
-        raise ConfigError(f"kind must be one of {SCENES}, got {kind!r}")
+    if kind not in SCENES + HARD_SCENES:
+        raise ConfigError(f"kind must be one of {SCENES + HARD_SCENES}, got {kind!r}")
+    if kind == "clutter":
+        from shapeservo.perception.desk import desk_scene
+
+        w = float(rng.uniform(6.0, 12.0))
+        curve, _ = random_curve(rng, "smooth", w, shape)
+        n_other = int(rng.integers(1, 5))
+        sc = desk_scene(rng, shape, n_other, target=(curve, w, ORANGE), palette=ORANGE)
+        return Scene(sc.rgb, curve, w, kind, "orange")
     seed = int(rng.integers(1 << 31))
     if kind == "thickness":
         w = float(rng.uniform(3.0, 4.0) if rng.random() < 0.5 else rng.uniform(16.0, 20.0))

@@ -1,0 +1,164 @@
+"""The learned cable segmenter: shipped weights, shapes, scores on generated and real scenes."""
+
+from __future__ import annotations
+
+import importlib.util
+import socket
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shapeservo.errors import ConfigError, ShapeError
+from shapeservo.perception import LearnedSegmenter, extract_centrelines, pick_cable, synth
+from shapeservo.perception import learned as learned_mod
+from shapeservo.perception.config import PerceptionConfig
+from shapeservo.perception.desk import desk_scene
+from shapeservo.perception.metrics import evaluate
+from shapeservo.perception.types import Status
+
+REPO = Path(__file__).resolve().parents[2]
+MBEST = REPO / ".." / "shared" / "data" / "real-cables" / "mbest"
+
+
+def _iou(pred: np.ndarray, gt: np.ndarray) -> float:
+    return float((pred & gt).sum() / max((pred | gt).sum(), 1))
+
+
+def test_the_shipped_weights_load_offline(monkeypatch: pytest.MonkeyPatch) -> None:
+    path = learned_mod.DEFAULT_MODEL
+    assert path.is_file() and path.stat().st_size < 5 * 2**20
+    monkeypatch.setattr(learned_mod, "_NETS", {})
+
+    def no_network(*a: object, **k: object) -> None:
+        raise AssertionError("the segmenter must not open a socket")
+
+    monkeypatch.setattr(socket, "socket", no_network)
+    m = LearnedSegmenter()(np.zeros((48, 64, 3), np.uint8))
+    assert m.shape == (48, 64) and m.dtype == np.bool_
+
+
+@pytest.mark.parametrize("shape", [(480, 640), (37, 53), (896, 672)])
+def test_mask_shape_and_dtype(shape: tuple[int, int]) -> None:
+    rgb = np.random.default_rng(0).integers(0, 256, (*shape, 3), dtype=np.uint8)
+    m = LearnedSegmenter()(rgb)
+    assert m.shape == shape and m.dtype == np.bool_
+    logits = learned_mod.cable_logits(rgb)
+    assert logits.shape == shape and logits.dtype == np.float32 and np.isfinite(logits).all()
+
+
+def test_bad_input_and_settings_are_refused(tmp_path: Path) -> None:
+    seg = LearnedSegmenter()
+    with pytest.raises(ShapeError, match="uint8"):
+        seg(np.zeros((20, 20, 3), np.float32))
+    with pytest.raises(ShapeError, match="shape"):
+        seg(np.zeros((20, 20), np.uint8))
+    with pytest.raises(ConfigError, match="does not exist"):
+        LearnedSegmenter(tmp_path / "none.onnx")
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ConfigError, match="cannot read"):
+        LearnedSegmenter(bad)
+    with pytest.raises(ConfigError, match="threshold"):
+        LearnedSegmenter(threshold=float("nan"))
+
+
+#: Floor of the pooled IoU of the all-cables mask on generated desk scenes it never saw
+#: (the validation figure of docs/perception.md is higher; this leaves room for the seed).
+SYNTH_IOU_FLOOR = 0.6
+
+
+def test_a_generated_desk_gets_an_iou_above_the_floor() -> None:
+    rng = np.random.default_rng(2024)
+    seg = LearnedSegmenter()
+    inter = union = 0
+    for _ in range(6):
+        sc = desk_scene(rng, (240, 320), n_cables=3)
+        m = seg(sc.rgb)
+        inter += int((m & sc.mask).sum())
+        union += int((m | sc.mask).sum())
+    assert inter / union > SYNTH_IOU_FLOOR
+
+
+def test_the_mask_does_not_depend_on_the_cable_colour() -> None:
+    """The same scene with its colour channels permuted is segmented about as well."""
+    sc = desk_scene(np.random.default_rng(11), (240, 320), n_cables=2)
+    seg = LearnedSegmenter()
+    perms = ([0, 1, 2], [2, 0, 1], [1, 2, 0])
+    ious = [_iou(seg(np.ascontiguousarray(sc.rgb[..., p])), sc.mask) for p in perms]
+    assert min(ious) > 0.5 and max(ious) - min(ious) < 0.2, ious
+
+
+def test_the_extractor_picks_the_hinted_cable_from_the_learned_mask() -> None:
+    """On cluttered desks (other cables of the same colour), the hinted cable comes out
+    ordered in most scenes and is never usable but wrong."""
+    rng = np.random.default_rng(5)
+    seg = LearnedSegmenter()
+    ordered = 0
+    for _ in range(6):
+        sc = synth.make_scene(rng, "clutter")
+        r = pick_cable(extract_centrelines(seg(sc.rgb)), start_hint=sc.centreline[0])
+        if r is None or r.status not in (Status.OK, Status.GAP):
+            continue
+        a = evaluate(r.points, sc.centreline, sc.width)
+        ordered += a.ordered
+    assert ordered >= 3
+
+
+def test_the_config_chooses_the_learned_segmenter(tmp_path: Path) -> None:
+    seg = PerceptionConfig(segmenter="learned").make_segmenter()
+    assert isinstance(seg, LearnedSegmenter) and seg.model == learned_mod.DEFAULT_MODEL
+    cfg = PerceptionConfig.from_dict({"segmenter": "learned", "model": str(seg.model)})
+    assert Path(cfg.make_segmenter().model) == seg.model
+    assert "model" in cfg.to_toml()
+    with pytest.raises(ConfigError, match="model"):
+        PerceptionConfig(segmenter="hsv", model="x.onnx")
+    with pytest.raises(ConfigError, match="does not exist"):
+        PerceptionConfig(segmenter="learned", model=str(tmp_path / "no.onnx")).make_segmenter()
+    assert PerceptionConfig().segmenter == "hsv"  # the simulator's default is unchanged
+
+
+def test_the_tracker_runs_it_on_a_region_of_interest() -> None:
+    sc = synth.make_scene(np.random.default_rng(3), "plain")
+    tr = PerceptionConfig(segmenter="learned").make_tracker(16, start_hint=sc.centreline[0])
+    for _ in range(3):
+        r = tr.update(sc.rgb)
+    assert r.status in (Status.OK, Status.GAP), r.message
+    assert evaluate(r.points, sc.centreline, sc.width).ordered
+
+
+#: Floor of the pooled IoU on the first real photographs of each mBEST set (never trained on).
+REAL_IOU_FLOOR = 0.6
+
+
+@pytest.mark.skipif(not MBEST.is_dir(), reason="../shared/data/real-cables/mbest is absent")
+def test_real_photographs_get_an_iou_above_the_floor() -> None:
+    import cv2
+
+    seg = LearnedSegmenter()
+    inter = union = 0
+    for s in ("S1", "S2", "S3"):
+        for k in range(3):
+            img = cv2.imread(str(MBEST / s / "images" / f"img{k}.jpg"), cv2.IMREAD_COLOR)
+            lab = cv2.imread(str(MBEST / s / "labels" / f"img{k}.png"), cv2.IMREAD_UNCHANGED)
+            m = seg(np.ascontiguousarray(img[..., ::-1]))
+            inter += int((m & (lab > 0)).sum())
+            union += int((m | (lab > 0)).sum())
+    assert inter / union > REAL_IOU_FLOOR
+
+
+def test_the_benchmark_prints_iou_and_time_and_writes_a_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = importlib.util.spec_from_file_location(
+        "learned_bench", REPO / "benchmarks" / "learned_segmenter.py"
+    )
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = mod.main(["--synthetic", "2", "--max-real", "1", "--out", str(tmp_path / "t")])
+    text = capsys.readouterr().out
+    assert "IoU pooled" in text and "segmenter median ms" in text
+    assert (tmp_path / "t.txt").read_text().startswith("learned segmenter")
+    assert (tmp_path / "t.json").is_file()
+    assert 0.0 <= out["rows"][0]["IoU pooled"] <= 1.0
