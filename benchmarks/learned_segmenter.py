@@ -30,7 +30,7 @@ import numpy as np
 from shapeservo.io import format_table, write_json
 from shapeservo.perception import LearnedSegmenter, extract_centrelines
 from shapeservo.perception.desk import desk_scene
-from shapeservo.perception.perf_extract import one_core
+from shapeservo.perf.perception import one_core
 
 REPO = Path(__file__).resolve().parents[1]
 MBEST = REPO / ".." / "shared" / "data" / "real-cables" / "mbest"

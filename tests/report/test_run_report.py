@@ -16,7 +16,7 @@ from fake_world import FakeWorld
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
 from shapeservo.features import make_features
-from shapeservo.loop import LoopConfig, run_episode
+from shapeservo.loop import LoopConfig, Task, run_episode
 from shapeservo.report import run_report
 from shapeservo.report.run_report import (
     CURRENT_RGB,
@@ -49,7 +49,7 @@ def episode():
         estimator_params={"lambda2": 9.0, "k2": 0.0, "deadzone": 0.003},
     )
     cfg = LoopConfig(duration=3.0, perfect_perception=True, frame_every=10, explore_settle=0.0)
-    return run_episode(w, w.shape(Q_GOAL), ctl, make_features("bezier3"), cfg, truth=w)
+    return run_episode(w, Task(w.shape(Q_GOAL), make_features("bezier3"), truth=w), ctl, None, cfg)
 
 
 def _has(img: np.ndarray, rgb: tuple[int, int, int]) -> bool:
@@ -109,7 +109,7 @@ def test_video_format_follows_the_installed_writers(monkeypatch) -> None:
 
 # ----------------------------------------------------------------- a run owns its folder
 def test_claim_run_folder(tmp_path: Path) -> None:
-    from shapeservo.experiments.run import claim_run_folder
+    from shapeservo.episode.run import claim_run_folder
 
     out = tmp_path / "run"
     assert claim_run_folder(out) == out and out.is_dir()
@@ -124,7 +124,7 @@ def test_claim_run_folder(tmp_path: Path) -> None:
 
 
 def test_run_refuses_a_used_folder_before_any_work(tmp_path: Path, monkeypatch) -> None:
-    import shapeservo.experiments.run as run_mod
+    import shapeservo.episode.run as run_mod
     from shapeservo.experiments.config import RunConfig
 
     def boom(*a: object, **k: object) -> None:
@@ -138,8 +138,8 @@ def test_run_refuses_a_used_folder_before_any_work(tmp_path: Path, monkeypatch) 
 
 def test_compile_phase_announces_the_first_run(monkeypatch) -> None:
     from shapeservo import _jit
+    from shapeservo.episode.run import compile_phase
     from shapeservo.experiments.config import RunConfig
-    from shapeservo.experiments.run import compile_phase
 
     cfg = RunConfig().with_overrides(loop_perfect_perception=True)
     said: list[str] = []

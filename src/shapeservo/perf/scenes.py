@@ -39,9 +39,9 @@ from shapeservo.perception.config import learn_colour_range
 from shapeservo.perception.learned import LearnedSegmenter
 from shapeservo.perception.metrics import evaluate
 from shapeservo.perception.multi import extract_centrelines, pick_cable
-from shapeservo.perception.perf_extract import _single_core, _stats
 from shapeservo.perception.segment import HSVSegmenter, LabSegmenter
 from shapeservo.perception.types import Status
+from shapeservo.perf.perception import _single_core, _stats
 
 
 def _calibrated(sc: synth.Scene) -> Any:
