@@ -135,7 +135,7 @@ def train(
         opt.zero_grad()
         loss.backward()
         opt.step()
-        losses.append(float(loss))
+        losses.append(loss.item())
         step += 1
         if step % 250 == 0 or time.perf_counter() - t0 > budget:
             model.eval()

@@ -162,3 +162,13 @@ def test_the_benchmark_prints_iou_and_time_and_writes_a_table(
     assert (tmp_path / "t.txt").read_text().startswith("learned segmenter")
     assert (tmp_path / "t.json").is_file()
     assert 0.0 <= out["rows"][0]["IoU pooled"] <= 1.0
+
+
+def test_perf_scenes_reports_the_clutter_desk_and_the_learned_segmenter() -> None:
+    from shapeservo.perf.scenes import perf_scenes
+
+    out = perf_scenes(per_kind=1, verbose=False)
+    assert "clutter" in out["per_scene"]
+    for kind, per in out["per_scene"].items():
+        assert set(per) == {"default", "calibrated", "learned"}, kind
+        assert 0.0 <= per["learned"]["usable_but_wrong_fraction"] <= 1.0
