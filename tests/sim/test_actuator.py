@@ -83,8 +83,8 @@ def test_the_disturbances_set_the_actuators_and_combine() -> None:
 
 
 def test_the_episode_worlds_carry_the_actuators() -> None:
+    from shapeservo.episode.scenes import EpisodeScenes
     from shapeservo.experiments.config import RunConfig
-    from shapeservo.experiments.episode_scenes import EpisodeScenes
 
     _, sc = parse_disturbance("latency=2+accel=1.5+stiffness=2")
     scenes = EpisodeScenes.of(RunConfig(disturbance=sc))
