@@ -1,9 +1,13 @@
 """The results folder of one episode: plots, overlays, an animation, the log and summary.json.
 
-Every file is written atomically (temporary file + rename), so a killed run never leaves a
-half-written result. The files a report can write are :data:`RUN_FILES`; a report removes
-those of a previous run that it does not write again (an old ``animation.gif`` beside a run
-without frames), and nothing else.
+A results folder is complete or says it is not. ``summary.json`` (and ``summary.txt`` just
+before it) are written last, after every other file, so their presence means a complete
+run; while the report is written (and whenever it was cut short: a full disk, a file-size
+limit, a kill) the folder holds ``INCOMPLETE.txt`` and no summary of a previous run. Every
+file is written atomically (temporary file + rename), so no file is ever half-written; a
+write that fails is an error naming the file. The files a report can write are
+:data:`RUN_FILES`; a report removes those of a previous run that it does not write again
+(an old ``animation.gif`` beside a run without frames), and nothing else.
 """
 
 from __future__ import annotations
@@ -23,10 +27,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
+from shapeservo.errors import ShapeServoError
 from shapeservo.io import atomic_write_bytes, atomic_write_text, figure_bytes, write_json
 from shapeservo.loop import Episode
+from shapeservo.report.lyapunov_story import lyapunov_story
 
-__all__ = ["RUN_FILES", "draw_centrelines", "format_summary", "write_run_report"]
+__all__ = ["INCOMPLETE", "RUN_FILES", "draw_centrelines", "format_summary", "write_run_report"]
 
 TARGET_RGB = (0, 200, 255)
 CURRENT_RGB = (40, 220, 40)
@@ -44,7 +50,12 @@ RUN_FILES = (
     "log.csv",
     "summary.json",
     "config.json",
+    "INCOMPLETE.txt",
 )
+#: The file that marks a results folder whose report is being written or was cut short.
+INCOMPLETE = "INCOMPLETE.txt"
+#: The files that mark a complete run, written last (in this order).
+SUMMARY_FILES = ("summary.txt", "summary.json")
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -176,10 +187,10 @@ def _at_cap(name: str, eta: Any, cap: float | None) -> str:
 
 def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
     log = ep.log
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.6))
     names = []
     for key, what in (("eta1", "controller"), ("eta2", "Jacobian law")):
-        if not log[key].notna().any():
+        if key not in log or not log[key].notna().any():
             continue
         (line,) = a1.plot(log.t, log[key], label=f"{key} ({what})")
         cap = caps.get(key)
@@ -193,16 +204,23 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
         a1.legend(fontsize=8, loc="lower right")
     a1.grid(alpha=0.3)
     ly = ep.lyapunov
-    if ly is not None:
+    story = lyapunov_story(ep.summary, ly)
+    if ly is not None and story is not None:
         a2.semilogy(ly.t, np.maximum(ly.V, 1e-12), label="V(t), logged")
         a2.semilogy(ly.t, np.maximum(ly.bound, 1e-12), "--", label="bound of section 6")
-        ratio = ly.bound / np.maximum(ly.V, 1e-300)
-        verdict = "V <= bound at every step" if ly.holds else "bound VIOLATED"
-        a2.set_title(
-            f"Lyapunov check: {verdict}\nthe bound is loose: {ratio[-1]:.1f} x V at the end "
-            f"(median {np.median(ratio):.1f} x); a consistency check, not a rate",
-            fontsize=9,
-        )
+        over = np.asarray(ly.V) > np.asarray(ly.bound)
+        if over.any():
+            a2.fill_between(
+                ly.t,
+                np.maximum(ly.bound, 1e-12),
+                np.maximum(ly.V, 1e-12),
+                where=over,
+                color="C3",
+                alpha=0.2,
+                label="V above the bound",
+            )
+        lines = [f"Lyapunov check: {story.verdict}", *story.lines()[1:]]
+        a2.set_title("\n".join(_wrap(line, 80) for line in lines), fontsize=8)
         a2.set_ylabel("V (feature units^2)")
         a2.legend(fontsize=8)
     else:
@@ -212,6 +230,12 @@ def _gains(ep: Episode, path: Path, caps: dict[str, float | None]) -> Path:
     a2.grid(alpha=0.3, which="both")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def video_format() -> str:
@@ -250,9 +274,10 @@ def _animation(ep: Episode, out: Path, fps: float) -> Path | None:
     if fmt == "mp4":
         try:
             buf = iio.imwrite("<bytes>", imgs, extension=".mp4", fps=fps)
-            return atomic_write_bytes(out / "animation.mp4", buf)
         except Exception:  # a broken video writer: fall back to a GIF
-            pass
+            buf = None
+        if buf is not None:
+            return atomic_write_bytes(out / "animation.mp4", buf)
     return atomic_write_bytes(out / "animation.gif", gif_bytes(imgs, fps))
 
 
@@ -282,8 +307,10 @@ def gif_bytes(frames: NDArray[np.uint8], fps: float) -> bytes:
     return buf.getvalue()
 
 
-def format_summary(summary: dict[str, Any]) -> str:
-    """Short human-readable summary of an episode."""
+def format_summary(summary: dict[str, Any], lyapunov: Any = None) -> str:
+    """Short human-readable summary of an episode (``lyapunov``: the episode's
+    :class:`~shapeservo.lyapunov.LyapunovCheck`, for where and by how much a bound that
+    did not hold was exceeded)."""
     ttc = summary.get("time_to_converge_s")
     unit = summary.get("success_metric", "px")
     thr = summary.get("converge_threshold")
@@ -302,7 +329,33 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"simulated {summary['sim_time_s']:.1f} s in {summary['wall_s']:.1f} s wall "
         f"(+ {summary['explore_s']:.1f} s exploration)",
     ]
+    if "deadline_misses" in summary:  # a world on a real-time clock (loop/pacing.py)
+        lines.append(
+            f"deadline misses:      {summary['deadline_misses']} "
+            f"(worst {summary['worst_late_ms']:.1f} ms late)"
+        )
+    story = lyapunov_story(summary, lyapunov)
+    if story is not None:
+        lines += [f"Lyapunov check:       {story.verdict}"]
+        lines += [f"                      {story.why}"] if story.why else []
     return "\n".join(lines)
+
+
+def _incomplete_note(out: Path, why: str = "") -> str:
+    import os
+    import time
+
+    return (
+        f"This folder's run report is incomplete: shapeservo run (pid {os.getpid()}, "
+        f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}) "
+        + (
+            f"could not finish writing it: {why}.\n"
+            if why
+            else "is writing it, or was cut short.\n"
+        )
+        + "summary.json is written last: without it, nothing here is a finished run. "
+        "Run again with --overwrite to replace this folder.\n"
+    )
 
 
 def write_run_report(
@@ -310,14 +363,61 @@ def write_run_report(
 ) -> dict[str, Path]:
     """Write the results folder of ``ep`` into ``out``; return the files by role.
 
-    Files of :data:`RUN_FILES` left by an earlier run that this report does not write are
-    removed; no other file is touched.
+    ``summary.txt`` and ``summary.json`` are written last; until then (and for good when a
+    write fails) the folder holds :data:`INCOMPLETE` and no previous summary. Files of
+    :data:`RUN_FILES` left by an earlier run that this report does not write are removed; no
+    other file is touched.
+
+    Raises
+    ------
+    ShapeServoError
+        When a file cannot be written (a full disk, a file-size limit, ...): the message
+        names the file and says the folder is incomplete.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    marker = out / INCOMPLETE
     files: dict[str, Path] = {}
-    files["summary"] = write_json(out / "summary.json", ep.summary)
-    files["text"] = atomic_write_text(out / "summary.txt", format_summary(ep.summary) + "\n")
+    try:
+        atomic_write_text(marker, _incomplete_note(out))
+        for name in SUMMARY_FILES:  # a previous run's summaries go first
+            (out / name).unlink(missing_ok=True)
+        _write_files(ep, out, config, converge_px, files)
+        written = {p.name for p in files.values()} | set(SUMMARY_FILES) | {INCOMPLETE}
+        for name in RUN_FILES:
+            stale = out / name
+            if name not in written and stale.is_file():
+                stale.unlink()
+        files["text"] = atomic_write_text(
+            out / "summary.txt", format_summary(ep.summary, ep.lyapunov) + "\n"
+        )
+        marker.unlink()
+        files["summary"] = write_json(out / "summary.json", ep.summary)
+    except OSError as exc:
+        name = Path(exc.filename).name if exc.filename else "a file"
+        why = f"cannot write {name}: {exc.strerror or exc}"
+        try:
+            (out / "summary.txt").unlink(missing_ok=True)
+            atomic_write_text(marker, _incomplete_note(out, why))
+        except OSError:
+            pass  # a full disk: the missing summary.json still says it
+        raise ShapeServoError(
+            f"the results in {out} are incomplete (no summary.json): {why}"
+        ) from None
+    return files
+
+
+def _write_files(
+    ep: Episode,
+    out: Path,
+    config: dict[str, Any] | None,
+    converge_px: float,
+    files: dict[str, Path],
+) -> None:
+    """Every file of the report but the summaries, into ``files`` by role."""
+    if config is not None:
+        files["config"] = write_json(out / "config.json", config)
+    files["log"] = atomic_write_text(out / "log.csv", ep.log.to_csv(index=False))
     files["error"] = _error(ep, out / "error.png", converge_px)
     for role, image, curve in (
         ("start", ep.start_image, ep.start_px),
@@ -337,13 +437,5 @@ def write_run_report(
     params = dict((config or {}).get("controller_params", {}))
     est_params = dict((config or {}).get("estimator_params", {}))
     caps = {"eta1": params.get("eta1_max"), "eta2": est_params.get("eta2_max")}
+    caps.update({k: v for k, v in dict(ep.summary.get("gain_caps") or {}).items() if v is not None})
     files["gains"] = _gains(ep, out / "gains_lyapunov.png", caps)
-    files["log"] = atomic_write_text(out / "log.csv", ep.log.to_csv(index=False))
-    if config is not None:
-        files["config"] = write_json(out / "config.json", config)
-    written = {p.name for p in files.values()}
-    for name in RUN_FILES:
-        stale = out / name
-        if name not in written and stale.is_file():
-            stale.unlink()
-    return files
