@@ -144,3 +144,14 @@ def test_measured_robust_sizing_meets_the_chattering_condition() -> None:
     assert fixed.eta1_max == 1.0 and fixed.eps1 == 1.0
     with pytest.raises(ConfigError, match="chattering_max"):
         SMCConfig(u_min=(-1.0,), u_max=(1.0,), robust="measured", k1=40.0)
+
+
+def test_bad_allocation_and_gate_settings_are_refused() -> None:
+    with pytest.raises(ConfigError, match="allocation"):
+        SMCConfig(u_min=(-1.0,), u_max=(1.0,), allocation="lsq")
+    with pytest.raises(ConfigError, match="innovation_gate"):
+        SMCConfig(u_min=(-1.0,), u_max=(1.0,), innovation_gate=-1.0)
+    with pytest.raises(ConfigError, match="allocation_damping"):
+        SMCConfig(u_min=(-1.0,), u_max=(1.0,), allocation_damping=-0.1)
+    with pytest.raises(ConfigError, match="robust"):
+        SMCConfig(u_min=(-1.0,), u_max=(1.0,), robust="adaptive")
