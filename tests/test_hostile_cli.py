@@ -411,3 +411,56 @@ def test_only_own_warnings_are_shown_as_one_line(capsys) -> None:
         np.log(np.zeros(1))  # numpy's own floating-point warning
     err = capsys.readouterr().err
     assert err == "shapeservo: warning: cache entry ignored (damaged)\n"
+
+
+def _param_cases() -> list[tuple[str, str, str, Any]]:
+    """Every parameter of the default controller's config and of its estimator."""
+    import inspect
+
+    from shapeservo.experiments.config import RunConfig
+
+    run = RunConfig()
+    ctl = __import__("shapeservo.control", fromlist=["make_controller"]).make_controller(
+        run.controller,
+        n_features=6,
+        n_joints=6,
+        dt=1 / 30,
+        u_min=(-0.1,) * 6,
+        u_max=(0.1,) * 6,
+        estimator=run.estimator_name,
+    )
+    set_by_the_run = {"u_min", "u_max", "dt", "n_features", "n_joints", "self"}
+    out = []
+    hints = typing.get_type_hints(type(ctl.config))
+    for f in dataclasses.fields(ctl.config):
+        if f.name not in set_by_the_run:
+            out += [
+                ("controller_params", f.name, _kind(hints[f.name]), v)
+                for v in WRONG.get(_kind(hints[f.name]), [])
+            ]
+    init = type(ctl.estimator).__init__
+    hints = typing.get_type_hints(init)
+    for name in inspect.signature(init).parameters:
+        if name not in set_by_the_run and name in hints:
+            kind = _kind(hints[name])
+            out += [("estimator_params", name, kind, v) for v in WRONG.get(kind, [])]
+    return out
+
+
+def test_every_controller_and_estimator_parameter_refuses_wrong_types() -> None:
+    from shapeservo.experiments.config import RunConfig
+
+    cases = _param_cases()
+    assert len(cases) > 50  # the parameters were read
+    failures = []
+    for table, key, kind, value in cases:
+        try:
+            RunConfig.from_dict({table: {key: value}})
+        except ConfigError as exc:
+            if "\n" in str(exc) or len(str(exc)) > 300:
+                failures.append(f"{table}.{key} = {value!r}: unclear message")
+        except Exception as exc:
+            failures.append(f"{table}.{key} = {value!r}: {type(exc).__name__}: {exc}"[:200])
+        else:
+            failures.append(f"{table}.{key} ({kind}) = {value!r}: accepted"[:200])
+    assert not failures, f"{len(failures)} of {len(cases)}:\n" + "\n".join(failures)

@@ -201,3 +201,19 @@ def check_table(cls: type, table: Mapping[str, Any], where: str = "") -> None:
         want = _expected(value, hints[key], name)
         if want is not None:
             raise ConfigError(f"{name} must be {want}, got {short(value)}")
+
+
+def check_call_args(func: Any, params: Mapping[str, Any], where: str) -> None:
+    """Check the types of the keyword arguments ``params`` against ``func``'s annotations
+    (as :func:`check_table` does for a dataclass); unannotated or unknown names pass."""
+    try:
+        hints = typing.get_type_hints(func)
+    except Exception:  # an annotation that cannot be resolved: the callee checks itself
+        return
+    for key, value in params.items():
+        if key not in hints or key == "return":
+            continue
+        name = f"{where}.{key}"
+        want = _expected(value, hints[key], name)
+        if want is not None:
+            raise ConfigError(f"{name} must be {want}, got {short(value)}")

@@ -36,6 +36,7 @@ with ``sensing = "stereo"`` (``--perception stereo`` on the command line).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections.abc import Mapping
@@ -47,6 +48,7 @@ from typing import Any
 from shapeservo._validate import (
     MAX_JOINT_SPEED,
     check_at_most,
+    check_call_args,
     check_limits,
     check_positive,
     check_table,
@@ -248,6 +250,7 @@ class RunConfig:
             raise ConfigError(f"perception must be a PerceptionConfig, got {self.perception!r}")
         self._check_camera()
         self._check_frames_fit()
+        self._check_controller()
         object.__setattr__(self, "controller_params", _frozen(self.controller_params))
         object.__setattr__(self, "feature_params", _frozen(self.feature_params))
         if self.estimator_params is not None:
@@ -319,6 +322,42 @@ class RunConfig:
             f"{self.world_factory!r} takes the scene keys {scene_keys}"
             + (f" and {takes}" if takes else "")
         )
+
+    def _check_controller(self) -> None:
+        """The controller and estimator parameters are built once, so an unknown, mistyped
+        or out-of-range parameter is refused when the file is read, not when the episode
+        starts (the limits are the scene's, or placeholders for a world of its own)."""
+        import warnings
+
+        from shapeservo.control import make_controller
+        from shapeservo.features import make_features
+
+        n = make_features(self.features, **dict(self.feature_params)).dim
+        if self.world is not None:
+            lo, hi, dt = self.world.u_min, self.world.u_max, self.world.dt
+        else:
+            lo, hi, dt = (-0.1,) * 6, (0.1,) * 6, 1.0 / 30.0
+        check_table(_Params, {"controller_params": self.controller_params})
+        with warnings.catch_warnings():  # the episode warns (chattering) when it is built
+            warnings.simplefilter("ignore")
+            ctl = make_controller(
+                self.controller,
+                n_features=min(n, len(lo)),  # a larger map is reduced to the arm's range
+                n_joints=len(lo),
+                dt=dt,
+                u_min=tuple(lo),
+                u_max=tuple(hi),
+                estimator=self.estimator_name,
+                controller_params=self.resolved_controller_params,
+                estimator_params=self.resolved_estimator_params,
+                preset=self.preset,
+            )
+        cfg = getattr(ctl, "config", None)
+        if dataclasses.is_dataclass(cfg):
+            check_table(type(cfg), dict(self.controller_params), "controller_params")
+        est = getattr(ctl, "estimator", None)
+        if est is not None and self.estimator_params:
+            check_call_args(type(est).__init__, dict(self.estimator_params), "estimator_params")
 
     def _check_bounds(self) -> None:
         """Every setting of :data:`BOUNDS` within its bound."""
@@ -481,6 +520,13 @@ class RunConfig:
             return cls(**kw)
         except TypeError as exc:
             raise ConfigError(f"bad run configuration: {exc}") from None
+
+
+@dataclass(frozen=True)
+class _Params:
+    """The parameter tables' shape (a table of keyword arguments)."""
+
+    controller_params: Mapping[str, Any]
 
 
 def _plain_params(params: Mapping[str, Any]) -> dict[str, Any]:
