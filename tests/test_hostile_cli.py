@@ -464,3 +464,19 @@ def test_every_controller_and_estimator_parameter_refuses_wrong_types() -> None:
         else:
             failures.append(f"{table}.{key} ({kind}) = {value!r}: accepted"[:200])
     assert not failures, f"{len(failures)} of {len(cases)}:\n" + "\n".join(failures)
+
+
+def test_sigterm_ends_like_ctrl_c(tmp_path: Path, monkeypatch, capsys) -> None:
+    import signal
+
+    import shapeservo.report.figures as figures
+
+    def killed(out: Path) -> Path:
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise AssertionError("SIGTERM did not stop the command")
+
+    monkeypatch.setattr(figures, "saturation_figure", killed)
+    before = signal.getsignal(signal.SIGTERM)
+    assert main(["figure", "saturation", "--out", str(tmp_path / "f.png")]) == 143
+    assert capsys.readouterr().err == "shapeservo: terminated\n"
+    assert signal.getsignal(signal.SIGTERM) == before  # the process's handler comes back

@@ -232,6 +232,30 @@ def _closed_pipe() -> int:
     return 141  # 128 + SIGPIPE, what a shell reports for a command its pipe closed
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is (workers stopped, files closed) so that nothing is
+    left for Python's resource tracker to warn about."""
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: Any) -> None:
+        raise _Terminated
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``shapeservo`` console script; returns the exit status.
 
@@ -245,7 +269,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if any("\x00" in a for a in argv or ()):  # only in-process: no OS passes a NUL byte
         parser.error("an argument holds a NUL byte")
     args = parser.parse_args(argv)  # a bad command line: one line and exit 2
-    with _own_warnings_only():
+    with _own_warnings_only(), _terminate_as_interrupt():
         try:
             return int(args.func(args))
         except ShapeServoError as exc:
@@ -256,6 +280,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _closed_pipe()
         except OSError as exc:
             msg = _os_message(exc)
+        except _Terminated:
+            print("shapeservo: terminated", file=sys.stderr)
+            return 143  # 128 + SIGTERM
         except KeyboardInterrupt:
             print("shapeservo: interrupted", file=sys.stderr)
             return 130
