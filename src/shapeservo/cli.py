@@ -23,16 +23,14 @@ from __future__ import annotations
 import argparse
 import functools
 import os
-import re
 import sys
 import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from pathlib import Path
 from typing import Any
 
 from shapeservo import __version__
-from shapeservo.errors import ConfigError, ShapeServoError
+from shapeservo.errors import ConfigError, ShapeServoError, one_line, show_own_warnings
 
 
 def _perf(args: argparse.Namespace) -> int:
@@ -72,10 +70,6 @@ def _figure(args: argparse.Namespace) -> int:
 FIGURE_FORMATS = ("png", "pdf", "svg")
 
 
-#: Longest error message shown, characters (a huge value is cut, not echoed whole).
-MAX_MESSAGE = 300
-
-
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one ``shapeservo: error:`` line (exit status 2,
     as argparse's), not its usage text."""
@@ -83,7 +77,7 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> Any:  # type: ignore[override]
         where = self.prog.removeprefix("shapeservo").strip()
         hint = f"see shapeservo {where + ' ' if where else ''}--help"
-        text = _one_line(f"{where + ': ' if where else ''}{message} ({hint})")
+        text = one_line(f"{where + ': ' if where else ''}{message} ({hint})")
         print(f"shapeservo: error: {text}", file=sys.stderr)
         raise SystemExit(2)
 
@@ -170,42 +164,11 @@ def _os_message(exc: OSError) -> str:
     return f"{where}: {why}" if where else why
 
 
-def _one_line(text: str) -> str:
-    """``text`` on one line, at most :data:`MAX_MESSAGE` characters."""
-    line = " ".join(str(text).split())
-    return line if len(line) <= MAX_MESSAGE else line[: MAX_MESSAGE - 4] + " ..."
-
-
-#: Numpy's floating-point warnings ("invalid value encountered in divide", ...): the code
-#: that meets them handles the NaN or inf; they say nothing a user can act on.
-_FP_WARNING = re.compile(
-    r"(invalid value|divide by zero|overflow|underflow) encountered|Mean of empty slice|"
-    r"Degrees of freedom <= 0|All-NaN"
-)
-_PACKAGE = str(Path(__file__).resolve().parent)
-
-
 @contextmanager
 def _own_warnings_only() -> Iterator[None]:
-    """shapeservo's warnings as one ``shapeservo: warning: ...`` line each (once per
-    message); every other warning (third-party libraries, numpy's floating-point ones) is
-    not shown. The previous warning settings come back afterwards."""
-    shown: set[str] = set()
-
-    def show(message: Any, category: Any, filename: str, lineno: int, *rest: Any) -> None:
-        text = str(message)
-        try:
-            ours = str(Path(filename).resolve()).startswith(_PACKAGE)
-        except (OSError, ValueError):
-            ours = False
-        if not ours or _FP_WARNING.search(text) or text in shown:
-            return
-        shown.add(text)
-        print(f"shapeservo: warning: {_one_line(text)}", file=sys.stderr)
-
+    """:func:`show_own_warnings` for the ``with`` block; the previous settings come back."""
     with warnings.catch_warnings():
-        warnings.simplefilter("always")
-        warnings.showwarning = show
+        show_own_warnings()
         yield
 
 
@@ -287,7 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("shapeservo: interrupted", file=sys.stderr)
             return 130
     try:
-        print(f"shapeservo: error: {_one_line(msg)}", file=sys.stderr)
+        print(f"shapeservo: error: {one_line(msg)}", file=sys.stderr)
     except BrokenPipeError:  # pragma: no cover - stderr closed as well
         pass
     return 2

@@ -52,7 +52,11 @@ RAY_MISSING = (
 
 
 def _die_with_parent(parent: int, poll_s: float = 0.5) -> None:
-    """Initializer of a pool worker: end this process when ``parent`` is gone."""
+    """Initializer of a pool worker: end this process when ``parent`` is gone; its warnings
+    are shown as the CLI shows them (shapeservo's as one line, no third-party ones)."""
+    from shapeservo.errors import show_own_warnings
+
+    show_own_warnings()
     if sys.platform.startswith("linux"):
         try:
             import ctypes
