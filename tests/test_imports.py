@@ -125,6 +125,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "cli",
         "worlds",
         "testing",
+        "ur",
     ),
 }
 

@@ -81,9 +81,13 @@ def _track(args: argparse.Namespace) -> int:
     from shapeservo.io import check_out_dir_name
     from shapeservo.perception.track import track
 
-    perception = _perception_from(args.config)
-    check_out_dir_name(args.out, "--out")  # made by track() once the source opens
+    if args.config is None:  # a real camera: the learned segmenter marks any cable colour
+        from shapeservo.perception.config import PerceptionConfig
 
+        perception = PerceptionConfig(segmenter="learned")
+    else:
+        perception = _perception_from(args.config)
+    check_out_dir_name(args.out, "--out")  # made by track() once the source opens
     table = track(
         args.source,
         Path(args.out),
@@ -145,7 +149,11 @@ def add_subcommands(sub: Any) -> None:
         "track", help="the ordered centreline of every frame of a video, image folder or camera"
     )
     t.add_argument("source", help="video file, folder of images, or camera index (0, 1, ...)")
-    t.add_argument("--config", default=None, help="run configuration with a [perception] section")
+    t.add_argument(
+        "--config",
+        default=None,
+        help="run configuration with a [perception] section (default: the learned segmenter)",
+    )
     t.add_argument("--out", required=True, help="results folder")
     t.add_argument(
         "--n-points", type=int_in(4, 1000), default=32, help="points per centreline (4-1000)"

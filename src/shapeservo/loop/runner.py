@@ -21,7 +21,11 @@ the threshold, or the camera is lost. One step is a row of short stages, in orde
 Each stage's wall time is logged as ``ms_<stage>`` (``ms_render`` and ``ms_perceive`` for
 the first; ``ms_physics`` for ``apply``); ``ms_control`` is the controller's whole step,
 ``ms_estimate + ms_command``. After the step the stop conditions are checked: converged
-(under the threshold for ``hold_s``) and the watchdog (no usable frame for ``watchdog_s``).
+(under the threshold for ``hold_s``), the watchdog (no usable frame for ``watchdog_s``) and,
+for a world on a real-time clock (``world.pacer``, :mod:`.pacing`), a period later than the
+pacer's ``max_late_s`` (``"deadline"``; ``late_ms`` is logged per step, the summary counts
+``deadline_misses``). A world that moves a real arm is stopped (``world.stop()``) on every
+way out of the episode, exceptions and signals included (:mod:`.stopping`).
 """
 
 from __future__ import annotations
@@ -42,8 +46,10 @@ from shapeservo.joint_limits import PositionLimits
 from shapeservo.loop.capture import grab, next_valid
 from shapeservo.loop.config import LoopConfig
 from shapeservo.loop.exploration import explore
+from shapeservo.loop.pacing import Pacer
 from shapeservo.loop.result import Episode, judged, summarise
 from shapeservo.loop.safety import Event, LimitBox, StepContext, apply_rules, default_rules
+from shapeservo.loop.stopping import arm_stopped
 from shapeservo.loop.task import GroundTruth, Start, Task
 from shapeservo.perception.perceivers import (
     ImagePerception,
@@ -154,6 +160,8 @@ class _Servo:
         self.converged_since: float | None = None
         self.ms: dict[str, float] = {}
         self.explore_s = self.explore_wall_s = 0.0
+        # a world on a real-time clock paces itself; its pacer counts the deadline misses
+        self.pacer: Pacer | None = getattr(world, "pacer", None)
 
     # ---------------------------------------------------------------- setup
     def start(self, start: Start) -> None:
@@ -304,9 +312,13 @@ class _Servo:
         st.u, st.events, st.safety_log = apply_rules(self.rules, out.u, ctx)
 
     def apply(self, st: _Step) -> None:
-        """The world executes the safe command for one period; the controller is told."""
+        """The world executes the safe command for one period; the controller is told.
+        A world on a real-time clock waits for the end of the period on its pacer
+        (:mod:`.pacing`): its lateness is logged (``late_ms``)."""
         self.world.step(st.u, self.dt)
         self.u_applied = st.u
+        if self.pacer is not None:
+            self.ms["late_ms"] = 1e3 * self.pacer.late_s
 
     def log(self, st: _Step) -> None:
         """The step's log row, its events and (every ``frame_every``-th step) its frame."""
@@ -489,13 +501,26 @@ def run_episode(
     logged after the fixed columns (a float as ``name``, a vector as ``name_i``).
     """
     run = _Servo(world, task, controller, perceiver, config or LoopConfig(), progress)
-    run.start(start or Start())
-    n_steps = max(1, math.ceil(run.cfg.duration / run.dt - 1e-9))
-    stopped_by = "time"
-    wall0 = time.perf_counter()
-    for k in range(n_steps):
-        stop = run.step(k)
-        if stop is not None:
-            stopped_by = stop
-            break
-    return run.finish(stopped_by, time.perf_counter() - wall0)
+    with arm_stopped(world):  # a real arm stops on every way out (loop/stopping.py)
+        run.start(start or Start())
+        n_steps = max(1, math.ceil(run.cfg.duration / run.dt - 1e-9))
+        stopped_by = "time"
+        wall0 = time.perf_counter()
+        pacer = run.pacer
+        if pacer is not None:  # the set-up's own pace is not the loop's
+            pacer.begin_period()
+            missed0, worst0 = pacer.n_misses, pacer.worst_late_s
+            pacer.worst_late_s = 0.0
+        for k in range(n_steps):
+            stop = run.step(k)
+            if stop is None and pacer is not None and pacer.late_s > pacer.max_late_s:
+                stop = "deadline"
+            if stop is not None:
+                stopped_by = stop
+                break
+    ep = run.finish(stopped_by, time.perf_counter() - wall0)
+    if pacer is not None:
+        ep.summary["deadline_misses"] = pacer.n_misses - missed0
+        ep.summary["worst_late_ms"] = 1e3 * pacer.worst_late_s
+        pacer.worst_late_s = max(pacer.worst_late_s, worst0)
+    return ep
