@@ -9,6 +9,7 @@ every call, whatever comes in.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple, Protocol
@@ -16,15 +17,25 @@ from typing import ClassVar, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shapeservo._kernels import all_finite, clip, damped_pinv_kernel, min_gap
+from shapeservo._kernels import all_finite, clip, min_gap
 from shapeservo._validate import as_matrix, as_vector, check_limits, check_positive
+from shapeservo.control.allocation import allocate, innovation, jacobi_pinv
 from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.estimation.base import JacobianEstimator
 from shapeservo.joint_limits import PositionLimits, position_box
 from shapeservo.lyapunov import LyapunovCheck
 from shapeservo.saturation import SATURATIONS, Saturation, make_saturation
 
-__all__ = ["ControlOutput", "ControllerConfig", "JacobianController", "LyapunovHook"]
+__all__ = [
+    "ALLOCATIONS",
+    "ControlOutput",
+    "ControllerConfig",
+    "JacobianController",
+    "LyapunovHook",
+]
+
+#: the ways a designed velocity outside the box reaches the joints (``ControllerConfig``)
+ALLOCATIONS = ("saturation", "box-lsq")
 
 
 @dataclass(frozen=True)
@@ -52,6 +63,28 @@ class ControllerConfig:
     null_gain : float
         Gain (1/s, times the velocity limit) of the null-space term that moves the joints the
         task does not need towards the middle of their position range (only when ``p < q``).
+    allocation : str
+        How a designed ``v`` outside the box reaches the joints: ``saturation`` (the
+        saturation model, inside the position box with the limit avoidance above) or
+        ``box-lsq`` (:func:`~shapeservo.control.allocation.box_lsq`: the feature rate
+        ``J_hat v`` in least squares inside the velocity and position box, every joint's
+        headroom used; ``u = v`` when ``v`` fits). ``box-lsq`` applies to the laws that are
+        ``J_hat^+`` of a feature rate; the others keep ``saturation``.
+    allocation_damping : float
+        ``box-lsq`` only: the ridge ``mu = allocation_damping * ||J_hat||_F`` on ``u`` in the
+        least squares, so that directions ``J_hat`` barely resolves do not take the headroom
+        (0: none).
+    innovation_gate : float
+        0 (off) or the ratio beyond which the innovation of a frame marks a jump: with
+        ``nu = (s_k - s_{k-1}) - dt J_hat u_{k-1}`` (feature units), its scale
+        ``m^2 + 2 ||sigma_f||^2 + (||dt J_hat u_{k-1}|| / 4)^2`` (``m^2`` a running mean of
+        ``||nu||^2`` over ``innovation_tau``, ``sigma_f`` the estimator's feature noise), a
+        frame with ``||nu|| > innovation_gate * scale`` is a change ``J_hat`` cannot have
+        caused (a camera move, a re-grasp): the estimator forgets its history and memory
+        without learning the jump (:meth:`~shapeservo.estimation.JacobianEstimator.forget`)
+        and the law restarts its state at the new features (counted in ``n_jumps``).
+    innovation_tau : float
+        Time constant of the running mean of the innovation, s.
     """
 
     u_min: tuple[float, ...]
@@ -61,6 +94,10 @@ class ControllerConfig:
     pinv_threshold: float = 1e-2
     limit_avoidance: bool = True
     null_gain: float = 0.5
+    allocation: str = "saturation"
+    allocation_damping: float = 0.0
+    innovation_gate: float = 0.0
+    innovation_tau: float = 0.5
 
     def __post_init__(self) -> None:
         lo, hi = check_limits(self.u_min, self.u_max)
@@ -74,6 +111,13 @@ class ControllerConfig:
         if not 0.0 < float(self.pinv_threshold) < 1.0:
             raise ConfigError(f"pinv_threshold must be in (0, 1), got {self.pinv_threshold}")
         check_positive(self.null_gain, "null_gain", allow_zero=True)
+        check_positive(self.allocation_damping, "allocation_damping", allow_zero=True)
+        check_positive(self.innovation_gate, "innovation_gate", allow_zero=True)
+        check_positive(self.innovation_tau, "innovation_tau")
+        if self.allocation not in ALLOCATIONS:
+            raise ConfigError(
+                f"unknown allocation {self.allocation!r}; expected one of {list(ALLOCATIONS)}"
+            )
 
     @property
     def n_joints(self) -> int:
@@ -158,6 +202,17 @@ class JacobianController(ABC):
         self.u_executed = np.zeros(self.q)
         #: steps whose output was shaped by the joint-position box / limit avoidance
         self.n_position_limited = 0
+        self._box_lsq = config.allocation == "box-lsq" and self._pinv_law
+        self._lo_v = np.array(config.u_min)
+        self._hi_v = np.array(config.u_max)
+        #: frames the innovation gate took for a jump (see ``innovation_gate``)
+        self.n_jumps = 0
+        #: the last frame's innovation over its scale (see ``innovation_gate``)
+        self.innovation = 0.0
+        self._nu2 = 0.0
+        self._nu_alpha = 1.0 - float(np.exp(-config.dt / config.innovation_tau))
+        #: the last allocation's scale ``||J_hat u|| / ||J_hat v||`` (1: the designed rate ran)
+        self.allocation_scale = 1.0
 
     def set_position_limits(self, limits: PositionLimits | None) -> None:
         """Plan inside the joint-position limits (``None``: velocity limits only).
@@ -200,6 +255,10 @@ class JacobianController(ABC):
         self.u_executed = np.zeros(self.q)
         self.n_faults = 0
         self.n_position_limited = 0
+        self.n_jumps = 0
+        self.innovation = 0.0
+        self._nu2 = 0.0
+        self.allocation_scale = 1.0
         self.s_last = s0
         self._reset_law(s0)
         self._ready = True
@@ -224,6 +283,10 @@ class JacobianController(ABC):
         pinv: NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """Designed velocity ``v`` (rad/s) from the error and ``J_hat^+``."""
+
+    def _jump(self) -> None:  # noqa: B027 - optional hook
+        """Hook: the innovation gate took this frame for a jump (see ``innovation_gate``);
+        the law restarts its state at the new features."""
 
     def _after(  # noqa: B027 - optional hook
         self, e1: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]
@@ -329,12 +392,31 @@ class JacobianController(ABC):
                     self._executed(u_prev, ua)
                 u_prev = ua
         self.u_executed = u_prev
-        info = self.estimator.update(
-            s, u_prev if self.k > 0 else None, self.v_prev if self.k > 0 else None
-        )
+        if self.k > 0 and self.config.innovation_gate > 0.0 and self._is_jump(s, u_prev):
+            self.n_jumps += 1
+            self.estimator.forget()
+            info = self.estimator.update(s, None)  # stores s only: the jump is not learnt
+            self._jump()
+        else:
+            info = self.estimator.update(
+                s, u_prev if self.k > 0 else None, self.v_prev if self.k > 0 else None
+            )
         self.s_last = s
         self._estimated = (s, sd_dot, info.reason)
         return None
+
+    def _is_jump(self, s: NDArray[np.float64], u_prev: NDArray[np.float64]) -> bool:
+        """Whether the frame's innovation exceeds the gate (see ``innovation_gate``); a
+        frame that does not updates the running mean of the innovation."""
+        n2, scale2 = innovation(
+            self.estimator._J, s, self.s_last, u_prev, self.dt, self._nu2, self.estimator._noise2
+        )
+        self.innovation = math.sqrt(n2 / scale2)
+        # the first frames build the running mean (a rough J0 would look like a jump)
+        if self.k > 5 and n2 > self.config.innovation_gate**2 * scale2:
+            return True
+        self._nu2 += self._nu_alpha * (n2 - self._nu2)
+        return False
 
     def command(self, q: ArrayLike | None = None) -> ControlOutput:
         """The second half of :meth:`step`: the law on the ``J_hat`` :meth:`estimate` just
@@ -345,20 +427,24 @@ class JacobianController(ABC):
         self._estimated = None
         e1 = s - self.s_d
         # the estimator guarantees a finite, contiguous J_hat: call the kernel directly
-        pinv, cond = damped_pinv_kernel(self.estimator._J, self.config.pinv_threshold)
+        pinv, cond = jacobi_pinv(self.estimator._J, self.config.pinv_threshold)
         if not cond <= self.estimator.cond_max:  # conditioning guard (also catches NaN/inf)
             self.estimator.floor_singular_values()
-            pinv, cond = damped_pinv_kernel(self.estimator._J, self.config.pinv_threshold)
+            pinv, cond = jacobi_pinv(self.estimator._J, self.config.pinv_threshold)
             est_reason = "floored"
         v = self._command(e1, sd_dot, pinv)
         if not all_finite(v):
             return self._fault("non-finite command", e1)
-        u_box = self._in_box(q, v) if self.position_limits is not None else None
+        if self._box_lsq:
+            u_box = self._allocate(q, v)
+        else:
+            u_box = self._in_box(q, v) if self.position_limits is not None else None
         if u_box is None:
             u = clip(self.saturation(v), self.u_min, self.u_max)  # safety net
         else:
             u = clip(u_box, self.u_min, self.u_max)
-            self.n_position_limited += 1
+            if not self._box_lsq:
+                self.n_position_limited += 1
         if not all_finite(u):
             return self._fault("non-finite saturated command", e1)
         self._after(e1, u, v)
@@ -367,6 +453,45 @@ class JacobianController(ABC):
         return ControlOutput(u=u, v=v, e1=e1, estimator=est_reason, cond=cond)
 
     # ------------------------------------------------------- position limits
+    def _allocate(self, q: ArrayLike | None, v: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """``box-lsq`` allocation: ``v`` when it fits the box, else the box least squares of
+        the feature rate ``J_hat v`` (:func:`~shapeservo.control.allocation.box_lsq`).
+
+        The box is the velocity limits, narrowed by the position band with ``q`` (rad);
+        ``None`` (then the saturation model applies) when the solver failed.
+        """
+        lo, hi = self._lo_v, self._hi_v
+        J = self.estimator._J
+        limited = False
+        if self.position_limits is not None and q is not None:
+            try:
+                qa = np.asarray(q, dtype=np.float64)
+            except (TypeError, ValueError):
+                qa = None
+            if qa is not None and qa.shape == (self.q,) and all_finite(qa):
+                pl = self.position_limits
+                if self.p < self.q and self.config.null_gain > 0.0:
+                    v = v + self._null_term(qa, J)
+                if min_gap(qa, self._q_lo, self._q_hi) <= pl.margin + pl.band:
+                    lo, hi, _, _ = position_box(
+                        qa,
+                        self._q_lo,
+                        self._q_hi,
+                        -self.u_min,
+                        self.u_max,
+                        self.dt,
+                        pl.margin,
+                        pl.band,
+                    )
+                    limited = True
+        u, ok, scale = allocate(J, v, lo, hi, self.config.allocation_damping)
+        if not ok:
+            return None
+        self.allocation_scale = scale
+        if limited and scale < 1.0:
+            self.n_position_limited += 1
+        return u
+
     def _in_box(self, q: ArrayLike | None, v: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """The output inside the joint-position box, or ``None`` when the box does not bind.
 
