@@ -6,6 +6,7 @@
 ``broyden``        Broyden's rank-one update
 ``rls``            recursive least squares with forgetting and a trace bound
 ``kalman``         Kalman filter on vec(J) with a random-walk model
+``sliding-ls``     least-squares fit over the last 2 s (a reference)
 ``fixed``          no learning (an oracle or a fixed guess)
 =================  ====================================================================
 
@@ -19,12 +20,27 @@ from typing import Any
 
 from shapeservo.errors import ConfigError
 from shapeservo.estimation.base import JacobianEstimator, UpdateInfo
-from shapeservo.estimation.baselines import RLS, Broyden, FixedJacobian, Kalman
+from shapeservo.estimation.baselines import (
+    RLS,
+    Broyden,
+    FixedJacobian,
+    Kalman,
+    SlidingLeastSquares,
+)
 from shapeservo.estimation.explore import explore_jacobian
 from shapeservo.estimation.paper import PaperDiscrete, PaperLiteral
 
 ESTIMATORS: dict[str, type[JacobianEstimator]] = {
-    cls.name: cls for cls in (PaperDiscrete, PaperLiteral, Broyden, RLS, Kalman, FixedJacobian)
+    cls.name: cls
+    for cls in (
+        PaperDiscrete,
+        PaperLiteral,
+        Broyden,
+        RLS,
+        Kalman,
+        SlidingLeastSquares,
+        FixedJacobian,
+    )
 }
 
 
@@ -53,6 +69,7 @@ __all__ = [
     "Kalman",
     "PaperDiscrete",
     "PaperLiteral",
+    "SlidingLeastSquares",
     "UpdateInfo",
     "explore_jacobian",
     "make_estimator",

@@ -12,7 +12,12 @@ The base class handles the bookkeeping common to all laws:
 - an optional longer baseline ``window = m``: the law is fed the mean feature rate over the
   last ``m`` periods, ``y = (s_k - s_{k-m}) / (m dt)``, with the mean applied input over the
   same periods. Pixel noise on ``s`` then weighs ``m`` times less against the motion; ``m = 1``
-  is the paper's frame-to-frame pairing.
+  is the paper's frame-to-frame pairing. ``window = "auto"`` (the learning laws' default)
+  chooses ``m`` at every update from the measured feature noise and the motion: the
+  smallest ``m <= window_max`` whose change ``m dt ||J_hat u||`` is ``window_snr`` times the
+  noise of the difference ``sqrt(2) ||sigma||``, i.e. ``m = ceil(window_snr sqrt(2)
+  ||sigma|| / (dt ||J_hat u||))``; 1 frame without noise (or while it is unknown), longer
+  while the motion is slow against the noise. The last choice is in :meth:`diagnostics`.
 - feature noise (:meth:`JacobianEstimator.set_feature_noise`, e.g. measured from the still
   frames of the exploration): with a per-feature standard deviation ``sigma`` the noise on
   ``y`` is ``sigma_y = sqrt(2) sigma / (m dt)``; with the signal ``S^2 = max(||J_hat u||^2,
@@ -28,6 +33,7 @@ The base class handles the bookkeeping common to all laws:
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
@@ -85,9 +91,15 @@ class JacobianEstimator(ABC):
         scene's smallest limit).
     frobenius_cap : float
         Upper bound on ``||J_hat||_F`` (feature units per rad).
-    window : int, optional
-        Number of periods ``m`` of the difference fed to the law (see the module doc);
-        default :attr:`default_window`.
+    window : int or "auto", optional
+        Number of periods ``m`` of the difference fed to the law, or ``"auto"``: chosen at
+        each update from the feature noise and the motion (see the module doc); default
+        :attr:`default_window`.
+    window_max : int
+        Longest window ``"auto"`` may choose, periods (default 8).
+    window_snr : float
+        Ratio of the motion over the window to the noise of the difference that ``"auto"``
+        asks for (default 3).
     feature_noise : float or array_like (p,)
         Standard deviation of the feature noise (feature units); 0 = unknown (no noise
         weighting). Usually set from the exploration with :meth:`set_feature_noise`.
@@ -104,9 +116,9 @@ class JacobianEstimator(ABC):
     name: ClassVar[str] = "base"
     #: Whether :meth:`update` uses the commanded ``v_{k-1}`` (the paper's literal law does).
     needs_command: ClassVar[bool] = False
-    #: ``window`` when none is given: 5 periods for the learning laws (1 px of image noise
-    #: swamps the frame-to-frame change, see docs/robustness.md); 1 for the literal law.
-    default_window: ClassVar[int] = 5
+    #: ``window`` when none is given: chosen from the measured noise for the learning laws
+    #: (``"auto"``, see the module doc); 1 for the literal law.
+    default_window: ClassVar[int | str] = "auto"
 
     def __init__(
         self,
@@ -116,16 +128,32 @@ class JacobianEstimator(ABC):
         dt: float,
         deadzone: float = 3e-3,
         frobenius_cap: float = 1e4,
-        window: int | None = None,
+        window: int | str | None = None,
+        window_max: int = 8,
+        window_snr: float = 3.0,
         feature_noise: float | ArrayLike = 0.0,
         noise_snr: float = 0.0,
         cond_max: float = 3e3,
     ) -> None:
         if window is None:
             window = self.default_window
-        if isinstance(window, bool) or int(window) != window or window < 1:
-            raise ConfigError(f"window must be an integer >= 1, got {window!r}")
+        if isinstance(window_max, bool) or not isinstance(window_max, int) or window_max < 1:
+            raise ConfigError(f"window_max must be an integer >= 1, got {window_max!r}")
+        self.auto_window = window == "auto"
+        if self.auto_window:
+            window = window_max
+        elif (
+            isinstance(window, bool)
+            or not isinstance(window, int | float)
+            or int(window) != window
+            or window < 1
+        ):
+            raise ConfigError(f"window must be an integer >= 1 or 'auto', got {window!r}")
+        #: the longest window (``window_max`` with ``"auto"``), periods
         self.window = int(window)
+        self.window_snr = check_positive(window_snr, "window_snr")
+        #: the window of the last update, periods
+        self.last_window = 1 if self.auto_window else self.window
         if int(n_features) < 1 or int(n_joints) < 1:
             raise ConfigError(
                 f"n_features and n_joints must be >= 1, got {n_features} and {n_joints}"
@@ -248,14 +276,30 @@ class JacobianEstimator(ABC):
                 self._s_hist.append(s_prev)
             self._s_hist.append(s.copy())
             self._u_hist.append(u.copy())
-            y = (s - self._s_hist[0]) / (len(self._u_hist) * self.dt)
-            u = np.mean(self._u_hist, axis=0)
+            n = len(self._u_hist)
+            if self.auto_window:
+                n = min(n, self._auto_window(u))
+                self.last_window = n
+                if n == 1:
+                    y = (s - s_prev) / self.dt
+                else:
+                    y = (s - self._s_hist[-1 - n]) / (n * self.dt)
+                    u = np.mean(list(self._u_hist)[-n:], axis=0)
+            else:
+                y = (s - self._s_hist[0]) / (n * self.dt)
+                u = np.mean(self._u_hist, axis=0)
         if float(u @ u) < self.deadzone * self.deadzone:
             self.n_deadzone += 1
             self._skip(y)
             return _DEADZONE
         if self._noise2 > 0.0:
-            n = 1 if self.window == 1 else len(self._u_hist)
+            n = (
+                1
+                if self.window == 1
+                else self.last_window
+                if self.auto_window
+                else len(self._u_hist)
+            )
             noise2 = 2.0 * self._noise2 / (n * self.dt) ** 2
             pred = self._J @ u
             signal2 = max(float(pred @ pred), float(y @ y) - noise2)
@@ -286,6 +330,31 @@ class JacobianEstimator(ABC):
         self._J = new
         self.n_updates += 1
         return info
+
+    def _auto_window(self, u: NDArray[np.float64]) -> int:
+        """The ``"auto"`` window for the input ``u`` just applied (see the module doc)."""
+        pred = self._J @ u
+        rate = math.sqrt(float(pred @ pred)) * self.dt
+        if self._noise2 <= 0.0 or rate <= 0.0:  # no noise, or still (the dead-zone's case)
+            return 1
+        need = self.window_snr * math.sqrt(2.0 * self._noise2)
+        if rate * self.window <= need:
+            return self.window
+        return max(1, math.ceil(need / rate))
+
+    def diagnostics(self) -> dict[str, float]:
+        """Values for the step log: ``window`` (periods of the last update's difference)."""
+        return {"window": float(self.last_window)}
+
+    def counters(self) -> dict[str, int]:
+        """Counts for the episode's summary (updates, skips by reason, rejections, floors)."""
+        return {
+            "n_updates": self.n_updates,
+            "n_deadzone": self.n_deadzone,
+            "n_rejected": self.n_rejected,
+            "n_noise": self.n_noise,
+            "n_floored": self.n_floored,
+        }
 
     def _first(self, s: NDArray[np.float64]) -> None:  # noqa: B027 - optional hook
         """Hook called with ``s_0`` on the first update."""

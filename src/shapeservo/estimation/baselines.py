@@ -1,4 +1,5 @@
-"""The baseline Jacobian estimators: Broyden, recursive least squares, a Kalman filter, fixed."""
+"""The baseline Jacobian estimators: Broyden, recursive least squares, a Kalman filter, a
+sliding least-squares fit, fixed."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
 from shapeservo.estimation.base import JacobianEstimator
 
-__all__ = ["RLS", "Broyden", "FixedJacobian", "Kalman"]
+__all__ = ["RLS", "Broyden", "FixedJacobian", "Kalman", "SlidingLeastSquares"]
 
 
 class Broyden(JacobianEstimator):
@@ -164,6 +165,61 @@ class Kalman(_SharedCovariance):
         P = P - np.outer(k, Pu)
         self.P = 0.5 * (P + P.T)
         return J
+
+
+class SlidingLeastSquares(JacobianEstimator):
+    """The least-squares fit of ``y = J u`` over the last ``horizon`` seconds of updates.
+
+    ``J_hat = (sum y u^T + r J_0)(sum u u^T + r I)^-1`` over the pairs of the horizon (the
+    dead-zone's are not kept), with a small ridge ``r`` towards the estimate ``J_0`` given to
+    :meth:`reset`, so that directions the horizon did not excite keep their prior value. A
+    reference for the recursive laws: it forgets abruptly and costs ``O(n q^2)`` per update.
+
+    Parameters
+    ----------
+    horizon : float
+        Length of the fit, s (default 2).
+    ridge : float
+        ``r``, (rad/s)^2 (default 1e-3).
+    """
+
+    name: ClassVar[str] = "sliding-ls"
+    default_window: ClassVar[int] = 1
+
+    def __init__(
+        self,
+        n_features: int,
+        n_joints: int,
+        *,
+        dt: float,
+        horizon: float = 2.0,
+        ridge: float = 1e-3,
+        **common: Any,
+    ) -> None:
+        super().__init__(n_features, n_joints, dt=dt, **common)
+        self.horizon = check_positive(horizon, "horizon")
+        self.ridge = check_positive(ridge, "ridge")
+        self._n = max(1, round(self.horizon / self.dt))
+        self._reset_law()
+
+    def _reset_law(self) -> None:
+        self._prior = self._J.copy()
+        self._Y = np.zeros((self._n, self.p))
+        self._U = np.zeros((self._n, self.q))
+        self._count = 0
+
+    def _law(
+        self, y: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64] | None
+    ) -> NDArray[np.float64] | None:
+        i = self._count % self._n
+        self._Y[i], self._U[i] = y, u
+        self._count += 1
+        A = self._U.T @ self._U + self.ridge * np.eye(self.q)
+        B = self._Y.T @ self._U + self.ridge * self._prior
+        try:
+            return np.linalg.solve(A, B.T).T
+        except np.linalg.LinAlgError:
+            return None
 
 
 class FixedJacobian(JacobianEstimator):
