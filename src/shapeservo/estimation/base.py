@@ -342,20 +342,6 @@ class JacobianEstimator(ABC):
             return self.window
         return max(1, math.ceil(need / rate))
 
-    def diagnostics(self) -> dict[str, float]:
-        """Values for the step log: ``window`` (periods of the last update's difference)."""
-        return {"window": float(self.last_window)}
-
-    def counters(self) -> dict[str, int]:
-        """Counts for the episode's summary (updates, skips by reason, rejections, floors)."""
-        return {
-            "n_updates": self.n_updates,
-            "n_deadzone": self.n_deadzone,
-            "n_rejected": self.n_rejected,
-            "n_noise": self.n_noise,
-            "n_floored": self.n_floored,
-        }
-
     def _first(self, s: NDArray[np.float64]) -> None:  # noqa: B027 - optional hook
         """Hook called with ``s_0`` on the first update."""
 
@@ -371,8 +357,9 @@ class JacobianEstimator(ABC):
     # ------------------------------------------------ what the loop asks (hooks)
     def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
         """The law's internal state after this update, for the log: name -> a float or a
-        (p,) array (feature units). Empty by default."""
-        return {}
+        (p,) array (feature units). Here ``window``: the periods of the last update's
+        difference (see the module doc)."""
+        return {"window": float(self.last_window)}
 
     def counters(self) -> dict[str, int]:
         """Counts over the episode, for the summary: updates made, skipped in the dead-zone,

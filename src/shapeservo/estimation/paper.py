@@ -83,8 +83,8 @@ class PaperDiscrete(JacobianEstimator):
         self.eta2 = 0.0
 
     def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
-        """``sigma2`` (p,) and the adaptive gain ``eta2`` after this update."""
-        return {"sigma2": self.sigma2, "eta2": float(self.eta2)}
+        """``sigma2`` (p,), the adaptive gain ``eta2`` and the ``window`` after this update."""
+        return {**super().diagnostics(), "sigma2": self.sigma2, "eta2": float(self.eta2)}
 
     def lyapunov_terms(self) -> dict[str, float]:
         """``k2``, ``gamma2``, ``eps2`` and the cap ``eta_max = eta2_max``."""
