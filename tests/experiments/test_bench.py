@@ -23,6 +23,7 @@ from shapeservo.experiments.bench import (
 from shapeservo.experiments.bench_metrics import (
     bootstrap_interval,
     episode_metrics,
+    min_time_to,
     summarise,
     wilson_interval,
 )
@@ -125,6 +126,42 @@ def test_episode_metrics_by_hand() -> None:
     assert m["limit_violations"] == 0 and m["max_limit_violation"] == 0.0
     assert m["final_rms_mm"] == pytest.approx(1.0)
     assert m["step_time_us_median"] == pytest.approx(4.5)
+
+
+def test_t_min_is_the_slowest_joint_under_asymmetric_limits_and_recovery_counts_from_the_event():
+    err = [8.0, 4.0, 6.0, 3.0, 1.5, 2.5, 1.0, 0.5]
+    v = np.zeros((8, 2))
+    log = fake_log(err, v, v)
+    log["q_0"], log["q_1"] = 0.0, 0.0
+    # joint 0 goes down 0.05 rad at 0.1 rad/s (0.5 s), joint 1 up 0.02 at 0.1 rad/s (0.2 s)
+    m = episode_metrics(log, 10.0, 0.1, 2.0, target_q=[-0.05, 0.02], event_t=0.3)
+    assert m["t_min_s"] == pytest.approx(0.5)
+    assert m["t_conv_over_t_min"] == pytest.approx(0.7 / 0.5)
+    assert m["event_t_s"] == 0.3 and m["recovery_s"] == pytest.approx(0.4)
+    assert min_time_to([0.0, 0.0], [0.05, -0.02], [-0.1, -0.2], [0.2, 0.1]) == pytest.approx(0.25)
+    plain = episode_metrics(log, 10.0, 0.1, 2.0)
+    assert plain["t_min_s"] is None and plain["recovery_s"] is None
+
+
+def test_summary_counts_lyapunov_stalls_and_guards() -> None:
+    def r(ok: bool, holds: bool | None, stalls: int = 0, guards: int = 0) -> dict:
+        return {
+            "controller": "smc",
+            "error": None,
+            "success": ok,
+            "lyapunov_bound_holds": holds,
+            "stall_events": stalls,
+            "cond_guard_events": guards,
+            "t_conv_over_t_min": 1.5,
+        }
+
+    recs = [r(True, True), r(True, False, 2), r(True, True, 0, 3), r(False, False), r(False, None)]
+    row = summarise(recs, ["smc"])[0]
+    assert row["lyapunov_holds_rate"] == pytest.approx(2 / 3)
+    assert row["lyapunov_fails_rate"] == 1.0
+    assert row["stall_events_total"] == 2 and row["cond_guard_episodes"] == 1
+    assert row["t_conv_over_t_min_median"] == 1.5
+    assert summarise([r(True, None)], ["smc"])[0]["lyapunov_holds_rate"] is None
 
 
 def test_episode_metrics_failure_and_violations() -> None:

@@ -79,6 +79,24 @@ def test_the_hold_is_honoured_when_the_budget_ends() -> None:
     assert s["success_metric"] == "px" and "image" in s["in_3d"]
 
 
+def test_an_episode_does_not_stop_before_its_scheduled_event() -> None:
+    """Converged and held before the event: the episode runs on, sees it, and its hold
+    counts from after it."""
+    w = FakeWorld()
+    target = w.shape(Q_GOAL)
+    cfg = LoopConfig(duration=40.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
+    fmap = make_features("bezier3")
+    first = run_episode(w, Task(target, fmap, truth=w), build(w), None, cfg).summary
+    assert first["stopped_by"] == "converged"
+    t_event = first["sim_time_s"] + 2.0
+    seen: list[float] = []
+    w = FakeWorld()
+    task = Task(target, fmap, truth=w, events=[(t_event, lambda world: seen.append(world.time))])
+    s = run_episode(w, task, build(w), None, cfg).summary
+    assert len(seen) == 1 and s["stopped_by"] == "converged"
+    assert s["sim_time_s"] >= t_event + cfg.hold_s
+
+
 class Flaky:
     """Perfect perception that fails on chosen steps."""
 

@@ -63,6 +63,13 @@ METRIC_FIELDS = (
     "step_time_us_p99",
     "steps",
     "sim_time_s",
+    "t_min_s",
+    "t_conv_over_t_min",
+    "event_t_s",
+    "recovery_s",
+    "stall_events",
+    "cond_guard_events",
+    "lyapunov_bound_holds",
 )
 
 
@@ -176,6 +183,8 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
         hold_s=float(loop.hold_s),
         converge_mm=float(loop.converge_mm),
         metric=s.get("success_metric", "px"),
+        target_q=tgt["q"],
+        event_t=cfg.disturbance.camera_move_time,
     )
     rec = _base_record(spec)
     rec.update(m)
@@ -197,6 +206,12 @@ def _run_episode(spec: Mapping[str, Any]) -> dict[str, Any]:
             "explore_cached": bool(s.get("explore_cached", False)),
             "ms_per_step_median": dict(s["ms_per_step_median"]),
             "pid": os.getpid(),
+            # what `run` reports of the safety rules, the Lyapunov check and the laws
+            "stall_events": int(s.get("stall_events", 0)),
+            "cond_guard_events": int(s.get("cond_guard_events", 0)),
+            **{k: v for k, v in s.items() if k.startswith("lyapunov_")},
+            "controller_stats": dict(s.get("controller_stats", {})),
+            "estimator_stats": dict(s.get("estimator_stats", {})),
             "log": None,
         }
     )

@@ -29,6 +29,16 @@ chattering
 limit_violations
     Control steps in which the controller's output left ``[u_min, u_max]`` (must be 0);
     ``max_limit_violation`` is the largest excess, rad/s.
+t_min_s
+    A lower bound on the time to reach the target's joint configuration ``q*`` from the
+    start ``q_0`` under the asymmetric velocity limits, ``max_i abs(q*_i - q_0,i) /
+    m_i`` with ``m_i = u_max,i`` where ``q*_i > q_0,i`` else ``-u_min,i``. It bounds that
+    configuration only: the image target may be matched by another one.
+    ``t_conv_over_t_min`` is ``time_to_converge_s / t_min_s``.
+event_t_s / recovery_s
+    With a scheduled event (a camera move): its time, and the time from it until the error
+    entered the band for good (0 if the event never took it out; ``None`` unless
+    successful).
 step_time_us_median / _p99
     Median / 99th percentile of the wall time of one ``controller.step()`` (estimator
     update + law + saturation), microseconds, over the steps with a valid measurement.
@@ -42,7 +52,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from shapeservo.convergence import held
 from shapeservo.io import figure_bytes
@@ -51,6 +61,7 @@ __all__ = [
     "SATURATION_TOL",
     "bootstrap_interval",
     "episode_metrics",
+    "min_time_to",
     "plot_error_distributions",
     "plot_success_vs_time",
     "summarise",
@@ -77,6 +88,8 @@ def episode_metrics(
     hold_s: float = 0.0,
     converge_mm: float = 5.0,
     metric: str = "px",
+    target_q: ArrayLike | None = None,
+    event_t: float | None = None,
 ) -> dict[str, Any]:
     """Metrics of one episode from its step log (see the module docstring).
 
@@ -96,6 +109,10 @@ def episode_metrics(
         Success threshold in 3-D, mm.
     metric : {"px", "mm"}
         Which criterion is the run's ``success`` (``"mm"`` for 3-D runs).
+    target_q : array_like (q,), optional
+        The target's joint configuration (rad), for ``t_min_s``.
+    event_t : float, optional
+        Time of the scheduled event (s), for ``recovery_s``.
 
     Returns
     -------
@@ -132,6 +149,9 @@ def episode_metrics(
     per_step = np.maximum(viol, np.maximum(excess, 0.0))
     ok = (log["status"] == "ok").to_numpy()
     ctl_us = 1e3 * log.loc[ok, "ms_control"].to_numpy(dtype=np.float64)
+    t_min = None
+    if target_q is not None and n:
+        t_min = min_time_to(_cols(log, "q_")[0], target_q, lo[0], hi[0])
     return {
         "success": success,
         "success_metric": metric,
@@ -152,7 +172,20 @@ def episode_metrics(
         "step_time_us_p99": float(np.quantile(ctl_us, 0.99)) if ctl_us.size else None,
         "steps": n,
         "sim_time_s": T,
+        "t_min_s": t_min,
+        "t_conv_over_t_min": ttc / t_min if ttc is not None and t_min else None,
+        "event_t_s": event_t,
+        "recovery_s": None if event_t is None or ttc is None else max(0.0, ttc - event_t),
     }
+
+
+def min_time_to(q0: ArrayLike, q_target: ArrayLike, u_min: ArrayLike, u_max: ArrayLike) -> float:
+    """``max_i abs(dq_i) / m_i`` (s): the least time from ``q0`` to ``q_target`` (rad) with
+    joint speeds within ``[u_min, u_max]`` (rad/s), ``m_i = u_max,i`` for ``dq_i > 0`` else
+    ``-u_min,i``. A bound for that configuration (the image target may have others)."""
+    dq = np.asarray(q_target, dtype=np.float64) - np.asarray(q0, dtype=np.float64)
+    m = np.where(dq > 0, np.asarray(u_max, dtype=np.float64), -np.asarray(u_min, dtype=float))
+    return float(np.max(np.abs(dq) / m)) if dq.size else 0.0
 
 
 # ---------------------------------------------------------------------------- intervals
@@ -221,7 +254,12 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
         ``time_to_converge_s_median`` (successful episodes), ``overshoot_px_mean``,
         ``saturated_fraction_mean``, ``chattering_mean``, ``limit_violations_total``,
         ``max_limit_violation``, ``step_time_us_median`` (median over episodes of their
-        median) and ``step_time_us_p99`` (median over episodes of their p99).
+        median) and ``step_time_us_p99`` (median over episodes of their p99);
+        ``t_conv_over_t_min_median`` and ``recovery_s_median`` (successful episodes),
+        ``lyapunov_holds_rate`` (of the successful episodes with a Lyapunov check, the
+        fraction where the bound held; ``None`` without any), ``lyapunov_fails_rate`` (the
+        same over the failed ones), ``stall_events_total`` and ``cond_guard_episodes``
+        (episodes in which the conditioning guard fired).
     """
     rows = []
     for c in controllers:
@@ -265,9 +303,29 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
                 "max_limit_violation": float(maxv.max()) if maxv.size else 0.0,
                 "step_time_us_median": _median(_vals(ran, "step_time_us_median")),
                 "step_time_us_p99": _median(_vals(ran, "step_time_us_p99")),
+                "t_conv_over_t_min_median": _median(_vals(ran, "t_conv_over_t_min")),
+                "recovery_s_median": _median(_vals(ran, "recovery_s")),
+                "lyapunov_holds_rate": _rate(ran, True),
+                "lyapunov_fails_rate": _rate(ran, False),
+                "stall_events_total": int(_vals(ran, "stall_events").sum()),
+                "cond_guard_episodes": sum(1 for r in ran if (r.get("cond_guard_events") or 0) > 0),
             }
         )
     return rows
+
+
+def _rate(recs: Sequence[Mapping[str, Any]], success: bool) -> float | None:
+    """Among the episodes with ``success`` and a Lyapunov check, the fraction where the
+    bound held (``success=True``) or failed (``False``); ``None`` without any."""
+    checked = [
+        r["lyapunov_bound_holds"]
+        for r in recs
+        if bool(r.get("success")) == success and r.get("lyapunov_bound_holds") is not None
+    ]
+    if not checked:
+        return None
+    held = sum(1 for h in checked if h)
+    return (held if success else len(checked) - held) / len(checked)
 
 
 def _fmt(x: Any, spec: str) -> str:
@@ -301,6 +359,14 @@ def table_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
                 "saturated": _fmt(r["saturated_fraction_mean"], ".2f"),
                 "chattering rad/s2": _fmt(r["chattering_mean"], ".3f"),
                 "violations": str(r["limit_violations_total"]),
+                "t/t_min median": _fmt(r.get("t_conv_over_t_min_median"), ".2f"),
+                "recovery s median": _fmt(r.get("recovery_s_median"), ".2f"),
+                "Lyapunov holds (ok) / fails (failed)": (
+                    f"{_fmt(r.get('lyapunov_holds_rate'), '.2f')} / "
+                    f"{_fmt(r.get('lyapunov_fails_rate'), '.2f')}"
+                ),
+                "stalls": str(r.get("stall_events_total", 0)),
+                "cond guard episodes": str(r.get("cond_guard_episodes", 0)),
                 "step us median": _fmt(r["step_time_us_median"], ".0f"),
                 "step us p99": _fmt(r["step_time_us_p99"], ".0f"),
             }

@@ -218,6 +218,7 @@ class _Servo:
     def retarget(self, t: float) -> None:
         """Run the scheduled events due by ``t``; one may give a new target."""
         while self.pending and self.pending[0][0] <= t + 1e-9:
+            self.converged_since = None  # convergence counts from after the event
             new_target = self.pending.pop(0)[1](self.world)
             if new_target is not None:
                 px, measured = new_target if isinstance(new_target, tuple) else (new_target,) * 2
@@ -364,14 +365,17 @@ class _Servo:
             self.frames.append((st.t, self.frame, m.pixels))
 
     def stop(self, st: _Step) -> str | None:
-        """``"converged"`` (held under the threshold), ``"watchdog"`` or ``None``."""
+        """``"converged"`` (held under the threshold since the last scheduled event, and no
+        event left to come: an episode never stops before its disturbance), ``"watchdog"``
+        or ``None``."""
         err, t, cfg, dt = st.err, st.t, self.cfg, self.dt
         assert err is not None
         if self.progress is not None:
             self.progress(t + dt, err.px_true if self.truth is not None else err.px)
         if err.judged <= self.threshold:
             self.converged_since = t if self.converged_since is None else self.converged_since
-            if cfg.hold_s > 0 and t + dt - self.converged_since >= cfg.hold_s:
+            held = t + dt - self.converged_since >= cfg.hold_s
+            if cfg.hold_s > 0 and held and not self.pending:
                 return "converged"
         else:
             self.converged_since = None
