@@ -32,6 +32,12 @@ ROBUSTNESS_FIELDS = (
     "success_mm_rate",
     "time_to_converge_s_median",
     "limit_violations_total",
+    "t_conv_over_t_min_median",
+    "recovery_s_median",
+    "lyapunov_holds_rate",
+    "lyapunov_fails_rate",
+    "stall_events_total",
+    "cond_guard_episodes",
 )
 
 
@@ -105,6 +111,12 @@ def _write(out: Path, rows: list[dict[str, Any]], labels: list[str]) -> None:
             "within mm": fmt(r["success_mm_rate"]),
             "t conv median s": fmt(r["time_to_converge_s_median"]),
             "violations": r["limit_violations_total"],
+            "t/t_min median": fmt(r.get("t_conv_over_t_min_median")),
+            "recovery s median": fmt(r.get("recovery_s_median")),
+            "Lyapunov holds (ok)": fmt(r.get("lyapunov_holds_rate")),
+            "Lyapunov fails (failed)": fmt(r.get("lyapunov_fails_rate")),
+            "stalls": r.get("stall_events_total", 0),
+            "cond guard episodes": r.get("cond_guard_episodes", 0),
         }
         for r in rows
     ]
