@@ -37,17 +37,14 @@ RATES = (30, 60, 120)
 
 #: label -> (estimator name, parameters); the defaults first
 ESTIMATORS: dict[str, tuple[str, dict]] = {
-    "paper (default)": ("paper", {}),
+    "paper (default: window auto)": ("paper", {}),
     "paper window=1": ("paper", {"window": 1}),
-    "paper window=5": ("paper", {"window": 5}),
-    "paper auto snr=2": ("paper", {"window_snr": 2.0}),
-    "paper auto snr=5": ("paper", {"window_snr": 5.0}),
-    "paper auto snr=3 max=16": ("paper", {"window_max": 16}),
-    "kalman (default)": ("kalman", {}),
+    "paper window=5 (before)": ("paper", {"window": 5}),
+    "kalman (window auto)": ("kalman", {}),
     "kalman window=1": ("kalman", {"window": 1}),
     "kalman window=5": ("kalman", {"window": 5}),
-    "rls": ("rls", {}),
-    "broyden": ("broyden", {}),
+    "rls (window auto)": ("rls", {}),
+    "broyden (window auto)": ("broyden", {}),
     "sliding-ls 2 s": ("sliding-ls", {}),
 }
 
