@@ -269,8 +269,8 @@ class JacobianEstimator(ABC):
             self._s_hist.clear()
             self._u_hist.clear()
             return _REJECTED
-        if self.window == 1:
-            y = (s - s_prev) / self.dt
+        if self.window == 1 or (self.auto_window and self._noise2 <= 0.0):
+            y = (s - s_prev) / self.dt  # no noise: "auto" is the frame-to-frame pairing
         else:
             if not self._s_hist:
                 self._s_hist.append(s_prev)
