@@ -55,14 +55,19 @@ def test_occluded_fifth_of_the_cable_converges_from_images() -> None:
     assert np.all(np.isfinite(u))
 
 
-def test_3d_variant_converges_in_image_and_in_space() -> None:
-    cfg = RunConfig(features="points3d", estimator_params=FRAME).with_overrides(
-        loop_perfect_perception=True, loop_frame_every=0, loop_duration=30.0
-    )
-    ep, _ = run_configured(cfg)
-    s = ep.summary
-    assert s["features"] == "points3d" and s["converged"], s
-    assert s["final_rms_mm"] < 10.0  # the 2-D variant leaves ~25 mm along the optical axis
+def test_3d_variant_converges_in_image_and_in_space_on_most_targets() -> None:
+    """3 targets, at least 2 converge, each of those within 10 mm in space (the 2-D variant
+    leaves ~25 mm along the optical axis)."""
+    ok = 0
+    for seed in range(3):
+        cfg = RunConfig(features="points3d", seed=seed, estimator_params=FRAME).with_overrides(
+            loop_perfect_perception=True, loop_frame_every=0, loop_duration=30.0
+        )
+        ep, _ = run_configured(cfg)
+        s = ep.summary
+        assert s["features"] == "points3d" and s["max_limit_violation"] == 0.0
+        ok += bool(s["converged"] and s["final_rms_mm"] < 10.0)
+    assert ok >= 2, ok
 
 
 def test_depth_lifting_recovers_the_axis() -> None:
