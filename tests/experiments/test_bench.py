@@ -134,10 +134,12 @@ def test_t_min_is_the_slowest_joint_under_asymmetric_limits_and_recovery_counts_
     log = fake_log(err, v, v)
     log["q_0"], log["q_1"] = 0.0, 0.0
     # joint 0 goes down 0.05 rad at 0.1 rad/s (0.5 s), joint 1 up 0.02 at 0.1 rad/s (0.2 s)
-    m = episode_metrics(log, 10.0, 0.1, 2.0, target_q=[-0.05, 0.02], event_t=0.3)
+    m = episode_metrics(log, 10.0, 0.1, 2.0, target_q=[-0.05, 0.02])
     assert m["t_min_s"] == pytest.approx(0.5)
     assert m["t_conv_over_t_min"] == pytest.approx(0.7 / 0.5)
+    m = episode_metrics(log, 10.0, 0.1, 2.0, target_q=[-0.05, 0.02], event_t=0.3)
     assert m["event_t_s"] == 0.3 and m["recovery_s"] == pytest.approx(0.4)
+    assert m["t_conv_over_t_min"] is None  # the time to converge includes the recovery
     assert min_time_to([0.0, 0.0], [0.05, -0.02], [-0.1, -0.2], [0.2, 0.1]) == pytest.approx(0.25)
     plain = episode_metrics(log, 10.0, 0.1, 2.0)
     assert plain["t_min_s"] is None and plain["recovery_s"] is None

@@ -34,7 +34,7 @@ t_min_s
     start ``q_0`` under the asymmetric velocity limits, ``max_i abs(q*_i - q_0,i) /
     m_i`` with ``m_i = u_max,i`` where ``q*_i > q_0,i`` else ``-u_min,i``. It bounds that
     configuration only: the image target may be matched by another one.
-    ``t_conv_over_t_min`` is ``time_to_converge_s / t_min_s``.
+    ``t_conv_over_t_min`` is ``time_to_converge_s / t_min_s`` (episodes without an event).
 event_t_s / recovery_s
     With a scheduled event (a camera move): its time, and the time from it until the error
     entered the band for good (0 if the event never took it out; ``None`` unless
@@ -173,7 +173,8 @@ def episode_metrics(
         "steps": n,
         "sim_time_s": T,
         "t_min_s": t_min,
-        "t_conv_over_t_min": ttc / t_min if ttc is not None and t_min else None,
+        # with an event, the time to converge includes the recovery: no ratio
+        "t_conv_over_t_min": ttc / t_min if ttc is not None and t_min and event_t is None else None,
         "event_t_s": event_t,
         "recovery_s": None if event_t is None or ttc is None else max(0.0, ttc - event_t),
     }
