@@ -8,7 +8,7 @@ Example file::
     seed = 0
     controller = "smc"          # smc, smc-erf-joint, smc-clip, smc-paper, smc-scaled, ...
     preset = "tuned"            # or "paper": the paper's literal gains
-    estimator = "paper"         # paper, paper-literal, broyden, rls, kalman, fixed
+    estimator = "paper"         # paper, paper-literal, broyden, rls, kalman, sliding-ls, fixed
     features = "bezier3"
 
     [controller_params]
@@ -73,9 +73,11 @@ DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
     for name in ("smc", "smc-erf-joint", "smc-clip", "smc-paper", "smc-scaled", "classic", "mpc")
 }
 #: Estimator parameters of the default scene: the library defaults (see
-#: :class:`~shapeservo.estimation.JacobianEstimator`: a 5-frame window for the learning laws).
+#: :class:`~shapeservo.estimation.JacobianEstimator`: the learning laws' window is chosen
+#: from the feature noise measured by the exploration, 1 frame without noise).
 DEFAULT_ESTIMATOR_PARAMS: dict[str, dict[str, Any]] = {
-    name: {} for name in ("paper", "paper-literal", "broyden", "rls", "kalman", "fixed")
+    name: {}
+    for name in ("paper", "paper-literal", "broyden", "rls", "kalman", "sliding-ls", "fixed")
 }
 
 
