@@ -164,6 +164,25 @@ def test_summary_counts_lyapunov_stalls_and_guards() -> None:
     assert row["stall_events_total"] == 2 and row["cond_guard_episodes"] == 1
     assert row["t_conv_over_t_min_median"] == 1.5
     assert summarise([r(True, None)], ["smc"])[0]["lyapunov_holds_rate"] is None
+    assert row["t_over_mpc_paired_median"] is None  # no mpc in the run
+
+
+def test_times_are_paired_by_target_against_mpc() -> None:
+    def r(c: str, tid: int, t: float | None) -> dict:
+        return {
+            "controller": c,
+            "target_id": tid,
+            "seed": 0,
+            "error": None,
+            "success": t is not None,
+            "time_to_converge_s": t,
+        }
+
+    recs = [r("mpc", 0, 2.0), r("mpc", 1, 4.0), r("mpc", 2, None)]
+    recs += [r("smc", 0, 3.0), r("smc", 1, 4.0), r("smc", 2, 9.0)]
+    rows = {x["controller"]: x for x in summarise(recs, ["smc", "mpc"])}
+    assert rows["smc"]["t_over_mpc_paired_median"] == pytest.approx(1.25)  # 1.5 and 1.0
+    assert rows["smc"]["n_paired"] == 2 and rows["mpc"]["t_over_mpc_paired_median"] == 1.0
 
 
 def test_episode_metrics_failure_and_violations() -> None:

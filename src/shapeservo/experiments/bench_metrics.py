@@ -260,12 +260,25 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
         ``lyapunov_holds_rate`` (of the successful episodes with a Lyapunov check, the
         fraction where the bound held; ``None`` without any), ``lyapunov_fails_rate`` (the
         same over the failed ones), ``stall_events_total`` and ``cond_guard_episodes``
-        (episodes in which the conditioning guard fired).
+        (episodes in which the conditioning guard fired), ``t_over_mpc_paired_median``
+        (median over the targets and seeds on which both this controller and ``mpc``
+        succeeded of the ratio of their times to converge; ``None`` without ``mpc``) with
+        ``n_paired``.
     """
+    ref = {
+        (r.get("target_id"), r.get("seed")): r.get("time_to_converge_s")
+        for r in records
+        if r["controller"] == "mpc" and r.get("success") and r.get("error") is None
+    }
     rows = []
     for c in controllers:
         recs = [r for r in records if r["controller"] == c]
         ran = [r for r in recs if r.get("error") is None]
+        paired = [
+            r["time_to_converge_s"] / ref[(r.get("target_id"), r.get("seed"))]
+            for r in ran
+            if r.get("success") and ref.get((r.get("target_id"), r.get("seed")))
+        ]
         n = len(recs)
         k = sum(1 for r in ran if r.get("success"))
         lo, hi = wilson_interval(k, n)
@@ -309,6 +322,8 @@ def summarise(records: Sequence[Mapping[str, Any]], controllers: Sequence[str]) 
                 "lyapunov_holds_rate": _rate(ran, True),
                 "lyapunov_fails_rate": _rate(ran, False),
                 "stall_events_total": int(_vals(ran, "stall_events").sum()),
+                "t_over_mpc_paired_median": _median(np.asarray(paired)) if ref else None,
+                "n_paired": len(paired),
                 "cond_guard_episodes": sum(1 for r in ran if (r.get("cond_guard_events") or 0) > 0),
             }
         )
@@ -361,6 +376,7 @@ def table_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, str]]:
                 "chattering rad/s2": _fmt(r["chattering_mean"], ".3f"),
                 "violations": str(r["limit_violations_total"]),
                 "t/t_min median": _fmt(r.get("t_conv_over_t_min_median"), ".2f"),
+                "t/t_mpc paired median": _fmt(r.get("t_over_mpc_paired_median"), ".2f"),
                 "recovery s median": _fmt(r.get("recovery_s_median"), ".2f"),
                 "Lyapunov holds (ok) / fails (failed)": (
                     f"{_fmt(r.get('lyapunov_holds_rate'), '.2f')} / "
