@@ -39,7 +39,8 @@ RATES = (30, 60, 120)
 ESTIMATORS: dict[str, tuple[str, dict]] = {
     "paper (default: window auto)": ("paper", {}),
     "paper window=1": ("paper", {"window": 1}),
-    "paper window=5 (before)": ("paper", {"window": 5}),
+    "paper window=5": ("paper", {"window": 5}),
+    "paper window=5 lambda2=9/s (the default before)": ("paper", {"window": 5, "lambda2": 9.0}),
     "kalman (window auto)": ("kalman", {}),
     "kalman window=1": ("kalman", {"window": 1}),
     "kalman window=5": ("kalman", {"window": 5}),

@@ -37,14 +37,20 @@ class PaperDiscrete(JacobianEstimator):
     30 Hz camera learns slowly (gain 0.033); values up to ~0.5/dt are reasonable.
 
     The defaults are the tuned settings of the default scene (features in px, 30 Hz):
-    ``lambda2 = 9`` (Broyden gain 0.3 per period), ``k2 = 0``, ``eps2 = 1``, a window of 5
-    periods and a dead-zone of 0.003 rad/s; the paper's literal gains are the ``paper``
-    preset (:data:`shapeservo.control.PRESETS`).
+    ``lambda2 = 9`` (Broyden gain 0.3 per period), ``k2 = 0``, ``eps2 = 1``, the window
+    chosen from the measured noise and a dead-zone of 0.003 rad/s; the paper's literal
+    gains are the ``paper`` preset (:data:`shapeservo.control.PRESETS`). At another rate
+    the default ``lambda2`` keeps the gain per period: ``9 (1/30) / dt`` (18/s at 60 Hz,
+    36/s at 120 Hz), which predicted the next change better than a fixed 9/s at 60 and
+    120 Hz on clean data and as well with 1 px noise (docs/benchmark.md, the estimators
+    offline).
 
     Parameters
     ----------
-    lambda2, k2 : float
-        Gains, 1/s (paper: 1 and 1; default 9 and 0).
+    lambda2 : float, optional
+        Gain, 1/s (paper: 1; default ``9 (1/30) / dt``: 9 at 30 Hz).
+    k2 : float
+        Gain, 1/s (paper: 1; default 0).
     eps2 : float
         Boundary layer of the robust term, feature units / s (paper-notes: 0.05).
     gamma2 : float
@@ -61,7 +67,7 @@ class PaperDiscrete(JacobianEstimator):
         n_joints: int,
         *,
         dt: float,
-        lambda2: float = 9.0,
+        lambda2: float | None = None,
         k2: float = 0.0,
         eps2: float = 1.0,
         gamma2: float = 0.5,
@@ -69,6 +75,8 @@ class PaperDiscrete(JacobianEstimator):
         **common: Any,
     ) -> None:
         super().__init__(n_features, n_joints, dt=dt, **common)
+        if lambda2 is None:  # 0.3 per period; exactly 9 at dt = 1/30
+            lambda2 = 9.0 * (1.0 / 30.0) / self.dt
         self.lambda2 = check_positive(lambda2, "lambda2", allow_zero=True)
         self.k2 = check_positive(k2, "k2", allow_zero=True)
         self.eps2 = check_positive(eps2, "eps2")
