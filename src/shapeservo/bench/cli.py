@@ -1,54 +1,28 @@
-"""The ``shapeservo bench`` subcommand: argument parser and handler (imports nothing heavy)."""
+"""The ``shapeservo bench`` subcommand: argument parser and handler (the benchmark itself is
+imported when it runs)."""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
 
+from shapeservo.experiments.cli_args import int_in, number_in
+
 __all__ = ["add_bench_parser", "add_world_argument", "bench_command"]
 
-_CONTROLLERS = "smc,smc-erf-joint,smc-clip,smc-paper,smc-scaled,classic,mpc"  # = BENCH_CONTROLLERS
 MAX_TARGETS = 10_000  # = bench_config.MAX_TARGETS
 MAX_SEEDS = 10_000  # = bench_config.MAX_SEEDS
 MAX_WORKERS = 1024
 MAX_TIMING_STEPS = 1_000_000
 
 
-def _int_in(lo: int, hi: int) -> Any:
-    """An argparse type: an integer in ``[lo, hi]``."""
-    want = f"an integer in [{lo}, {hi}]"
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}") from None
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}")
-        return v
-
-    return parse
-
-
-def positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
-    if not v > 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return v
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return v
+_int_in = int_in
+#: Longest time budget of an episode, s (= config.MAX_DURATION_S).
+MAX_DURATION_S = 3600.0
+#: Largest start perturbation, rad (= config.MAX_RESET_NOISE).
+MAX_RESET_NOISE = 0.5
+positive_float = number_in(0.0, MAX_DURATION_S, low_open=True)
+_nonneg_float = number_in(0.0, MAX_RESET_NOISE)
 
 
 def add_world_argument(p: argparse.ArgumentParser) -> None:
@@ -58,13 +32,18 @@ def add_world_argument(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="FACTORY",
         help="where the world comes from: mujoco (the built-in MuJoCo cable, default), "
-        "elastica (a PyElastica Cosserat rod, pip install 'shapeservo[elastica]') or "
-        "package.module:callable (see docs/world.md); replaces [world] factory",
+        "elastica (a PyElastica Cosserat rod, pip install 'shapeservo[elastica]'), ur (a "
+        "real UR arm, pip install 'shapeservo[ur]', docs/lab.md), ur-sim (the UR adapter on "
+        "a simulated controller) or package.module:callable (see docs/world.md); replaces "
+        "[world] factory",
     )
 
 
 def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``bench`` on the CLI's subparsers; returns its parser."""
+    from shapeservo.control import CONTROLLERS  # the parser of `run` imports it too
+
+    every = ",".join(CONTROLLERS)  # = bench.config.BENCH_CONTROLLERS
     b = sub.add_parser(
         "bench",
         help="controllers side by side over many seeded targets (local processes or Ray)",
@@ -79,8 +58,8 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
     )
     b.add_argument(
         "--controllers",
-        default=_CONTROLLERS,
-        help=f"comma-separated controllers (default {_CONTROLLERS})",
+        default=every,
+        help=f"comma-separated controllers (default {every})",
     )
     b.add_argument(
         "--seeds",
@@ -105,7 +84,12 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         "--config", default=None, help="TOML, YAML or JSON run configuration (scene, loop)"
     )
     b.add_argument("--duration", type=positive_float, default=None, help="time budget, s")
-    b.add_argument("--converge-px", type=positive_float, default=None, help="success threshold, px")
+    b.add_argument(
+        "--converge-px",
+        type=number_in(0.0, 1000.0, low_open=True),
+        default=None,
+        help="success threshold, px",
+    )
     b.add_argument(
         "--perfect-perception",
         action="store_true",
@@ -115,7 +99,8 @@ def add_bench_parser(sub: Any) -> argparse.ArgumentParser:
         "--reset-noise",
         type=_nonneg_float,
         default=0.0,
-        help="half-width (rad) of the seeded start perturbation (default 0: none)",
+        help="half-width (rad) of the seeded start perturbation (default 0: none, at most "
+        f"{MAX_RESET_NOISE:g})",
     )
     b.add_argument(
         "--disturbance",
@@ -156,11 +141,16 @@ def bench_command(args: argparse.Namespace) -> int:
 
     from shapeservo.bench.driver import BenchConfig, run_bench
     from shapeservo.bench.executors import check_ray
+    from shapeservo.errors import ConfigError
     from shapeservo.experiments.config import load_config
     from shapeservo.io import prepare_out_dir
 
     scenario = None
     sweep = [d for d in (args.disturbance or "").split(",") if d.strip()]
+    if args.disturbance is not None and not sweep:
+        raise ConfigError(f"--disturbance {args.disturbance!r} names no disturbance")
+    if args.address is not None and args.executor != "ray":
+        raise ConfigError("--address is the Ray cluster's: it needs --executor ray")
     if len(sweep) == 1:
         from shapeservo.experiments.scenario import parse_disturbance
 

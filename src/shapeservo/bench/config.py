@@ -15,6 +15,7 @@ from shapeservo._validate import check_positive
 from shapeservo.bench.store import (
     json_safe,
 )
+from shapeservo.control import CONTROLLERS
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import (
     DEFAULT_CONTROLLER_PARAMS,
@@ -32,33 +33,18 @@ __all__ = [
     "parse_seeds",
 ]
 
-#: Controllers of the benchmark, in table order.
-BENCH_CONTROLLERS = (
-    "smc",
-    "smc-erf-joint",
-    "smc-clip",
-    "smc-paper",
-    "smc-scaled",
-    "classic",
-    "mpc",
-)
+#: Controllers of the benchmark, in table order: every registered one
+#: (:data:`shapeservo.control.CONTROLLERS`).
+BENCH_CONTROLLERS = tuple(CONTROLLERS)
 
 #: Default controller parameters per controller: the same as ``shapeservo run``'s.
 BENCH_CONTROLLER_PARAMS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
     {name: dict(DEFAULT_CONTROLLER_PARAMS[name]) for name in BENCH_CONTROLLERS}
 )
 
-#: Estimator of each controller (the factory's defaults, spelled out for the record).
+#: Estimator of each controller (the registry's defaults, spelled out for the record).
 BENCH_ESTIMATORS: Mapping[str, str] = MappingProxyType(
-    {
-        "smc": "paper",
-        "smc-erf-joint": "paper",
-        "smc-clip": "paper",
-        "smc-paper": "paper",
-        "smc-scaled": "paper",
-        "classic": "broyden",
-        "mpc": "broyden",
-    }
+    {name: CONTROLLERS[name][1] for name in BENCH_CONTROLLERS}
 )
 
 #: Record fields that are wall-clock measurements (differ between identical runs).
@@ -125,7 +111,8 @@ def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
                 lo, hi = (int(a), int(b)) if "-" in p else (int(p), int(p))
             except ValueError:
                 raise ConfigError(
-                    f"bad seed {p!r} in {text!r}; expected non-negative integers or ranges like 0-9"
+                    f"bad seed {p[:40]!r} in {str(text)[:60]!r}; expected non-negative "
+                    "integers or ranges like 0-9"
                 ) from None
             if hi < lo:
                 raise ConfigError(f"empty seed range {p!r} in {text!r}")
@@ -140,6 +127,8 @@ def parse_seeds(text: str | int | Sequence[int]) -> tuple[int, ...]:
     neg = [s for s in out if s < 0]
     if neg:
         raise ConfigError(f"seeds must be >= 0, got {neg[:10]}")
+    if max(out) > 2**63 - 1:
+        raise ConfigError(f"seeds must be at most 2^63 - 1, got {str(max(out))[:30]}...")
     dup = sorted(s for s, k in Counter(out).items() if k > 1)
     if dup:
         raise ConfigError(f"seed(s) {dup[:10]} named twice in {text!r}")
