@@ -53,12 +53,13 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
     ),
 }
 
-#: The SMC variants' law on the real loop (docs/paper-notes.md, issue 22): unit-rate gains
-#: doubled (``lambda1 = k1 = 2``), the robust term sized from the noise and ``J0`` measured
-#: before the servoing, the innovation gate for changes ``J_hat`` cannot explain.
+#: The SMC variants' law on the real loop (docs/paper-notes.md, issue 22): the paper's
+#: unit gains (``lambda1 = k1 = 2`` is faster but missed under ur-sim's latency), the robust
+#: term sized from the noise and ``J0`` measured before the servoing, the innovation gate
+#: for changes ``J_hat`` cannot explain.
 SMC_LAW: dict[str, Any] = {
-    "lambda1": 2.0,
-    "k1": 2.0,
+    "lambda1": 1.0,
+    "k1": 1.0,
     "robust": "measured",
     "innovation_gate": 10.0,
 }
@@ -69,8 +70,15 @@ SMC_LAW: dict[str, Any] = {
 #: builds every entry (``mpc``'s module, which needs OSQP, is imported only when built).
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "smc": (
-        "the paper's integral SMC, anti-windup, the designed feature rate allocated by "
-        "box-constrained least squares inside the velocity and position limits (default)",
+        "the paper's integral SMC, anti-windup, eq. 23 applied to the whole vector "
+        "(direction-preserving erf saturation), robust term sized from measured quantities, "
+        "innovation gate (default)",
+        "paper",
+        dict(SMC_LAW),
+    ),
+    "smc-box": (
+        "the same law, the designed feature rate allocated by box-constrained least squares "
+        "inside the velocity and position limits (every joint's headroom; issue 22)",
         "paper",
         {**SMC_LAW, "allocation": "box-lsq", "allocation_damping": 0.03},
     ),
