@@ -71,32 +71,32 @@ SMC_LAW: dict[str, Any] = {
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "smc": (
         "the paper's integral SMC, anti-windup, eq. 23 applied to the whole vector "
-        "(direction-preserving erf saturation), robust term sized from measured quantities, "
-        "innovation gate (default)",
+        "(direction-preserving erf saturation; default)",
         "paper",
-        dict(SMC_LAW),
+        {},
     ),
     "smc-box": (
-        "the same law, the designed feature rate allocated by box-constrained least squares "
-        "inside the velocity and position limits (every joint's headroom; issue 22)",
+        "the SMC on the real loop (issue 22): the designed feature rate allocated by "
+        "box-constrained least squares inside the velocity and position limits, the robust "
+        "term sized from measured quantities, the innovation gate",
         "paper",
         {**SMC_LAW, "allocation": "box-lsq", "allocation_damping": 0.03},
     ),
     "smc-erf-joint": (
-        "the same law with the paper's per-joint erf saturation (eq. 23 per joint)",
+        "the same with the paper's per-joint erf saturation (eq. 23 per joint)",
         "paper",
-        {**SMC_LAW, "saturation": "erf"},
+        {"saturation": "erf"},
     ),
-    "smc-clip": ("the same law with hard clipping", "paper", {**SMC_LAW, "saturation": "clip"}),
+    "smc-clip": ("the same with hard clipping", "paper", {"saturation": "clip"}),
     "smc-paper": (
         "the paper's form: per-joint erf saturation, no anti-windup",
         "paper",
-        {**SMC_LAW, "saturation": "erf", "anti_windup": False},
+        {"saturation": "erf", "anti_windup": False},
     ),
     "smc-scaled": (
-        "the same law with direction-preserving scaling instead of erf (not in the paper)",
+        "the same with direction-preserving scaling instead of erf (not in the paper)",
         "paper",
-        {**SMC_LAW, "saturation": "scaled"},
+        {"saturation": "scaled"},
     ),
     "classic": ("v = -lambda J^+ e with Broyden and hard clip", "broyden", {}),
     "mpc": ("model-predictive baseline over the estimated Jacobian (OSQP)", "broyden", {}),
