@@ -29,6 +29,24 @@ def _why(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+def check_path_text(path: str | os.PathLike[str], what: str) -> None:
+    """Refuse a path no file system can hold (a NUL byte) with a ConfigError naming it."""
+    if "\x00" in str(path):
+        raise ConfigError(f"{what} {str(path)[:60]!r} holds a NUL byte; name a real path")
+
+
+def check_out_dir_name(path: str | os.PathLike[str], what: str = "--out") -> Path:
+    """The checks of :func:`prepare_out_dir` that write nothing: ``path`` is not empty, holds
+    no NUL byte, and is a folder if it exists. Raises :class:`~shapeservo.errors.ConfigError`."""
+    if not str(path).strip():
+        raise ConfigError(f"{what} is empty; name a results folder, e.g. {what} results/run")
+    check_path_text(path, what)
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"{what} {str(p)!r} exists and is not a folder")
+    return p
+
+
 def prepare_out_dir(path: str | os.PathLike[str], what: str = "--out") -> Path:
     """Make sure ``path`` is a folder this process can write into; create it if missing.
 
@@ -36,11 +54,7 @@ def prepare_out_dir(path: str | os.PathLike[str], what: str = "--out") -> Path:
     path is empty, exists and is not a folder, cannot be created, or is not writable (a
     read-only or immutable folder, ``/proc``, ...). Nothing else is written.
     """
-    if not str(path).strip():
-        raise ConfigError(f"{what} is empty; name a results folder, e.g. {what} results/run")
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(f"{what} {str(p)!r} exists and is not a folder")
+    p = check_out_dir_name(path, what)
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -62,6 +76,7 @@ def check_out_file(path: str | os.PathLike[str], what: str = "--json") -> Path:
     """
     if not str(path).strip():
         raise ConfigError(f"{what} is empty; name a file, e.g. {what} out.json")
+    check_path_text(path, what)
     p = Path(path)
     if p.is_dir() or str(path).endswith(os.sep):
         raise ConfigError(f"{what} {str(p)!r} is a folder; name a file in it")
@@ -122,11 +137,16 @@ def _default(obj: Any) -> Any:
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename)."""
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, fsync, rename).
+
+    A failure (a full disk, a file-size limit, a folder that went away) raises an
+    :class:`OSError` that names ``path``, never the temporary file, which is removed.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         # mkstemp makes the file 0600; give it the mode a plain open() would (umask applies)
         os.fchmod(fd, 0o666 & ~_UMASK)
         with os.fdopen(fd, "wb") as fh:
@@ -134,9 +154,11 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    except BaseException as exc:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, BrokenPipeError):
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
         raise
     return path
 

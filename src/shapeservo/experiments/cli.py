@@ -8,6 +8,7 @@ import argparse
 from typing import Any
 
 from shapeservo.bench.cli import add_bench_parser, add_world_argument, positive_float
+from shapeservo.experiments.cli_args import int_in
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -16,7 +17,7 @@ def _run(args: argparse.Namespace) -> int:
     from shapeservo.experiments.scenario import parse_disturbance
 
     scenario = None
-    if args.disturbance:
+    if args.disturbance is not None:
         scenario = parse_disturbance(args.disturbance, seed=args.seed or 0)[1]
     cfg = load_config(args.config, world_factory=args.world).with_overrides(
         disturbance=scenario,
@@ -59,7 +60,7 @@ def add_run_parser(sub: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="replace the previous run's files in --out (without it, a non-empty --out is refused)",
     )
-    p.add_argument("--seed", type=int, default=None, help="seed of the target")
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1), default=None, help="seed of the target")
     p.add_argument("--controller", choices=sorted(CONTROLLERS), default=None)
     p.add_argument("--estimator", choices=sorted(ESTIMATORS), default=None)
     p.add_argument("--features", choices=sorted(FEATURES), default=None)
