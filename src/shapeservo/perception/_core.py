@@ -16,84 +16,180 @@ _DX = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
 
 
 @njit(cache=True, nogil=True)
+def _count_foreground(img: np.ndarray) -> int:
+    """Number of non-zero pixels inside the one-pixel border."""
+    h, w = img.shape
+    n = 0
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if img[y, x]:
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _is_border_pixel(img: np.ndarray, y: int, x: int) -> bool:
+    """Whether foreground pixel (y, x) has a background pixel among its 8 neighbours."""
+    return (
+        img[y - 1, x] == 0
+        or img[y + 1, x] == 0
+        or img[y, x - 1] == 0
+        or img[y, x + 1] == 0
+        or img[y - 1, x - 1] == 0
+        or img[y - 1, x + 1] == 0
+        or img[y + 1, x - 1] == 0
+        or img[y + 1, x + 1] == 0
+    )
+
+
+@njit(cache=True, nogil=True)
+def _border_pixels(img: np.ndarray, cy: np.ndarray, cx: np.ndarray) -> int:
+    """Write the foreground pixels touching the background to ``cy, cx``; return how many."""
+    h, w = img.shape
+    n = 0
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if img[y, x] and _is_border_pixel(img, y, x):
+                cy[n] = y
+                cx[n] = x
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _guo_hall_deletable(img: np.ndarray, y: int, x: int, sub: int) -> bool:
+    """Guo-Hall (1989) algorithm A1 deletion test of pixel (y, x) in sub-iteration ``sub``.
+
+    C(p) = 1, 2 <= N(p) <= 3, and the sub-iteration's directional condition. Unlike
+    Zhang-Suen it keeps 2-px diagonal strands.
+    """
+    p2 = img[y - 1, x]
+    p3 = img[y - 1, x + 1]
+    p4 = img[y, x + 1]
+    p5 = img[y + 1, x + 1]
+    p6 = img[y + 1, x]
+    p7 = img[y + 1, x - 1]
+    p8 = img[y, x - 1]
+    p9 = img[y - 1, x - 1]
+    c = (
+        ((p2 == 0) and (p3 == 1 or p4 == 1))
+        + ((p4 == 0) and (p5 == 1 or p6 == 1))
+        + ((p6 == 0) and (p7 == 1 or p8 == 1))
+        + ((p8 == 0) and (p9 == 1 or p2 == 1))
+    )
+    if c != 1:
+        return False
+    n1 = (p9 | p2) + (p3 | p4) + (p5 | p6) + (p7 | p8)
+    n2 = (p2 | p3) + (p4 | p5) + (p6 | p7) + (p8 | p9)
+    nn = min(n1, n2)
+    if nn < 2 or nn > 3:
+        return False
+    if sub == 0:
+        return not ((p6 | p7 | (1 - p9)) & p8)
+    return not ((p2 | p3 | (1 - p5)) & p4)
+
+
+@njit(cache=True, nogil=True)
+def _guo_hall_pass(img, cy, cx, n: int, sub: int, dy, dx) -> int:
+    """One sub-iteration over the candidates: delete the deletable ones (listed in ``dy, dx``)."""
+    nd = 0
+    for k in range(n):
+        y = cy[k]
+        x = cx[k]
+        if img[y, x] == 0:
+            continue
+        if _guo_hall_deletable(img, y, x, sub):
+            dy[nd] = y
+            dx[nd] = x
+            nd += 1
+    for k in range(nd):
+        img[dy[k], dx[k]] = 0
+    return nd
+
+
+@njit(cache=True, nogil=True)
+def _next_candidates(img, cy, cx, n: int, dy, dx, nd: int, ny, nx) -> int:
+    """The surviving candidates and the neighbours of deleted pixels, each once, to ``ny, nx``.
+
+    Bit 2 of ``img`` marks "already listed" while the list is built, then is cleared.
+    """
+    m = 0
+    for k in range(n):
+        y = cy[k]
+        x = cx[k]
+        if img[y, x] == 1:
+            img[y, x] = 3
+            ny[m] = y
+            nx[m] = x
+            m += 1
+    for k in range(nd):
+        for j in range(8):
+            yy = dy[k] + _DY[j]
+            xx = dx[k] + _DX[j]
+            if img[yy, xx] == 1:
+                img[yy, xx] = 3
+                ny[m] = yy
+                nx[m] = xx
+                m += 1
+    for k in range(m):
+        img[ny[k], nx[k]] = 1
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _is_simple_non_end(img: np.ndarray, y: int, x: int) -> bool:
+    """Whether pixel (y, x) has >= 2 neighbours and 8-connectivity (Yokoi) number 1."""
+    b = 0
+    for j in range(8):
+        b += img[y + _DY[j], x + _DX[j]]
+    if b < 2:
+        return False
+    # ring E, NE, N, NW, W, SW, S, SE
+    x1 = 1 - img[y, x + 1]
+    x2 = 1 - img[y - 1, x + 1]
+    x3 = 1 - img[y - 1, x]
+    x4 = 1 - img[y - 1, x - 1]
+    x5 = 1 - img[y, x - 1]
+    x6 = 1 - img[y + 1, x - 1]
+    x7 = 1 - img[y + 1, x]
+    x8 = 1 - img[y + 1, x + 1]
+    c = (x1 - x1 * x2 * x3) + (x3 - x3 * x4 * x5) + (x5 - x5 * x6 * x7) + (x7 - x7 * x8 * x1)
+    return c == 1
+
+
+@njit(cache=True, nogil=True)
+def _remove_staircase(img: np.ndarray, cy: np.ndarray, cx: np.ndarray, n: int) -> None:
+    """Delete simple, non-end pixels among the candidates until none is left."""
+    changed = True
+    while changed:
+        changed = False
+        for k in range(n):
+            y = cy[k]
+            x = cx[k]
+            if img[y, x] != 0 and _is_simple_non_end(img, y, x):
+                img[y, x] = 0
+                changed = True
+
+
+@njit(cache=True, nogil=True)
 def thin(img: np.ndarray) -> int:
     """Guo-Hall thinning in place, then removal of redundant (staircase) pixels.
 
     Only border pixels are visited (a queue of candidates), so the cost grows with the
     cable's area, not the image's. Returns the number of skeleton pixels.
     """
-    h, w = img.shape
-    cap = 0
-    for y in range(1, h - 1):
-        for x in range(1, w - 1):
-            if img[y, x]:
-                cap += 1
+    cap = _count_foreground(img)
     cy = np.empty(cap, np.int32)
     cx = np.empty(cap, np.int32)
     ny = np.empty(cap, np.int32)
     nx = np.empty(cap, np.int32)
     dy = np.empty(cap, np.int32)
     dx = np.empty(cap, np.int32)
-    n = 0
-    for y in range(1, h - 1):
-        for x in range(1, w - 1):
-            if img[y, x]:
-                if (
-                    img[y - 1, x] == 0
-                    or img[y + 1, x] == 0
-                    or img[y, x - 1] == 0
-                    or img[y, x + 1] == 0
-                    or img[y - 1, x - 1] == 0
-                    or img[y - 1, x + 1] == 0
-                    or img[y + 1, x - 1] == 0
-                    or img[y + 1, x + 1] == 0
-                ):
-                    cy[n] = y
-                    cx[n] = x
-                    n += 1
+    n = _border_pixels(img, cy, cx)
     sub = 0
     idle = 0
     while True:
-        nd = 0
-        for k in range(n):
-            y = cy[k]
-            x = cx[k]
-            if img[y, x] == 0:
-                continue
-            p2 = img[y - 1, x]
-            p3 = img[y - 1, x + 1]
-            p4 = img[y, x + 1]
-            p5 = img[y + 1, x + 1]
-            p6 = img[y + 1, x]
-            p7 = img[y + 1, x - 1]
-            p8 = img[y, x - 1]
-            p9 = img[y - 1, x - 1]
-            # Guo-Hall (1989) algorithm A1: C(p) = 1, 2 <= N(p) <= 3, and the sub-iteration's
-            # directional condition. Unlike Zhang-Suen it keeps 2-px diagonal strands.
-            c = (
-                ((p2 == 0) and (p3 == 1 or p4 == 1))
-                + ((p4 == 0) and (p5 == 1 or p6 == 1))
-                + ((p6 == 0) and (p7 == 1 or p8 == 1))
-                + ((p8 == 0) and (p9 == 1 or p2 == 1))
-            )
-            if c != 1:
-                continue
-            n1 = (p9 | p2) + (p3 | p4) + (p5 | p6) + (p7 | p8)
-            n2 = (p2 | p3) + (p4 | p5) + (p6 | p7) + (p8 | p9)
-            nn = min(n1, n2)
-            if nn < 2 or nn > 3:
-                continue
-            if sub == 0:
-                if (p6 | p7 | (1 - p9)) & p8:
-                    continue
-            else:
-                if (p2 | p3 | (1 - p5)) & p4:
-                    continue
-            dy[nd] = y
-            dx[nd] = x
-            nd += 1
-        for k in range(nd):
-            img[dy[k], dx[k]] = 0
+        nd = _guo_hall_pass(img, cy, cx, n, sub, dy, dx)
         sub ^= 1
         if nd == 0:
             idle += 1
@@ -101,63 +197,10 @@ def thin(img: np.ndarray) -> int:
                 break
             continue
         idle = 0
-        # next candidates: surviving ones and the neighbours of deleted pixels, each once
-        # (bit 2 of img marks "already listed" while the list is built, then is cleared)
-        m = 0
-        for k in range(n):
-            y = cy[k]
-            x = cx[k]
-            if img[y, x] == 1:
-                img[y, x] = 3
-                ny[m] = y
-                nx[m] = x
-                m += 1
-        for k in range(nd):
-            for j in range(8):
-                yy = dy[k] + _DY[j]
-                xx = dx[k] + _DX[j]
-                if img[yy, xx] == 1:
-                    img[yy, xx] = 3
-                    ny[m] = yy
-                    nx[m] = xx
-                    m += 1
-        for k in range(m):
-            img[ny[k], nx[k]] = 1
+        n = _next_candidates(img, cy, cx, n, dy, dx, nd, ny, nx)
         cy, ny = ny, cy
         cx, nx = nx, cx
-        n = m
-    # staircase clean-up: delete simple, non-end pixels (8-connectivity number 1)
-    changed = True
-    while changed:
-        changed = False
-        for k in range(n):
-            y = cy[k]
-            x = cx[k]
-            if img[y, x] == 0:
-                continue
-            b = 0
-            for j in range(8):
-                b += img[y + _DY[j], x + _DX[j]]
-            if b < 2:
-                continue
-            # Yokoi connectivity number (8-connectivity), ring E, NE, N, NW, W, SW, S, SE
-            x1 = 1 - img[y, x + 1]
-            x2 = 1 - img[y - 1, x + 1]
-            x3 = 1 - img[y - 1, x]
-            x4 = 1 - img[y - 1, x - 1]
-            x5 = 1 - img[y, x - 1]
-            x6 = 1 - img[y + 1, x - 1]
-            x7 = 1 - img[y + 1, x]
-            x8 = 1 - img[y + 1, x + 1]
-            c = (
-                (x1 - x1 * x2 * x3)
-                + (x3 - x3 * x4 * x5)
-                + (x5 - x5 * x6 * x7)
-                + (x7 - x7 * x8 * x1)
-            )
-            if c == 1:
-                img[y, x] = 0
-                changed = True
+    _remove_staircase(img, cy, cx, n)
     cnt = 0
     for k in range(n):
         if img[cy[k], cx[k]]:
@@ -166,34 +209,9 @@ def thin(img: np.ndarray) -> int:
 
 
 @njit(cache=True, nogil=True)
-def trace_graph(skel: np.ndarray):
-    """Split a thin skeleton into nodes and pixel chains.
-
-    Returns
-    -------
-    node_kind : (K,) int8
-        0 end point, 1 junction cluster, 2 pseudo-node of an isolated cycle.
-    node_pos : (K, 2) float64
-        Node position (row, col): the centroid of a junction cluster.
-    edge_u, edge_v : (E,) int32
-        Node at the start and end of each chain.
-    edge_off : (E + 1,) int64
-        Chain ``e`` is ``pix[edge_off[e]:edge_off[e + 1]]``.
-    pix : (P, 2) int32
-        Chain pixels (row, col), each chain including its two node pixels.
-    """
+def _skeleton_pixels(skel: np.ndarray, py, px, deg, node_id, visited) -> None:
+    """List the skeleton pixels (row-major) and initialise their degree, node id and flag."""
     h, w = skel.shape
-    npx = 0
-    for y in range(1, h - 1):
-        for x in range(1, w - 1):
-            if skel[y, x]:
-                npx += 1
-    py = np.empty(npx, np.int32)
-    px = np.empty(npx, np.int32)
-    # per-pixel arrays are only ever read at skeleton pixels: initialise those only
-    deg = np.empty((h, w), np.int8)
-    node_id = np.empty((h, w), np.int32)
-    visited = np.empty((h, w), np.uint8)
     k = 0
     for y in range(1, h - 1):
         for x in range(1, w - 1):
@@ -207,11 +225,41 @@ def trace_graph(skel: np.ndarray):
                 deg[y, x] = d
                 node_id[y, x] = -1
                 visited[y, x] = 0
-    kinds = np.empty(npx + 1, np.int8)
-    pos = np.zeros((npx + 1, 2), np.float64)
+
+
+@njit(cache=True, nogil=True)
+def _flood_junction(skel, deg, node_id, y: int, x: int, label: int, stack):
+    """Label the 8-connected cluster of degree >= 3 pixels around (y, x); its centroid."""
+    w = skel.shape[1]
+    node_id[y, x] = label
+    stack[0] = y * w + x
+    sp = 1
+    sy = 0.0
+    sx = 0.0
+    cnt = 0
+    while sp > 0:
+        sp -= 1
+        yy = stack[sp] // w
+        xx = stack[sp] % w
+        sy += yy
+        sx += xx
+        cnt += 1
+        for j in range(8):
+            y2 = yy + _DY[j]
+            x2 = xx + _DX[j]
+            if skel[y2, x2] and deg[y2, x2] >= 3 and node_id[y2, x2] < 0:
+                node_id[y2, x2] = label
+                stack[sp] = y2 * w + x2
+                sp += 1
+    return sy / cnt, sx / cnt
+
+
+@njit(cache=True, nogil=True)
+def _find_nodes(skel, py, px, deg, node_id, kinds, pos) -> int:
+    """End points (degree <= 1) and junction clusters (degree >= 3) as nodes; return how many."""
     nn = 0
-    stack = np.empty(npx, np.int64)
-    for k in range(npx):
+    stack = np.empty(py.shape[0], np.int64)
+    for k in range(py.shape[0]):
         y = py[k]
         x = px[k]
         if node_id[y, x] >= 0:
@@ -224,37 +272,73 @@ def trace_graph(skel: np.ndarray):
             pos[nn, 1] = x
             nn += 1
         elif d >= 3:
-            # flood fill the junction cluster (8-connected pixels of degree >= 3)
-            node_id[y, x] = nn
-            stack[0] = y * w + x
-            sp = 1
-            sy = 0.0
-            sx = 0.0
-            cnt = 0
-            while sp > 0:
-                sp -= 1
-                yy = stack[sp] // w
-                xx = stack[sp] % w
-                sy += yy
-                sx += xx
-                cnt += 1
-                for j in range(8):
-                    y2 = yy + _DY[j]
-                    x2 = xx + _DX[j]
-                    if skel[y2, x2] and deg[y2, x2] >= 3 and node_id[y2, x2] < 0:
-                        node_id[y2, x2] = nn
-                        stack[sp] = y2 * w + x2
-                        sp += 1
+            cy, cx = _flood_junction(skel, deg, node_id, y, x, nn, stack)
             kinds[nn] = 1
-            pos[nn, 0] = sy / cnt
-            pos[nn, 1] = sx / cnt
+            pos[nn, 0] = cy
+            pos[nn, 1] = cx
             nn += 1
-    # chains
-    eu = np.empty(npx + 1, np.int32)
-    ev = np.empty(npx + 1, np.int32)
-    eoff = np.zeros(npx + 2, np.int64)
-    cap = 2 * npx + 16
-    pix = np.empty((cap, 2), np.int32)
+    return nn
+
+
+@njit(cache=True, nogil=True)
+def _walk_chain(skel, node_id, visited, y, x, y1, x1, a, pix, npix):
+    """Follow the chain leaving node pixel (y, x) of node ``a`` through (y1, x1).
+
+    Appends its pixels (from (y, x) to the node reached) to ``pix`` from ``npix``; returns
+    the new ``npix`` and the node reached (``a`` at a dead end).
+    """
+    pix[npix, 0] = y
+    pix[npix, 1] = x
+    npix += 1
+    prev_y = y
+    prev_x = x
+    cur_y = y1
+    cur_x = x1
+    end = -1
+    while True:
+        visited[cur_y, cur_x] = 1
+        pix[npix, 0] = cur_y
+        pix[npix, 1] = cur_x
+        npix += 1
+        nxt_y = -1
+        nxt_x = -1
+        for jj in range(8):
+            y2 = cur_y + _DY[jj]
+            x2 = cur_x + _DX[jj]
+            if not skel[y2, x2] or (y2 == prev_y and x2 == prev_x):
+                continue
+            if node_id[y2, x2] >= 0:
+                # prefer ending at a node (but not back at the start pixel at once)
+                if not (npix == 2 and node_id[y2, x2] == a and y2 == y and x2 == x):
+                    nxt_y = y2
+                    nxt_x = x2
+                    break
+            elif not visited[y2, x2]:
+                nxt_y = y2
+                nxt_x = x2
+        if nxt_y < 0:
+            break
+        if node_id[nxt_y, nxt_x] >= 0:
+            pix[npix, 0] = nxt_y
+            pix[npix, 1] = nxt_x
+            npix += 1
+            end = node_id[nxt_y, nxt_x]
+            break
+        prev_y = cur_y
+        prev_x = cur_x
+        cur_y = nxt_y
+        cur_x = nxt_x
+    if end < 0:
+        end = a  # dead end (should not happen on a clean skeleton)
+    return npix, end
+
+
+@njit(cache=True, nogil=True)
+def _trace_chains(skel, py, px, node_id, visited, eu, ev, eoff, pix):
+    """Every chain leaving a node pixel, once; returns (number of chains, of chain pixels)."""
+    w = skel.shape[1]
+    npx = py.shape[0]
+    cap = pix.shape[0]
     ne = 0
     npix = 0
     for k in range(npx):
@@ -288,54 +372,66 @@ def trace_graph(skel: np.ndarray):
                 continue
             if ne + 1 > npx:
                 continue
-            pix[npix, 0] = y
-            pix[npix, 1] = x
-            npix += 1
-            prev_y = y
-            prev_x = x
-            cur_y = y1
-            cur_x = x1
-            end = -1
-            while True:
-                visited[cur_y, cur_x] = 1
-                pix[npix, 0] = cur_y
-                pix[npix, 1] = cur_x
-                npix += 1
-                nxt_y = -1
-                nxt_x = -1
-                for jj in range(8):
-                    y2 = cur_y + _DY[jj]
-                    x2 = cur_x + _DX[jj]
-                    if not skel[y2, x2] or (y2 == prev_y and x2 == prev_x):
-                        continue
-                    if node_id[y2, x2] >= 0:
-                        # prefer ending at a node (but not back at the start pixel at once)
-                        if not (npix == 2 and node_id[y2, x2] == a and y2 == y and x2 == x):
-                            nxt_y = y2
-                            nxt_x = x2
-                            break
-                    elif not visited[y2, x2]:
-                        nxt_y = y2
-                        nxt_x = x2
-                if nxt_y < 0:
-                    break
-                if node_id[nxt_y, nxt_x] >= 0:
-                    pix[npix, 0] = nxt_y
-                    pix[npix, 1] = nxt_x
-                    npix += 1
-                    end = node_id[nxt_y, nxt_x]
-                    break
-                prev_y = cur_y
-                prev_x = cur_x
-                cur_y = nxt_y
-                cur_x = nxt_x
-            if end < 0:
-                end = a  # dead end (should not happen on a clean skeleton)
+            npix, end = _walk_chain(skel, node_id, visited, y, x, y1, x1, a, pix, npix)
             eu[ne] = a
             ev[ne] = end
             ne += 1
             eoff[ne] = npix
-    # isolated cycles (no node at all)
+    return ne, npix
+
+
+@njit(cache=True, nogil=True)
+def _walk_cycle(skel, node_id, visited, y: int, x: int, pix, npix: int) -> int:
+    """Follow an isolated cycle from its pseudo-node pixel (y, x) back to it; new ``npix``."""
+    pix[npix, 0] = y
+    pix[npix, 1] = x
+    npix += 1
+    prev_y = y
+    prev_x = x
+    cur_y = -1
+    cur_x = -1
+    for jj in range(8):
+        y2 = y + _DY[jj]
+        x2 = x + _DX[jj]
+        if skel[y2, x2]:
+            cur_y = y2
+            cur_x = x2
+            break
+    while cur_y >= 0:
+        visited[cur_y, cur_x] = 1
+        pix[npix, 0] = cur_y
+        pix[npix, 1] = cur_x
+        npix += 1
+        nxt_y = -1
+        nxt_x = -1
+        for jj in range(8):
+            y2 = cur_y + _DY[jj]
+            x2 = cur_x + _DX[jj]
+            if not skel[y2, x2] or (y2 == prev_y and x2 == prev_x):
+                continue
+            if y2 == y and x2 == x and npix > 3:
+                nxt_y = y2
+                nxt_x = x2
+                break
+            if not visited[y2, x2] and node_id[y2, x2] < 0:
+                nxt_y = y2
+                nxt_x = x2
+        if nxt_y < 0 or (nxt_y == y and nxt_x == x):
+            pix[npix, 0] = y
+            pix[npix, 1] = x
+            npix += 1
+            break
+        prev_y = cur_y
+        prev_x = cur_x
+        cur_y = nxt_y
+        cur_x = nxt_x
+    return npix
+
+
+@njit(cache=True, nogil=True)
+def _trace_cycles(skel, py, px, deg, node_id, visited, kinds, pos, nn, eu, ev, eoff, pix, ne, npix):
+    """Isolated cycles (no node at all), each given a pseudo-node; returns (nn, ne, npix)."""
+    npx = py.shape[0]
     for k in range(npx):
         y = py[k]
         x = px[k]
@@ -349,52 +445,51 @@ def trace_graph(skel: np.ndarray):
         pos[nn, 1] = x
         a = nn
         nn += 1
-        pix[npix, 0] = y
-        pix[npix, 1] = x
-        npix += 1
-        prev_y = y
-        prev_x = x
-        cur_y = -1
-        cur_x = -1
-        for jj in range(8):
-            y2 = y + _DY[jj]
-            x2 = x + _DX[jj]
-            if skel[y2, x2]:
-                cur_y = y2
-                cur_x = x2
-                break
-        while cur_y >= 0:
-            visited[cur_y, cur_x] = 1
-            pix[npix, 0] = cur_y
-            pix[npix, 1] = cur_x
-            npix += 1
-            nxt_y = -1
-            nxt_x = -1
-            for jj in range(8):
-                y2 = cur_y + _DY[jj]
-                x2 = cur_x + _DX[jj]
-                if not skel[y2, x2] or (y2 == prev_y and x2 == prev_x):
-                    continue
-                if y2 == y and x2 == x and npix > 3:
-                    nxt_y = y2
-                    nxt_x = x2
-                    break
-                if not visited[y2, x2] and node_id[y2, x2] < 0:
-                    nxt_y = y2
-                    nxt_x = x2
-            if nxt_y < 0 or (nxt_y == y and nxt_x == x):
-                pix[npix, 0] = y
-                pix[npix, 1] = x
-                npix += 1
-                break
-            prev_y = cur_y
-            prev_x = cur_x
-            cur_y = nxt_y
-            cur_x = nxt_x
+        npix = _walk_cycle(skel, node_id, visited, y, x, pix, npix)
         eu[ne] = a
         ev[ne] = a
         ne += 1
         eoff[ne] = npix
+    return nn, ne, npix
+
+
+@njit(cache=True, nogil=True)
+def trace_graph(skel: np.ndarray):
+    """Split a thin skeleton into nodes and pixel chains.
+
+    Returns
+    -------
+    node_kind : (K,) int8
+        0 end point, 1 junction cluster, 2 pseudo-node of an isolated cycle.
+    node_pos : (K, 2) float64
+        Node position (row, col): the centroid of a junction cluster.
+    edge_u, edge_v : (E,) int32
+        Node at the start and end of each chain.
+    edge_off : (E + 1,) int64
+        Chain ``e`` is ``pix[edge_off[e]:edge_off[e + 1]]``.
+    pix : (P, 2) int32
+        Chain pixels (row, col), each chain including its two node pixels.
+    """
+    h, w = skel.shape
+    npx = _count_foreground(skel)
+    py = np.empty(npx, np.int32)
+    px = np.empty(npx, np.int32)
+    # per-pixel arrays are only ever read at skeleton pixels: initialise those only
+    deg = np.empty((h, w), np.int8)
+    node_id = np.empty((h, w), np.int32)
+    visited = np.empty((h, w), np.uint8)
+    _skeleton_pixels(skel, py, px, deg, node_id, visited)
+    kinds = np.empty(npx + 1, np.int8)
+    pos = np.zeros((npx + 1, 2), np.float64)
+    nn = _find_nodes(skel, py, px, deg, node_id, kinds, pos)
+    eu = np.empty(npx + 1, np.int32)
+    ev = np.empty(npx + 1, np.int32)
+    eoff = np.zeros(npx + 2, np.int64)
+    pix = np.empty((2 * npx + 16, 2), np.int32)
+    ne, npix = _trace_chains(skel, py, px, node_id, visited, eu, ev, eoff, pix)
+    nn, ne, npix = _trace_cycles(
+        skel, py, px, deg, node_id, visited, kinds, pos, nn, eu, ev, eoff, pix, ne, npix
+    )
     return kinds[:nn], pos[:nn], eu[:ne], ev[:ne], eoff[: ne + 1], pix[:npix]
 
 
