@@ -316,62 +316,76 @@ class _Regions:
 
     def __init__(self, g: _Graph) -> None:
         self.g = g
-        w = g.w
-        n = len(g.kind)
-        uf = _UF(n)
-        internal = [False] * len(g.alive)
-        # 1. tiny chains between junctions: thinning artefacts
+        self.uf = _UF(len(g.kind))
+        self.internal = [False] * len(g.alive)
+        self._join_tiny_chains()
+        self._pair_odd_regions()
+        self._absorb_short_self_loops()
+        self.edges = [e for e, ok in enumerate(g.alive) if ok and not self.internal[e]]
+        self._make_branches()
+        self._pair_cost: dict[tuple[int, int], float] = {}
+
+    def _join_tiny_chains(self) -> None:
+        """Step 1: tiny chains between junctions are thinning artefacts: one region."""
+        g, uf = self.g, self.uf
         for e, ok in enumerate(g.alive):
             if ok and g.eu[e] != g.ev[e]:
                 if g.kind[g.eu[e]] == _JUNCTION and g.kind[g.ev[e]] == _JUNCTION:
-                    if g.length[e] <= 0.5 * w + 2.0:
+                    if g.length[e] <= 0.5 * g.w + 2.0:
                         uf.union(g.eu[e], g.ev[e])
-                        internal[e] = True
+                        self.internal[e] = True
 
-        # 2. odd regions: pair them through the chain joining them (a shared stretch)
-        def region_degree() -> dict[int, int]:
-            d: dict[int, int] = {}
-            for e, ok in enumerate(g.alive):
-                if ok and not internal[e]:
-                    for v in (g.eu[e], g.ev[e]):
-                        if g.kind[v] == _JUNCTION:
-                            r = uf.find(v)
-                            d[r] = d.get(r, 0) + 1
-            return d
-
-        deg = region_degree()
-        odd = sorted(r for r, d in deg.items() if d % 2 == 1)
-        if len(odd) >= 2:
-            cand: dict[tuple[int, int], tuple[float, int]] = {}
-            for e, ok in enumerate(g.alive):
-                if not ok or internal[e]:
-                    continue
-                u, v = g.eu[e], g.ev[e]
-                if g.kind[u] != _JUNCTION or g.kind[v] != _JUNCTION:
-                    continue
-                ru, rv = uf.find(u), uf.find(v)
-                if ru == rv or ru not in odd or rv not in odd:
-                    continue
-                if g.length[e] > 12.0 * w + 20.0:
-                    continue
-                key = (min(ru, rv), max(ru, rv))
-                if key not in cand or g.length[e] < cand[key][0]:
-                    cand[key] = (g.length[e], e)
-            for a, b in _best_matching(odd, cand):
-                _, e = cand[(a, b)]
-                uf.union(a, b)
-                internal[e] = True
-        # 3. short self-loops of a region (bubbles around holes) are internal
+    def _region_degree(self) -> dict[int, int]:
+        """Number of non-internal chain ends at each junction region."""
+        g, uf = self.g, self.uf
+        d: dict[int, int] = {}
         for e, ok in enumerate(g.alive):
-            if ok and not internal[e]:
+            if ok and not self.internal[e]:
+                for v in (g.eu[e], g.ev[e]):
+                    if g.kind[v] == _JUNCTION:
+                        r = uf.find(v)
+                        d[r] = d.get(r, 0) + 1
+        return d
+
+    def _pair_odd_regions(self) -> None:
+        """Step 2: pair odd regions through the chain joining them (a shared stretch)."""
+        g, uf = self.g, self.uf
+        odd = sorted(r for r, d in self._region_degree().items() if d % 2 == 1)
+        if len(odd) < 2:
+            return
+        cand: dict[tuple[int, int], tuple[float, int]] = {}
+        for e, ok in enumerate(g.alive):
+            if not ok or self.internal[e]:
+                continue
+            u, v = g.eu[e], g.ev[e]
+            if g.kind[u] != _JUNCTION or g.kind[v] != _JUNCTION:
+                continue
+            ru, rv = uf.find(u), uf.find(v)
+            if ru == rv or ru not in odd or rv not in odd:
+                continue
+            if g.length[e] > 12.0 * g.w + 20.0:
+                continue
+            key = (min(ru, rv), max(ru, rv))
+            if key not in cand or g.length[e] < cand[key][0]:
+                cand[key] = (g.length[e], e)
+        for a, b in _best_matching(odd, cand):
+            _, e = cand[(a, b)]
+            uf.union(a, b)
+            self.internal[e] = True
+
+    def _absorb_short_self_loops(self) -> None:
+        """Step 3: short self-loops of a region (bubbles around holes) are internal."""
+        g, uf = self.g, self.uf
+        for e, ok in enumerate(g.alive):
+            if ok and not self.internal[e]:
                 u, v = g.eu[e], g.ev[e]
                 if g.kind[u] == _JUNCTION and g.kind[v] == _JUNCTION and uf.find(u) == uf.find(v):
-                    if g.length[e] <= 3.0 * w + 4.0:
-                        internal[e] = True
-        self.internal = internal
-        self.uf = uf
-        self.edges = [e for e, ok in enumerate(g.alive) if ok and not internal[e]]
-        # regions and branches
+                    if g.length[e] <= 3.0 * g.w + 4.0:
+                        self.internal[e] = True
+
+    def _make_branches(self) -> None:
+        """The branches leaving each region (an isolated cycle's pseudo-node is a region)."""
+        g, uf = self.g, self.uf
         self.branches: list[_Branch] = []
         self.region_branches: dict[int, list[int]] = {}
         self.edge_branch: dict[tuple[int, int], int] = {}
@@ -387,7 +401,6 @@ class _Regions:
                 self.region_branches.setdefault(r, []).append(len(self.branches))
                 self.branches.append(b)
         self.odd_regions = {r for r, bs in self.region_branches.items() if len(bs) % 2 == 1}
-        self._pair_cost: dict[tuple[int, int], float] = {}
 
     def _make_branch(self, e: int, side: int, region: int, to_region: bool) -> _Branch:
         g = self.g
@@ -926,6 +939,15 @@ def _prepare(
     return _Prepared(crop, origin, g, _Regions(g), width, len(keep), n_dropped)
 
 
+class _Refused(Exception):
+    """A step found the mask unusable: ``status`` and ``message`` say why."""
+
+    def __init__(self, status: Status, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
 def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineResult:
     def done(status: Status, msg: str, ncomp: int = 0) -> CentrelineResult:
         return empty_result(n_points, status, msg, (time.perf_counter() - t_start) * 1e3, ncomp)
@@ -933,21 +955,50 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
     prep = _prepare(m8, config, offset, config.max_components, config.drop_far_blobs)
     if isinstance(prep, tuple):
         return done(*prep)
-    crop, origin, g, reg, width = prep.crop, prep.origin, prep.g, prep.reg, prep.width
-    n_kept = prep.n_kept
-    n_dropped = prep.n_dropped
+    try:
+        pieces = _walk_pieces(prep, config)
+        if prev is not None:
+            _break_ties_with_previous(prep.reg, pieces, prev)
+        pieces, ch, n_dropped = _chain_over_gaps(pieces, prep.width, config)
+        pts, fixed, ends, gap_px = _join_pieces(pieces, ch, prep.width, config)
+        pts, fixed, ends = _orient(pts, fixed, ends, hint, prev)
+        # subpixel
+        pts, local_w, n_meas = _refine(prep.crop, pts, fixed, ends, prep.origin, prep.width, config)
+        if len(pts) < 2:
+            raise _Refused(Status.BAD_INPUT, "degenerate path")
+        return _judge(
+            prep,
+            pieces,
+            pts,
+            fixed,
+            ends,
+            gap_px,
+            local_w,
+            n_meas,
+            prep.n_dropped + n_dropped,
+            n_points,
+            config,
+            t_start,
+        )
+    except _Refused as r:
+        return done(r.status, r.message, prep.n_kept)
+
+
+def _walk_pieces(prep: _Prepared, config: ExtractorConfig) -> list[_Piece]:
+    """The best walk over each piece of the skeleton (tiny pieces left out)."""
+    g, reg, width = prep.g, prep.reg, prep.width
     groups = reg.pieces()
     # drop tiny skeleton pieces (left-overs of specks kept by min_blob_px)
     groups = [es for es in groups if sum(g.length[e] for e in es) >= 2.0 * width]
     if not groups:
-        return done(Status.BAD_INPUT, "no piece longer than two widths", n_kept)
+        raise _Refused(Status.BAD_INPUT, "no piece longer than two widths")
     if len(groups) > config.max_components:
-        return done(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces", n_kept)
+        raise _Refused(Status.SEVERAL_OBJECTS, f"{len(groups)} skeleton pieces")
     pieces: list[_Piece] = []
     for es in groups:
         walks = reg.search(es)
         if not walks:
-            return done(Status.LOW_CONFIDENCE, "no walk found through the skeleton", n_kept)
+            raise _Refused(Status.LOW_CONFIDENCE, "no walk found through the skeleton")
         best = walks[0]
         total = sum(g.length[e] for e in es)
         amb = walks[1].cost - best.cost if len(walks) > 1 else math.inf
@@ -956,33 +1007,36 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
             _Piece(pts, fixed, ends, walks, best.covered, total, reg.crossings(best), amb)
         )
         pieces[-1].walk = best
-    # several pieces with many real ends, that the best walk leaves largely unexplained
-    n_real_ends = int(
-        np.sum(g.kind[np.unique(np.array([[g.eu[e], g.ev[e]] for e in reg.edges]))] == _END)
-    )
-    # ------------------------------------------------------------------ previous frame: near-ties
-    if prev is not None and len(pieces) == 1 and len(pieces[0].walks) > 1:
-        p0 = pieces[0]
-        cands = [wk for wk in p0.walks[:6] if wk.cost <= p0.walks[0].cost + 0.6]
-        if len(cands) > 1:
-            m = len(prev)
-            scores = []
-            for wk in cands:
-                q = resample(reg.polyline(wk)[0], m)
-                scores.append(
-                    min(np.mean(np.hypot(*(q - prev).T)), np.mean(np.hypot(*(q[::-1] - prev).T)))
-                )
-            j = int(np.argmin(scores))
-            if j != 0:
-                pts, fixed, ends = reg.polyline(cands[j])
-                p0.pts, p0.fixed, p0.ends, p0.walk = pts, fixed, ends, cands[j]
-                p0.covered, p0.n_cross = cands[j].covered, reg.crossings(cands[j])
-            srt = sorted(scores)
-            # the previous frame disambiguates when the chosen walk is clearly closer
-            if srt[1] > 1.5 * srt[0] + 1.0:
-                p0.ambiguity = max(p0.ambiguity, 0.5)
-    # ------------------------------------------------------------------ chain pieces over gaps
-    gap_px = 0.0
+    return pieces
+
+
+def _break_ties_with_previous(reg: _Regions, pieces: list[_Piece], prev: NDArray) -> None:
+    """Among near-tied walks of a single piece, take the one closest to the previous frame."""
+    if len(pieces) != 1 or len(pieces[0].walks) <= 1:
+        return
+    p0 = pieces[0]
+    cands = [wk for wk in p0.walks[:6] if wk.cost <= p0.walks[0].cost + 0.6]
+    if len(cands) <= 1:
+        return
+    m = len(prev)
+    scores = []
+    for wk in cands:
+        q = resample(reg.polyline(wk)[0], m)
+        scores.append(min(np.mean(np.hypot(*(q - prev).T)), np.mean(np.hypot(*(q[::-1] - prev).T))))
+    j = int(np.argmin(scores))
+    if j != 0:
+        pts, fixed, ends = reg.polyline(cands[j])
+        p0.pts, p0.fixed, p0.ends, p0.walk = pts, fixed, ends, cands[j]
+        p0.covered, p0.n_cross = cands[j].covered, reg.crossings(cands[j])
+    srt = sorted(scores)
+    # the previous frame disambiguates when the chosen walk is clearly closer
+    if srt[1] > 1.5 * srt[0] + 1.0:
+        p0.ambiguity = max(p0.ambiguity, 0.5)
+
+
+def _chain_over_gaps(pieces: list[_Piece], width: float, config: ExtractorConfig):
+    """Chain the pieces across gaps, dropping clutter; ``(pieces, chain or None, n dropped)``."""
+    n_dropped = 0
     ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
     if ch is None and len(pieces) > 1 and config.drop_far_blobs:
         # clutter of the cable's colour near it: leave out the small pieces and try again
@@ -1008,42 +1062,47 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
         n_dropped += len(tips)
         pieces = [p for i, p in enumerate(pieces) if i not in tips]
         ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
+    return pieces, ch, n_dropped
+
+
+def _join_pieces(pieces: list[_Piece], ch, width: float, config: ExtractorConfig):
+    """One path through the chained pieces, bridges flagged fixed: (pts, fixed, ends, gap px)."""
     if len(pieces) == 1:
-        pts, fixed, ends = pieces[0].pts, pieces[0].fixed, pieces[0].ends
-    else:
-        if ch is None:
-            return done(
-                Status.SEVERAL_OBJECTS,
-                f"{len(pieces)} pieces that do not line up as one cable "
-                f"(gap > {config.max_gap_px:g} px or bend > {config.max_gap_bend_rad:g} rad)",
-                n_kept,
-            )
-        _, order, flips, gaps = ch
-        parts, fl = [], []
-        ends = [True, True]
-        prev_end = None
-        for i, (pi, f) in enumerate(zip(order, flips, strict=True)):
-            pc = pieces[pi]
-            p = pc.pts[::-1] if f else pc.pts
-            fx = pc.fixed[::-1] if f else pc.fixed
-            e2 = pc.ends[::-1] if f else pc.ends
-            if i == 0:
-                ends[0] = e2[0]
-            if prev_end is not None:
-                pa, ta = prev_end  # end point and direction of travel there
-                _, t_out, _, _ = _piece_ends(p, width)  # outward tangent at this piece's start
-                br = _hermite(pa, ta, p[0], -t_out)
-                parts.append(br)
-                fl.append(np.ones(len(br), bool))
-            parts.append(p)
-            fl.append(fx)
-            _, _, _, t1 = _piece_ends(p, width)
-            prev_end = (p[-1], t1)
-            ends[1] = e2[1]
-        pts = np.vstack(parts)
-        fixed = np.concatenate(fl)
-        gap_px = float(sum(gaps))
-    # ------------------------------------------------------------------ orientation
+        return pieces[0].pts, pieces[0].fixed, pieces[0].ends, 0.0
+    if ch is None:
+        raise _Refused(
+            Status.SEVERAL_OBJECTS,
+            f"{len(pieces)} pieces that do not line up as one cable "
+            f"(gap > {config.max_gap_px:g} px or bend > {config.max_gap_bend_rad:g} rad)",
+        )
+    _, order, flips, gaps = ch
+    parts, fl = [], []
+    ends = [True, True]
+    prev_end = None
+    for i, (pi, f) in enumerate(zip(order, flips, strict=True)):
+        pc = pieces[pi]
+        p = pc.pts[::-1] if f else pc.pts
+        fx = pc.fixed[::-1] if f else pc.fixed
+        e2 = pc.ends[::-1] if f else pc.ends
+        if i == 0:
+            ends[0] = e2[0]
+        if prev_end is not None:
+            pa, ta = prev_end  # end point and direction of travel there
+            _, t_out, _, _ = _piece_ends(p, width)  # outward tangent at this piece's start
+            br = _hermite(pa, ta, p[0], -t_out)
+            parts.append(br)
+            fl.append(np.ones(len(br), bool))
+        parts.append(p)
+        fl.append(fx)
+        _, _, _, t1 = _piece_ends(p, width)
+        prev_end = (p[-1], t1)
+        ends[1] = e2[1]
+    return np.vstack(parts), np.concatenate(fl), ends, float(sum(gaps))
+
+
+def _orient(pts: NDArray, fixed: NDArray, ends: list[bool], hint, prev):
+    """Gripper end first: as the previous frame when decisive, else nearest the hint, else
+    the topmost end."""
     flip = False
     decided = False
     if prev is not None:
@@ -1060,18 +1119,34 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
         a, b = pts[0], pts[-1]
         flip = (b[1], b[0]) < (a[1], a[0])
     if flip:
-        pts = pts[::-1].copy()
-        fixed = fixed[::-1].copy()
-        ends = ends[::-1]
-    # ------------------------------------------------------------------ subpixel
-    pts, local_w, n_meas = _refine(crop, pts, fixed, ends, origin, width, config)
-    if len(pts) < 2:
-        return done(Status.BAD_INPUT, "degenerate path", n_kept)
+        return pts[::-1].copy(), fixed[::-1].copy(), ends[::-1]
+    return pts, fixed, ends
+
+
+def _judge(
+    prep: _Prepared,
+    pieces: list[_Piece],
+    pts: NDArray,
+    fixed: NDArray,
+    ends: list[bool],
+    gap_px: float,
+    local_w: NDArray,
+    n_meas: int,
+    n_dropped: int,
+    n_points: int,
+    config: ExtractorConfig,
+    t_start: float,
+) -> CentrelineResult:
+    """Confidence, status and message of the refined path; the result."""
+    g, reg, width = prep.g, prep.reg, prep.width
     out = resample(pts, n_points)
     out.flags.writeable = False
     length = float(_arclen(pts)[-1])
     w_est = float(np.median(local_w)) if len(local_w) else width
-    # ------------------------------------------------------------------ confidence and status
+    # several pieces with many real ends, that the best walk leaves largely unexplained
+    n_real_ends = int(
+        np.sum(g.kind[np.unique(np.array([[g.eu[e], g.ev[e]] for e in reg.edges]))] == _END)
+    )
     covered = sum(p.covered for p in pieces)
     total = sum(p.total for p in pieces)
     n_cross = sum(p.n_cross for p in pieces)
@@ -1092,31 +1167,11 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
     if sum(ends) < 2:
         msgs.append(f"{2 - sum(ends)} end(s) hidden in a crossing")
     if n_real_ends > 2 and cov < 0.85:
-        return done(
+        raise _Refused(
             Status.SEVERAL_OBJECTS,
             f"skeleton has {n_real_ends} ends and one path explains {cov:.0%} of it",
-            n_kept,
         )
-    doubts = []
-    sharp = [
-        a
-        for p in pieces
-        if p.walk is not None
-        for a in reg.sharp_crossings(p.walk, math.radians(config.max_crossing_turn_deg))
-    ]
-    if sharp:
-        doubts.append(
-            f"turns {math.degrees(max(sharp)):.0f} deg through a crossing, leaving two arms "
-            "off the path (onto another strand?)"
-        )
-    turn = _turns(pts, max(5, round(w_est if math.isfinite(w_est) else width)))
-    if len(turn) and float(turn.max()) > math.radians(config.max_turn_deg):
-        doubts.append(
-            f"bends {math.degrees(float(turn.max())):.0f} deg within one cable width "
-            f"(> {config.max_turn_deg:g}): a kink, or two cables meeting"
-        )
-    if length < config.min_length_px:
-        doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
+    doubts = _doubts(reg, pieces, pts, length, w_est, width, config)
     if n_dropped:
         msgs.append(f"{n_dropped} small piece(s) off the cable dropped (clutter)")
     if len(pieces) > 1:
@@ -1137,12 +1192,37 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
         confidence=conf,
         length_px=length,
         width_px=w_est,
-        n_components=n_kept,
+        n_components=prep.n_kept,
         n_crossings=n_cross,
         gap_px=gap_px,
         time_ms=(time.perf_counter() - t_start) * 1e3,
         message="; ".join(msgs) if msgs else "ok",
     )
+
+
+def _doubts(reg, pieces, pts, length, w_est, width, config: ExtractorConfig) -> list[str]:
+    """Reasons the path may be wrong whatever its confidence (each makes it LOW_CONFIDENCE)."""
+    doubts = []
+    sharp = [
+        a
+        for p in pieces
+        if p.walk is not None
+        for a in reg.sharp_crossings(p.walk, math.radians(config.max_crossing_turn_deg))
+    ]
+    if sharp:
+        doubts.append(
+            f"turns {math.degrees(max(sharp)):.0f} deg through a crossing, leaving two arms "
+            "off the path (onto another strand?)"
+        )
+    turn = _turns(pts, max(5, round(w_est if math.isfinite(w_est) else width)))
+    if len(turn) and float(turn.max()) > math.radians(config.max_turn_deg):
+        doubts.append(
+            f"bends {math.degrees(float(turn.max())):.0f} deg within one cable width "
+            f"(> {config.max_turn_deg:g}): a kink, or two cables meeting"
+        )
+    if length < config.min_length_px:
+        doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
+    return doubts
 
 
 def _refine(crop, pts, fixed, ends, origin, width, cfg: ExtractorConfig):
