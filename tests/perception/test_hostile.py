@@ -14,6 +14,7 @@ from shapeservo.perception import (
     synth,
 )
 from shapeservo.perception.metrics import evaluate
+from shapeservo.perception.multi import extract_centrelines
 
 USABLE = (Status.OK, Status.GAP)
 
@@ -123,3 +124,94 @@ def test_failing_segmenter_is_bad_input_not_a_crash() -> None:
     tr = CentrelineTracker(8, segmenter=broken)
     r = tr.update(np.zeros((40, 50, 3), np.uint8))
     assert r.status is Status.BAD_INPUT and "hiccup" in r.message
+
+
+# ----------------------------------------------------------------------------- issue 20 item 3
+def _line(p, q, n: int = 200) -> np.ndarray:
+    return np.linspace(p, q, n)
+
+
+def _usable_multi(mask) -> list:
+    return [c for c in extract_centrelines(mask).cables if c.ok]
+
+
+@pytest.mark.parametrize("width", [4, 8, 16])
+@pytest.mark.parametrize("angle", [90, 120, 135])
+def test_two_cables_meeting_end_to_end_are_flagged(width: int, angle: int) -> None:
+    t = np.radians(180 - angle)
+    a = _line((100, 300), (300, 300))
+    b = _line((300, 300), (300 + 200 * np.cos(t), 300 - 200 * np.sin(t)))
+    m = synth.render_tube(a, width) | synth.render_tube(b, width)
+    r = extract_centreline(m, 32)
+    _well_formed(r, 32)
+    assert r.status is Status.LOW_CONFIDENCE, (r.status, r.message)
+    assert "corner" in r.message or "bends" in r.message
+    assert all(c.length_px < 250 for c in _usable_multi(m))  # never one 400 px "cable"
+
+
+@pytest.mark.parametrize("width", [4, 6, 8])
+def test_a_t_junction_is_not_one_ok_cable(width: int) -> None:
+    bar = _line((100, 300), (500, 300))
+    stem = _line((300, 300 + width / 2), (300, 340 + width / 2))
+    m = synth.render_tube(bar, width) | synth.render_tube(stem, width)
+    r = extract_centreline(m, 32)
+    assert r.status not in USABLE and "branch" in r.message, r.message
+    # as several cables: the stem's end on the bar is said to be uncertain
+    stem = _line((300, 300 + width / 2), (300, 380 + width / 2))
+    m = synth.render_tube(bar, width) | synth.render_tube(stem, width)
+    cs = extract_centrelines(m).cables
+    assert len(cs) == 2 and any("a T" in c.message for c in cs), [c.message for c in cs]
+
+
+def test_short_fragments_are_not_ok_and_are_counted() -> None:
+    m = synth.render_tube(_line((200, 200), (214, 200)), 3.0)
+    r = extract_centreline(m, 16)
+    assert r.status is Status.LOW_CONFIDENCE and "min_length_widths" in r.message
+    long = synth.render_tube(_line((100, 300), (500, 300)), 6.0)
+    cr = extract_centrelines(long | synth.render_tube(_line((300, 100), (318, 100)), 3.0))
+    assert len(cr.cables) == 1 and "1 path(s) shorter" in cr.message, cr.message
+
+
+def test_a_long_bridge_is_below_the_threshold() -> None:
+    a = _line((50, 300), (250, 300))
+    b = _line((350, 300), (600, 300))
+    m = synth.render_tube(a, 6.0) | synth.render_tube(b, 6.0)
+    r = extract_centreline(m, 32)
+    assert r.status is Status.LOW_CONFIDENCE and "max_bridge_widths" in r.message, r.message
+    assert r.confidence < ExtractorConfig().min_confidence
+
+
+@pytest.mark.parametrize("density", [0.1, 0.2, 0.3])
+def test_noise_yields_no_ok_cable(density: float) -> None:
+    for seed in range(6):
+        m = np.random.default_rng(seed).random((480, 640)) < density
+        assert not _usable_multi(m), (density, seed)
+        assert extract_centreline(m).status not in USABLE
+
+
+def test_a_hint_far_from_every_end_is_not_ok() -> None:
+    c = synth.make_case(np.random.default_rng(3), "smooth", 8.0)
+    far = np.array([600.0, 20.0])
+    assert np.min(np.hypot(*(c.centreline[[0, -1]] - far).T)) > 200
+    r = extract_centreline(c.mask, 32, start_hint=far)
+    assert r.status is Status.LOW_CONFIDENCE and "max_hint_px" in r.message
+    assert extract_centreline(c.mask, 32, start_hint=c.centreline[0] + 30).ok
+
+
+def test_every_message_agrees_with_its_status() -> None:
+    rng = np.random.default_rng(8)
+    results = []
+    for i in range(24):
+        c = synth.make_case(
+            rng, synth.KINDS[i % 4], noise=0.3 * (i % 2), occlusion=15.0 * (i % 3 == 0)
+        )
+        results.append(extract_centreline(c.mask, 16, start_hint=c.centreline[0]))
+    for i in range(8):
+        results += extract_centrelines(synth.make_multi(rng, 2 + i % 2).mask, 16).cables
+    results += extract_centrelines(np.random.default_rng(1).random((200, 200)) < 0.2, 16).cables
+    for r in results:
+        _well_formed(r, 16)
+        if r.status is not Status.OK:
+            assert r.message != "ok", r
+        if r.status is Status.LOW_CONFIDENCE:
+            assert r.confidence < ExtractorConfig().min_confidence, r

@@ -24,7 +24,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -111,10 +111,32 @@ class ExtractorConfig:
         (ragged edges otherwise grow spurs); the subpixel step always uses the mask itself.
     min_length_px : float
         A path shorter than this (px) is ``LOW_CONFIDENCE`` (0: no minimum).
+    min_length_widths : float
+        A path shorter than this many cable widths (a width counted as at least 3 px) is
+        ``LOW_CONFIDENCE`` (a fragment, a speck, noise);
+        :func:`~shapeservo.perception.extract_centrelines` drops such paths and counts them
+        in its message.
+    min_width_px : float
+        A path whose measured width (median cross-section) is under this (px) is
+        ``LOW_CONFIDENCE``: a hairline of noise, not a cable that can be measured.
     max_turn_deg : float
         Largest turn of the path (deg) over one cable width of arc on either side of a
         point (chords of ``max(w, 5)`` px); a sharper bend (a kink, or two cables' ends
         meeting) is ``LOW_CONFIDENCE``. 70 deg admits bend radii down to ~0.9 cable widths.
+    max_corner_deg : float
+        Largest turn (deg) concentrated at one point between two straight stretches: the
+        turn between chords of ``max(w, 5) + 3`` px before and after a point, less the larger
+        turn of the chords next to them (an arc turns as much there, a corner does not). A
+        sharper corner (two cables meeting end to end) is ``LOW_CONFIDENCE``.
+    max_branch_widths : float
+        A branch of the skeleton longer than this many widths left off the path (a T: one
+        cable's end touching another's side) makes the path ``LOW_CONFIDENCE``.
+    max_bridge_widths : float
+        A gap bridged wider than this many cable widths (pieces of different objects?)
+        makes the path ``LOW_CONFIDENCE``.
+    max_hint_px : float
+        Without a previous frame, a start hint farther than this (px) from both ends of the
+        path makes it ``LOW_CONFIDENCE`` (the hint points at something else).
     max_crossing_turn_deg : float
         A path that turns by more than this (deg) through a crossing region while leaving
         two or more of its arms off the path (it turned onto another strand) is
@@ -139,7 +161,13 @@ class ExtractorConfig:
     smooth_px: float = 6.0
     denoise: bool = True
     min_length_px: float = 0.0
+    min_length_widths: float = 5.0
+    min_width_px: float = 2.0
     max_turn_deg: float = 70.0
+    max_corner_deg: float = 30.0
+    max_branch_widths: float = 4.0
+    max_bridge_widths: float = 12.0
+    max_hint_px: float = 80.0
     max_crossing_turn_deg: float = 45.0
     drop_far_blobs: bool = True
     far_blob_fraction: float = 0.25
@@ -149,7 +177,17 @@ class ExtractorConfig:
             v = getattr(self, name)
             if not isinstance(v, int | np.integer) or v < 0:
                 raise ConfigError(f"{name} must be an integer >= 0, got {v!r}")
-        for name in ("max_gap_px", "max_gap_bend_rad", "smooth_px", "min_length_px"):
+        for name in (
+            "max_gap_px",
+            "max_gap_bend_rad",
+            "smooth_px",
+            "min_length_px",
+            "min_length_widths",
+            "min_width_px",
+            "max_branch_widths",
+            "max_bridge_widths",
+            "max_hint_px",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
@@ -157,7 +195,7 @@ class ExtractorConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
                 raise ConfigError(f"{name} must be in [0, 1], got {v!r}")
-        for name in ("max_turn_deg", "max_crossing_turn_deg"):
+        for name in ("max_turn_deg", "max_crossing_turn_deg", "max_corner_deg"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and 0.0 < v <= 180.0):
                 raise ConfigError(f"{name} must be in (0, 180] degrees, got {v!r}")
@@ -667,6 +705,7 @@ class _Piece:
     n_cross: int
     ambiguity: float  # cost gap to the best different walk (rad); inf if unique
     walk: _Walk | None = None
+    edges: list[int] = field(default_factory=list)  # the piece's skeleton chains
 
 
 def _piece_ends(p: NDArray, w: float) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -781,6 +820,27 @@ def extract_centreline(
             f"perception failed on this mask ({type(exc).__name__}: {exc})",
             (time.perf_counter() - t_start) * 1e3,
         )
+
+
+def _corner_turn(pts: NDArray, k: int) -> float:
+    """Largest turn (rad) concentrated at one point: the turn between the chords ``k`` before
+    and after it less the larger turn of each chord with its outer neighbour chord (an arc
+    turns as much there, a corner between straight stretches does not); 0 if too short."""
+    n = len(pts)
+    if n < 4 * k + 1:
+        return 0.0
+    i = np.arange(2 * k, n - 2 * k)
+    c_in, c_out = pts[i] - pts[i - k], pts[i + k] - pts[i]
+    c_before, c_after = pts[i - k] - pts[i - 2 * k], pts[i + 2 * k] - pts[i + k]
+    t = _chord_angles(c_in, c_out)
+    side = np.maximum(_chord_angles(c_before, c_in), _chord_angles(c_out, c_after))
+    return float(np.max(t - side))
+
+
+def _chord_angles(a: NDArray, b: NDArray) -> NDArray:
+    """Unsigned angle (rad) between the rows of ``a`` and ``b``."""
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return np.abs(np.arctan2(cross, (a * b).sum(1)))
 
 
 def _turns(pts: NDArray, k: int) -> NDArray:
@@ -956,26 +1016,33 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
     if isinstance(prep, tuple):
         return done(*prep)
     try:
-        pieces = _walk_pieces(prep, config)
+        pieces, n_tiny = _walk_pieces(prep, config)
         if prev is not None:
             _break_ties_with_previous(prep.reg, pieces, prev)
         pieces, ch, n_dropped = _chain_over_gaps(pieces, prep.width, config)
-        pts, fixed, ends, gap_px = _join_pieces(pieces, ch, prep.width, config)
+        pts, fixed, ends, gaps = _join_pieces(pieces, ch, prep.width, config)
         pts, fixed, ends = _orient(pts, fixed, ends, hint, prev)
         # subpixel
         pts, local_w, n_meas = _refine(prep.crop, pts, fixed, ends, prep.origin, prep.width, config)
         if len(pts) < 2:
             raise _Refused(Status.BAD_INPUT, "degenerate path")
+        # without a previous frame the hint alone says which end is the gripper's
+        hint_px = (
+            min(math.hypot(*(p - hint)) for p in (pts[0], pts[-1]))
+            if prev is None and hint is not None
+            else 0.0
+        )
         return _judge(
             prep,
             pieces,
             pts,
             fixed,
             ends,
-            gap_px,
+            gaps,
             local_w,
             n_meas,
-            prep.n_dropped + n_dropped,
+            prep.n_dropped + n_dropped + n_tiny,
+            hint_px,
             n_points,
             config,
             t_start,
@@ -984,12 +1051,12 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
         return done(r.status, r.message, prep.n_kept)
 
 
-def _walk_pieces(prep: _Prepared, config: ExtractorConfig) -> list[_Piece]:
-    """The best walk over each piece of the skeleton (tiny pieces left out)."""
+def _walk_pieces(prep: _Prepared, config: ExtractorConfig) -> tuple[list[_Piece], int]:
+    """The best walk over each piece of the skeleton, and how many tiny pieces were left out."""
     g, reg, width = prep.g, prep.reg, prep.width
-    groups = reg.pieces()
+    all_groups = reg.pieces()
     # drop tiny skeleton pieces (left-overs of specks kept by min_blob_px)
-    groups = [es for es in groups if sum(g.length[e] for e in es) >= 2.0 * width]
+    groups = [es for es in all_groups if sum(g.length[e] for e in es) >= 2.0 * width]
     if not groups:
         raise _Refused(Status.BAD_INPUT, "no piece longer than two widths")
     if len(groups) > config.max_components:
@@ -1007,7 +1074,8 @@ def _walk_pieces(prep: _Prepared, config: ExtractorConfig) -> list[_Piece]:
             _Piece(pts, fixed, ends, walks, best.covered, total, reg.crossings(best), amb)
         )
         pieces[-1].walk = best
-    return pieces
+        pieces[-1].edges = es
+    return pieces, len(all_groups) - len(groups)
 
 
 def _break_ties_with_previous(reg: _Regions, pieces: list[_Piece], prev: NDArray) -> None:
@@ -1066,9 +1134,9 @@ def _chain_over_gaps(pieces: list[_Piece], width: float, config: ExtractorConfig
 
 
 def _join_pieces(pieces: list[_Piece], ch, width: float, config: ExtractorConfig):
-    """One path through the chained pieces, bridges flagged fixed: (pts, fixed, ends, gap px)."""
+    """One path through the chained pieces, bridges flagged fixed: (pts, fixed, ends, gaps px)."""
     if len(pieces) == 1:
-        return pieces[0].pts, pieces[0].fixed, pieces[0].ends, 0.0
+        return pieces[0].pts, pieces[0].fixed, pieces[0].ends, []
     if ch is None:
         raise _Refused(
             Status.SEVERAL_OBJECTS,
@@ -1097,7 +1165,7 @@ def _join_pieces(pieces: list[_Piece], ch, width: float, config: ExtractorConfig
         _, _, _, t1 = _piece_ends(p, width)
         prev_end = (p[-1], t1)
         ends[1] = e2[1]
-    return np.vstack(parts), np.concatenate(fl), ends, float(sum(gaps))
+    return np.vstack(parts), np.concatenate(fl), ends, [float(d) for d in gaps]
 
 
 def _orient(pts: NDArray, fixed: NDArray, ends: list[bool], hint, prev):
@@ -1129,10 +1197,11 @@ def _judge(
     pts: NDArray,
     fixed: NDArray,
     ends: list[bool],
-    gap_px: float,
+    gaps: list[float],
     local_w: NDArray,
     n_meas: int,
     n_dropped: int,
+    hint_px: float,
     n_points: int,
     config: ExtractorConfig,
     t_start: float,
@@ -1143,6 +1212,7 @@ def _judge(
     out.flags.writeable = False
     length = float(_arclen(pts)[-1])
     w_est = float(np.median(local_w)) if len(local_w) else width
+    gap_px = float(sum(gaps))
     # several pieces with many real ends, that the best walk leaves largely unexplained
     n_real_ends = int(
         np.sum(g.kind[np.unique(np.array([[g.eu[e], g.ev[e]] for e in reg.edges]))] == _END)
@@ -1172,6 +1242,7 @@ def _judge(
             f"skeleton has {n_real_ends} ends and one path explains {cov:.0%} of it",
         )
     doubts = _doubts(reg, pieces, pts, length, w_est, width, config)
+    doubts += _piece_doubts(g, pieces, gaps, hint_px, width, config)
     if n_dropped:
         msgs.append(f"{n_dropped} small piece(s) off the cable dropped (clutter)")
     if len(pieces) > 1:
@@ -1202,7 +1273,7 @@ def _judge(
 
 def _doubts(reg, pieces, pts, length, w_est, width, config: ExtractorConfig) -> list[str]:
     """Reasons the path may be wrong whatever its confidence (each makes it LOW_CONFIDENCE)."""
-    doubts = []
+    doubts = _shape_doubts(pts, length, w_est if math.isfinite(w_est) else width, config)
     sharp = [
         a
         for p in pieces
@@ -1214,14 +1285,64 @@ def _doubts(reg, pieces, pts, length, w_est, width, config: ExtractorConfig) -> 
             f"turns {math.degrees(max(sharp)):.0f} deg through a crossing, leaving two arms "
             "off the path (onto another strand?)"
         )
-    turn = _turns(pts, max(5, round(w_est if math.isfinite(w_est) else width)))
+    return doubts
+
+
+def _shape_doubts(pts: NDArray, length: float, w: float, config: ExtractorConfig) -> list[str]:
+    """A path that no single cable can have: a kink, a corner, too short."""
+    doubts = []
+    k = max(5, round(w))
+    turn = _turns(pts, k)
     if len(turn) and float(turn.max()) > math.radians(config.max_turn_deg):
         doubts.append(
             f"bends {math.degrees(float(turn.max())):.0f} deg within one cable width "
             f"(> {config.max_turn_deg:g}): a kink, or two cables meeting"
         )
+    else:
+        corner = _corner_turn(pts, k + 3)
+        if corner > math.radians(config.max_corner_deg):
+            doubts.append(
+                f"a corner of {math.degrees(corner):.0f} deg between two straight stretches "
+                f"(> max_corner_deg {config.max_corner_deg:g}): two cables meeting end to end?"
+            )
     if length < config.min_length_px:
         doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
+    elif length < config.min_length_widths * max(w, 3.0):
+        doubts.append(
+            f"length {length:.0f} px is {length / max(w, 3.0):.1f} widths "
+            f"(< min_length_widths {config.min_length_widths:g}): a fragment, not a cable"
+        )
+    if w < config.min_width_px:
+        doubts.append(
+            f"width {w:.1f} px < min_width_px {config.min_width_px:g}: a hairline of noise?"
+        )
+    return doubts
+
+
+def _piece_doubts(g, pieces, gaps, hint_px: float, width: float, cfg: ExtractorConfig) -> list[str]:
+    """A path that may be of other objects: a long branch left off, a long bridge, a far hint."""
+    doubts = []
+    off = [
+        g.length[e]
+        for p in pieces
+        if p.walk is not None
+        for e in set(p.edges) - {e for e, _ in p.walk.steps}
+    ]
+    if off and max(off) > cfg.max_branch_widths * width:
+        doubts.append(
+            f"a branch of {max(off):.0f} px ({max(off) / width:.1f} widths) is off the path: "
+            "another cable's end touching this one (a T)?"
+        )
+    if gaps and max(gaps) > cfg.max_bridge_widths * width:
+        doubts.append(
+            f"bridges a gap of {max(gaps):.0f} px ({max(gaps) / width:.1f} widths > "
+            f"max_bridge_widths {cfg.max_bridge_widths:g}): pieces of different objects?"
+        )
+    if hint_px > cfg.max_hint_px:
+        doubts.append(
+            f"no end within max_hint_px {cfg.max_hint_px:g} of the start hint (nearest "
+            f"{hint_px:.0f} px): the hint points at something else?"
+        )
     return doubts
 
 

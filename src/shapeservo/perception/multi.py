@@ -42,7 +42,7 @@ from shapeservo.perception.centreline import (
     _fit_end,
     _prepare,
     _refine,
-    _turns,
+    _shape_doubts,
     _Walk,
     as_mask,
     resample,
@@ -252,22 +252,33 @@ def _extract_all(m8, n_points, config, offset, max_pieces):
     total = sum(g.length[e] for e in reg.edges)
     covered = sum(g.length[e] for e in used)
     cables = []
+    n_short = 0
     for steps, regions in paths:
         walk = _Walk(steps, 0.0, -1, -1, 0.0, 0)
         pts, fixed, ends = reg.polyline(walk)
-        if len(pts) < 2 or _arclen(pts)[-1] < 3.0 * width:
+        if len(pts) < 2 or _arclen(pts)[-1] < max(config.min_length_widths, 1.0) * width:
+            n_short += 1
             continue
         a, b = pts[0], pts[-1]
         if (b[1], b[0]) < (a[1], a[0]):  # topmost end first
             pts, fixed, ends = pts[::-1].copy(), fixed[::-1].copy(), ends[::-1]
         res = _cable(prep, pts, fixed, ends, regions, margin, width, n_points, config)
-        if res is not None:
+        if res is None or res.length_px < config.min_length_widths * max(res.width_px, 3.0):
+            n_short += 1
+        else:
             cables.append(res)
     cables.sort(key=lambda c: -c.length_px)
+    short = f"{n_short} path(s) shorter than min_length_widths {config.min_length_widths:g} dropped"
     if not cables:
-        return (), Status.BAD_INPUT, "no cable-like path in the skeleton"
+        return (
+            (),
+            Status.BAD_INPUT,
+            "no cable-like path in the skeleton" + (f" ({short})" if n_short else ""),
+        )
     explained = covered / max(total, 1e-9)
     msg = f"{len(cables)} cable(s); the paths explain {explained:.0%} of the skeleton"
+    if n_short:
+        msg += f"; {short}"
     return tuple(cables), Status.OK, msg
 
 
@@ -287,19 +298,21 @@ def _cable(prep, pts, fixed, ends, regions, margin, width, n_points, config):
     free = max(1, int(np.sum(~fixed)))
     c_meas = min(1.0, max(0.0, (n_meas / free - 0.3) / 0.4))
     conf = float(np.clip(c_amb * c_end * c_meas, 0.0, 1.0))
-    doubts = []
-    turn = _turns(out_pts, max(5, round(w_est)))
-    if len(turn) and float(turn.max()) > math.radians(config.max_turn_deg):
-        doubts.append(f"bends {math.degrees(float(turn.max())):.0f} deg within one cable width")
-    if length < config.min_length_px:
-        doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
+    shape = _shape_doubts(out_pts, length, w_est, config)
+    notes = []
     if c_amb < 1.0:
-        doubts.append(f"crossing pairing margin {amb:.2f} rad")
+        notes.append(f"crossing pairing margin {amb:.2f} rad")
     if sum(ends) < 2:
-        doubts.append(f"{2 - sum(ends)} end(s) on another cable or hidden in a crossing")
-    low = conf < config.min_confidence or any(d.startswith(("bends", "length")) for d in doubts)
-    if low and conf >= config.min_confidence:
+        notes.append(
+            f"{2 - sum(ends)} end(s) on another cable (a T) or hidden in a crossing: "
+            "its end there is uncertain"
+        )
+    low = conf < config.min_confidence or bool(shape)
+    if conf < config.min_confidence:
+        shape.append(f"confidence {conf:.2f} < {config.min_confidence:g}")
+    elif low:
         conf = 0.99 * config.min_confidence
+    doubts = shape + notes
     return CentrelineResult(
         points=out,
         status=Status.LOW_CONFIDENCE if low else Status.OK,

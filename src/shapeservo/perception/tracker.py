@@ -136,6 +136,10 @@ class CentrelineTracker:
         self.roi_margin_px = float(roi_margin_px)
         self.several_cables = bool(several_cables)
         self.config = config
+        # once the cable was found, the hint only orients a re-acquisition (the gripper end
+        # has moved since the hint was given)
+        self._orient_only = replace(config, max_hint_px=1e9)
+        self._acquired = False
         self.last_good: CentrelineResult | None = None
         self.last: CentrelineResult | None = None
         self.misses = 0
@@ -163,6 +167,7 @@ class CentrelineTracker:
             raise ShapeError(f"frame must be a numpy array, got {type(frame).__name__}")
         if start_hint is not None:
             self.start_hint = _as_points(start_hint, "start_hint")
+            self._acquired = False
         if frame.ndim not in (2, 3):
             raise ShapeError(f"frame must be (H, W, 3) RGB or (H, W) mask, got shape {frame.shape}")
         prev = self.last_good.points if self.last_good is not None else None
@@ -184,7 +189,8 @@ class CentrelineTracker:
                     )
             if res is None:
                 mask = self.segmenter(frame) if frame.ndim == 3 else frame
-                res = extract_centreline(mask, self.n_points, self.start_hint, prev, self.config)
+                cfg = self._orient_only if self._acquired else self.config
+                res = extract_centreline(mask, self.n_points, self.start_hint, prev, cfg)
                 if (
                     self.several_cables
                     and res.status in (Status.SEVERAL_OBJECTS, Status.LOW_CONFIDENCE)
@@ -207,6 +213,7 @@ class CentrelineTracker:
         if res.status in (Status.OK, Status.GAP):
             self.last_good = res
             self.misses = 0
+            self._acquired = True
         else:
             self.misses += 1
             if self.misses >= self.max_misses:
