@@ -822,14 +822,24 @@ def extract_centreline(
         )
 
 
-def _corner_turn(pts: NDArray, k: int) -> float:
+def _corner_turn(pts: NDArray, k: int, skip_near: NDArray | None = None) -> float:
     """Largest turn (rad) concentrated at one point: the turn between the chords ``k`` before
     and after it less the larger turn of each chord with its outer neighbour chord (an arc
-    turns as much there, a corner between straight stretches does not); 0 if too short."""
+    turns as much there, a corner between straight stretches does not); 0 if too short.
+    Points within ``k`` px of a point of ``skip_near`` are not looked at."""
     n = len(pts)
     if n < 4 * k + 1:
         return 0.0
     i = np.arange(2 * k, n - 2 * k)
+    if skip_near is not None and len(skip_near):
+        q = skip_near[:: max(1, len(skip_near) // 256)]
+        near = np.zeros(len(i), bool)
+        for j0 in range(0, len(i), 512):
+            d = pts[i[j0 : j0 + 512], None, :] - q[None, :, :]
+            near[j0 : j0 + 512] = np.min(np.hypot(d[..., 0], d[..., 1]), axis=1) < k
+        i = i[~near]
+        if not len(i):
+            return 0.0
     c_in, c_out = pts[i] - pts[i - k], pts[i + k] - pts[i]
     c_before, c_after = pts[i - k] - pts[i - 2 * k], pts[i + 2 * k] - pts[i + k]
     t = _chord_angles(c_in, c_out)
@@ -1020,7 +1030,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
         if prev is not None:
             _break_ties_with_previous(prep.reg, pieces, prev)
         pieces, ch, n_dropped = _chain_over_gaps(pieces, prep.width, config)
-        pts, fixed, ends, gaps = _join_pieces(pieces, ch, prep.width, config)
+        pts, fixed, ends, gaps, bridged = _join_pieces(pieces, ch, prep.width, config)
         pts, fixed, ends = _orient(pts, fixed, ends, hint, prev)
         # subpixel
         pts, local_w, n_meas = _refine(prep.crop, pts, fixed, ends, prep.origin, prep.width, config)
@@ -1037,6 +1047,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
             pieces,
             pts,
             fixed,
+            bridged,
             ends,
             gaps,
             local_w,
@@ -1134,9 +1145,11 @@ def _chain_over_gaps(pieces: list[_Piece], width: float, config: ExtractorConfig
 
 
 def _join_pieces(pieces: list[_Piece], ch, width: float, config: ExtractorConfig):
-    """One path through the chained pieces, bridges flagged fixed: (pts, fixed, ends, gaps px)."""
+    """One path through the chained pieces, bridges flagged fixed.
+
+    Returns ``(pts, fixed, ends, gaps px, the points bridging the gaps)``."""
     if len(pieces) == 1:
-        return pieces[0].pts, pieces[0].fixed, pieces[0].ends, []
+        return pieces[0].pts, pieces[0].fixed, pieces[0].ends, [], np.zeros((0, 2))
     if ch is None:
         raise _Refused(
             Status.SEVERAL_OBJECTS,
@@ -1144,7 +1157,7 @@ def _join_pieces(pieces: list[_Piece], ch, width: float, config: ExtractorConfig
             f"(gap > {config.max_gap_px:g} px or bend > {config.max_gap_bend_rad:g} rad)",
         )
     _, order, flips, gaps = ch
-    parts, fl = [], []
+    parts, fl, bridges = [], [], []
     ends = [True, True]
     prev_end = None
     for i, (pi, f) in enumerate(zip(order, flips, strict=True)):
@@ -1159,13 +1172,15 @@ def _join_pieces(pieces: list[_Piece], ch, width: float, config: ExtractorConfig
             _, t_out, _, _ = _piece_ends(p, width)  # outward tangent at this piece's start
             br = _hermite(pa, ta, p[0], -t_out)
             parts.append(br)
+            bridges.append(br)
             fl.append(np.ones(len(br), bool))
         parts.append(p)
         fl.append(fx)
         _, _, _, t1 = _piece_ends(p, width)
         prev_end = (p[-1], t1)
         ends[1] = e2[1]
-    return np.vstack(parts), np.concatenate(fl), ends, [float(d) for d in gaps]
+    gap_px = [float(d) for d in gaps]
+    return np.vstack(parts), np.concatenate(fl), ends, gap_px, np.vstack(bridges)
 
 
 def _orient(pts: NDArray, fixed: NDArray, ends: list[bool], hint, prev):
@@ -1196,6 +1211,7 @@ def _judge(
     pieces: list[_Piece],
     pts: NDArray,
     fixed: NDArray,
+    bridged: NDArray,
     ends: list[bool],
     gaps: list[float],
     local_w: NDArray,
@@ -1241,7 +1257,7 @@ def _judge(
             Status.SEVERAL_OBJECTS,
             f"skeleton has {n_real_ends} ends and one path explains {cov:.0%} of it",
         )
-    doubts = _doubts(reg, pieces, pts, length, w_est, width, config)
+    doubts = _doubts(reg, pieces, pts, bridged, length, w_est, width, config)
     doubts += _piece_doubts(g, pieces, gaps, hint_px, width, config)
     if n_dropped:
         msgs.append(f"{n_dropped} small piece(s) off the cable dropped (clutter)")
@@ -1271,9 +1287,10 @@ def _judge(
     )
 
 
-def _doubts(reg, pieces, pts, length, w_est, width, config: ExtractorConfig) -> list[str]:
+def _doubts(reg, pieces, pts, bridged, length, w_est, width, config) -> list[str]:
     """Reasons the path may be wrong whatever its confidence (each makes it LOW_CONFIDENCE)."""
-    doubts = _shape_doubts(pts, length, w_est if math.isfinite(w_est) else width, config)
+    w = w_est if math.isfinite(w_est) else width
+    doubts = _shape_doubts(pts, length, w, config, bridged)
     sharp = [
         a
         for p in pieces
@@ -1288,8 +1305,13 @@ def _doubts(reg, pieces, pts, length, w_est, width, config: ExtractorConfig) -> 
     return doubts
 
 
-def _shape_doubts(pts: NDArray, length: float, w: float, config: ExtractorConfig) -> list[str]:
-    """A path that no single cable can have: a kink, a corner, too short."""
+def _shape_doubts(
+    pts: NDArray, length: float, w: float, config: ExtractorConfig, bridged: NDArray | None = None
+) -> list[str]:
+    """A path that no single cable can have: a kink, a corner, too short.
+
+    ``bridged`` are the points (x, y) bridging gaps between pieces: no corner is looked for
+    near them (a bridge's bend has its own limit, ``max_gap_bend_rad``)."""
     doubts = []
     k = max(5, round(w))
     turn = _turns(pts, k)
@@ -1299,7 +1321,7 @@ def _shape_doubts(pts: NDArray, length: float, w: float, config: ExtractorConfig
             f"(> {config.max_turn_deg:g}): a kink, or two cables meeting"
         )
     else:
-        corner = _corner_turn(pts, k + 3)
+        corner = _corner_turn(pts, k + 3, bridged)
         if corner > math.radians(config.max_corner_deg):
             doubts.append(
                 f"a corner of {math.degrees(corner):.0f} deg between two straight stretches "

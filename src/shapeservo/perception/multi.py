@@ -331,6 +331,8 @@ def pick_cable(
     previous: ArrayLike | None = None,
     max_motion_px: float = 60.0,
     max_hint_px: float = 80.0,
+    reach_widths: float = 6.0,
+    min_confidence: float = 0.5,
 ) -> CentrelineResult | None:
     """The manipulated cable among ``cables``, oriented gripper end first; None if unclear.
 
@@ -338,6 +340,11 @@ def pick_cable(
     orientation, at most ``max_motion_px``) is picked and oriented like it; else the cable
     with an end nearest ``start_hint`` (at most ``max_hint_px`` away), that end first. The
     result's message says which cable of how many was picked and why.
+
+    Picked by the hint, a cable whose far end has another cable's end within
+    ``reach_widths`` widths may be only a piece of the cable (cut where another crosses on
+    top of it) or two cables meeting end to end: it is ``LOW_CONFIDENCE`` (confidence under
+    ``min_confidence``), the message says so.
     """
     hint = _as_points(start_hint, "start_hint")
     prev = _as_points(previous, "previous", 2)
@@ -372,4 +379,22 @@ def pick_cable(
     pts = np.asarray(c.points)[::-1].copy() if flip else np.asarray(c.points).copy()
     pts.flags.writeable = False
     msg = f"cable {i + 1} of {len(cs)}, {why}" + ("" if c.message == "ok" else "; " + c.message)
-    return replace(c, points=pts, message=msg, time_ms=cables.time_ms)
+    out = replace(c, points=pts, message=msg, time_ms=cables.time_ms)
+    if prev is None:
+        gap = _next_end(pts[-1], [o for j, o in enumerate(cs) if j != i])
+        w = c.width_px if math.isfinite(c.width_px) else 5.0
+        if gap < reach_widths * max(w, 3.0):
+            out = replace(
+                out,
+                status=Status.LOW_CONFIDENCE,
+                confidence=min(out.confidence, 0.99 * min_confidence),
+                message=f"another cable's end {gap:.0f} px beyond its far end: only a piece "
+                f"of the cable (cut where another crosses it?), or two cables meeting; {msg}",
+            )
+    return out
+
+
+def _next_end(p: NDArray, others: list[CentrelineResult]) -> float:
+    """Distance (px) from ``p`` to the nearest end of the other cables (inf if none)."""
+    d = [math.hypot(*(q - p)) for o in others for q in (o.points[0], o.points[-1])]
+    return min(d, default=math.inf)

@@ -1,0 +1,87 @@
+"""The real-photograph evaluation: its scoring on known cases, and a few real photographs.
+
+The photographs (mBEST, GPL-3.0) are read from ``../shared`` where it exists; those tests
+skip cleanly elsewhere (as on a user's machine).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shapeservo.errors import ConfigError
+from shapeservo.perception import Status, extract_centreline, synth
+from shapeservo.perception import real_eval as rev
+from shapeservo.perception.multi import extract_centrelines, pick_cable
+
+MBEST = Path(__file__).parents[2] / ".." / "shared" / "data" / "real-cables" / "mbest"
+
+
+def _two_cables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    a = np.linspace((60, 100), (580, 120), 300)
+    b = np.linspace((80, 380), (560, 330), 300)
+    labels = np.zeros((480, 640), np.uint8)
+    labels[synth.render_tube(a, 8.0)] = 1
+    labels[synth.render_tube(b, 8.0)] = 2
+    return labels, a, b
+
+
+def test_classify_right_wrong_and_refused() -> None:
+    labels, a, _ = _two_cables()
+    t = rev.truth_of(labels, 1)
+    assert 7.0 < t.width < 9.5
+    r = extract_centreline(labels == 1, 32)
+    assert rev.classify(r, t)[0] == "right"
+    other = extract_centreline(labels == 2, 32)
+    assert rev.classify(other, t)[0] == "usable but wrong"
+    half = extract_centreline(synth.render_tube(a[:200], 8.0), 32)
+    assert rev.classify(half, t)[0] == "near miss"
+    assert rev.classify(replace(r, status=Status.LOW_CONFIDENCE), t)[0] == "refused"
+    assert rev.classify(None, t)[0] == "refused"
+
+
+def test_box_lies_on_the_cable_away_from_the_other() -> None:
+    labels, _, _ = _two_cables()
+    x, y, w, h = rev.box_on_cable(labels, 1)
+    assert (w, h) == (60, 60)
+    assert (labels[y : y + h, x : x + w] == 1).any()
+    assert not (labels[y : y + h, x : x + w] == 2).any()
+
+
+def test_oracle_run_on_generated_labels() -> None:
+    labels, _, _ = _two_cables()
+    photo = rev.Photo("gen/0", np.zeros((480, 640, 3), np.uint8), labels)
+    rows = rev.run_photo(photo, rev.oracle_all_cables, hint=True)
+    assert [r["outcome"] for r in rows] == ["right", "right"], rows
+
+
+def test_a_piece_of_a_cable_cut_by_a_crossing_is_not_ok() -> None:
+    # the cable's colour mask is cut where another crosses on top: picking the piece at
+    # the hint is only part of the cable
+    a = np.linspace((60, 240), (580, 240), 400)
+    m = synth.render_tube(a, 8.0)
+    m[:, 300:316] = False
+    cs = extract_centrelines(m)
+    assert len(cs.cables) == 2
+    p = pick_cable(cs, start_hint=a[0])
+    assert p is not None and p.status is Status.LOW_CONFIDENCE and "piece" in p.message
+
+
+def test_no_data_is_one_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="no photographs"):
+        next(rev.iter_photos(tmp_path))
+
+
+@pytest.mark.skipif(not MBEST.is_dir(), reason="../shared/data/real-cables/mbest is absent")
+def test_real_photographs_oracle_and_colour_are_never_wrong_here() -> None:
+    photos = list(rev.iter_photos(MBEST, limit=3))  # S1 img0..img2: one cable each
+    assert [p.name for p in photos] == ["S1/img0", "S1/img1", "S1/img2"]
+    rows = [r for p in photos for r in rev.run_photo(p, rev.oracle_all_cables, hint=True)]
+    assert rev.tally(rows)["right"] == 3, rows
+    rows = [r for p in photos for r in rev.run_photo(p, rev.colour_segmenter(), hint=True)]
+    t = rev.tally(rows)
+    assert t["usable but wrong"] == 0 and t["right"] >= 1, rows
+    assert all(r["message"] for r in rows if r["outcome"] == "refused")
