@@ -32,43 +32,62 @@ def _perception_from(path: str | None) -> Any:
 
 def _calibrate(args: argparse.Namespace) -> int:
     from shapeservo.io import atomic_write_text
+    from shapeservo.perception.calibrate import CalibrationRefused
     from shapeservo.perception.config import learn_colour_range, read_image
 
-    img = read_image(args.image)
-    lower, upper, rep = learn_colour_range(img, args.roi, args.space)
-    space = rep["space"]
-    cfg = _perception_from(None).with_colour(space, lower, upper)
     out = Path(args.out)
     if out.suffix.lower() != ".toml":
         raise ConfigError(f"--out must be a .toml file, got {out.name!r}")
+    if (args.roi is None) == (args.point is None):
+        raise ConfigError("give the cable as --roi X,Y,W,H or as --point X,Y (one of them)")
+    img = read_image(args.image)
+    try:
+        lower, upper, rep = learn_colour_range(img, args.roi, args.space, point=args.point)
+    except CalibrationRefused as exc:
+        if args.preview and exc.candidate is not None:
+            space, lo, hi, rep = exc.candidate
+            _preview(args.preview, img, _perception_from(None).with_colour(space, lo, hi), rep)
+        raise
+    space = rep["space"]
+    cfg = _perception_from(None).with_colour(space, lower, upper)
+    where = (
+        f"--roi {','.join(map(str, args.roi))}"
+        if args.roi
+        else (f"--point {','.join(map(str, args.point))}")
+    )
     header = (
-        f"# learned by `shapeservo perception calibrate {args.image} --roi "
-        f"{','.join(map(str, args.roi))} --space {args.space}`\n"
+        f"# learned by `shapeservo perception calibrate {args.image} {where} --space "
+        f"{args.space}`\n"
     )
     atomic_write_text(out, header + cfg.to_toml())
     print(f"{space} range: lower {list(lower)}, upper {list(upper)}")
     print(
         f"cable is {100 * rep['cable_fraction']:.1f} % of the region; {100 * rep['recall']:.1f} "
-        f"% of it inside the range; {100 * rep['image_fraction']:.2f} % of the whole image "
-        "inside the range"
+        f"% of it inside the range; {100 * rep['border_leak']:.1f} % of the background around "
+        f"the region and {100 * rep['image_fraction']:.2f} % of the whole image inside the range"
     )
     if args.preview:
-        import cv2
-        import numpy as np
-
-        from shapeservo.io import atomic_write_bytes
-
-        m = cfg.make_segmenter()(img)
-        vis = img[..., ::-1].copy()
-        vis[m] = (0.4 * vis[m] + 0.6 * np.array([255, 0, 255])).astype(np.uint8)
-        x, y, w, h = args.roi
-        cv2.rectangle(vis, (x, y), (x + w - 1, y + h - 1), (255, 255, 0), 1)
-        ok, png = cv2.imencode(".png", vis)
-        if ok:
-            atomic_write_bytes(Path(args.preview), png.tobytes())
-            print(f"wrote {args.preview} (mask in magenta)")
+        _preview(args.preview, img, cfg, rep)
     print(f"wrote {out} (use it with --config)")
     return 0
+
+
+def _preview(path: str, img: Any, cfg: Any, rep: dict) -> None:
+    """Write the image with what the range keeps in magenta and the region in cyan (PNG)."""
+    import cv2
+    import numpy as np
+
+    from shapeservo.io import atomic_write_bytes
+
+    m = cfg.make_segmenter()(img)
+    vis = img[..., ::-1].copy()
+    vis[m] = (0.4 * vis[m] + 0.6 * np.array([255, 0, 255])).astype(np.uint8)
+    x, y, w, h = rep["region"]
+    cv2.rectangle(vis, (x, y), (x + w - 1, y + h - 1), (255, 255, 0), 1)
+    ok, png = cv2.imencode(".png", vis)
+    if ok:
+        atomic_write_bytes(Path(path), png.tobytes())
+        print(f"wrote {path} (what the range keeps in magenta, the region in cyan)")
 
 
 def _track(args: argparse.Namespace) -> int:
@@ -109,19 +128,31 @@ def add_subcommands(sub: Any) -> None:
     c.add_argument("image", help="sample image (PNG, JPEG, ...) with the cable in view")
     c.add_argument(
         "--roi",
-        required=True,
+        default=None,
         type=lambda s: _ints(s, 4, "--roi"),
         metavar="X,Y,W,H",
         help="region (px) holding a stretch of the cable, background on every side",
+    )
+    c.add_argument(
+        "--point",
+        default=None,
+        type=lambda s: _ints(s, 2, "--point"),
+        metavar="X,Y",
+        help="instead of --roi: a pixel on the cable (the cable's colour there, in a 61 px window)",
     )
     c.add_argument("--out", required=True, help="configuration file to write (.toml)")
     c.add_argument(
         "--space",
         choices=["auto", "hsv", "lab"],
         default="auto",
-        help="colour space (auto: HSV for a colourful cable, Lab for black/grey/white)",
+        help="colour space (auto: the one separating the cable from its surroundings best)",
     )
-    c.add_argument("--preview", default=None, help="also write the image with the mask (PNG)")
+    c.add_argument(
+        "--preview",
+        default=None,
+        help="also write the image with what the range keeps (PNG), written even when the "
+        "calibration refuses",
+    )
     c.set_defaults(func=_calibrate)
 
     t = sub.add_parser(

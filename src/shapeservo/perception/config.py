@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shapeservo.errors import ConfigError
+from shapeservo.perception.calibrate import learn_colour_range
 from shapeservo.perception.centreline import DEFAULT_CONFIG, ExtractorConfig
 from shapeservo.perception.segment import (
     DEFAULT_LOWER,
@@ -35,7 +36,6 @@ from shapeservo.perception.segment import (
     HSVSegmenter,
     LabSegmenter,
     Segmenter,
-    _check_rgb,
     load_segmenter,
 )
 
@@ -272,131 +272,3 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     raise ConfigError(f"cannot write {v!r} to TOML")
-
-
-# ----------------------------------------------------------------------------- calibration
-def learn_colour_range(
-    rgb: NDArray[np.uint8],
-    roi: Sequence[int],
-    space: str = "hsv",
-    clusters: int = 4,
-) -> tuple[tuple[int, int, int], tuple[int, int, int], dict[str, float]]:
-    """Learn the colour box of the cable from a region of a sample image.
-
-    The region ``roi = (x, y, w, h)`` px must contain a stretch of the cable with some
-    background around it, and its border must be background. The region's pixels are
-    clustered in Lab (k-means, ``clusters`` groups); the cable is made of the groups that are
-    rare on the region's border (its shaded body and its highlight may be two). The box spans
-    the 2nd..98th percentiles of the cable pixels in
-    ``space`` (``"hsv"``: hue circular, a range through red wraps; ``"auto"``: HSV for a
-    colourful cable, whose hue holds under changing light, Lab for a black, grey or white
-    one) widened by a margin.
-
-    Returns
-    -------
-    lower, upper : (3,) int
-        The box (OpenCV HSV or 8-bit Lab).
-    report : dict
-        ``cable_fraction`` (of the region), ``recall`` (cable pixels inside the box),
-        ``border_leak`` (border pixels inside the box: background taken for cable),
-        ``image_fraction`` (of the whole image inside the box), ``space`` (the one used).
-
-    Raises
-    ------
-    ConfigError
-        Bad ``roi`` or ``space``, or no group of pixels that stands out from the border.
-    """
-    img = _check_rgb(rgb)
-    if space not in ("hsv", "lab", "auto"):
-        raise ConfigError(f"space must be 'hsv', 'lab' or 'auto', got {space!r}")
-    try:
-        x, y, w, h = (int(v) for v in roi)
-    except (TypeError, ValueError):
-        raise ConfigError(f"roi must be four integers X,Y,W,H, got {roi!r}") from None
-    H, W = img.shape[:2]
-    if w < 8 or h < 8 or x < 0 or y < 0 or x + w > W or y + h > H:
-        raise ConfigError(
-            f"roi {x},{y},{w},{h} must be at least 8 x 8 px and inside the {W} x {H} image"
-        )
-    crop = img[y : y + h, x : x + w]
-    lab = cv2.cvtColor(crop, cv2.COLOR_RGB2Lab).reshape(-1, 3).astype(np.float32)
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.5)
-    cv2.setRNGSeed(0)
-    _, lab_idx, _ = cv2.kmeans(lab, int(clusters), None, crit, 3, cv2.KMEANS_PP_CENTERS)
-    idx = lab_idx.reshape(h, w)
-    border = np.zeros((h, w), bool)
-    border[:2, :] = border[-2:, :] = border[:, :2] = border[:, -2:] = True
-    # the cable's groups are rare on the border (a cable crossing the region scores ~0.5,
-    # the background ~1 or more); a shaded cable and its highlight may be two groups
-    scores = []
-    for k in range(int(clusters)):
-        sel = idx == k
-        p_all = sel.mean()
-        scores.append((sel & border).sum() / border.sum() / p_all if p_all >= 0.005 else math.inf)
-    best = int(np.argmin(scores))
-    bg = np.median(lab.reshape(h, w, 3)[border], axis=0)
-    cable_any = idx == best
-    cb = lab[idx.ravel() == best].mean(axis=0)
-    for k in range(int(clusters)):
-        if k != best and scores[k] < 0.8:
-            c = lab[idx.ravel() == k].mean(axis=0)
-            # a shaded part or a highlight of the same cable: nearer the cable's colour than
-            # the background's, or the same hue (chroma direction) as the cable with more
-            # chroma than the background
-            ch, chb, chg = c[1:] - 128.0, cb[1:] - 128.0, bg[1:] - 128.0
-            same_hue = (
-                np.linalg.norm(chb) > 12.0
-                and np.linalg.norm(ch) > np.linalg.norm(chg) + 6.0
-                and float(ch @ chb)
-                > math.cos(math.radians(25)) * np.linalg.norm(ch) * np.linalg.norm(chb)
-            )
-            if same_hue or np.linalg.norm(c - cb) < np.linalg.norm(c - bg):
-                cable_any |= idx == k
-    if scores[best] >= 0.8:
-        cable_any[:] = False
-    if not cable_any.any() or cable_any.mean() > 0.6:
-        raise ConfigError(
-            "no colour in the region stands out from its border: draw the region around a "
-            "stretch of the cable with background on every side"
-        )
-    # the groups' core (edge pixels blend with the background)
-    cable = cv2.erode(cable_any.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    if cable.sum() < 20:
-        cable = cable_any
-    if space == "auto":  # hue is robust to lighting, but only for a colourful cable
-        sat = cv2.cvtColor(crop, cv2.COLOR_RGB2HSV)[..., 1][cable]
-        space = "hsv" if float(np.median(sat)) >= 80 else "lab"
-    conv = cv2.COLOR_RGB2HSV if space == "hsv" else cv2.COLOR_RGB2Lab
-    vals = cv2.cvtColor(crop, conv)[cable].astype(np.int64)
-    if space == "hsv":
-        hue = vals[:, 0]
-        ang = hue * (2 * math.pi / 180.0)
-        mean = math.atan2(np.sin(ang).mean(), np.cos(ang).mean()) * 180.0 / (2 * math.pi)
-        shift = round(90 - mean) % 180
-        hs = (hue + shift) % 180
-        h_lo, h_hi = np.percentile(hs, [2, 98])
-        margin = 6
-        if h_hi - h_lo + 2 * margin >= 179:
-            hl, hh = 0, 179
-        else:
-            hl = math.floor(h_lo - margin - shift) % 180
-            hh = math.ceil(h_hi + margin - shift) % 180
-        s_lo, v_lo = np.percentile(vals[:, 1:], 2, axis=0)
-        lower = (hl, max(0, int(s_lo) - 40), max(0, int(v_lo) - 50))
-        upper = (hh, 255, 255)
-    else:
-        lo = np.percentile(vals, 2, axis=0) - np.array([40, 12, 12])
-        hi = np.percentile(vals, 98, axis=0) + np.array([40, 12, 12])
-        lower = tuple(int(v) for v in np.clip(np.floor(lo), 0, 255))
-        upper = tuple(int(v) for v in np.clip(np.ceil(hi), 0, 255))
-    seg = (HSVSegmenter if space == "hsv" else LabSegmenter)(lower, upper, 0, 0, 0)
-    m = seg(crop)
-    whole = seg(img)
-    report = {
-        "cable_fraction": float(cable_any.mean()),
-        "recall": float(m[cable_any].mean()),
-        "border_leak": float(m[border].mean()),
-        "image_fraction": float(whole.mean()),
-        "space": space,
-    }
-    return lower, upper, report  # type: ignore[return-value]
