@@ -18,9 +18,9 @@ from typing import Any
 
 from tqdm import tqdm
 
+from shapeservo.episode.assemble import run_configured
 from shapeservo.errors import ConfigError
 from shapeservo.experiments.config import RunConfig
-from shapeservo.experiments.episode import run_configured
 from shapeservo.io import LOCK_NAME, folder_lock, prepare_out_dir
 from shapeservo.loop import Episode
 
@@ -61,6 +61,7 @@ def compile_phase(config: RunConfig, say: Any = print) -> float:
     wall time spent, s.
     """
     from shapeservo import _jit
+    from shapeservo.episode.warmup import warm_up
 
     t0 = time.perf_counter()
     cold = _jit.uncached_modules()
@@ -69,7 +70,7 @@ def compile_phase(config: RunConfig, say: Any = print) -> float:
             "compiling the numba kernels (first run only: they are cached on disk "
             "afterwards; roughly 10-60 s) ..."
         )
-    _jit.warm_up(config)
+    warm_up(config)
     dt = time.perf_counter() - t0
     if cold:
         say(f"  compiled in {dt:.1f} s")
@@ -107,7 +108,7 @@ def run(
     overwrite : bool
         Replace a previous run's files in ``out``.
     """
-    from shapeservo.experiments.episode_scenes import EpisodeScenes
+    from shapeservo.episode.scenes import EpisodeScenes
     from shapeservo.report.run_report import format_summary, write_run_report
 
     EpisodeScenes.check(config)  # a scenario the world cannot take: refused before any work
