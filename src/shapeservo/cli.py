@@ -39,6 +39,13 @@ def _perf(args: argparse.Namespace) -> int:
         from shapeservo.perf.world import perf_world
 
         runners["world"] = perf_world
+    elif args.what == "perception" and getattr(args, "real", None):
+        from shapeservo.perf.real import perf_real
+
+        segs = tuple(s for s in args.segmenter.split(",") if s)
+        runners["perception"] = lambda json_path: perf_real(
+            args.real, json_path, segs, point=args.point, limit=args.limit
+        )
     elif args.what == "perception" and getattr(args, "scenes", False):
         from shapeservo.perf.scenes import perf_scenes
 
@@ -117,6 +124,22 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="perception: RGB scenes (texture, distractors, lighting, colours, blur) per type",
     )
+    perf.add_argument(
+        "--real",
+        default=None,
+        metavar="DIR",
+        help="perception: the user's path on labelled real photographs in DIR (mBEST's layout)",
+    )
+    perf.add_argument(
+        "--segmenter",
+        default="colour,oracle",
+        help="--real: comma-separated segmenters: colour (calibrated on each cable), oracle "
+        "(the labels' all-cables mask), or module:function (default colour,oracle)",
+    )
+    perf.add_argument(
+        "--point", action="store_true", help="--real: calibrate on a point instead of a box"
+    )
+    perf.add_argument("--limit", type=int, default=None, help="--real: at most this many photos")
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
 

@@ -85,3 +85,27 @@ def test_real_photographs_oracle_and_colour_are_never_wrong_here() -> None:
     t = rev.tally(rows)
     assert t["usable but wrong"] == 0 and t["right"] >= 1, rows
     assert all(r["message"] for r in rows if r["outcome"] == "refused")
+
+
+def test_perf_real_cli_on_a_generated_data_set(tmp_path: Path, capsys) -> None:
+    import cv2
+
+    from shapeservo.cli import main
+
+    for k in range(2):
+        c = synth.make_case(np.random.default_rng(10 + k), "smooth", 9.0)
+        rgb, mask = synth.rgb_scene(c.centreline, 9.0, (40, 160, 60), k)
+        (tmp_path / "S1" / "images").mkdir(parents=True, exist_ok=True)
+        (tmp_path / "S1" / "labels").mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(tmp_path / "S1" / "images" / f"img{k}.jpg"), rgb[..., ::-1])
+        cv2.imwrite(str(tmp_path / "S1" / "labels" / f"img{k}.png"), mask.astype(np.uint8))
+    js = tmp_path / "r.json"
+    assert main(["perf", "perception", "--real", str(tmp_path), "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    assert "colour, with hint" in out and "oracle, with hint" in out and "ms" in out
+    import json
+
+    runs = json.loads(js.read_text())["runs"]
+    assert runs["oracle, with hint"]["counts"]["right"] == 2
+    assert runs["colour, with hint"]["counts"]["usable but wrong"] == 0
+    assert main(["perf", "perception", "--real", str(tmp_path / "none")]) == 2
