@@ -6,8 +6,9 @@ point at its centre, ``--point``), perceive the whole photograph as the first fr
 ``shapeservo track`` does, with the gripper-end hint at one end of the cable and without
 it, and score the result: **right / near miss / usable but wrong / refused**. The same with
 other segmenters: ``oracle`` (the perfect mask of all the cables, no identities: what the
-extractor and the hint reach when segmentation is perfect) or a user segmenter
-``module:function`` (rgb -> mask of all the cables, e.g. a learned one).
+extractor and the hint reach when segmentation is perfect) or any segmenter name of the
+``[perception]`` section (a learned one, or ``module:function``: rgb -> mask of all the
+cables).
 
 Then the time per frame with a colour range, one core, on each photograph resized to
 640 x 480 pixels (480 x 640 for a portrait one): segmentation + extraction, the tracker's
@@ -36,9 +37,11 @@ def _make(segmenter: str, point: bool) -> Any:
         return rev.colour_segmenter(point=point)
     if segmenter == "oracle":
         return rev.oracle_all_cables
-    from shapeservo.perception.segment import load_segmenter
+    from shapeservo.perception.config import PerceptionConfig
 
-    seg = load_segmenter(segmenter)  # it sees the photograph; the hint picks the cable
+    # any segmenter of the [perception] section ("learned", "module:function", ...): it
+    # sees the photograph, the hint picks the cable among those it marks
+    seg = PerceptionConfig(segmenter=segmenter).make_segmenter()
     return lambda photo, k, box: seg
 
 
