@@ -44,7 +44,7 @@ def _perf(args: argparse.Namespace) -> int:
 
         segs = tuple(s for s in args.segmenter.split(",") if s)
         runners["perception"] = lambda json_path: perf_real(
-            args.real, json_path, segs, point=args.point, limit=args.limit
+            args.real, json_path, segs, point=args.point, limit=args.limit, every=args.every
         )
     elif args.what == "perception" and getattr(args, "scenes", False):
         from shapeservo.perf.scenes import perf_scenes
@@ -140,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--point", action="store_true", help="--real: calibrate on a point instead of a box"
     )
     perf.add_argument("--limit", type=int, default=None, help="--real: at most this many photos")
+    perf.add_argument("--every", type=int, default=1, help="--real: every N-th photo only")
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
 

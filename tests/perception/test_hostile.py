@@ -14,7 +14,7 @@ from shapeservo.perception import (
     synth,
 )
 from shapeservo.perception.metrics import evaluate
-from shapeservo.perception.multi import extract_centrelines
+from shapeservo.perception.multi import extract_centrelines, pick_cable
 
 USABLE = (Status.OK, Status.GAP)
 
@@ -159,8 +159,12 @@ def test_a_t_junction_is_not_one_ok_cable(width: int) -> None:
     # as several cables: the stem's end on the bar is said to be uncertain
     stem = _line((300, 300 + width / 2), (300, 380 + width / 2))
     m = synth.render_tube(bar, width) | synth.render_tube(stem, width)
-    cs = extract_centrelines(m).cables
+    cables = extract_centrelines(m)
+    cs = cables.cables
     assert len(cs) == 2 and any("a T" in c.message for c in cs), [c.message for c in cs]
+    # picked by a hint at the stem's free end, the stem's far end lies on the bar
+    p = pick_cable(cables, start_hint=stem[-1])
+    assert p is not None and p.status is Status.LOW_CONFIDENCE and "on another cable" in p.message
 
 
 def test_short_fragments_are_not_ok_and_are_counted() -> None:

@@ -342,9 +342,10 @@ def pick_cable(
     result's message says which cable of how many was picked and why.
 
     Picked by the hint, a cable whose far end has another cable's end within
-    ``reach_widths`` widths may be only a piece of the cable (cut where another crosses on
-    top of it) or two cables meeting end to end: it is ``LOW_CONFIDENCE`` (confidence under
-    ``min_confidence``), the message says so.
+    ``reach_widths`` widths, or lies on another cable (within 1.5 widths of it), may be only
+    a piece of the cable (cut where another crosses on top of it, or stopped at a crossing)
+    or two cables meeting: it is ``LOW_CONFIDENCE`` (confidence under ``min_confidence``),
+    the message says so.
     """
     hint = _as_points(start_hint, "start_hint")
     prev = _as_points(previous, "previous", 2)
@@ -381,15 +382,21 @@ def pick_cable(
     msg = f"cable {i + 1} of {len(cs)}, {why}" + ("" if c.message == "ok" else "; " + c.message)
     out = replace(c, points=pts, message=msg, time_ms=cables.time_ms)
     if prev is None:
-        gap = _next_end(pts[-1], [o for j, o in enumerate(cs) if j != i])
-        w = c.width_px if math.isfinite(c.width_px) else 5.0
-        if gap < reach_widths * max(w, 3.0):
+        others = [o for j, o in enumerate(cs) if j != i]
+        gap = _next_end(pts[-1], others)
+        w = max(c.width_px if math.isfinite(c.width_px) else 5.0, 3.0)
+        why = None
+        if gap < reach_widths * w:
+            why = f"another cable's end {gap:.0f} px beyond its far end"
+        elif _to_body(pts[-1], others) < 1.5 * w:
+            why = "its far end lies on another cable"
+        if why is not None:
             out = replace(
                 out,
                 status=Status.LOW_CONFIDENCE,
                 confidence=min(out.confidence, 0.99 * min_confidence),
-                message=f"another cable's end {gap:.0f} px beyond its far end: only a piece "
-                f"of the cable (cut where another crosses it?), or two cables meeting; {msg}",
+                message=f"{why}: only a piece of the cable (cut or stopped where another "
+                f"crosses it?), or two cables meeting; {msg}",
             )
     return out
 
@@ -398,3 +405,15 @@ def _next_end(p: NDArray, others: list[CentrelineResult]) -> float:
     """Distance (px) from ``p`` to the nearest end of the other cables (inf if none)."""
     d = [math.hypot(*(q - p)) for o in others for q in (o.points[0], o.points[-1])]
     return min(d, default=math.inf)
+
+
+def _to_body(p: NDArray, others: list[CentrelineResult]) -> float:
+    """Distance (px) from ``p`` to the nearest polyline of the other cables (inf if none)."""
+    best = math.inf
+    for o in others:
+        a, b = np.asarray(o.points[:-1]), np.asarray(o.points[1:])
+        ab = b - a
+        t = np.clip(((p - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0)
+        d = np.hypot(*(a + t[:, None] * ab - p).T)
+        best = min(best, float(d.min()))
+    return best

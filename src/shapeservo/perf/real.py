@@ -91,12 +91,15 @@ def perf_real(
     segmenters: tuple[str, ...] = SEGMENTERS,
     point: bool = False,
     limit: int | None = None,
+    every: int = 1,
     timing_frames: int = 40,
     verbose: bool = True,
 ) -> dict[str, Any]:
     """Run the real-photograph benchmark; print a table, optionally write JSON; return it."""
     t_all = time.perf_counter()
-    photos = list(rev.iter_photos(root, limit))
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ConfigError(f"every must be an integer >= 1, got {every!r}")
+    photos = [p for i, p in enumerate(rev.iter_photos(root)) if i % every == 0][:limit]
     table = []
     runs: dict[str, Any] = {}
     for seg in segmenters:
@@ -125,6 +128,7 @@ def perf_real(
         "settings": {
             "root": str(root),
             "photos": len(photos),
+            "every": every,
             "box_px": 60,
             "point": point,
             "right": "usable, RMS distance to the cable's mask <= max(3, w/4) px, covers >= 80 %",
