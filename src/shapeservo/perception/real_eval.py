@@ -272,8 +272,11 @@ def colour_segmenter(point: bool = False, space: str = "auto") -> Callable[..., 
 
     def make(photo: Photo, k: int, box: tuple[int, int, int, int]) -> Any:
         x, y, w, h = box
-        where: Any = (x + w // 2, y + h // 2) if point else box
-        lower, upper, rep = learn_colour_range(photo.rgb, where, space)
+        if point:
+            centre = (x + w // 2, y + h // 2)
+            lower, upper, rep = learn_colour_range(photo.rgb, None, space, point=centre)
+        else:
+            lower, upper, rep = learn_colour_range(photo.rgb, box, space)
         return PerceptionConfig().with_colour(rep["space"], lower, upper).make_segmenter()
 
     return make
