@@ -10,65 +10,50 @@ Subcommands::
     shapeservo track      the centreline of every frame of a video, image folder or camera
     shapeservo config     the run configuration: a commented template or the key reference
 
-Every bad input (an unknown option value, a bad configuration file, an output path that
-cannot be written, ...) is one ``shapeservo: error: ...`` line on stderr and exit status 2,
-reported before any work starts.
+Every bad input (an unknown option value, an option given twice, a bad configuration file,
+an output path that cannot be written, ...) is one ``shapeservo: error: ...`` line on stderr
+and exit status 2, reported before any work starts. The user sees only shapeservo's own
+messages: its warnings are one ``shapeservo: warning: ...`` line each, third-party warnings
+(numpy's floating-point warnings, ...) are not shown, and a closed pipe (``shapeservo ... |
+head``) ends the command quietly.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import os
 import sys
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from shapeservo import __version__
-from shapeservo.errors import ConfigError, ShapeServoError
+from shapeservo.errors import ConfigError, ShapeServoError, one_line, show_own_warnings
 
 
 def _perf(args: argparse.Namespace) -> int:
     from shapeservo.io import check_out_file
+    from shapeservo.perf import measurement
 
     json_path = None if args.json is None else check_out_file(args.json, "--json")
-    runners: dict[str, Callable[..., Any]] = {}
-    if args.what == "control":
-        from shapeservo.perf.control import perf_control
+    from shapeservo.bench.config import parse_seeds
 
-        runners["control"] = perf_control
-    elif args.what == "world":
-        from shapeservo.perf.world import perf_world
-
-        runners["world"] = perf_world
-    elif args.what == "perception" and getattr(args, "real", None):
-        from shapeservo.perf.real import perf_real
-
-        segs = tuple(s for s in args.segmenter.split(",") if s)
-        runners["perception"] = lambda json_path: perf_real(
-            args.real, json_path, segs, point=args.point, limit=args.limit, every=args.every
-        )
-    elif args.what == "perception" and getattr(args, "scenes", False):
-        from shapeservo.perf.scenes import perf_scenes
-
-        runners["perception"] = perf_scenes
-    elif args.what == "perception" and getattr(args, "multi", False):
-        from shapeservo.perf.multi import perf_multi
-
-        runners["perception"] = perf_multi
-    elif args.what == "perception" and getattr(args, "frame", False):
-        from shapeservo.perf.frame import perf_frame
-
-        runners["perception"] = perf_frame
-    elif args.what == "perception":
-        from shapeservo.perf.perception import perf_perception
-
-        runners["perception"] = perf_perception
-    elif args.what == "episode":
-        from shapeservo.bench.driver import parse_seeds
-        from shapeservo.perf.episode import perf_episode
-
-        perf_episode(parse_seeds(args.seeds), json_path=json_path)
-        return 0
-    runners[args.what](json_path=json_path)
+    seeds = parse_seeds(args.seeds)  # checked whatever is measured
+    flags = tuple(f"--{f}" for f in ("real", "scenes", "multi", "frame") if getattr(args, f, None))
+    kw: dict[str, Any] = {}
+    if args.what == "episode":
+        kw["seeds"] = seeds
+    if args.what == "perception" and args.real is not None:
+        kw |= {
+            "root": args.real,
+            "segmenters": tuple(s for s in args.segmenter.split(",") if s),
+            "point": args.point,
+            "limit": args.limit,
+            "every": args.every,
+        }
+    measurement(args.what, flags)(json_path=json_path, **kw)
     return 0
 
 
@@ -93,13 +78,56 @@ def _figure(args: argparse.Namespace) -> int:
 FIGURE_FORMATS = ("png", "pdf", "svg")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one ``shapeservo: error:`` line (exit status 2,
+    as argparse's), not its usage text."""
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        where = self.prog.removeprefix("shapeservo").strip()
+        hint = f"see shapeservo {where + ' ' if where else ''}--help"
+        text = one_line(f"{where + ': ' if where else ''}{message} ({hint})")
+        print(f"shapeservo: error: {text}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+@functools.cache
+def _once_class(cls: type) -> type:
+    def __call__(
+        self: Any, parser: Any, namespace: Any, values: Any, option_string: Any = None
+    ) -> None:
+        seen = namespace.__dict__.setdefault("_options_given", set())
+        if self.dest in seen:
+            parser.error(f"{option_string or self.dest} is given twice; give it once")
+        seen.add(self.dest)
+        cls.__call__(self, parser, namespace, values, option_string)
+
+    return type(f"Once{cls.__name__}", (cls,), {"__call__": __call__})
+
+
+def _refuse_repeats(parser: argparse.ArgumentParser) -> None:
+    """Make every option that takes a value refuse to be given twice (the second would
+    silently replace the first), in ``parser`` and its subcommands."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in {id(p): p for p in action.choices.values()}.values():
+                _refuse_repeats(sub)
+        elif (
+            action.option_strings
+            and action.nargs != 0
+            and type(action).__call__ in (argparse._StoreAction.__call__,)
+        ):
+            action.__class__ = _once_class(type(action))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of the ``shapeservo`` command.
 
     Each subcommand registers itself on ``sub`` with ``set_defaults(func=handler)``; the
     handler takes the parsed arguments and returns the exit status.
     """
-    parser = argparse.ArgumentParser(prog="shapeservo", description=__doc__.splitlines()[0])
+    from shapeservo.perf import MEASUREMENTS
+
+    parser = _Parser(prog="shapeservo", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"shapeservo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -109,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     fig.set_defaults(func=_figure)
 
     perf = sub.add_parser("perf", help="micro-benchmarks (print a table, optionally write JSON)")
-    perf.add_argument("what", choices=["control", "world", "perception", "episode"])
+    perf.add_argument("what", choices=list(dict.fromkeys(k.split()[0] for k in MEASUREMENTS)))
     perf.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     perf.add_argument(
         "--frame",
@@ -134,7 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--segmenter",
         default="colour,oracle",
         help="--real: comma-separated segmenters: colour (calibrated on each cable), oracle "
-        "(the labels' all-cables mask), or module:function (default colour,oracle)",
+        "(the labels' all-cables mask), or a [perception] segmenter name such as learned or "
+        "module:function (default colour,oracle)",
     )
     perf.add_argument(
         "--point", action="store_true", help="--real: calibrate on a point instead of a box"
@@ -148,12 +177,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_perception_subcommands(sub)
 
-    try:
-        from shapeservo.experiments.cli import add_subcommands
-    except ImportError:  # pragma: no cover - only while the closed loop is being built
-        pass
-    else:
-        add_subcommands(sub)
+    from shapeservo.experiments.cli import add_subcommands
+
+    add_subcommands(sub)
+    _refuse_repeats(parser)
     return parser
 
 
@@ -163,27 +190,95 @@ def _os_message(exc: OSError) -> str:
     return f"{where}: {why}" if where else why
 
 
+@contextmanager
+def _own_warnings_only() -> Iterator[None]:
+    """:func:`show_own_warnings` for the ``with`` block; the previous settings come back."""
+    with warnings.catch_warnings():
+        show_own_warnings()
+        yield
+
+
+def _quiet_native_libraries() -> None:
+    """OpenCV's and FFmpeg's own log lines (printed by C code, e.g. for a file that is not
+    a video) stay off the console: shapeservo says what went wrong itself."""
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET
+    cv2 = sys.modules.get("cv2")
+    if cv2 is not None:
+        try:
+            cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+        except AttributeError:  # pragma: no cover - an OpenCV without the logging module
+            pass
+
+
+def _closed_pipe() -> int:
+    """The reader of our output went away (``| head``): stop quietly, as ``cat`` does."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes at exit
+    except (OSError, ValueError):
+        pass
+    return 141  # 128 + SIGPIPE, what a shell reports for a command its pipe closed
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is (workers stopped, files closed) so that nothing is
+    left for Python's resource tracker to warn about."""
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: Any) -> None:
+        raise _Terminated
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``shapeservo`` console script; returns the exit status.
 
     0: done; 1: done, but some episodes failed (``bench``); 2: bad input or a file that
-    could not be read or written (one ``shapeservo: error: ...`` line, no traceback);
-    130: interrupted (Ctrl-C).
+    could not be read or written (one ``shapeservo: error: ...`` line, no traceback; a bad
+    command line raises ``SystemExit(2)`` after that line, as argparse does); 130:
+    interrupted (Ctrl-C); 141: the output's pipe was closed (quietly).
     """
+    _quiet_native_libraries()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    if any("\x00" in a for a in argv or ()):  # only in-process: no OS passes a NUL byte
+        parser.error("an argument holds a NUL byte")
+    args = parser.parse_args(argv)  # a bad command line: one line and exit 2
+    with _own_warnings_only(), _terminate_as_interrupt():
+        try:
+            return int(args.func(args))
+        except ShapeServoError as exc:
+            msg = str(exc)
+        except UnicodeError as exc:
+            msg = f"cannot decode a file as text: {exc}"
+        except BrokenPipeError:
+            return _closed_pipe()
+        except OSError as exc:
+            msg = _os_message(exc)
+        except _Terminated:
+            print("shapeservo: terminated", file=sys.stderr)
+            return 143  # 128 + SIGTERM
+        except KeyboardInterrupt:
+            print("shapeservo: interrupted", file=sys.stderr)
+            return 130
     try:
-        return int(args.func(args))
-    except ShapeServoError as exc:
-        msg = str(exc)
-    except UnicodeError as exc:
-        msg = f"cannot decode a file as text: {exc}"
-    except OSError as exc:
-        msg = _os_message(exc)
-    except KeyboardInterrupt:
-        print("shapeservo: interrupted", file=sys.stderr)
-        return 130
-    print(f"shapeservo: error: {msg}", file=sys.stderr)
+        print(f"shapeservo: error: {one_line(msg)}", file=sys.stderr)
+    except BrokenPipeError:  # pragma: no cover - stderr closed as well
+        pass
     return 2
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from fake_world import FakeWorld
 
 from shapeservo.control import make_controller
 from shapeservo.errors import ConfigError
@@ -13,6 +12,7 @@ from shapeservo.features import make_features
 from shapeservo.loop import LoopConfig, Measurement, PerfectPerception, Start, Task, run_episode
 from shapeservo.polyline import resample
 from shapeservo.robot.interface import GroundTruthWorld
+from shapeservo.testing import FakeWorld
 
 Q_GOAL = np.array([0.5, -0.4, 0.3, -0.5, 0.4, 0.3])
 
@@ -77,6 +77,24 @@ def test_the_hold_is_honoured_when_the_budget_ends() -> None:
     assert s["final_rms_px"] <= 2.0 and s["stopped_by"] == "time"
     assert not s["converged"] and s["time_to_converge_s"] is None, s
     assert s["success_metric"] == "px" and "image" in s["in_3d"]
+
+
+def test_an_episode_does_not_stop_before_its_scheduled_event() -> None:
+    """Converged and held before the event: the episode runs on, sees it, and its hold
+    counts from after it."""
+    w = FakeWorld()
+    target = w.shape(Q_GOAL)
+    cfg = LoopConfig(duration=40.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
+    fmap = make_features("bezier3")
+    first = run_episode(w, Task(target, fmap, truth=w), build(w), None, cfg).summary
+    assert first["stopped_by"] == "converged"
+    t_event = first["sim_time_s"] + 2.0
+    seen: list[float] = []
+    w = FakeWorld()
+    task = Task(target, fmap, truth=w, events=[(t_event, lambda world: seen.append(world.time))])
+    s = run_episode(w, task, build(w), None, cfg).summary
+    assert len(seen) == 1 and s["stopped_by"] == "converged"
+    assert s["sim_time_s"] >= t_event + cfg.hold_s
 
 
 class Flaky:
@@ -158,9 +176,10 @@ def test_bad_loop_config() -> None:
 
 
 def test_lyapunov_check_with_production_settings_can_fail() -> None:
-    """Library defaults (k2 = 0): the check covers sigma1 with rate min(2 k1, gamma1) > 0 and
-    the design bound eta1_max; it holds on a good run and fails when a wrong J0 makes the
-    disturbance exceed the design (the run still converges: the bound is the proof's)."""
+    """Library defaults (k2 = 0, robust = "measured"): the check covers sigma1 with rate
+    min(2 k1, gamma1) > 0 and the bound eta1_max sized before the run from the measured
+    noise and J0; it holds on a good run and fails when a J0 with every column flipped
+    makes the disturbance exceed it (the run still converges: the bound is the proof's)."""
     f = make_features("bezier3")
     cfg = LoopConfig(duration=15.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
     results = {}
@@ -174,16 +193,18 @@ def test_lyapunov_check_with_production_settings_can_fail() -> None:
         if case == "flipped":
             h, base = 1e-4, f(w.shape(np.zeros(6)))
             J = np.stack([(f(w.shape(h * e)) - base) / h for e in np.eye(6)], axis=1)
-            J0 = J * np.array([1, 1, 1, 1, 1, -1])  # one column with the wrong sign
+            J0 = -J  # every column with the wrong sign
         ep = run_episode(w, Task(w.shape(Q_GOAL), f, truth=w), ctl, None, cfg, start=Start(J0))
         assert ep.summary["converged"]
         assert ep.lyapunov.parts == "sigma1" and ep.lyapunov.a == pytest.approx(0.5)
         assert ep.summary["lyapunov_rate"] == pytest.approx(0.5)
-        results[case] = ep
-    assert results["explored"].summary["lyapunov_bound_holds"] is True
-    assert results["explored"].lyapunov.d1_max < ctl.config.eta1_max
-    assert results["flipped"].summary["lyapunov_bound_holds"] is False
-    assert results["flipped"].lyapunov.d1_max > 10 * ctl.config.eta1_max
+        results[case] = (ep, ctl.eta1_max)
+    good, eta_good = results["explored"]
+    bad, eta_bad = results["flipped"]
+    assert good.summary["lyapunov_bound_holds"] is True
+    assert good.lyapunov.d1_max < eta_good
+    assert bad.summary["lyapunov_bound_holds"] is False
+    assert bad.lyapunov.d1_max > 2 * eta_bad
 
 
 class _Bare:

@@ -22,7 +22,15 @@ __all__ = ["CONTROLLERS", "PRESETS", "make_controller"]
 PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
     "tuned": ({}, {}),
     "paper": (
-        {"k1": 1.0, "lambda1": 1.0, "eps1": 0.05, "gamma1": 0.5, "eta1_max": 1.0},
+        {
+            "k1": 1.0,
+            "lambda1": 1.0,
+            "eps1": 0.05,
+            "gamma1": 0.5,
+            "eta1_max": 1.0,
+            "robust": "fixed",
+            "innovation_gate": 0.0,
+        },
         {
             "paper": {
                 "lambda2": 1.0,
@@ -45,31 +53,45 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
     ),
 }
 
-#: name -> (description, default estimator, config overrides)
+#: The SMC variants' law on the real loop (docs/paper-notes.md, issue 22): unit-rate gains
+#: doubled (``lambda1 = k1 = 2``), the robust term sized from the noise and ``J0`` measured
+#: before the servoing, the innovation gate for changes ``J_hat`` cannot explain.
+SMC_LAW: dict[str, Any] = {
+    "lambda1": 2.0,
+    "k1": 2.0,
+    "robust": "measured",
+    "innovation_gate": 10.0,
+}
+
+#: The registry of controllers: name -> (description, default estimator, config overrides).
+#: Everything that lists controller names (the CLI's choices, the run's validation, the
+#: benchmark's default set, the configuration reference) reads it; :func:`make_controller`
+#: builds every entry (``mpc``'s module, which needs OSQP, is imported only when built).
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "smc": (
-        "the paper's integral SMC, anti-windup, eq. 23 applied to the whole vector "
-        "(direction-preserving erf saturation; default)",
+        "the paper's integral SMC, anti-windup, the designed feature rate allocated by "
+        "box-constrained least squares inside the velocity and position limits (default)",
         "paper",
-        {},
+        {**SMC_LAW, "allocation": "box-lsq", "allocation_damping": 0.03},
     ),
     "smc-erf-joint": (
-        "the same with the paper's per-joint erf saturation (eq. 23 per joint)",
+        "the same law with the paper's per-joint erf saturation (eq. 23 per joint)",
         "paper",
-        {"saturation": "erf"},
+        {**SMC_LAW, "saturation": "erf"},
     ),
-    "smc-clip": ("the same with hard clipping", "paper", {"saturation": "clip"}),
+    "smc-clip": ("the same law with hard clipping", "paper", {**SMC_LAW, "saturation": "clip"}),
     "smc-paper": (
         "the paper's form: per-joint erf saturation, no anti-windup",
         "paper",
-        {"saturation": "erf", "anti_windup": False},
+        {**SMC_LAW, "saturation": "erf", "anti_windup": False},
     ),
     "smc-scaled": (
-        "the same with direction-preserving scaling instead of erf (not in the paper)",
+        "the same law with direction-preserving scaling instead of erf (not in the paper)",
         "paper",
-        {"saturation": "scaled"},
+        {**SMC_LAW, "saturation": "scaled"},
     ),
     "classic": ("v = -lambda J^+ e with Broyden and hard clip", "broyden", {}),
+    "mpc": ("model-predictive baseline over the estimated Jacobian (OSQP)", "broyden", {}),
 }
 
 
@@ -91,9 +113,8 @@ def make_controller(
     Parameters
     ----------
     name : str
-        ``smc``, ``smc-erf-joint``, ``smc-clip``, ``smc-paper``, ``smc-scaled``, ``classic``
-        (``mpc`` from
-        :mod:`shapeservo.control.mpc` when available).
+        A key of :data:`CONTROLLERS`: ``smc``, ``smc-erf-joint``, ``smc-clip``,
+        ``smc-paper``, ``smc-scaled``, ``classic``, ``mpc`` (:mod:`shapeservo.control.mpc`).
     n_features, n_joints : int
         ``p`` and ``q``.
     dt : float
@@ -111,8 +132,10 @@ def make_controller(
     """
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
+    if name not in CONTROLLERS:
+        raise ConfigError(f"unknown controller {name!r}; expected one of {sorted(CONTROLLERS)}")
     p_ctl, p_est = PRESETS[preset]
-    est_name = estimator or (CONTROLLERS[name][1] if name in CONTROLLERS else "broyden")
+    est_name = estimator or CONTROLLERS[name][1]
     is_smc = name.startswith("smc")
     cparams = {**(p_ctl if is_smc else {}), **dict(controller_params or {})}
     eparams = {**p_est.get(est_name, {}), **dict(estimator_params or {})}
@@ -127,9 +150,6 @@ def make_controller(
         ctl: JacobianController = MPCController(mcfg, est)
         ctl.label = name
         return ctl
-    if name not in CONTROLLERS:
-        known = [*sorted(CONTROLLERS), "mpc"]
-        raise ConfigError(f"unknown controller {name!r}; expected one of {known}")
     _, default_est, overrides = CONTROLLERS[name]
     est = make_estimator(estimator or default_est, n_features, n_joints, dt=dt, **eparams)
     kwargs = {"u_min": tuple(u_min), "u_max": tuple(u_max), "dt": dt, **overrides, **cparams}

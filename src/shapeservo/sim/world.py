@@ -27,7 +27,7 @@ from shapeservo.errors import ConfigError, ShapeError, SimulationError
 from shapeservo.robot.ur5e import UR5E
 from shapeservo.roi import ROI
 from shapeservo.sim import camera as cam
-from shapeservo.sim.arm_world import ARM_REACH, ArmWorld, tool_position
+from shapeservo.sim.arm_world import ACTUATOR_STATE, ARM_REACH, ArmWorld, tool_position
 from shapeservo.sim.config import CameraMoveConfig, WorldConfig
 from shapeservo.sim.render import FrameRenderer
 from shapeservo.sim.rotations import matrix_to_quat
@@ -35,6 +35,23 @@ from shapeservo.sim.scene import CABLE_PREFIX, SceneInfo, build_scene, resample_
 
 #: Largest cable joint speed (rad/s) considered physical; above it the run is declared unstable.
 MAX_CABLE_SPEED = 500.0
+
+
+def _quiet_mujoco() -> None:
+    """MuJoCo's own warnings neither go to the console nor to ``MUJOCO_LOG.TXT`` in the
+    working directory: the world reads them from ``data.warning`` and reports them itself
+    (an unstable simulation is a :class:`~shapeservo.errors.SimulationError`)."""
+    log_config = getattr(mujoco, "MjLogConfig", None)  # MuJoCo >= 3.4
+    if log_config is None:
+        mujoco.set_mju_user_warning(lambda msg: None)
+        return
+    cfg = log_config.get()
+    cfg.logto_file = False
+    cfg.logto_console = False
+    cfg.set()
+
+
+_quiet_mujoco()
 
 
 def _close_renderers(renderers: dict[tuple[int, int], FrameRenderer]) -> None:
@@ -54,6 +71,7 @@ _SNAPSHOT_ATTRS = (
     "n_reach_limited",
     "n_drift_limited",
     "n_camera_moves",
+    *ACTUATOR_STATE,
 )
 
 
