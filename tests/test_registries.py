@@ -57,7 +57,9 @@ def test_every_registered_world_resolves_when_its_engine_is_installed(name: str)
         factory = load_factory(name)
     except ConfigError as exc:  # an optional engine (PyElastica) that is not installed
         pytest.skip(str(exc))
-    assert factory.spec == name and factory.takes_scene
+    assert factory.spec == name
+    # every built-in world takes the scene, but the real UR arm: its table is its own
+    assert factory.takes_scene == (name != "ur")
 
 
 @pytest.mark.parametrize("name", list(SEGMENTERS))
