@@ -62,10 +62,15 @@ def test_a_signal_mid_episode_stops_the_arm(sig: int) -> None:
 
     expected = KeyboardInterrupt if sig == signal.SIGINT else SystemExit
     before = signal.getsignal(signal.SIGTERM)
-    with ur_sim() as w:
-        with pytest.raises(expected) as info:
-            episode(w, Scripted(10, kill))
-        assert stop_reasons(w)[-1] == "speedStop"
+    # Python's own SIGINT handler, as in the shapeservo process (a test worker may ignore it)
+    sigint = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with ur_sim() as w:
+            with pytest.raises(expected) as info:
+                episode(w, Scripted(10, kill))
+            assert stop_reasons(w)[-1] == "speedStop"
+    finally:
+        signal.signal(signal.SIGINT, sigint)
     if sig == signal.SIGTERM:
         assert info.value.code == 128 + signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) is before  # the handler is put back

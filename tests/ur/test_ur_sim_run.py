@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from shapeservo.cli import main
 
 
-@pytest.mark.slow
 def test_run_on_the_simulated_ur_controller_converges(tmp_path, capsys) -> None:
     out = tmp_path / "run"
     argv = ["run", "--world", "ur-sim", "--out", str(out), "--no-progress", "--duration", "15"]
