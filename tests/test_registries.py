@@ -58,7 +58,7 @@ def test_every_registered_world_resolves_when_its_engine_is_installed(name: str)
     except ConfigError as exc:  # an optional engine (PyElastica) that is not installed
         pytest.skip(str(exc))
     assert factory.spec == name
-    # every built-in world takes the scene, but the real UR arm: its table is its own
+    # a simulated world is built from the scene; a real arm (ur) from its own table
     assert factory.takes_scene == (name != "ur")
 
 
