@@ -86,7 +86,9 @@ def compile_phase(config: RunConfig, say: Any = print) -> float:
 def gain_caps(config: RunConfig, ep: Episode) -> dict[str, float | None]:
     """The caps of the adaptive gains the episode's controller ran with: ``eta1_max`` of the
     SMC, ``eta2_max`` of the paper's Jacobian law (``None``: the part has no cap). Read from
-    the controller the configuration builds, so defaults and presets count."""
+    the controller the configuration builds, so defaults and presets count; a cap the
+    controller sized for the episode itself (``robust = "measured"``: logged as its
+    ``eta1_max`` diagnostic) is read from the log."""
     from shapeservo.episode import parts
 
     q = sum(1 for c in ep.log.columns if c.startswith("u_min_"))
@@ -101,6 +103,8 @@ def gain_caps(config: RunConfig, ep: Episode) -> dict[str, float | None]:
     except Exception:  # a cap is a drawing aid: never fail the report
         return {"eta1": None, "eta2": None}
     cap1 = getattr(getattr(ctl, "config", None), "eta1_max", None)
+    if "eta1_max" in ep.log.columns:  # sized per episode (the SMC's measured robust term)
+        cap1 = float(ep.log["eta1_max"].iloc[-1])
     cap2 = getattr(getattr(ctl, "estimator", None), "eta2_max", None)
     return {"eta1": _num(cap1), "eta2": _num(cap2)}
 
