@@ -409,7 +409,9 @@ def topic_counts(path: str | Path) -> dict[str, tuple[str, int]]:
         r.close()
 
 
-def messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
+def messages(
+    path: str | Path, topics: Iterable[str] | None = None
+) -> Iterator[tuple[str, int, Any]]:
     """``(topic, stamp_ns, message)`` of a bag in time order, deserialised (only
     ``topics`` when given)."""
     r = _reader(path)

@@ -88,9 +88,7 @@ class SourceBase:
         self, rgb: NDArray[np.uint8], t: float | None, depth: NDArray[np.float32] | None = None
     ) -> Frame:
         host_t = time.perf_counter()
-        f = Frame(
-            rgb, host_t - self._opened if t is None else float(t), host_t, self._index, depth
-        )
+        f = Frame(rgb, host_t - self._opened if t is None else float(t), host_t, self._index, depth)
         self._index += 1
         return f
 

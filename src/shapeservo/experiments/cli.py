@@ -29,7 +29,7 @@ def _run(args: argparse.Namespace) -> int:
         loop_duration=args.duration,
     )
     # run() checks and claims --out before any work
-    run(cfg, args.out, progress=not args.no_progress, overwrite=args.overwrite)
+    run(cfg, args.out, progress=not args.no_progress, overwrite=args.overwrite, record=args.record)
     return 0
 
 
@@ -85,6 +85,13 @@ def add_run_parser(sub: Any) -> argparse.ArgumentParser:
         "(see shapeservo.experiments.scenario)",
     )
     add_world_argument(p)
+    p.add_argument(
+        "--record",
+        default=None,
+        metavar="FILE.mcap",
+        help="also record the episode into a ROS 2 bag (MCAP): camera image, joint states, "
+        "centreline, target, commanded and applied velocities (docs/recording.md)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
     return p

@@ -41,6 +41,7 @@ from shapeservo.loop import (
     initial_jacobian,
     run_episode,
 )
+from shapeservo.loop.observer import StepObserver
 from shapeservo.perception.disturbed import DisturbedPerception
 from shapeservo.worlds import ground_truth_of
 
@@ -222,6 +223,7 @@ def run_configured(
     progress: Callable[[float, float], None] | None = None,
     reset_seed: int | None = None,
     explore_cache: ExploreCache | None = None,
+    observer: StepObserver | None = None,
 ) -> tuple[Episode, Any]:
     """Run the episode described by ``config``; return it and its target.
 
@@ -239,6 +241,9 @@ def run_configured(
     explore_cache : ExploreCache, optional
         Take the exploration from this cache when it holds it (the episode is then
         bit-identical to one that explored), else explore and store it there.
+    observer : StepObserver, optional
+        Told how the episode starts and what each step did (``run --record``'s
+        :class:`~shapeservo.record.BagRecorder`).
     """
     sc = config.disturbance
     scenes = EpisodeScenes.of(config)
@@ -284,6 +289,7 @@ def run_configured(
             config.loop,
             start=Start(J0=J0, explored=explored),
             progress=progress,
+            observer=observer,
         )
         ep.summary["explore_cached"] = cached
     finally:

@@ -90,6 +90,7 @@ def run(
     progress: bool = True,
     verbose: bool = True,
     overwrite: bool = False,
+    record: str | Path | None = None,
 ) -> Episode:
     """Draw a reachable target, servo the cable to it, write the report to ``out``.
 
@@ -106,6 +107,10 @@ def run(
         Print what happens, the summary and the files to open.
     overwrite : bool
         Replace a previous run's files in ``out``.
+    record : path, optional
+        Record the episode into this ROS 2 bag (``FILE.mcap``, see
+        :class:`~shapeservo.record.BagRecorder`); checked before any work, replaced with
+        ``overwrite``.
     """
     from shapeservo.experiments.episode_scenes import EpisodeScenes
     from shapeservo.report.run_report import format_summary, write_run_report
@@ -114,6 +119,10 @@ def run(
     say = print if verbose else (lambda *a, **k: None)
     wall0 = time.perf_counter()
     outp = None if out is None else claim_run_folder(out, overwrite)
+    if record is not None:
+        from shapeservo.ros2bag import check_bag_path
+
+        check_bag_path(record, overwrite)
     lock = nullcontext() if outp is None else folder_lock(outp, "shapeservo run")
     with lock:
         say(
@@ -144,15 +153,42 @@ def run(
             bar.set_postfix_str(f"rms {err:6.2f} px", refresh=False)
             bar.refresh()
 
+        recorder = _recorder(record, config)
         try:
-            ep, _ = run_configured(config, progress=tick)
+            with recorder if recorder is not None else nullcontext():
+                ep, _ = run_configured(config, progress=tick, observer=recorder)
+                if recorder is not None:
+                    recorder.close(stopped_by=ep.summary["stopped_by"])
         finally:
             if bar is not None:
                 bar.close()
         ep.summary["total_wall_s"] = time.perf_counter() - wall0
         say(f"target: {ep.summary['target_rms_px_from_start']:.1f} px RMS from the start shape")
         say(format_summary(ep.summary))
+        if recorder is not None:
+            say(_recorded(recorder))
         if outp is not None:
             files = write_run_report(ep, outp, config.to_dict(), config.loop.converge_px)
             say(f"results in {outp}/; open:\n{_files_to_open(files)}")
     return ep
+
+
+def _recorder(record: str | Path | None, config: RunConfig) -> Any:
+    """The bag recorder of ``run --record`` (``None`` without)."""
+    if record is None:
+        return None
+    from shapeservo import __version__
+    from shapeservo.record import BagRecorder
+
+    return BagRecorder(record, info={"config": config.to_dict(), "shapeservo": __version__})
+
+
+def _recorded(recorder: Any) -> str:
+    """One line on the recording: where, how many steps, its cost in the loop."""
+    from shapeservo.ros2bag import bag_status
+
+    end = bag_status(recorder.path)
+    ms = recorder.step_ms
+    cost = f", {sorted(ms)[len(ms) // 2]:.2f} ms per step in the loop (median)" if ms else ""
+    state = "complete" if end.get("complete") else f"INCOMPLETE ({end.get('reason')})"
+    return f"recorded {len(ms)} steps into {recorder.path} ({state}{cost})"

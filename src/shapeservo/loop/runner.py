@@ -42,6 +42,7 @@ from shapeservo.joint_limits import PositionLimits
 from shapeservo.loop.capture import grab, next_valid
 from shapeservo.loop.config import LoopConfig
 from shapeservo.loop.exploration import explore
+from shapeservo.loop.observer import StepObserver, StepView
 from shapeservo.loop.result import Episode, judged, summarise
 from shapeservo.loop.safety import Event, LimitBox, StepContext, apply_rules, default_rules
 from shapeservo.loop.task import GroundTruth, Start, Task
@@ -96,6 +97,7 @@ class _Servo:
         perceiver: Perceiver | None,
         cfg: LoopConfig,
         progress: Callable[[float, float], None] | None,
+        observer: StepObserver | None = None,
     ) -> None:
         features = task.features
         self.world, self.controller, self.features, self.cfg = world, controller, features, cfg
@@ -154,6 +156,10 @@ class _Servo:
         self.converged_since: float | None = None
         self.ms: dict[str, float] = {}
         self.explore_s = self.explore_wall_s = 0.0
+        self.observer, self.task = observer, task
+        # an observer that records frames gets every one whole
+        self.keep_all = observer is not None and bool(observer.wants_frames)
+        self.t_frame = 0.0  # when the current frame was taken, s (perf_counter)
 
     # ---------------------------------------------------------------- setup
     def start(self, start: Start) -> None:
@@ -171,8 +177,13 @@ class _Servo:
             if feature_noise is None:
                 feature_noise = explored.feature_noise
         frame, m = next_valid(
-            self.world, self.perceiver, cfg, self.dt, keep_frame=bool(cfg.frame_every)
+            self.world,
+            self.perceiver,
+            cfg,
+            self.dt,
+            keep_frame=bool(cfg.frame_every) or self.keep_all,
         )
+        self.t_frame = _frame_time(self.world, self.cam)
         self.start_image, self.frame, self.m = frame, frame, m
         s0 = self.features(m.centreline)
         est = ctl.estimator
@@ -182,6 +193,26 @@ class _Servo:
         self.start_px = self._truth_px() if self.truth is not None else m.pixels
         self.s_filt = s0.copy()
         self.monitor = ctl.lyapunov_monitor(self.dt)
+        if self.observer is not None:
+            q_lim = self.world.position_limits() if hasattr(self.world, "position_limits") else None
+            self.observer.started(
+                {
+                    "dt": self.dt,
+                    "J0": np.asarray(J0, dtype=np.float64),
+                    "feature_noise": np.asarray(est.feature_noise, dtype=np.float64),
+                    "s_d": self.s_d,
+                    "target_px": self.task.target_px,  # as given (resampled: not the same)
+                    "target_measured": self.task.target_measured,
+                    "u_min": self.u_min,
+                    "u_max": self.u_max,
+                    "q_min": None if q_lim is None else np.asarray(q_lim[0], dtype=np.float64),
+                    "q_max": None if q_lim is None else np.asarray(q_lim[1], dtype=np.float64),
+                    "camera": self.cam,
+                    "n_points": self.n,
+                    "controller": ctl.label,
+                    "features": self.features.label,
+                }
+            )
 
     def _truth_px(self) -> Array:
         assert self.truth is not None
@@ -213,6 +244,8 @@ class _Servo:
         # the controller's whole step, both stages (what the step-time statistics count)
         self.ms["ms_control"] = self.ms["ms_estimate"] + self.ms["ms_command"]
         self.rows[-1].update(self.ms)
+        if self.observer is not None:
+            self.observe(st)
         return self.stop(st)
 
     def retarget(self, t: float) -> None:
@@ -230,10 +263,14 @@ class _Servo:
         """Render what this period needs and perceive it; the first step has the start
         frame, perceived during the setup. Reads the joint positions too."""
         if st.k > 0:
-            keep = bool(self.cfg.frame_every) and st.k % self.cfg.frame_every == 0
+            keep = self.keep_all or (
+                bool(self.cfg.frame_every) and st.k % self.cfg.frame_every == 0
+            )
+            self.t_frame = time.perf_counter()
             self.frame, seen = self._timed(
                 "render", grab, self.world, self.perceiver, self.cam, keep
             )
+            self.t_frame = _frame_time(self.world, self.cam, self.t_frame)
             self.m = self._timed("perceive", self.perceiver, seen, self.world)
         else:
             self.ms["ms_render"] = self.ms["ms_perceive"] = 0.0
@@ -305,6 +342,7 @@ class _Servo:
 
     def apply(self, st: _Step) -> None:
         """The world executes the safe command for one period; the controller is told."""
+        self.ms["ms_frame_to_command"] = 1e3 * (time.perf_counter() - self.t_frame)
         self.world.step(st.u, self.dt)
         self.u_applied = st.u
 
@@ -362,6 +400,25 @@ class _Servo:
         self.rows.append(row)
         if self.cfg.frame_every and self.frame is not None and st.k % self.cfg.frame_every == 0:
             self.frames.append((st.t, self.frame, m.pixels))
+
+    def observe(self, st: _Step) -> None:
+        """Tell the observer what the step saw and did."""
+        assert self.observer is not None and st.m is not None and st.out is not None
+        assert st.q is not None and st.u is not None
+        seen_target = self.target_m if self.target_m.shape[1] == 2 else self.target_c
+        self.observer.step(
+            StepView(
+                st.k,
+                st.t,
+                self.frame,
+                st.q,
+                st.m.pixels,
+                seen_target,
+                st.out.v,
+                st.u,
+                self.rows[-1],
+            )
+        )
 
     def stop(self, st: _Step) -> str | None:
         """``"converged"`` (held under the threshold), ``"watchdog"`` or ``None``."""
@@ -421,6 +478,16 @@ class _Servo:
         )
 
 
+def _frame_time(world: Any, camera: int | str, default: float | None = None) -> float:
+    """When the world's latest frame of ``camera`` was taken (s, ``time.perf_counter()``):
+    its ``frame_time(camera)`` when it has one (a real camera stamps its frames), else
+    ``default`` (the time it was asked for), else now."""
+    stamp = getattr(world, "frame_time", None)
+    if stamp is not None:
+        return float(stamp(camera))
+    return time.perf_counter() if default is None else default
+
+
 def _columns(prefix: str, x: Array) -> dict[str, float]:
     return {f"{prefix}_{i}": float(v) for i, v in enumerate(x)}
 
@@ -434,6 +501,7 @@ def run_episode(
     *,
     start: Start | None = None,
     progress: Callable[[float, float], None] | None = None,
+    observer: StepObserver | None = None,
 ) -> Episode:
     """Servo the cable from its current shape to the task's target; return the episode.
 
@@ -464,6 +532,9 @@ def run_episode(
         start (``config.explore``).
     progress : callable ``(t, rms_px)``, optional
         Called after each step (for a progress bar).
+    observer : StepObserver, optional
+        Told how the episode starts and what each step did (a recorder:
+        :class:`~shapeservo.record.BagRecorder`); see :mod:`shapeservo.loop.observer`.
 
     Returns
     -------
@@ -482,13 +553,16 @@ def run_episode(
     ``summary["events"]``); vectors as ``s_i``, ``s_d_i``, ``e1_i``, ``sigma1_i``,
     ``sigma2_i``, ``v_j``, ``u_j``, ``u_min_j``, ``u_max_j``, ``q_j``; stage times
     ``ms_render``, ``ms_perceive``, ``ms_features``, ``ms_score``, ``ms_estimate``,
-    ``ms_command``, ``ms_safety``, ``ms_physics``, ``ms_log`` and ``ms_control`` (the
-    controller's whole step: ``ms_estimate + ms_command``). ``eta1``, ``eta2``,
+    ``ms_command``, ``ms_safety``, ``ms_physics``, ``ms_log``, ``ms_control`` (the
+    controller's whole step: ``ms_estimate + ms_command``) and ``ms_frame_to_command``
+    (from the frame being taken, the world's ``frame_time(camera)`` when it stamps its
+    frames, else the render request, to the command being sent; the first step's frame
+    is the one taken at the start). ``eta1``, ``eta2``,
     ``sigma1_i`` and ``sigma2_i`` come from the controller's and the estimator's
     ``diagnostics()`` (NaN where they give none); any other diagnostic they give is
     logged after the fixed columns (a float as ``name``, a vector as ``name_i``).
     """
-    run = _Servo(world, task, controller, perceiver, config or LoopConfig(), progress)
+    run = _Servo(world, task, controller, perceiver, config or LoopConfig(), progress, observer)
     run.start(start or Start())
     n_steps = max(1, math.ceil(run.cfg.duration / run.dt - 1e-9))
     stopped_by = "time"
