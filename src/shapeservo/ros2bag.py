@@ -266,12 +266,20 @@ class BagWriter:
         Write in a background thread (``False``: in :meth:`write` itself).
     max_queue : int
         Messages the queue holds before it drops.
+    overwrite : bool
+        Replace a bag already at ``path`` (else it is refused).
     """
 
-    def __init__(self, path: str | Path, threaded: bool = True, max_queue: int = 600) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        threaded: bool = True,
+        max_queue: int = 600,
+        overwrite: bool = False,
+    ) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
-        self.path = check_bag_path(path, overwrite=True)
+        self.path = check_bag_path(path, overwrite)
         typestore()  # loaded here, not on the first write
         self._dir = _partial(self.path)
         self._writer = Writer(self._dir, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -340,15 +348,28 @@ class BagWriter:
                 stacklevel=2,
             )
 
+    def _stop_thread(self) -> None:
+        if self._thread is not None and self._q is not None:
+            self._q.put(_STOP)
+            self._thread.join()
+            self._thread = None
+
+    def discard(self) -> None:
+        """Close without a bag: everything written so far is removed."""
+        if self.closed:
+            return
+        self._stop_thread()
+        self.closed = True
+        self._writer.abort()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
     def close(self, complete: bool = True, reason: str = "", **extra: Any) -> Path:
         """Drain the queue, write the :data:`END` message (``complete`` is false when
         messages were dropped or a write failed, with the reasons) and rename the bag to
         its final name; returns it. ``extra``: more JSON values for the end message."""
         if self.closed:
             return self.path
-        if self._thread is not None and self._q is not None:
-            self._q.put(_STOP)
-            self._thread.join()
+        self._stop_thread()
         reasons = [reason] if reason else []
         if self.dropped:
             reasons.append(f"{self.dropped} messages dropped (the disk could not keep up)")

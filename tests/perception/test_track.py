@@ -9,9 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from shapeservo.cameras import open_source
 from shapeservo.errors import ConfigError
 from shapeservo.perception import CentrelineTracker, HSVSegmenter, Status, synth
-from shapeservo.perception.track import frames_from, track
+from shapeservo.perception.track import track
 
 ORANGE = (242, 89, 25)
 
@@ -73,10 +74,10 @@ def test_track_a_video_with_max_frames(tmp_path: Path) -> None:
 
 
 def test_bad_sources_are_config_errors(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match="neither"):
-        frames_from(str(tmp_path / "missing.mp4"))
+    with pytest.raises(ConfigError, match="not a camera source"):
+        open_source(str(tmp_path / "missing.mp4"))
     with pytest.raises(ConfigError, match="no images"):
-        frames_from(str(tmp_path))
+        open_source(str(tmp_path))
     with pytest.raises(ConfigError, match="max_frames"):
         track(str(tmp_path), tmp_path / "o", max_frames=0)
 

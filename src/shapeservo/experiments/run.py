@@ -153,7 +153,7 @@ def run(
             bar.set_postfix_str(f"rms {err:6.2f} px", refresh=False)
             bar.refresh()
 
-        recorder = _recorder(record, config)
+        recorder = _recorder(record, config, overwrite)
         try:
             with recorder if recorder is not None else nullcontext():
                 ep, _ = run_configured(config, progress=tick, observer=recorder)
@@ -173,14 +173,15 @@ def run(
     return ep
 
 
-def _recorder(record: str | Path | None, config: RunConfig) -> Any:
+def _recorder(record: str | Path | None, config: RunConfig, overwrite: bool) -> Any:
     """The bag recorder of ``run --record`` (``None`` without)."""
     if record is None:
         return None
     from shapeservo import __version__
     from shapeservo.record import BagRecorder
 
-    return BagRecorder(record, info={"config": config.to_dict(), "shapeservo": __version__})
+    info = {"config": config.to_dict(), "shapeservo": __version__}
+    return BagRecorder(record, info=info, overwrite=overwrite)
 
 
 def _recorded(recorder: Any) -> str:

@@ -72,19 +72,32 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _track(args: argparse.Namespace) -> int:
+    from contextlib import nullcontext
+
     from shapeservo.perception.track import track
 
-    table = track(
-        args.source,
-        Path(args.out),
-        _perception_from(args.config),
-        n_points=args.n_points,
-        start_hint=args.start_hint,
-        max_frames=args.max_frames,
-        fps=args.fps,
-        overlay=not args.no_overlay,
-        progress=not args.no_progress,
-    )
+    perception = _perception_from(args.config)
+    recorder: Any = None
+    if args.record is not None:
+        from shapeservo.record import BagRecorder
+        from shapeservo.ros2bag import check_bag_path
+
+        check_bag_path(args.record)  # before any work
+
+        recorder = BagRecorder(args.record, info={"source": str(args.source)})
+    with recorder if recorder is not None else nullcontext():
+        table = track(
+            args.source,
+            Path(args.out),
+            perception,
+            n_points=args.n_points,
+            start_hint=args.start_hint,
+            max_frames=args.max_frames,
+            fps=args.fps,
+            overlay=not args.no_overlay,
+            progress=not args.no_progress,
+            recorder=recorder,
+        )
     n = len(table)
     counts = table["status"].value_counts().to_dict() if n else {}
     usable = int(table["usable"].sum()) if n else 0
@@ -95,6 +108,10 @@ def _track(args: argparse.Namespace) -> int:
     if n:
         print(f"perception time median {table['ms'].median():.2f} ms per frame")
     print(f"results in {args.out}/ (track.csv, centrelines.npz, overlay video)")
+    if recorder is not None:
+        ms = sorted(recorder.step_ms)
+        cost = f"; {ms[len(ms) // 2]:.2f} ms per frame (median)" if ms else ""
+        print(f"recorded {len(ms)} frames into {recorder.path}{cost}")
     return 0
 
 
@@ -127,7 +144,11 @@ def add_subcommands(sub: Any) -> None:
     t = sub.add_parser(
         "track", help="the ordered centreline of every frame of a video, image folder or camera"
     )
-    t.add_argument("source", help="video file, folder of images, or camera index (0, 1, ...)")
+    t.add_argument(
+        "source",
+        help="camera index (0, 1, ...), realsense or realsense:SERIAL, video file, folder of "
+        "images, ROS 2 bag (.mcap, e.g. from --record) or RealSense recording (.db3, .bag)",
+    )
     t.add_argument("--config", default=None, help="run configuration with a [perception] section")
     t.add_argument("--out", required=True, help="results folder")
     t.add_argument("--n-points", type=int, default=32, help="points per centreline")
@@ -142,4 +163,10 @@ def add_subcommands(sub: Any) -> None:
     t.add_argument("--fps", type=float, default=30.0, help="frame rate of an image folder")
     t.add_argument("--no-overlay", action="store_true", help="do not write the overlay video")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument(
+        "--record",
+        default=None,
+        metavar="FILE.mcap",
+        help="also record the frames and centrelines into a ROS 2 bag (MCAP)",
+    )
     t.set_defaults(func=_track)

@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import io
 import os
-import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -33,89 +31,18 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from shapeservo.cameras import open_source
 from shapeservo.errors import ConfigError
 from shapeservo.io import atomic_write_bytes, atomic_write_text
-from shapeservo.perception.config import PerceptionConfig, read_image
+from shapeservo.perception.config import PerceptionConfig
 from shapeservo.perception.types import CentrelineResult, Status
 
-__all__ = ["frames_from", "track"]
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+__all__ = ["track"]
 COLOURS = {  # BGR
     Status.OK: (60, 200, 60),
     Status.GAP: (0, 220, 230),
     Status.LOW_CONFIDENCE: (0, 140, 255),
 }
-
-
-def frames_from(
-    source: str, fps: float = 30.0
-) -> tuple[Iterator[tuple[float, NDArray[np.uint8]]], int | None, float]:
-    """Frames ``(t, rgb)`` of a video file, a folder of images or a camera index.
-
-    Returns the iterator, the number of frames when known, and the frame rate.
-
-    Raises
-    ------
-    ConfigError
-        The source does not exist, holds no images, or cannot be opened.
-    """
-    p = Path(source)
-    if source.isdigit() and not p.exists():
-        cap = cv2.VideoCapture(int(source))
-        if not cap.isOpened():
-            raise ConfigError(f"cannot open camera {source}")
-        rate = cap.get(cv2.CAP_PROP_FPS) or fps
-
-        def cam() -> Iterator[tuple[float, NDArray[np.uint8]]]:
-            t0 = time.monotonic()
-            try:
-                while True:
-                    ok, bgr = cap.read()
-                    if not ok:
-                        return
-                    yield time.monotonic() - t0, np.ascontiguousarray(bgr[..., ::-1])
-            finally:
-                cap.release()
-
-        return cam(), None, float(rate)
-    if p.is_dir():
-        files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
-        if not files:
-            raise ConfigError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in the folder {source!r}")
-
-        def folder() -> Iterator[tuple[float, NDArray[np.uint8]]]:
-            for i, f in enumerate(files):
-                yield i / fps, read_image(f)
-
-        return folder(), len(files), fps
-    if not p.is_file():
-        raise ConfigError(
-            f"{source!r} is neither a video file, a folder of images, nor a camera index"
-        )
-    cap = cv2.VideoCapture(str(p))
-    if not cap.isOpened():
-        raise ConfigError(f"cannot open the video {source!r}")
-    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
-    rate = cap.get(cv2.CAP_PROP_FPS) or fps
-
-    def video() -> Iterator[tuple[float, NDArray[np.uint8]]]:
-        k = 0
-        try:
-            while True:
-                ok, bgr = cap.read()
-                if not ok:
-                    return
-                ms = cap.get(cv2.CAP_PROP_POS_MSEC)
-                yield (
-                    (ms / 1e3 if ms > 0 or k == 0 else k / rate),
-                    np.ascontiguousarray(bgr[..., ::-1]),
-                )
-                k += 1
-        finally:
-            cap.release()
-
-    return video(), n, float(rate)
 
 
 def draw_overlay(rgb: NDArray[np.uint8], res: CentrelineResult) -> NDArray[np.uint8]:
@@ -156,6 +83,7 @@ def track(
     fps: float = 30.0,
     overlay: bool = True,
     progress: bool = True,
+    recorder: Any = None,
 ) -> pd.DataFrame:
     """Track the cable through ``source``; write ``track.csv``, ``centrelines.npz`` and the
     overlay video into ``out``; return the table.
@@ -163,7 +91,9 @@ def track(
     Parameters
     ----------
     source : str
-        Video file, folder of images (sorted by name) or camera index (``"0"``).
+        Video file, folder of images (sorted by name), camera index (``"0"``), RealSense
+        camera or recording, ROS 2 bag: anything :func:`shapeservo.cameras.open_source`
+        opens.
     out : Path
         Results folder (created).
     perception : PerceptionConfig, optional
@@ -179,13 +109,18 @@ def track(
         Frame rate of a folder of images (and of a camera that does not report one).
     overlay, progress : bool
         Write the overlay video; show a progress bar.
+    recorder : optional
+        Also record each frame (its image, depth when the source has it, and the usable
+        centreline or none) with ``recorder.frame(t, rgb, centreline_px, depth)`` (a
+        :class:`~shapeservo.record.BagRecorder`; ``track --record``).
     """
     from tqdm import tqdm
 
     cfg = perception if perception is not None else PerceptionConfig()
     if max_frames is not None and (isinstance(max_frames, bool) or max_frames < 1):
         raise ConfigError(f"max_frames must be an integer >= 1, got {max_frames!r}")
-    frames, n_known, rate = frames_from(str(source), fps)
+    src = open_source(str(source), fps=fps)
+    n_known, rate = src.n_frames, src.fps
     tracker = cfg.make_tracker(n_points, start_hint)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -195,16 +130,20 @@ def track(
     pts: list[NDArray] = []
     writer, video_path = None, None
     try:
-        for k, (t, rgb) in enumerate(frames):
+        for k, frame in enumerate(src):
             if max_frames is not None and k >= max_frames:
                 break
+            t, rgb = frame.t, frame.rgb
             res = tracker.update(rgb)
+            usable = res.status in (Status.OK, Status.GAP)
+            if recorder is not None:
+                recorder.frame(t, rgb, res.points if usable else None, frame.depth)
             rows.append(
                 {
                     "frame": k,
                     "t": float(t),
                     "status": res.status.value,
-                    "usable": res.status in (Status.OK, Status.GAP),
+                    "usable": usable,
                     "confidence": res.confidence,
                     "length_px": res.length_px,
                     "width_px": res.width_px,
@@ -225,6 +164,7 @@ def track(
     except KeyboardInterrupt:  # a live camera stops with Ctrl-C: keep what was tracked
         pass
     finally:
+        src.close()
         bar.close()
         if writer is not None:
             writer.release()

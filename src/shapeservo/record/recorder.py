@@ -45,6 +45,8 @@ class BagRecorder:
         The camera's frame in the message headers.
     threaded : bool
         Serialise and write in a background thread (see :class:`~shapeservo.ros2bag.BagWriter`).
+    overwrite : bool
+        Replace a bag already at ``path`` (else it is refused).
     """
 
     wants_frames = True
@@ -56,8 +58,9 @@ class BagRecorder:
         joint_names: Sequence[str] | None = None,
         frame_id: str = "camera",
         threaded: bool = True,
+        overwrite: bool = False,
     ) -> None:
-        self.bag = rb.BagWriter(path, threaded=threaded)
+        self.bag = rb.BagWriter(path, threaded=threaded, overwrite=overwrite)
         self.path = self.bag.path
         self.info = dict(info or {})
         self.joint_names = None if joint_names is None else list(joint_names)
@@ -70,8 +73,12 @@ class BagRecorder:
         return self
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        """Close the bag; as incomplete when an exception leaves the block, and not at all
+        (nothing is left) when that happens before the first step."""
         if exc_type is None:
             self.close()
+        elif not self.step_ms:
+            self.bag.discard()
         else:
             self.close(complete=False, reason=f"{exc_type.__name__}: {exc}")
 
