@@ -58,7 +58,7 @@ def recorded(tmp_path_factory):  # type: ignore[no-untyped-def]
 
 
 def test_the_bag_has_every_topic_and_message_count(recorded) -> None:  # type: ignore[no-untyped-def]
-    path, ep, rec = recorded
+    path, ep, _ = recorded
     steps = len(ep.log)
     assert steps == 45 and ep.log["valid"].all()
     assert ep.log[[f"u_{j}" for j in range(6)]].abs().to_numpy().max() > 0.05  # it moves
@@ -111,8 +111,10 @@ def test_the_replay_reproduces_the_commands(recorded) -> None:  # type: ignore[n
     again = _episode(world)
     world.close()
     np.testing.assert_array_equal(np.array(world.commands), ep.log[[f"u_{j}" for j in range(6)]])
-    assert _values(again).drop(columns=["rms_px_true", "rms_mm_true"]).equals(
-        _values(ep).drop(columns=["rms_px_true", "rms_mm_true"])
+    assert (
+        _values(again)
+        .drop(columns=["rms_px_true", "rms_mm_true"])
+        .equals(_values(ep).drop(columns=["rms_px_true", "rms_mm_true"]))
     )
 
 

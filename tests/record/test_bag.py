@@ -109,7 +109,7 @@ def test_a_killed_recording_is_left_as_partial_never_as_the_bag(tmp_path: Path) 
 
 
 def test_bad_bag_paths_are_refused_before_any_work(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match="must name a .mcap file"):
+    with pytest.raises(ConfigError, match=r"must name a \.mcap file"):
         rb.check_bag_path(tmp_path / "x.bag")
     with pytest.raises(ConfigError, match="is a folder"):
         (tmp_path / "d.mcap").mkdir()
