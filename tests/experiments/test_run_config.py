@@ -27,7 +27,8 @@ def test_library_defaults_are_the_tuned_settings_and_paper_is_a_preset() -> None
     tuned = make_controller("smc", **kw)
     assert tuned.config.eps1 == 1.0 and tuned.config.saturation == "erf-vector"
     est = tuned.estimator
-    assert (est.lambda2, est.k2, est.eps2, est.window, est.deadzone) == (9.0, 0.0, 1.0, 5, 0.003)
+    assert (est.lambda2, est.k2, est.eps2, est.deadzone) == (9.0, 0.0, 1.0, 0.003)
+    assert est.auto_window and est.window == 8  # the window chosen from the noise
     assert make_controller("classic", **kw).estimator.alpha == 0.3
     paper = make_controller("smc", preset="paper", **kw)
     assert (paper.config.k1, paper.config.lambda1, paper.config.eps1) == (1.0, 1.0, 0.05)
@@ -129,3 +130,11 @@ def test_sensing_kinds_and_the_depth_sensor(tmp_path: Path) -> None:
     p.write_text("[depth_sensor]\nnoise = 1\n")
     with pytest.raises(ConfigError, match="depth_sensor"):
         load_config(p)
+
+
+def test_image_noise_on_3d_depth_features_is_refused_when_the_config_is_made() -> None:
+    from shapeservo.experiments.scenario import Scenario
+
+    with pytest.raises(ConfigError, match=r"noise_px = 1\.0 is image noise in px"):
+        RunConfig(features="points3d", disturbance=Scenario(noise_px=1.0))
+    RunConfig(features="points3d", sensing="stereo", disturbance=Scenario(noise_px=1.0))

@@ -6,7 +6,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from fake_world import FakeWorld
 from test_loop import Q_GOAL, build
 
 from shapeservo import ros2bag as rb
@@ -14,6 +13,7 @@ from shapeservo.features import make_features
 from shapeservo.loop import LoopConfig, Start, Task, run_episode
 from shapeservo.perception.perceivers import ImagePerception
 from shapeservo.record import BagRecorder, ReplayWorld
+from shapeservo.testing import FakeWorld
 
 ORANGE = (242, 89, 25)
 
@@ -133,3 +133,37 @@ def test_an_exception_in_the_loop_leaves_a_bag_marked_incomplete(tmp_path) -> No
     counts = rb.topic_counts(path)
     assert counts[rb.IMAGE][1] == 9 and counts[rb.END][1] == 1  # the failed step is not in
     assert not (tmp_path / "bad.mcap.partial").exists()
+
+
+def test_frame_to_command_counts_from_the_camera_frame(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A world whose camera is a source (as a real arm's is): the loop measures from the
+    frame's arrival (its ``frame_time``), not from the render request."""
+    import time
+
+    from shapeservo.cameras import ImageFolder
+    from shapeservo.ur.world import SourceCamera
+
+    for k in range(50):
+        cv2.imwrite(str(tmp_path / f"{k:03d}.png"), DrawnWorld().render()[..., ::-1])
+
+    class Camera(DrawnWorld):
+        def __init__(self) -> None:
+            super().__init__()
+            self.camera = SourceCamera(ImageFolder(tmp_path))
+
+        def render(self, camera: int | str = 0) -> np.ndarray:
+            out = self.camera.render(camera)
+            time.sleep(0.004)  # the frame waits 4 ms before the loop gets it
+            return out
+
+        def frame_time(self, camera: int | str = 0) -> float | None:
+            return self.camera.frame_time(camera)
+
+    ep = _episode(Camera())
+    later = ep.log.iloc[1:]
+    lat = later["ms_frame_to_command"]
+    # from the frame's arrival: the 4 ms it waited and perception count, reading the file
+    # before it arrived does not
+    assert (lat >= 4.0 + later["ms_perceive"] + later["ms_control"]).all()
+    stages = ["render", "perceive", "features", "score", "estimate", "command", "safety"]
+    assert (lat <= later[[f"ms_{s}" for s in stages]].sum(axis=1) + 1.0).all()

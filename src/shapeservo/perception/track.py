@@ -121,9 +121,14 @@ def track(
         raise ConfigError(f"max_frames must be an integer >= 1, got {max_frames!r}")
     src = open_source(str(source), fps=fps)
     n_known, rate = src.n_frames, src.fps
+    from shapeservo.io import prepare_out_dir
+
+    try:
+        out = prepare_out_dir(out, "--out")  # the source opens: now the results folder
+    except BaseException:
+        src.close()
+        raise
     tracker = cfg.make_tracker(n_points, start_hint)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     total = min(n_known, max_frames) if n_known and max_frames else (n_known or max_frames)
     bar = tqdm(total=total, unit="frame", desc="tracking", disable=not progress, leave=False)
     rows: list[dict[str, Any]] = []
