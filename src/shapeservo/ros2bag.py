@@ -440,6 +440,8 @@ def messages(
     want = None if topics is None else set(topics)
     try:
         conns = [c for c in r.connections if want is None or c.topic in want]
+        if not conns:  # (rosbags reads every connection when given none)
+            return
         for c, stamp, raw in r.messages(connections=conns):
             yield c.topic, int(stamp), ts.deserialize_cdr(raw, c.msgtype)
     finally:

@@ -39,6 +39,8 @@ class Replay:
         both have.
     replayed_v, replayed_u : ndarray (K, n)
         The same from the replay.
+    dt : float
+        The control period, s.
     """
 
     episode: Episode
@@ -46,6 +48,7 @@ class Replay:
     recorded_u: NDArray[np.float64]
     replayed_v: NDArray[np.float64]
     replayed_u: NDArray[np.float64]
+    dt: float
 
     @property
     def max_abs_diff(self) -> float:
@@ -106,6 +109,7 @@ def replay(path: str | Path) -> Replay:
             recorded_u=np.array([s.u for s in rec[:k]]).reshape(k, q),
             replayed_v=ep.log[cols("v")].to_numpy(float)[:k],
             replayed_u=ep.log[cols("u")].to_numpy(float)[:k],
+            dt=world.dt,
         )
     finally:
         world.close()

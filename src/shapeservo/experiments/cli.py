@@ -8,6 +8,7 @@ import argparse
 from typing import Any
 
 from shapeservo.bench.cli import add_bench_parser, add_world_argument, positive_float
+from shapeservo.errors import ConfigError
 from shapeservo.experiments.cli_args import int_in
 
 
@@ -126,8 +127,55 @@ def add_config_parser(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
+def _replay(args: argparse.Namespace) -> int:
+    from shapeservo.episode.replay import replay
+    from shapeservo.ros2bag import bag_status
+
+    if not args.tolerance >= 0:
+        raise ConfigError(f"--tolerance must be >= 0 rad/s, got {args.tolerance}")
+    status = bag_status(args.bag)
+    r = replay(args.bag)
+    diff = r.max_abs_diff
+    same = diff <= args.tolerance
+    print(
+        f"replayed {r.steps} steps of {args.bag}"
+        + ("" if status.get("complete") else f" (the bag is incomplete: {status.get('reason')})")
+    )
+    print(
+        f"applied joint velocities: largest difference {diff:.3g} rad/s "
+        + ("(the same commands)" if same else f"(above the tolerance {args.tolerance:g} rad/s)")
+    )
+    if not same:
+        import numpy as np
+
+        bad = np.nonzero(np.abs(r.replayed_u - r.recorded_u).max(axis=1) > args.tolerance)[0]
+        print(f"first step that differs: {int(bad[0])} (t = {bad[0] * r.dt:.3f} s)")
+    return 0 if same else 1
+
+
+def add_replay_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``replay`` on the CLI's subparsers; returns its parser."""
+    p = sub.add_parser(
+        "replay",
+        help="replay a recorded run (run --record) through its perception and controller",
+        description="Run the frames of a bag recorded by `shapeservo run --record` through "
+        "the same perception and controller again and compare the commands with the recorded "
+        "ones (exit 1 when they differ). See docs/recording.md.",
+    )
+    p.add_argument("bag", help="the recorded run (.mcap)")
+    p.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.0,
+        help="largest difference of an applied joint velocity that counts as the same, rad/s",
+    )
+    p.set_defaults(func=_replay)
+    return p
+
+
 def add_subcommands(sub: Any) -> None:
-    """Register ``run``, ``bench`` and ``config`` on the CLI's subparsers."""
+    """Register ``run``, ``bench``, ``config`` and ``replay`` on the CLI's subparsers."""
     add_run_parser(sub)
     add_bench_parser(sub)
     add_config_parser(sub)
+    add_replay_parser(sub)

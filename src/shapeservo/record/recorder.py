@@ -125,13 +125,15 @@ class BagRecorder:
         depth: NDArray[np.float32] | None = None,
     ) -> None:
         """Write one tracked frame (``shapeservo track``): the image (and depth) and the
-        centreline, stamped at the frame's time ``t`` (s)."""
+        centreline, stamped at the recording's start plus the frame's time ``t`` (s) since
+        the first frame's (the source's own origin, e.g. a bag's epoch stamps, is kept in
+        the episode message as ``t0_source_s``)."""
         t0 = time.perf_counter()
         if not self._started:
-            doc = {"kind": "track", "t0_ns": self.t0_ns, **self.info}
+            doc = {"kind": "track", "t0_ns": self.t0_ns, "t0_source_s": float(t), **self.info}
             self.bag.write(rb.EPISODE, self.t0_ns, rb.string_msg(json.dumps(doc)))
-            self._started = True
-        ns = self.stamp(t)
+            self._started, self._t_first = True, float(t)
+        ns = self.stamp(t - self._t_first)
         self.bag.write(rb.IMAGE, ns, rb.image_msg(rgb.copy(), ns, self.frame_id))
         if depth is not None:
             self.bag.write(rb.DEPTH, ns, rb.depth_msg(depth.copy(), ns, self.frame_id))
