@@ -54,11 +54,12 @@ WORK = [
     ("shapeservo.report.figures", "saturation_figure"),
     ("shapeservo.perception.config", "PerceptionConfig.make_tracker"),  # track's frames
     ("shapeservo.perception.config", "learn_colour_range"),
+    ("shapeservo.episode.replay", "replay"),
 ]
 
 #: Destinations of options that name a file or folder: any name is a valid one, so only
 #: empty, unwritable and NUL-holding names are hostile there.
-PATH_DESTS = {"out", "json", "config", "preview"}
+PATH_DESTS = {"out", "json", "config", "preview", "record"}
 
 #: Values every option that takes a number or a word is given.
 HOSTILE = [
@@ -90,6 +91,8 @@ ACCEPTED: dict[tuple[str, str], set[str]] = {
     ("bench", "--seeds"): {"0"},
     ("perf", "--seeds"): {"0"},
     ("bench", "--reset-noise"): {"0"},
+    # a replay that must match exactly
+    ("replay", "--tolerance"): {"0"},
 }
 
 #: Positional arguments and required options of each subcommand's valid command line.

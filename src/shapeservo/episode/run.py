@@ -155,11 +155,11 @@ def run(
     EpisodeScenes.check(config)  # a scenario the world cannot take: refused before any work
     say = print if verbose else (lambda *a, **k: None)
     wall0 = time.perf_counter()
-    outp = None if out is None else claim_run_folder(out, overwrite)
     if record is not None:
         from shapeservo.ros2bag import check_bag_path
 
         check_bag_path(record, overwrite)
+    outp = None if out is None else claim_run_folder(out, overwrite)
     lock = nullcontext() if outp is None else folder_lock(outp, "shapeservo run")
     with lock:
         say(

@@ -131,10 +131,10 @@ def _replay(args: argparse.Namespace) -> int:
     from shapeservo.episode.replay import replay
     from shapeservo.ros2bag import bag_status
 
-    if not args.tolerance >= 0:
-        raise ConfigError(f"--tolerance must be >= 0 rad/s, got {args.tolerance}")
-    status = bag_status(args.bag)
+    if not 0 <= args.tolerance <= 10:  # NaN fails too
+        raise ConfigError(f"--tolerance must be in [0, 10] rad/s, got {args.tolerance}")
     r = replay(args.bag)
+    status = bag_status(args.bag)
     diff = r.max_abs_diff
     same = diff <= args.tolerance
     print(
@@ -167,7 +167,8 @@ def add_replay_parser(sub: Any) -> argparse.ArgumentParser:
         "--tolerance",
         type=float,
         default=0.0,
-        help="largest difference of an applied joint velocity that counts as the same, rad/s",
+        help="largest difference of an applied joint velocity that counts as the same, "
+        "rad/s (0-10, default 0)",
     )
     p.set_defaults(func=_replay)
     return p
