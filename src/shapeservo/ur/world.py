@@ -389,6 +389,13 @@ class URWorld:
         self._check_open()
         return self._camera.render(camera)
 
+    def frame_time(self, camera: int | str = 0) -> float | None:
+        """When the latest rendered frame reached this process (s, ``time.perf_counter()``;
+        ``None`` when the camera does not say): the loop logs the time from it to the
+        command (``ms_frame_to_command``)."""
+        stamp = getattr(self._camera, "frame_time", None)
+        return None if stamp is None else stamp(camera)
+
     # ------------------------------------------------------------- lifecycle
     def _check_open(self) -> None:
         if self._closed:
@@ -470,6 +477,10 @@ class SourceCamera:
             raise ShapeServoError(f"the camera {self.source!r} delivered no frame (it ended)")
         self.last = frame
         return frame.rgb
+
+    def frame_time(self, camera: int | str = 0) -> float | None:
+        """When the last frame rendered reached this process (s, ``time.perf_counter()``)."""
+        return None if self.last is None else float(self.last.host_t)
 
     def close(self) -> None:
         self.source.close()
