@@ -34,6 +34,7 @@ def _perception_from(path: str | None) -> Any:
 
 def _calibrate(args: argparse.Namespace) -> int:
     from shapeservo.io import atomic_write_text, check_out_file
+    from shapeservo.perception.calibrate import CalibrationRefused
     from shapeservo.perception.config import learn_colour_range, read_image
 
     out = check_out_file(args.out, "--out")  # both outputs are checked before any work
@@ -43,41 +44,61 @@ def _calibrate(args: argparse.Namespace) -> int:
         preview = check_out_file(args.preview, "--preview")
         if preview.suffix.lower() != ".png":
             raise ConfigError(f"--preview must be a .png file, got {preview.name!r}")
+    if (args.roi is None) == (args.point is None):
+        raise ConfigError("give the cable as --roi X,Y,W,H or as --point X,Y (one of them)")
     img = read_image(args.image)
-    lower, upper, rep = learn_colour_range(img, args.roi, args.space)
+    try:
+        lower, upper, rep = learn_colour_range(img, args.roi, args.space, point=args.point)
+    except CalibrationRefused as exc:
+        if args.preview and exc.candidate is not None:
+            space, lo, hi, rep = exc.candidate
+            _preview(args.preview, img, _perception_from(None).with_colour(space, lo, hi), rep)
+        raise
     space = rep["space"]
     cfg = _perception_from(None).with_colour(space, lower, upper)
+    where = (
+        f"--roi {','.join(map(str, args.roi))}"
+        if args.roi
+        else (f"--point {','.join(map(str, args.point))}")
+    )
     header = (
-        f"# learned by `shapeservo perception calibrate {args.image} --roi "
-        f"{','.join(map(str, args.roi))} --space {args.space}`\n"
+        f"# learned by `shapeservo perception calibrate {args.image} {where} --space "
+        f"{args.space}`\n"
     )
     atomic_write_text(out, header + cfg.to_toml())
     print(f"{space} range: lower {list(lower)}, upper {list(upper)}")
     print(
         f"cable is {100 * rep['cable_fraction']:.1f} % of the region; {100 * rep['recall']:.1f} "
-        f"% of it inside the range; {100 * rep['image_fraction']:.2f} % of the whole image "
-        "inside the range"
+        f"% of it inside the range; {100 * rep['border_leak']:.1f} % of the background around "
+        f"the region and {100 * rep['image_fraction']:.2f} % of the whole image inside the range"
     )
     if args.preview:
-        import cv2
-        import numpy as np
-
-        from shapeservo.io import atomic_write_bytes
-
-        m = cfg.make_segmenter()(img)
-        vis = img[..., ::-1].copy()
-        vis[m] = (0.4 * vis[m] + 0.6 * np.array([255, 0, 255])).astype(np.uint8)
-        x, y, w, h = args.roi
-        cv2.rectangle(vis, (x, y), (x + w - 1, y + h - 1), (255, 255, 0), 1)
-        ok, png = cv2.imencode(".png", vis)
-        if ok:
-            atomic_write_bytes(Path(args.preview), png.tobytes())
-            print(f"wrote {args.preview} (mask in magenta)")
+        _preview(args.preview, img, cfg, rep)
     print(f"wrote {out} (use it with --config)")
     return 0
 
 
+def _preview(path: str, img: Any, cfg: Any, rep: dict) -> None:
+    """Write the image with what the range keeps in magenta and the region in cyan (PNG)."""
+    import cv2
+    import numpy as np
+
+    from shapeservo.io import atomic_write_bytes
+
+    m = cfg.make_segmenter()(img)
+    vis = img[..., ::-1].copy()
+    vis[m] = (0.4 * vis[m] + 0.6 * np.array([255, 0, 255])).astype(np.uint8)
+    x, y, w, h = rep["region"]
+    cv2.rectangle(vis, (x, y), (x + w - 1, y + h - 1), (255, 255, 0), 1)
+    ok, png = cv2.imencode(".png", vis)
+    if ok:
+        atomic_write_bytes(Path(path), png.tobytes())
+        print(f"wrote {path} (what the range keeps in magenta, the region in cyan)")
+
+
 def _track(args: argparse.Namespace) -> int:
+    from contextlib import nullcontext
+
     from shapeservo.io import check_out_dir_name
     from shapeservo.perception.track import track
 
@@ -88,17 +109,26 @@ def _track(args: argparse.Namespace) -> int:
     else:
         perception = _perception_from(args.config)
     check_out_dir_name(args.out, "--out")  # made by track() once the source opens
-    table = track(
-        args.source,
-        Path(args.out),
-        perception,
-        n_points=args.n_points,
-        start_hint=args.start_hint,
-        max_frames=args.max_frames,
-        fps=args.fps,
-        overlay=not args.no_overlay,
-        progress=not args.no_progress,
-    )
+    recorder: Any = None
+    if args.record is not None:
+        from shapeservo.record import BagRecorder
+        from shapeservo.ros2bag import check_bag_path
+
+        check_bag_path(args.record)  # before any work
+        recorder = BagRecorder(args.record, info={"source": str(args.source)})
+    with recorder if recorder is not None else nullcontext():
+        table = track(
+            args.source,
+            Path(args.out),
+            perception,
+            n_points=args.n_points,
+            start_hint=args.start_hint,
+            max_frames=args.max_frames,
+            fps=args.fps,
+            overlay=not args.no_overlay,
+            progress=not args.no_progress,
+            recorder=recorder,
+        )
     n = len(table)
     counts = table["status"].value_counts().to_dict() if n else {}
     usable = int(table["usable"].sum()) if n else 0
@@ -116,6 +146,10 @@ def _track(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     print(f"results in {args.out}/ (track.csv, centrelines.npz, overlay video)")
+    if recorder is not None:
+        ms = sorted(recorder.step_ms)
+        cost = f"; {ms[len(ms) // 2]:.2f} ms per frame (median)" if ms else ""
+        print(f"recorded {len(ms)} frames into {recorder.path}{cost}")
     return 0
 
 
@@ -130,25 +164,41 @@ def add_subcommands(sub: Any) -> None:
     c.add_argument("image", help="sample image (PNG, JPEG, ...) with the cable in view")
     c.add_argument(
         "--roi",
-        required=True,
+        default=None,
         type=lambda s: _ints(s, 4, "--roi"),
         metavar="X,Y,W,H",
         help="region (px) holding a stretch of the cable, background on every side",
+    )
+    c.add_argument(
+        "--point",
+        default=None,
+        type=lambda s: _ints(s, 2, "--point"),
+        metavar="X,Y",
+        help="instead of --roi: a pixel on the cable (the cable's colour there, in a 61 px window)",
     )
     c.add_argument("--out", required=True, help="configuration file to write (.toml)")
     c.add_argument(
         "--space",
         choices=["auto", "hsv", "lab"],
         default="auto",
-        help="colour space (auto: HSV for a colourful cable, Lab for black/grey/white)",
+        help="colour space (auto: the one separating the cable from its surroundings best)",
     )
-    c.add_argument("--preview", default=None, help="also write the image with the mask (PNG)")
+    c.add_argument(
+        "--preview",
+        default=None,
+        help="also write the image with what the range keeps (PNG), written even when the "
+        "calibration refuses",
+    )
     c.set_defaults(func=_calibrate)
 
     t = sub.add_parser(
         "track", help="the ordered centreline of every frame of a video, image folder or camera"
     )
-    t.add_argument("source", help="video file, folder of images, or camera index (0, 1, ...)")
+    t.add_argument(
+        "source",
+        help="camera index (0, 1, ...), realsense or realsense:SERIAL, video file, folder of "
+        "images, ROS 2 bag (.mcap, e.g. from --record) or RealSense recording (.db3, .bag)",
+    )
     t.add_argument(
         "--config",
         default=None,
@@ -179,4 +229,10 @@ def add_subcommands(sub: Any) -> None:
     )
     t.add_argument("--no-overlay", action="store_true", help="do not write the overlay video")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument(
+        "--record",
+        default=None,
+        metavar="FILE.mcap",
+        help="also record the frames and centrelines into a ROS 2 bag (MCAP)",
+    )
     t.set_defaults(func=_track)
