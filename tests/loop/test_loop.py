@@ -94,7 +94,8 @@ def test_an_episode_does_not_stop_before_its_scheduled_event() -> None:
     task = Task(target, fmap, truth=w, events=[(t_event, lambda world: seen.append(world.time))])
     s = run_episode(w, task, build(w), None, cfg).summary
     assert len(seen) == 1 and s["stopped_by"] == "converged"
-    assert s["sim_time_s"] >= t_event + cfg.hold_s - 1e-6
+    # sim time is a sum of periods: equal up to rounding counts as reached
+    assert s["sim_time_s"] >= t_event + cfg.hold_s - 1e-9
 
 
 class Flaky:
