@@ -37,15 +37,15 @@ RATES = (30, 60, 120)
 
 #: label -> (estimator name, parameters); the defaults first
 ESTIMATORS: dict[str, tuple[str, dict]] = {
-    "paper (default: window auto)": ("paper", {}),
+    "paper (default: window=5)": ("paper", {}),
+    "paper window=auto": ("paper", {"window": "auto"}),
     "paper window=1": ("paper", {"window": 1}),
-    "paper window=5": ("paper", {"window": 5}),
     "paper window=5 lambda2=9/s (the default before)": ("paper", {"window": 5, "lambda2": 9.0}),
-    "kalman (window auto)": ("kalman", {}),
+    "kalman window=auto": ("kalman", {"window": "auto"}),
     "kalman window=1": ("kalman", {"window": 1}),
-    "kalman window=5": ("kalman", {"window": 5}),
-    "rls (window auto)": ("rls", {}),
-    "broyden (window auto)": ("broyden", {}),
+    "kalman (window=5)": ("kalman", {}),
+    "rls (window=5)": ("rls", {}),
+    "broyden (window=5)": ("broyden", {}),
     "sliding-ls 2 s": ("sliding-ls", {}),
 }
 

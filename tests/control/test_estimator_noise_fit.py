@@ -46,7 +46,7 @@ def test_offline_score_is_one_for_no_change_and_zero_for_the_truth() -> None:
 def test_auto_window_without_noise_is_the_frame_to_frame_pairing() -> None:
     J, S, U = drive(1)
     J0 = J + 0.3 * np.random.default_rng(1).normal(size=J.shape) * np.abs(J).mean()
-    auto = make_estimator("paper", 6, 6, dt=DT)
+    auto = make_estimator("paper", 6, 6, dt=DT, window="auto")
     one = make_estimator("paper", 6, 6, dt=DT, window=1)
     assert auto.auto_window
     np.testing.assert_array_equal(
@@ -57,7 +57,7 @@ def test_auto_window_without_noise_is_the_frame_to_frame_pairing() -> None:
 
 def test_auto_window_grows_as_the_motion_slows_against_the_noise() -> None:
     J = well_conditioned(6, 6, seed=2)
-    est = make_estimator("broyden", 6, 6, dt=DT, feature_noise=0.5, window_max=8)
+    est = make_estimator("broyden", 6, 6, dt=DT, feature_noise=0.5, window="auto", window_max=8)
     est.reset(J)
     s = np.zeros(6)
     est.update(s, None)
@@ -82,7 +82,7 @@ def test_auto_window_fits_clean_and_noisy_features(name: str) -> None:
         J, S, U = drive(10 + seed)
         J0 = J * (1.0 + 0.3 * np.random.default_rng(seed).normal(size=J.shape))
         Sn = noisy(S, 0.05, seed)
-        for key, kw in (("auto", {}), ("1", {"window": 1}), ("5", {"window": 5})):
+        for key, kw in (("auto", {"window": "auto"}), ("1", {"window": 1}), ("5", {"window": 5})):
             est = make_estimator(name, 6, 6, dt=DT, **kw)
             res[key].append(one_step_error(est, S, U, J0, skip=30))
             est = make_estimator(name, 6, 6, dt=DT, feature_noise=0.05, **kw)

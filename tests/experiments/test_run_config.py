@@ -28,7 +28,7 @@ def test_library_defaults_are_the_tuned_settings_and_paper_is_a_preset() -> None
     assert tuned.config.eps1 == 1.0 and tuned.config.saturation == "erf-vector"
     est = tuned.estimator
     assert (est.lambda2, est.k2, est.eps2, est.deadzone) == (9.0, 0.0, 1.0, 0.003)
-    assert est.auto_window and est.window == 8  # the window chosen from the noise
+    assert est.window == 5 and not est.auto_window
     assert make_controller("classic", **kw).estimator.alpha == 0.3
     paper = make_controller("smc", preset="paper", **kw)
     assert (paper.config.k1, paper.config.lambda1, paper.config.eps1) == (1.0, 1.0, 0.05)

@@ -12,7 +12,7 @@ The base class handles the bookkeeping common to all laws:
 - an optional longer baseline ``window = m``: the law is fed the mean feature rate over the
   last ``m`` periods, ``y = (s_k - s_{k-m}) / (m dt)``, with the mean applied input over the
   same periods. Pixel noise on ``s`` then weighs ``m`` times less against the motion; ``m = 1``
-  is the paper's frame-to-frame pairing. ``window = "auto"`` (the learning laws' default)
+  is the paper's frame-to-frame pairing (the learning laws' default is 5). ``window = "auto"``
   chooses ``m`` at every update from the measured feature noise and the motion: the
   smallest ``m <= window_max`` whose change ``m dt ||J_hat u||`` is ``window_snr`` times the
   noise of the difference ``sqrt(2) ||sigma||``, i.e. ``m = ceil(window_snr sqrt(2)
@@ -116,9 +116,11 @@ class JacobianEstimator(ABC):
     name: ClassVar[str] = "base"
     #: Whether :meth:`update` uses the commanded ``v_{k-1}`` (the paper's literal law does).
     needs_command: ClassVar[bool] = False
-    #: ``window`` when none is given: chosen from the measured noise for the learning laws
-    #: (``"auto"``, see the module doc); 1 for the literal law.
-    default_window: ClassVar[int | str] = "auto"
+    #: ``window`` when none is given: 5 periods for the learning laws; 1 for the literal law.
+    #: (``"auto"`` predicts better offline on the MuJoCo cable but learnt worse in closed loop
+    #: on the PyElastica rod and the simulated UR arm, whose dynamics the still-frame noise
+    #: does not show: docs/benchmark.md, the estimators offline.)
+    default_window: ClassVar[int | str] = 5
 
     def __init__(
         self,

@@ -81,8 +81,8 @@ DEFAULT_WORLD = {
 #: literal gains are ``preset = "paper"``). Kept as the place to add scene-specific ones.
 DEFAULT_CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {name: {} for name in CONTROLLERS}
 #: Estimator parameters of the default scene: the library defaults (see
-#: :class:`~shapeservo.estimation.JacobianEstimator`: the learning laws' window is chosen
-#: from the feature noise measured by the exploration, 1 frame without noise).
+#: :class:`~shapeservo.estimation.JacobianEstimator`: a 5-frame window for the learning laws;
+#: ``window = "auto"`` chooses it from the measured noise).
 DEFAULT_ESTIMATOR_PARAMS: dict[str, dict[str, Any]] = {name: {} for name in ESTIMATORS}
 
 
