@@ -41,10 +41,18 @@ def _perf(args: argparse.Namespace) -> int:
     from shapeservo.bench.config import parse_seeds
 
     seeds = parse_seeds(args.seeds)  # checked whatever is measured
-    flags = tuple(f"--{f}" for f in ("scenes", "multi", "frame") if getattr(args, f, False))
+    flags = tuple(f"--{f}" for f in ("real", "scenes", "multi", "frame") if getattr(args, f, None))
     kw: dict[str, Any] = {}
     if args.what == "episode":
         kw["seeds"] = seeds
+    if args.what == "perception" and args.real is not None:
+        kw |= {
+            "root": args.real,
+            "segmenters": tuple(s for s in args.segmenter.split(",") if s),
+            "point": args.point,
+            "limit": args.limit,
+            "every": args.every,
+        }
     measurement(args.what, flags)(json_path=json_path, **kw)
     return 0
 
@@ -144,6 +152,24 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="perception: RGB scenes (texture, distractors, lighting, colours, blur) per type",
     )
+    perf.add_argument(
+        "--real",
+        default=None,
+        metavar="DIR",
+        help="perception: the user's path on labelled real photographs in DIR (mBEST's layout)",
+    )
+    perf.add_argument(
+        "--segmenter",
+        default="colour,oracle",
+        help="--real: comma-separated segmenters: colour (calibrated on each cable), oracle "
+        "(the labels' all-cables mask), or a [perception] segmenter name such as learned or "
+        "module:function (default colour,oracle)",
+    )
+    perf.add_argument(
+        "--point", action="store_true", help="--real: calibrate on a point instead of a box"
+    )
+    perf.add_argument("--limit", type=int, default=None, help="--real: at most this many photos")
+    perf.add_argument("--every", type=int, default=1, help="--real: every N-th photo only")
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
 

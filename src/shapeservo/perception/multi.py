@@ -42,7 +42,7 @@ from shapeservo.perception.centreline import (
     _fit_end,
     _prepare,
     _refine,
-    _turns,
+    _shape_doubts,
     _Walk,
     as_mask,
     resample,
@@ -252,22 +252,33 @@ def _extract_all(m8, n_points, config, offset, max_pieces):
     total = sum(g.length[e] for e in reg.edges)
     covered = sum(g.length[e] for e in used)
     cables = []
+    n_short = 0
     for steps, regions in paths:
         walk = _Walk(steps, 0.0, -1, -1, 0.0, 0)
         pts, fixed, ends = reg.polyline(walk)
-        if len(pts) < 2 or _arclen(pts)[-1] < 3.0 * width:
+        if len(pts) < 2 or _arclen(pts)[-1] < max(config.min_length_widths, 1.0) * width:
+            n_short += 1
             continue
         a, b = pts[0], pts[-1]
         if (b[1], b[0]) < (a[1], a[0]):  # topmost end first
             pts, fixed, ends = pts[::-1].copy(), fixed[::-1].copy(), ends[::-1]
         res = _cable(prep, pts, fixed, ends, regions, margin, width, n_points, config)
-        if res is not None:
+        if res is None or res.length_px < config.min_length_widths * max(res.width_px, 3.0):
+            n_short += 1
+        else:
             cables.append(res)
     cables.sort(key=lambda c: -c.length_px)
+    short = f"{n_short} path(s) shorter than min_length_widths {config.min_length_widths:g} dropped"
     if not cables:
-        return (), Status.BAD_INPUT, "no cable-like path in the skeleton"
+        return (
+            (),
+            Status.BAD_INPUT,
+            "no cable-like path in the skeleton" + (f" ({short})" if n_short else ""),
+        )
     explained = covered / max(total, 1e-9)
     msg = f"{len(cables)} cable(s); the paths explain {explained:.0%} of the skeleton"
+    if n_short:
+        msg += f"; {short}"
     return tuple(cables), Status.OK, msg
 
 
@@ -287,19 +298,21 @@ def _cable(prep, pts, fixed, ends, regions, margin, width, n_points, config):
     free = max(1, int(np.sum(~fixed)))
     c_meas = min(1.0, max(0.0, (n_meas / free - 0.3) / 0.4))
     conf = float(np.clip(c_amb * c_end * c_meas, 0.0, 1.0))
-    doubts = []
-    turn = _turns(out_pts, max(5, round(w_est)))
-    if len(turn) and float(turn.max()) > math.radians(config.max_turn_deg):
-        doubts.append(f"bends {math.degrees(float(turn.max())):.0f} deg within one cable width")
-    if length < config.min_length_px:
-        doubts.append(f"length {length:.0f} px < min_length_px {config.min_length_px:g}")
+    shape = _shape_doubts(out_pts, length, w_est, config)
+    notes = []
     if c_amb < 1.0:
-        doubts.append(f"crossing pairing margin {amb:.2f} rad")
+        notes.append(f"crossing pairing margin {amb:.2f} rad")
     if sum(ends) < 2:
-        doubts.append(f"{2 - sum(ends)} end(s) on another cable or hidden in a crossing")
-    low = conf < config.min_confidence or any(d.startswith(("bends", "length")) for d in doubts)
-    if low and conf >= config.min_confidence:
+        notes.append(
+            f"{2 - sum(ends)} end(s) on another cable (a T) or hidden in a crossing: "
+            "its end there is uncertain"
+        )
+    low = conf < config.min_confidence or bool(shape)
+    if conf < config.min_confidence:
+        shape.append(f"confidence {conf:.2f} < {config.min_confidence:g}")
+    elif low:
         conf = 0.99 * config.min_confidence
+    doubts = shape + notes
     return CentrelineResult(
         points=out,
         status=Status.LOW_CONFIDENCE if low else Status.OK,
@@ -318,6 +331,8 @@ def pick_cable(
     previous: ArrayLike | None = None,
     max_motion_px: float = 60.0,
     max_hint_px: float = 80.0,
+    reach_widths: float = 6.0,
+    min_confidence: float = 0.5,
 ) -> CentrelineResult | None:
     """The manipulated cable among ``cables``, oriented gripper end first; None if unclear.
 
@@ -325,6 +340,12 @@ def pick_cable(
     orientation, at most ``max_motion_px``) is picked and oriented like it; else the cable
     with an end nearest ``start_hint`` (at most ``max_hint_px`` away), that end first. The
     result's message says which cable of how many was picked and why.
+
+    Picked by the hint, a cable whose far end has another cable's end within
+    ``reach_widths`` widths, or lies on another cable (within 1.5 widths of it), may be only
+    a piece of the cable (cut where another crosses on top of it, or stopped at a crossing)
+    or two cables meeting: it is ``LOW_CONFIDENCE`` (confidence under ``min_confidence``),
+    the message says so.
     """
     hint = _as_points(start_hint, "start_hint")
     prev = _as_points(previous, "previous", 2)
@@ -359,4 +380,40 @@ def pick_cable(
     pts = np.asarray(c.points)[::-1].copy() if flip else np.asarray(c.points).copy()
     pts.flags.writeable = False
     msg = f"cable {i + 1} of {len(cs)}, {why}" + ("" if c.message == "ok" else "; " + c.message)
-    return replace(c, points=pts, message=msg, time_ms=cables.time_ms)
+    out = replace(c, points=pts, message=msg, time_ms=cables.time_ms)
+    if prev is None:
+        others = [o for j, o in enumerate(cs) if j != i]
+        gap = _next_end(pts[-1], others)
+        w = max(c.width_px if math.isfinite(c.width_px) else 5.0, 3.0)
+        why = None
+        if gap < reach_widths * w:
+            why = f"another cable's end {gap:.0f} px beyond its far end"
+        elif _to_body(pts[-1], others) < 1.5 * w:
+            why = "its far end lies on another cable"
+        if why is not None:
+            out = replace(
+                out,
+                status=Status.LOW_CONFIDENCE,
+                confidence=min(out.confidence, 0.99 * min_confidence),
+                message=f"{why}: only a piece of the cable (cut or stopped where another "
+                f"crosses it?), or two cables meeting; {msg}",
+            )
+    return out
+
+
+def _next_end(p: NDArray, others: list[CentrelineResult]) -> float:
+    """Distance (px) from ``p`` to the nearest end of the other cables (inf if none)."""
+    d = [math.hypot(*(q - p)) for o in others for q in (o.points[0], o.points[-1])]
+    return min(d, default=math.inf)
+
+
+def _to_body(p: NDArray, others: list[CentrelineResult]) -> float:
+    """Distance (px) from ``p`` to the nearest polyline of the other cables (inf if none)."""
+    best = math.inf
+    for o in others:
+        a, b = np.asarray(o.points[:-1]), np.asarray(o.points[1:])
+        ab = b - a
+        t = np.clip(((p - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0)
+        d = np.hypot(*(a + t[:, None] * ab - p).T)
+        best = min(best, float(d.min()))
+    return best
