@@ -265,38 +265,11 @@ def learn_colour_range(
     idx, lab = _groups(crop, clusters)
     sets, border = _cable_sets(idx, lab, int(clusters), pt)
     ring = _ring(img.shape[:2], x, y, w, h)
-    n_ring = max(int(ring.sum()), 1)
     # the cable continues through the ring where it crosses the region's border
     cable_border = int((sets[-1] & border).sum()) / 2.0  # border is 2 px deep
-    expected = min(1.0, cable_border * _RING_PX / n_ring)
-    small = cv2.resize(img, (max(1, img.shape[1] // 2), max(1, img.shape[0] // 2)))
+    expected = min(1.0, cable_border * _RING_PX / max(int(ring.sum()), 1))
     spaces = ("hsv", "lab") if space == "auto" else (space,)
-    cands: list[_Candidate] = []
-    for sp in spaces:
-        conv = cv2.COLOR_RGB2HSV if sp == "hsv" else cv2.COLOR_RGB2Lab
-        vals_all = cv2.cvtColor(crop, conv)
-        seg_cls = HSVSegmenter if sp == "hsv" else LabSegmenter
-        for cable in sets:
-            core = cv2.erode(cable.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-            if core.sum() < 20:
-                core = cable
-            vals = vals_all[core].astype(np.int64)
-            for scale in (1.0, 0.5):
-                lo, hi = _range(vals, sp, scale)
-                seg = seg_cls(lo, hi, 0, 0, 0)
-                recall = float(seg(crop)[sets[-1]].mean())
-                ring_in = float(seg(img)[ring].mean())
-                cands.append(
-                    _Candidate(
-                        sp,
-                        lo,
-                        hi,
-                        recall,
-                        max(0.0, ring_in - expected),
-                        float(seg(small).mean()),
-                        scale < 1.0,
-                    )
-                )
+    cands = _candidates(img, crop, sets, ring, expected, spaces)
     ok = [
         c
         for c in cands
@@ -314,20 +287,53 @@ def learn_colour_range(
         "region": (x, y, w, h),
     }
     if not ok:
-        why = []
-        if best.image_fraction > max_image_fraction:
-            why.append(f"{best.image_fraction:.0%} of the image (> {max_image_fraction:.0%})")
-        if best.leak > max_ring_leak:
-            why.append(f"{best.leak:.0%} of the background around the region")
-        if best.recall < 0.6:
-            why.append(f"only {best.recall:.0%} of the cable")
-        tried = " and ".join(spaces)
-        raise CalibrationRefused(
-            f"the learned colour range ({tried} tried) would keep {', '.join(why)}: not "
-            "written. Try a tighter box around one plain stretch of the cable, a point on "
-            "it (--point X,Y), "
-            + ("another space (--space hsv or lab), " if space != "auto" else "")
-            + "or a segmenter that does not depend on colour",
-            (best.space, best.lower, best.upper, report),
-        )
+        raise _refusal(best, report, spaces, space, max_ring_leak, max_image_fraction)
     return best.lower, best.upper, report
+
+
+def _candidates(
+    img: NDArray, crop: NDArray, sets: list[NDArray], ring: NDArray, expected: float, spaces
+) -> list[_Candidate]:
+    """Every candidate range (space x cable set x margin), measured on the cable (the largest
+    set), on the ring (less the ``expected`` continuation of the cable) and on the image."""
+    small = cv2.resize(img, (max(1, img.shape[1] // 2), max(1, img.shape[0] // 2)))
+    cands: list[_Candidate] = []
+    for sp in spaces:
+        conv = cv2.COLOR_RGB2HSV if sp == "hsv" else cv2.COLOR_RGB2Lab
+        vals_all = cv2.cvtColor(crop, conv)
+        seg_cls = HSVSegmenter if sp == "hsv" else LabSegmenter
+        for cable in sets:
+            core = cv2.erode(cable.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+            if core.sum() < 20:
+                core = cable
+            vals = vals_all[core].astype(np.int64)
+            for scale in (1.0, 0.5):
+                lo, hi = _range(vals, sp, scale)
+                seg = seg_cls(lo, hi, 0, 0, 0)
+                recall = float(seg(crop)[sets[-1]].mean())
+                leak = max(0.0, float(seg(img)[ring].mean()) - expected)
+                cands.append(
+                    _Candidate(sp, lo, hi, recall, leak, float(seg(small).mean()), scale < 1.0)
+                )
+    return cands
+
+
+def _refusal(
+    best: _Candidate, report: dict, spaces, space: str, max_leak: float, max_image: float
+) -> CalibrationRefused:
+    """The refusal of the best candidate: what it would keep, and what to try."""
+    why = []
+    if best.image_fraction > max_image:
+        why.append(f"{best.image_fraction:.0%} of the image (> {max_image:.0%})")
+    if best.leak > max_leak:
+        why.append(f"{best.leak:.0%} of the background around the region")
+    if best.recall < 0.6:
+        why.append(f"only {best.recall:.0%} of the cable")
+    return CalibrationRefused(
+        f"the learned colour range ({' and '.join(spaces)} tried) would keep "
+        f"{', '.join(why)}: not written. Try a tighter box around one plain stretch of the "
+        "cable, a point on it (--point X,Y), "
+        + ("another space (--space hsv or lab), " if space != "auto" else "")
+        + "or a segmenter that does not depend on colour",
+        (best.space, best.lower, best.upper, report),
+    )
