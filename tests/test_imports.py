@@ -102,6 +102,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "polyline",
         "robust",
         "roi",
+        "ros2bag",
     ),
     "domain": (
         "robot",
@@ -114,8 +115,9 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "plants",
         "perception",
         "sim",
+        "cameras",
     ),
-    "loop": ("loop",),
+    "loop": ("loop", "record"),
     "application": (
         "experiments",
         "bench",
