@@ -25,8 +25,8 @@ from typing import Any
 import cv2
 
 from shapeservo.errors import ConfigError
-from shapeservo.io import format_table, write_json
 from shapeservo.perception import real_eval as rev
+from shapeservo.perf.output import publish
 from shapeservo.perf.perception import _stats, one_core
 
 SEGMENTERS = ("colour", "oracle")
@@ -98,7 +98,9 @@ def perf_real(
     """Run the real-photograph benchmark; print a table, optionally write JSON; return it."""
     t_all = time.perf_counter()
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        raise ConfigError(f"every must be an integer >= 1, got {every!r}")
+        raise ConfigError(f"--every must be an integer >= 1, got {every!r}")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise ConfigError(f"--limit must be an integer >= 1, got {limit!r}")
     photos = [p for i, p in enumerate(rev.iter_photos(root)) if i % every == 0][:limit]
     table = []
     runs: dict[str, Any] = {}
@@ -137,18 +139,19 @@ def perf_real(
             "total_s": time.perf_counter() - t_all,
         },
     }
-    if verbose:
-        print(f"perception on {len(photos)} real photographs of {root}: the user's path per cable")
-        print(format_table(table))
-        if timing:
-            print(
-                f"one 640 x 480 frame with a colour range, one core: median "
-                f"{timing['median_ms']:.2f} ms, p90 {timing['p90_ms']:.2f} ms "
-                f"({timing['n']} frames)"
-            )
-        print(f"total {out['settings']['total_s']:.0f} s")
-    if json_path is not None:
-        write_json(json_path, out)
-        if verbose:
-            print(f"wrote {json_path}")
+    notes = []
+    if timing:
+        notes.append(
+            f"one 640 x 480 frame with a colour range, one core: median "
+            f"{timing['median_ms']:.2f} ms, p90 {timing['p90_ms']:.2f} ms ({timing['n']} frames)"
+        )
+    notes.append(f"total {out['settings']['total_s']:.0f} s")
+    publish(
+        out,
+        table,
+        title=f"perception on {len(photos)} real photographs of {root}: the user's path per cable",
+        notes=notes,
+        json_path=json_path,
+        say=print if verbose else None,
+    )
     return out
