@@ -103,6 +103,8 @@ BASE_VALUES = {
     "--roi": "0,0,4,4",
 }
 BASE_OUT = {"figure": "{tmp}/fig.png", "perception calibrate": "{tmp}/cal.toml"}
+#: Options a subcommand's valid line needs although argparse does not require them.
+BASE_EXTRA = {"perception calibrate": ["--roi", "0,0,4,4"]}
 
 
 def _subcommands(
@@ -143,6 +145,7 @@ def _base(path: tuple[str, ...], parser: argparse.ArgumentParser, tmp: Path) -> 
             else:
                 value = BASE_VALUES.get(flag, "x")
             argv += [flag, value]
+    argv += BASE_EXTRA.get(name, [])
     return [v.format(tmp=tmp) for v in argv]
 
 

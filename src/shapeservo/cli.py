@@ -31,6 +31,7 @@ from typing import Any
 
 from shapeservo import __version__
 from shapeservo.errors import ConfigError, ShapeServoError, one_line, show_own_warnings
+from shapeservo.experiments.cli_args import int_in
 
 
 def _perf(args: argparse.Namespace) -> int:
@@ -41,6 +42,7 @@ def _perf(args: argparse.Namespace) -> int:
     from shapeservo.bench.config import parse_seeds
 
     seeds = parse_seeds(args.seeds)  # checked whatever is measured
+    _check_real_options(args)
     flags = tuple(f"--{f}" for f in ("real", "scenes", "multi", "frame") if getattr(args, f, None))
     kw: dict[str, Any] = {}
     if args.what == "episode":
@@ -55,6 +57,32 @@ def _perf(args: argparse.Namespace) -> int:
         }
     measurement(args.what, flags)(json_path=json_path, **kw)
     return 0
+
+
+#: Defaults of the options that go with ``perf perception --real DIR``.
+_REAL_DEFAULTS = {"segmenter": "colour,oracle", "limit": None, "every": 1}
+
+
+def _check_real_options(args: argparse.Namespace) -> None:
+    """``--real DIR`` names a folder and is for ``perf perception``; ``--segmenter``,
+    ``--limit`` and ``--every`` go with it (refused alone rather than ignored)."""
+    real = getattr(args, "real", None)
+    given = [f"--{k}" for k, v in _REAL_DEFAULTS.items() if getattr(args, k, v) != v]
+    if real is None:
+        if given:
+            raise ConfigError(f"{', '.join(given)} go(es) with --real DIR (perf perception)")
+        return
+    from pathlib import Path
+
+    from shapeservo.io import check_path_text
+
+    check_path_text(real, "--real")
+    if args.what != "perception":
+        raise ConfigError(f"--real is for perf perception, not perf {args.what}")
+    if not str(real).strip() or not Path(real).is_dir():
+        raise ConfigError(f"--real {str(real)[:60]!r} is not a folder of labelled photographs")
+    if not [s for s in str(args.segmenter).split(",") if s.strip()]:
+        raise ConfigError(f"--segmenter {args.segmenter!r} names no segmenter")
 
 
 def _figure(args: argparse.Namespace) -> int:
@@ -168,8 +196,12 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument(
         "--point", action="store_true", help="--real: calibrate on a point instead of a box"
     )
-    perf.add_argument("--limit", type=int, default=None, help="--real: at most this many photos")
-    perf.add_argument("--every", type=int, default=1, help="--real: every N-th photo only")
+    perf.add_argument(
+        "--limit", type=int_in(1, 10**7), default=None, help="--real: at most this many photos"
+    )
+    perf.add_argument(
+        "--every", type=int_in(1, 10**7), default=1, help="--real: every N-th photo only"
+    )
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
 
