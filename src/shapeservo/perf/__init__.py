@@ -3,7 +3,8 @@
 Each prints a table and optionally writes the same numbers to a JSON file:
 :mod:`.control` (controller step), :mod:`.world` (simulator step and render),
 :mod:`.perception` (centreline extraction from masks), :mod:`.frame` (whole RGB frames),
-:mod:`.multi` (several cables), :mod:`.scenes` (RGB scene types), :mod:`.episode` (where an
+:mod:`.multi` (several cables), :mod:`.scenes` (RGB scene types), :mod:`.real` (labelled
+real photographs through the user's path), :mod:`.episode` (where an
 episode's time goes), all through one tail (:func:`.output.publish`). :data:`MEASUREMENTS`
 names them for the CLI.
 """
@@ -25,6 +26,7 @@ MEASUREMENTS: dict[str, str] = {
     "perception --scenes": "shapeservo.perf.scenes:perf_scenes",
     "perception --multi": "shapeservo.perf.multi:perf_multi",
     "perception --frame": "shapeservo.perf.frame:perf_frame",
+    "perception --real": "shapeservo.perf.real:perf_real",
     "episode": "shapeservo.perf.episode:perf_episode",
 }
 
