@@ -23,11 +23,11 @@ from shapeservo.experiments.config import load_config
 from shapeservo.loop import ImagePerception, Task, run_episode
 from shapeservo.robot.interface import ground_truth_of
 
-path = sys.argv[1] if len(sys.argv) > 1 else None
+# the arguments are this script's only when it is the program (not run by the test suite)
+args = sys.argv[1:] if sys.argv[0].endswith("lab_first_run.py") else []
+path = args[0] if args else None
 offset = np.array(
-    [float(x) for x in sys.argv[2].split(",")]
-    if len(sys.argv) > 2
-    else (0.12, -0.06, 0.1, 0.25, 0.0, 0.0)
+    [float(x) for x in args[1].split(",")] if len(args) > 1 else (0.12, -0.06, 0.1, 0.25, 0, 0)
 )
 config = load_config(path, world_factory=None if path else "ur-sim").with_overrides(
     loop_duration=30.0, loop_frame_every=0
