@@ -23,8 +23,9 @@ from shapeservo.experiments.config import load_config
 from shapeservo.loop import ImagePerception, Task, run_episode
 from shapeservo.robot.interface import ground_truth_of
 
-# the arguments are this script's only when it is the program (not run by the test suite)
-args = sys.argv[1:] if sys.argv[0].endswith("lab_first_run.py") else []
+# a configuration file, then the joint offsets; anything else (the test suite's own
+# arguments when it runs the examples) runs the simulated controller
+args = sys.argv[1:] if sys.argv[1:] and sys.argv[1].endswith((".toml", ".yaml", ".json")) else []
 path = args[0] if args else None
 offset = np.array(
     [float(x) for x in args[1].split(",")] if len(args) > 1 else (0.12, -0.06, 0.1, 0.25, 0, 0)
