@@ -48,6 +48,7 @@ from shapeservo.loop import (
     initial_jacobian,
     run_episode,
 )
+from shapeservo.loop.observer import StepObserver
 from shapeservo.worlds import ground_truth_of
 
 __all__ = ["Assembled", "assembled", "run_configured"]
@@ -295,6 +296,7 @@ def run_configured(
     progress: Callable[[float, float], None] | None = None,
     reset_seed: int | None = None,
     explore_cache: ExploreCache | None = None,
+    observer: StepObserver | None = None,
 ) -> tuple[Episode, Any]:
     """Run the episode described by ``config``; return it and its target.
 
@@ -312,6 +314,9 @@ def run_configured(
     explore_cache : ExploreCache, optional
         Take the exploration from this cache when it holds it (the episode is then
         bit-identical to one that explored), else explore and store it there.
+    observer : StepObserver, optional
+        Told how the episode starts and what each step did (``run --record``'s
+        :class:`~shapeservo.record.BagRecorder`).
     """
     with assembled(config, target, reset_seed, explore_cache) as a:
         ep = run_episode(
@@ -322,6 +327,7 @@ def run_configured(
             config.loop,
             start=a.start,
             progress=progress,
+            observer=observer,
         )
     sc = config.disturbance
     ep.summary["explore_cached"] = a.cached
