@@ -169,3 +169,20 @@ def test_the_lab_example_configuration_is_a_valid_ur_arm() -> None:
     assert cfg.dry_run  # the first run moves nothing
     home = tool_position(np.array(cfg.q_home), cfg.tool_length)
     assert np.all(home > cfg.tool_box_min) and np.all(home < cfg.tool_box_max)
+
+
+def test_the_arms_camera_table_opens_a_camera_source(tmp_path) -> None:
+    import cv2
+
+    from shapeservo.errors import ShapeServoError
+    from shapeservo.ur.world import _camera_source
+
+    for k in range(2):
+        cv2.imwrite(str(tmp_path / f"{k}.png"), np.full((6, 8, 3), 10 * k, np.uint8))
+    cam = _camera_source({"source": str(tmp_path)})
+    assert cam.render().shape == (6, 8, 3) and cam.render()[0, 0, 0] == 10
+    with pytest.raises(ShapeServoError, match="no frame"):
+        cam.render()
+    cam.close()
+    with pytest.raises(ConfigError, match="source"):
+        _camera_source({"device": 0})
