@@ -202,6 +202,22 @@ def test_a_hint_far_from_every_end_is_not_ok() -> None:
     assert extract_centreline(c.mask, 32, start_hint=c.centreline[0] + 30).ok
 
 
+def test_the_loops_hint_only_orients() -> None:
+    """The closed loop's hint is the target's gripper end, which may lie far from the cable
+    now: its tracker (``hint_locates=False``) orients by it and never refuses for distance;
+    a hint that claims where the cable is (the default) is refused when far."""
+    from shapeservo.perception import CentrelineTracker
+
+    c = synth.make_case(np.random.default_rng(3), "smooth", 8.0)
+    far = np.array([600.0, 20.0])
+    located = CentrelineTracker(32, start_hint=far).update(c.mask)
+    assert located.status is Status.LOW_CONFIDENCE and "max_hint_px" in located.message
+    oriented = CentrelineTracker(32, start_hint=far, hint_locates=False).update(c.mask)
+    assert oriented.ok
+    end = oriented.points[0]
+    assert np.hypot(*(end - far)) <= np.hypot(*(oriented.points[-1] - far))  # nearest end first
+
+
 def test_every_message_agrees_with_its_status() -> None:
     rng = np.random.default_rng(8)
     results = []

@@ -216,8 +216,11 @@ class PerceptionConfig:
             return LearnedSegmenter(self.model or DEFAULT_MODEL, open_px=self.open_px)
         return load_segmenter(self.segmenter)
 
-    def make_tracker(self, n_points: int = 32, start_hint: Any = None) -> Any:
-        """A :class:`~shapeservo.perception.CentrelineTracker` with these settings."""
+    def make_tracker(
+        self, n_points: int = 32, start_hint: Any = None, hint_locates: bool = True
+    ) -> Any:
+        """A :class:`~shapeservo.perception.CentrelineTracker` with these settings
+        (``hint_locates``: see the tracker)."""
         from shapeservo.perception.tracker import CentrelineTracker
 
         return CentrelineTracker(
@@ -231,6 +234,7 @@ class PerceptionConfig:
             min_length_fraction=self.min_length_fraction,
             roi_margin_px=self.roi_margin_px,
             several_cables=self.several_cables,
+            hint_locates=hint_locates,
         )
 
     # ------------------------------------------------------------------ files

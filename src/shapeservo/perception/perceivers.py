@@ -109,7 +109,9 @@ class ImagePerception:
     n_points : int
         Points per centreline.
     start_hint : (2,) px, optional
-        Pixel of the gripper end (orients the first frame).
+        Pixel of the gripper end (orients the first frame; in the closed loop it is the
+        target's gripper end, so it only orients and never refuses a frame for being far
+        from the cable: ``hint_locates=False`` of the tracker).
     roi_margin_px : float
         Margin of the rendered region of interest, px.
     perception : PerceptionConfig, optional
@@ -134,7 +136,7 @@ class ImagePerception:
     ) -> None:
         check_positive(render_margin_px, "render_margin_px", allow_zero=True)
         cfg = perception if perception is not None else PerceptionConfig()
-        self.tracker = cfg.make_tracker(n_points, start_hint)
+        self.tracker = cfg.make_tracker(n_points, start_hint, hint_locates=False)
         if segmenter is not None:
             if not callable(segmenter):
                 raise ConfigError(f"segmenter must be callable rgb -> mask, got {segmenter!r}")

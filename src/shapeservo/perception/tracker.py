@@ -95,6 +95,11 @@ class CentrelineTracker:
         ``OK``/``GAP``. 0: always the whole frame.
     config : ExtractorConfig
         Passed to :func:`extract_centreline`.
+    hint_locates : bool
+        Whether the start hint says where the cable is (``True``: a first frame with no
+        cable end within ``config.max_hint_px`` of it is ``low_confidence``), or only which
+        end is the gripper's (``False``: the closed loop's hint is the gripper end of the
+        *target* shape, which may lie far from where the gripper is now).
     """
 
     def __init__(
@@ -109,6 +114,7 @@ class CentrelineTracker:
         min_length_fraction: float = 0.5,
         roi_margin_px: float = 30.0,
         several_cables: bool = True,
+        hint_locates: bool = True,
     ) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 2:
             raise ConfigError(f"n_points must be an integer >= 2, got {n_points!r}")
@@ -139,7 +145,8 @@ class CentrelineTracker:
         # once the cable was found, the hint only orients a re-acquisition (the gripper end
         # has moved since the hint was given)
         self._orient_only = replace(config, max_hint_px=1e9)
-        self._acquired = False
+        self.hint_locates = bool(hint_locates)
+        self._acquired = not self.hint_locates
         self.last_good: CentrelineResult | None = None
         self.last: CentrelineResult | None = None
         self.misses = 0
@@ -167,7 +174,7 @@ class CentrelineTracker:
             raise ShapeError(f"frame must be a numpy array, got {type(frame).__name__}")
         if start_hint is not None:
             self.start_hint = _as_points(start_hint, "start_hint")
-            self._acquired = False
+            self._acquired = not self.hint_locates
         if frame.ndim not in (2, 3):
             raise ShapeError(f"frame must be (H, W, 3) RGB or (H, W) mask, got shape {frame.shape}")
         prev = self.last_good.points if self.last_good is not None else None
