@@ -143,6 +143,10 @@ def _base(path: tuple[str, ...], parser: argparse.ArgumentParser, tmp: Path) -> 
             else:
                 value = BASE_VALUES.get(flag, "x")
             argv += [flag, value]
+    for g in parser._mutually_exclusive_groups:  # one of them is required: the first
+        if g.required:
+            flag = g._group_actions[0].option_strings[0]
+            argv += [flag, BASE_VALUES.get(flag, "x")]
     return [v.format(tmp=tmp) for v in argv]
 
 

@@ -119,6 +119,41 @@ def _refuse_repeats(parser: argparse.ArgumentParser) -> None:
             action.__class__ = _once_class(type(action))
 
 
+def _real_dir(text: str) -> str:
+    from pathlib import Path
+
+    try:
+        ok = bool(text.strip()) and Path(text).is_dir()
+    except (OSError, ValueError):  # a name too long, a NUL byte
+        ok = False
+    if not ok:
+        raise argparse.ArgumentTypeError(f"--real must be an existing folder, got {text[:80]!r}")
+    return text
+
+
+def _segmenters(text: str) -> str:
+    names = [t for t in text.split(",")]
+    for t in names:
+        if t not in ("colour", "oracle", "hsv", "lab", "learned") and (
+            t.count(":") != 1 or not all(x.strip() for x in t.split(":"))
+        ):
+            raise argparse.ArgumentTypeError(
+                f"--segmenter must be colour, oracle, learned or module:function (comma-"
+                f"separated), got {text!r}"
+            )
+    return text
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if not 1 <= v <= 1_000_000:
+        raise argparse.ArgumentTypeError(f"must be an integer in 1..1000000, got {text!r}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of the ``shapeservo`` command.
 
@@ -155,12 +190,14 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument(
         "--real",
         default=None,
+        type=_real_dir,
         metavar="DIR",
         help="perception: the user's path on labelled real photographs in DIR (mBEST's layout)",
     )
     perf.add_argument(
         "--segmenter",
         default="colour,oracle",
+        type=_segmenters,
         help="--real: comma-separated segmenters: colour (calibrated on each cable), oracle "
         "(the labels' all-cables mask), or a [perception] segmenter name such as learned or "
         "module:function (default colour,oracle)",
@@ -168,8 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument(
         "--point", action="store_true", help="--real: calibrate on a point instead of a box"
     )
-    perf.add_argument("--limit", type=int, default=None, help="--real: at most this many photos")
-    perf.add_argument("--every", type=int, default=1, help="--real: every N-th photo only")
+    perf.add_argument("--limit", type=_count, default=None, help="--real: at most N photos")
+    perf.add_argument("--every", type=_count, default=1, help="--real: every N-th photo only")
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
 

@@ -98,4 +98,6 @@ def test_calibrate_cli_point_refusal_and_preview(tmp_path: Path, capsys) -> None
     code = main(["perception", "calibrate", str(img), "--out", str(out2), "--roi", "40,30,60,60"])
     assert code == 2 and not out2.exists()
     assert "error" in capsys.readouterr().err
-    assert main([*args, "--point", "5,5", "--roi", "0,0,20,20"]) == 2  # one or the other
+    with pytest.raises(SystemExit) as exc:  # one or the other, refused by the parser
+        main([*args, "--point", "5,5", "--roi", "0,0,20,20"])
+    assert exc.value.code == 2

@@ -108,4 +108,6 @@ def test_perf_real_cli_on_a_generated_data_set(tmp_path: Path, capsys) -> None:
     runs = json.loads(js.read_text())["runs"]
     assert runs["oracle, with hint"]["counts"]["right"] == 2
     assert runs["colour, with hint"]["counts"]["usable but wrong"] == 0
-    assert main(["perf", "perception", "--real", str(tmp_path / "none")]) == 2
+    with pytest.raises(SystemExit) as exc:  # refused by the parser, before any work
+        main(["perf", "perception", "--real", str(tmp_path / "none")])
+    assert exc.value.code == 2

@@ -162,14 +162,15 @@ def add_subcommands(sub: Any) -> None:
         help="learn the cable's colour range from a sample image and a region around the cable",
     )
     c.add_argument("image", help="sample image (PNG, JPEG, ...) with the cable in view")
-    c.add_argument(
+    where = c.add_mutually_exclusive_group(required=True)
+    where.add_argument(
         "--roi",
         default=None,
         type=lambda s: _ints(s, 4, "--roi"),
         metavar="X,Y,W,H",
         help="region (px) holding a stretch of the cable, background on every side",
     )
-    c.add_argument(
+    where.add_argument(
         "--point",
         default=None,
         type=lambda s: _ints(s, 2, "--point"),
