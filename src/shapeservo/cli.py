@@ -147,6 +147,31 @@ def _refuse_repeats(parser: argparse.ArgumentParser) -> None:
             action.__class__ = _once_class(type(action))
 
 
+def _real_dir(text: str) -> str:
+    from pathlib import Path
+
+    try:
+        ok = bool(text.strip()) and Path(text).is_dir()
+    except (OSError, ValueError):  # a name too long, a NUL byte
+        ok = False
+    if not ok:
+        raise argparse.ArgumentTypeError(f"--real must be an existing folder, got {text[:80]!r}")
+    return text
+
+
+def _segmenters(text: str) -> str:
+    names = [t for t in text.split(",")]
+    for t in names:
+        if t not in ("colour", "oracle", "hsv", "lab", "learned") and (
+            t.count(":") != 1 or not all(x.strip() for x in t.split(":"))
+        ):
+            raise argparse.ArgumentTypeError(
+                f"--segmenter must be colour, oracle, learned or module:function (comma-"
+                f"separated), got {text!r}"
+            )
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of the ``shapeservo`` command.
 
@@ -183,12 +208,14 @@ def build_parser() -> argparse.ArgumentParser:
     perf.add_argument(
         "--real",
         default=None,
+        type=_real_dir,
         metavar="DIR",
         help="perception: the user's path on labelled real photographs in DIR (mBEST's layout)",
     )
     perf.add_argument(
         "--segmenter",
         default="colour,oracle",
+        type=_segmenters,
         help="--real: comma-separated segmenters: colour (calibrated on each cable), oracle "
         "(the labels' all-cables mask), or a [perception] segmenter name such as learned or "
         "module:function (default colour,oracle)",
