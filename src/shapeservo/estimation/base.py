@@ -283,6 +283,7 @@ class JacobianEstimator(ABC):
             return _REJECTED
         if self.window == 1 or (self.auto_window and self._noise2 <= 0.0):
             y = (s - s_prev) / self.dt  # no noise: "auto" is the frame-to-frame pairing
+            n = 1
         else:
             if not self._s_hist:
                 self._s_hist.append(s_prev)
@@ -296,7 +297,7 @@ class JacobianEstimator(ABC):
                     y = (s - s_prev) / self.dt
                 else:
                     y = (s - self._s_hist[-1 - n]) / (n * self.dt)
-                    u = np.mean(list(self._u_hist)[-n:], axis=0)
+                    u = np.mean([self._u_hist[i] for i in range(-n, 0)], axis=0)
             else:
                 y = (s - self._s_hist[0]) / (n * self.dt)
                 u = np.mean(self._u_hist, axis=0)
@@ -305,14 +306,7 @@ class JacobianEstimator(ABC):
             self._skip(y)
             return _DEADZONE
         if self._noise2 > 0.0:
-            n = (
-                1
-                if self.window == 1
-                else self.last_window
-                if self.auto_window
-                else len(self._u_hist)
-            )
-            noise2 = 2.0 * self._noise2 / (n * self.dt) ** 2
+            noise2 = 2.0 * self._noise2 / (n * self.dt) ** 2  # n: the frames y spans
             pred = self._J @ u
             signal2 = max(float(pred @ pred), float(y @ y) - noise2)
             snr2 = signal2 / noise2

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from shapeservo.robot.ur5e import UR5E
+from shapeservo.sim.actuator import actuate
 
 __all__ = ["RTDEControlDouble", "RTDEReceiveDouble", "SimulatedUR"]
 
@@ -110,11 +111,12 @@ class SimulatedUR:
             hide(seconds)
 
     def _ramp(self, v: Array, h: float) -> Array:
-        gap = self.target - v
-        lead = float(np.max(np.abs(gap)))
-        if lead <= self.accel * h:
-            return self.target.copy()
-        return v + gap * (self.accel * h / lead)
+        """The speed ``h`` s on, towards the target at ``accel`` on the leading axis: the
+        simulator's actuator model without lag (:func:`~shapeservo.sim.actuator.actuate`);
+        a non-positive acceleration holds the speed."""
+        if self.accel <= 0.0:
+            return v.copy()
+        return actuate(v, self.target, h, self.accel, 0.0)
 
     def _halt(self, reason: str, deceleration: float) -> None:
         self.target = np.zeros(6)
