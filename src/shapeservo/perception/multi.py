@@ -47,6 +47,7 @@ from shapeservo.perception.centreline import (
     as_mask,
     resample,
 )
+from shapeservo.perception.metrics import _point_to_segments
 from shapeservo.perception.types import CentrelineResult, Status
 
 __all__ = ["CablesResult", "extract_centrelines", "pick_cable"]
@@ -411,9 +412,6 @@ def _to_body(p: NDArray, others: list[CentrelineResult]) -> float:
     """Distance (px) from ``p`` to the nearest polyline of the other cables (inf if none)."""
     best = math.inf
     for o in others:
-        a, b = np.asarray(o.points[:-1]), np.asarray(o.points[1:])
-        ab = b - a
-        t = np.clip(((p - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-12), 0.0, 1.0)
-        d = np.hypot(*(a + t[:, None] * ab - p).T)
-        best = min(best, float(d.min()))
+        pts = np.asarray(o.points)
+        best = min(best, float(_point_to_segments(p, pts[:-1], pts[1:]).min()))
     return best
