@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from shapeservo.control import make_controller
 from shapeservo.experiments.config import RunConfig
 from shapeservo.features import FeatureMap, make_features
 from shapeservo.features.two_view import TwoViewFeatures
@@ -46,19 +45,7 @@ def controller(
 ) -> Any:
     """The configured controller with its estimator for ``n_features`` features and the
     arm's limits ``u_min``, ``u_max`` (rad/s, one per joint) at control period ``dt`` (s)."""
-    lo, hi = np.asarray(u_min, dtype=float), np.asarray(u_max, dtype=float)
-    return make_controller(
-        config.controller,
-        n_features=n_features,
-        n_joints=lo.size,
-        dt=dt,
-        u_min=tuple(lo),
-        u_max=tuple(hi),
-        estimator=config.estimator_name,
-        controller_params=config.resolved_controller_params,
-        estimator_params=config.resolved_estimator_params,
-        preset=config.preset,
-    )
+    return config.build_controller(n_features, np.ravel(u_min), np.ravel(u_max), dt)
 
 
 def image_perceiver(config: RunConfig, start_hint: ArrayLike) -> ImagePerception:

@@ -39,7 +39,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from types import MappingProxyType
@@ -324,13 +324,35 @@ class RunConfig:
             + (f" and {takes}" if takes else "")
         )
 
+    def build_controller(
+        self, n_features: int, u_min: Sequence[float], u_max: Sequence[float], dt: float
+    ) -> Any:
+        """The configured controller with its estimator for ``n_features`` features and the
+        arm's limits ``u_min``, ``u_max`` (rad/s, one per joint) at control period ``dt``
+        (s): the one builder the episode, the warm-up, the bench timing and this config's
+        own check use."""
+        from shapeservo.control import make_controller
+
+        lo, hi = tuple(float(x) for x in u_min), tuple(float(x) for x in u_max)
+        return make_controller(
+            self.controller,
+            n_features=n_features,
+            n_joints=len(lo),
+            dt=dt,
+            u_min=lo,
+            u_max=hi,
+            estimator=self.estimator_name,
+            controller_params=self.resolved_controller_params,
+            estimator_params=self.resolved_estimator_params,
+            preset=self.preset,
+        )
+
     def _check_controller(self) -> None:
         """The controller and estimator parameters are built once, so an unknown, mistyped
         or out-of-range parameter is refused when the file is read, not when the episode
         starts (the limits are the scene's, or placeholders for a world of its own)."""
         import warnings
 
-        from shapeservo.control import make_controller
         from shapeservo.features import make_features
 
         n = make_features(self.features, **dict(self.feature_params)).dim
@@ -341,18 +363,8 @@ class RunConfig:
         check_table(_Params, {"controller_params": self.controller_params})
         with warnings.catch_warnings():  # the episode warns (chattering) when it is built
             warnings.simplefilter("ignore")
-            ctl = make_controller(
-                self.controller,
-                n_features=min(n, len(lo)),  # a larger map is reduced to the arm's range
-                n_joints=len(lo),
-                dt=dt,
-                u_min=tuple(lo),
-                u_max=tuple(hi),
-                estimator=self.estimator_name,
-                controller_params=self.resolved_controller_params,
-                estimator_params=self.resolved_estimator_params,
-                preset=self.preset,
-            )
+            # a larger map is reduced to the arm's range
+            ctl = self.build_controller(min(n, len(lo)), lo, hi, dt)
         cfg = getattr(ctl, "config", None)
         if dataclasses.is_dataclass(cfg):
             check_table(type(cfg), dict(self.controller_params), "controller_params")
