@@ -86,9 +86,12 @@ class PerceptionConfig:
         The colour box, inclusive: HSV (h 0..179, s, v 0..255; ``lower[0] > upper[0]`` wraps
         through red) or 8-bit Lab (0..255 each). ``None`` with ``"hsv"``: the simulated
         orange-red cable's range. With ``"background"`` an optional extra colour test, in
-        ``space``.
+        ``space``; with ``"learned"``, the calibrated cable's colour, in ``space``: the
+        tracker picks among the cables the network marks the one of mostly that colour
+        (``pick_colour`` of :class:`~shapeservo.perception.CentrelineTracker`).
     space : str
-        ``"hsv"`` or ``"lab"``: the space of ``lower``/``upper`` with ``"background"``.
+        ``"hsv"`` or ``"lab"``: the space of ``lower``/``upper`` with ``"background"`` or
+        ``"learned"``.
     background : str or None
         Image file of the empty scene (``"background"`` only).
     model : str or None
@@ -235,6 +238,7 @@ class PerceptionConfig:
             roi_margin_px=self.roi_margin_px,
             several_cables=self.several_cables,
             hint_locates=hint_locates,
+            pick_colour=self._colour() if self.segmenter == "learned" else None,
         )
 
     # ------------------------------------------------------------------ files

@@ -97,7 +97,14 @@ class LearnedSegmenter:
     min_blob_px: int = 0
     max_hole_px: int = 0
     open_px: int = 0
+    #: not pixelwise, but convolutional: a crop is segmented as an image of its own, so the
+    #: tracker may run it on its region of interest only
+    #: (:func:`~shapeservo.perception.segment.segment_region`)
     pixelwise = False
+    crops = True
+    #: marks every cable whatever its colour: the tracker checks the image's colours along
+    #: the picked path (:mod:`shapeservo.perception.colour_path`)
+    all_cables = True
 
     def __post_init__(self) -> None:
         t = self.threshold
@@ -109,9 +116,3 @@ class LearnedSegmenter:
     def __call__(self, rgb: NDArray[np.uint8]) -> NDArray[np.bool_]:
         m = (cable_logits(rgb, self.model) > self.threshold).view(np.uint8)
         return _finish(m, self)
-
-    def segment_roi(self, rgb: NDArray[np.uint8], origin: tuple[int, int]) -> NDArray[np.bool_]:
-        """Segment ``rgb``, a crop of the frame at ``origin = (x, y)`` (the tracker's region of
-        interest; the network is convolutional, so only the crop is run)."""
-        del origin
-        return self(rgb)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -47,6 +48,7 @@ from shapeservo.perception.centreline import (
     as_mask,
     resample,
 )
+from shapeservo.perception.colour_path import colour_fraction
 from shapeservo.perception.metrics import _point_to_segments
 from shapeservo.perception.types import CentrelineResult, Status
 
@@ -334,29 +336,57 @@ def pick_cable(
     max_hint_px: float = 80.0,
     reach_widths: float = 6.0,
     min_confidence: float = 0.5,
+    *,
+    acquire_confidence: float = 0.7,
+    hint_widths: float = 3.0,
+    image: NDArray | None = None,
+    colour: Callable[[NDArray], NDArray] | None = None,
+    min_colour_fraction: float = 0.6,
 ) -> CentrelineResult | None:
     """The manipulated cable among ``cables``, oriented gripper end first; None if unclear.
 
     With ``previous`` (last frame's points) the cable nearest to it (mean distance, either
     orientation, at most ``max_motion_px``) is picked and oriented like it; else the cable
-    with an end nearest ``start_hint`` (at most ``max_hint_px`` away), that end first. The
-    result's message says which cable of how many was picked and why.
+    with an end nearest ``start_hint`` (at most ``max_hint_px`` away), that end first. With
+    ``colour`` (a pixelwise segmenter of the calibrated cable's colour range) and ``image``
+    (the RGB frame the mask is of), only cables of which at least ``min_colour_fraction``
+    is of that colour (:func:`~shapeservo.perception.colour_path.colour_fraction`) are
+    candidates; then, with neither a hint nor a previous frame, the one such cable is picked
+    (none when several are), its topmost end first. The result's message says which cable
+    of how many was picked and why.
 
-    Picked by the hint, a cable whose far end has another cable's end within
-    ``reach_widths`` widths, or lies on another cable (within 1.5 widths of it), may be only
-    a piece of the cable (cut where another crosses on top of it, or stopped at a crossing)
-    or two cables meeting: it is ``LOW_CONFIDENCE`` (confidence under ``min_confidence``),
-    the message says so.
+    Picked without a previous frame (acquiring the cable), a cable is ``LOW_CONFIDENCE``
+    (confidence under ``min_confidence``, the message says why) when
+
+    * its confidence is under ``acquire_confidence``: a crossing paired with a small margin
+      or an end hidden in a crossing (a T), so the path may have turned onto another cable
+      or stopped where the cable goes on;
+    * picked by the hint, its end is farther from the hint than ``hint_widths`` widths (a
+      width counted as at least 8 px, a click's precision; 0: no limit but
+      ``max_hint_px``): the mask may have lost the cable between the hint and that end (the
+      path is a piece), or the hint points at another cable;
+    * its far end has another cable's end within ``reach_widths`` widths, or lies on another
+      cable (within 1.5 widths of it): it may be only a piece of the cable (cut where
+      another crosses on top of it, or stopped at a crossing) or two cables meeting.
     """
     hint = _as_points(start_hint, "start_hint")
     prev = _as_points(previous, "previous", 2)
     cs = cables.cables
-    if not cs or (hint is None and prev is None):
+    if not cs or (hint is None and prev is None and colour is None):
         return None
+    cand = list(range(len(cs)))
+    frac: list[float] | None = None
+    if colour is not None:
+        if image is None:
+            raise ConfigError("pick_cable: colour needs the image the mask is of")
+        frac = [colour_fraction(image, c.points, c.width_px, colour) for c in cs]
+        cand = [i for i in cand if frac[i] >= min_colour_fraction]
+        if not cand:
+            return None
     if prev is not None:
         best = None
-        for i, c in enumerate(cs):
-            q = resample(np.asarray(c.points), len(prev))
+        for i in cand:
+            q = resample(np.asarray(cs[i].points), len(prev))
             d_f = float(np.mean(np.hypot(*(q - prev).T)))
             d_r = float(np.mean(np.hypot(*(q[::-1] - prev).T)))
             d = min(d_f, d_r)
@@ -366,10 +396,10 @@ def pick_cable(
         if d > max_motion_px:
             return None
         why = f"nearest the previous frame ({d:.1f} px)"
-    else:
+    elif hint is not None:
         dists = [
-            (min(math.hypot(*(c.points[0] - hint)), math.hypot(*(c.points[-1] - hint))), i)
-            for i, c in enumerate(cs)
+            (min(math.hypot(*(cs[i].points[0] - hint)), math.hypot(*(cs[i].points[-1] - hint))), i)
+            for i in cand
         ]
         d, i = min(dists)
         if d > max_hint_px:
@@ -377,6 +407,13 @@ def pick_cable(
         c = cs[i]
         flip = math.hypot(*(c.points[-1] - hint)) < math.hypot(*(c.points[0] - hint))
         why = f"its end {d:.0f} px from the gripper-end hint"
+    else:
+        if len(cand) != 1:
+            return None
+        i, flip = cand[0], False
+        why = "the only one of the calibrated colour"
+    if frac is not None:
+        why += f", {frac[i]:.0%} of it of the calibrated colour"
     c = cs[i]
     pts = np.asarray(c.points)[::-1].copy() if flip else np.asarray(c.points).copy()
     pts.flags.writeable = False
@@ -387,17 +424,35 @@ def pick_cable(
         gap = _next_end(pts[-1], others)
         w = max(c.width_px if math.isfinite(c.width_px) else 5.0, 3.0)
         why = None
-        if gap < reach_widths * w:
-            why = f"another cable's end {gap:.0f} px beyond its far end"
+        d_hint = math.hypot(*(pts[0] - hint)) if hint is not None else 0.0
+        if hint_widths > 0 and d_hint > hint_widths * max(w, 8.0):
+            why = (
+                f"its end is {d_hint:.0f} px ({d_hint / w:.1f} widths) from the gripper-end "
+                f"hint (> hint_widths {hint_widths:g}): the mask may have lost the cable "
+                "there, or the hint points at another cable"
+            )
+        elif out.status is Status.OK and out.confidence < acquire_confidence:
+            why = (
+                f"confidence {out.confidence:.2f} < acquire_confidence "
+                f"{acquire_confidence:g} on a first frame: the path may turn onto another "
+                "cable at a crossing or stop where the cable goes on"
+            )
+        elif gap < reach_widths * w:
+            why = (
+                f"another cable's end {gap:.0f} px beyond its far end: only a piece of the "
+                "cable (cut or stopped where another crosses it?), or two cables meeting"
+            )
         elif _to_body(pts[-1], others) < 1.5 * w:
-            why = "its far end lies on another cable"
+            why = (
+                "its far end lies on another cable: only a piece of the cable (cut or "
+                "stopped where another crosses it?), or two cables meeting"
+            )
         if why is not None:
             out = replace(
                 out,
                 status=Status.LOW_CONFIDENCE,
                 confidence=min(out.confidence, 0.99 * min_confidence),
-                message=f"{why}: only a piece of the cable (cut or stopped where another "
-                f"crosses it?), or two cables meeting; {msg}",
+                message=f"{why}; {msg}",
             )
     return out
 

@@ -335,11 +335,12 @@ def segment_region(
 ) -> NDArray[np.bool_]:
     """The mask of the region ``box = (x0, y0, x1, y1)`` (exclusive ends) of ``frame``.
 
-    Pixelwise segmenters see only the crop; :class:`BackgroundSegmenter` gets its origin;
-    any other segmenter sees the whole frame and its mask is cropped.
+    Pixelwise segmenters and those with ``crops = True`` (convolutional, such as the
+    learned one) see only the crop; :class:`BackgroundSegmenter` gets its origin; any other
+    segmenter sees the whole frame and its mask is cropped.
     """
     x0, y0, x1, y1 = box
-    if getattr(segmenter, "pixelwise", False):
+    if getattr(segmenter, "pixelwise", False) or getattr(segmenter, "crops", False):
         return segmenter(frame[y0:y1, x0:x1])
     if hasattr(segmenter, "segment_roi"):
         return segmenter.segment_roi(frame[y0:y1, x0:x1], (x0, y0))

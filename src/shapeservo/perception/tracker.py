@@ -16,6 +16,7 @@ from shapeservo.perception.centreline import (
     _as_points,
     extract_centreline,
 )
+from shapeservo.perception.colour_path import check_colours, colour_fraction
 from shapeservo.perception.multi import extract_centrelines, pick_cable
 from shapeservo.perception.segment import HSVSegmenter, Segmenter, segment_region
 from shapeservo.perception.types import CentrelineResult, Status, empty_result
@@ -100,6 +101,21 @@ class CentrelineTracker:
         cable end within ``config.max_hint_px`` of it is ``low_confidence``), or only which
         end is the gripper's (``False``: the closed loop's hint is the gripper end of the
         *target* shape, which may lie far from where the gripper is now).
+    colour_check : bool or None
+        On RGB frames, make a usable result ``low_confidence`` when the image's colours
+        along it say it ran onto another object at an end
+        (:func:`~shapeservo.perception.colour_path.check_colours`). ``None``: on for a
+        segmenter that marks every cable whatever its colour (``all_cables = True``, as
+        :class:`~shapeservo.perception.LearnedSegmenter`), off for a colour range.
+    pick_colour : callable or None
+        A pixelwise segmenter of the calibrated cable's colour range (``[perception]``
+        ``lower``/``upper`` with ``segmenter = "learned"``): on RGB frames, only a cable of
+        mostly that colour is picked among several
+        (:func:`~shapeservo.perception.multi.pick_cable`), also without a hint, and a usable
+        result of which less than ``min_colour_fraction`` is of that colour is
+        ``low_confidence``.
+    min_colour_fraction : float
+        In (0, 1]; see ``pick_colour``.
     """
 
     def __init__(
@@ -115,6 +131,9 @@ class CentrelineTracker:
         roi_margin_px: float = 30.0,
         several_cables: bool = True,
         hint_locates: bool = True,
+        colour_check: bool | None = None,
+        pick_colour: Segmenter | None = None,
+        min_colour_fraction: float = 0.6,
     ) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 2:
             raise ConfigError(f"n_points must be an integer >= 2, got {n_points!r}")
@@ -129,6 +148,16 @@ class CentrelineTracker:
             raise ConfigError(f"roi_margin_px must be a finite number >= 0, got {roi_margin_px!r}")
         if segmenter is not None and not callable(segmenter):
             raise ConfigError(f"segmenter must be callable rgb -> mask, got {segmenter!r}")
+        if pick_colour is not None and not getattr(pick_colour, "pixelwise", False):
+            raise ConfigError(
+                f"pick_colour must be a pixelwise colour segmenter (HSVSegmenter, "
+                f"LabSegmenter), got {pick_colour!r}"
+            )
+        f = min_colour_fraction
+        if isinstance(f, bool) or not isinstance(f, int | float) or not 0 < f <= 1:
+            raise ConfigError(f"min_colour_fraction must be in (0, 1], got {f!r}")
+        if colour_check is not None and not isinstance(colour_check, bool):
+            raise ConfigError(f"colour_check must be true, false or None, got {colour_check!r}")
         self.n_points = n_points
         # raw threshold: the extractor removes specks and fills holes itself
         self.segmenter: Segmenter = (
@@ -142,6 +171,13 @@ class CentrelineTracker:
         self.roi_margin_px = float(roi_margin_px)
         self.several_cables = bool(several_cables)
         self.config = config
+        self.colour_check = (
+            bool(getattr(self.segmenter, "all_cables", False))
+            if colour_check is None
+            else colour_check
+        )
+        self.pick_colour = pick_colour
+        self.min_colour_fraction = float(min_colour_fraction)
         # once the cable was found, the hint only orients a re-acquisition (the gripper end
         # has moved since the hint was given)
         self._orient_only = replace(config, max_hint_px=1e9)
@@ -198,15 +234,27 @@ class CentrelineTracker:
                 mask = self.segmenter(frame) if frame.ndim == 3 else frame
                 cfg = self._orient_only if self._acquired else self.config
                 res = extract_centreline(mask, self.n_points, self.start_hint, prev, cfg)
+                colour = self.pick_colour if frame.ndim == 3 else None
                 if (
                     self.several_cables
                     and res.status in (Status.SEVERAL_OBJECTS, Status.LOW_CONFIDENCE)
-                    and (prev is not None or self.start_hint is not None)
+                    and (prev is not None or self.start_hint is not None or colour is not None)
                 ):
                     cables = extract_centrelines(mask, self.n_points, self.config)
-                    picked = pick_cable(cables, self.start_hint, prev, self.max_motion_px)
+                    picked = pick_cable(
+                        cables,
+                        self.start_hint,
+                        prev,
+                        self.max_motion_px,
+                        hint_widths=0.0 if self._acquired else 3.0,
+                        image=frame if colour is not None else None,
+                        colour=colour,
+                        min_colour_fraction=self.min_colour_fraction,
+                    )
                     if picked is not None and picked.status is Status.OK:
                         res = picked
+            if frame.ndim == 3:
+                res = self._colour_checks(frame, res)
         except Exception as exc:  # a bad frame holds the arm, never crashes
             res = empty_result(
                 self.n_points,
@@ -225,6 +273,26 @@ class CentrelineTracker:
             self.misses += 1
             if self.misses >= self.max_misses:
                 self.last_good = None
+        return res
+
+    def _colour_checks(self, rgb: NDArray, res: CentrelineResult) -> CentrelineResult:
+        """The image's colours against a usable result (see ``colour_check``,
+        ``pick_colour``)."""
+        if res.status not in (Status.OK, Status.GAP):
+            return res
+        if self.colour_check:
+            res = check_colours(rgb, res, min_confidence=self.config.min_confidence)
+        if self.pick_colour is not None and res.status in (Status.OK, Status.GAP):
+            f = colour_fraction(rgb, res.points, res.width_px, self.pick_colour)
+            if f < self.min_colour_fraction:
+                res = replace(
+                    res,
+                    status=Status.LOW_CONFIDENCE,
+                    confidence=min(res.confidence, 0.99 * self.config.min_confidence),
+                    message=f"only {f:.0%} of the path is of the calibrated colour (< "
+                    f"min_colour_fraction {self.min_colour_fraction:g}): another cable?; "
+                    + res.message,
+                )
         return res
 
     def roi(self, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
