@@ -137,6 +137,10 @@ class ExtractorConfig:
     max_hint_px : float
         Without a previous frame, a start hint farther than this (px) from both ends of the
         path makes it ``LOW_CONFIDENCE`` (the hint points at something else).
+    max_hint_widths : float
+        The same in cable widths (a width counted as at least 8 px, a click's precision; 0:
+        off): a hint many widths beyond the path's end points at a stretch of the cable the
+        mask lost (a thin cable in pieces) or at another object.
     max_crossing_turn_deg : float
         A path that turns by more than this (deg) through a crossing region while leaving
         two or more of its arms off the path (it turned onto another strand) is
@@ -168,6 +172,7 @@ class ExtractorConfig:
     max_branch_widths: float = 4.0
     max_bridge_widths: float = 12.0
     max_hint_px: float = 80.0
+    max_hint_widths: float = 3.0
     max_crossing_turn_deg: float = 45.0
     drop_far_blobs: bool = True
     far_blob_fraction: float = 0.25
@@ -187,6 +192,7 @@ class ExtractorConfig:
             "max_branch_widths",
             "max_bridge_widths",
             "max_hint_px",
+            "max_hint_widths",
         ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
@@ -1364,6 +1370,12 @@ def _piece_doubts(g, pieces, gaps, hint_px: float, width: float, cfg: ExtractorC
         doubts.append(
             f"no end within max_hint_px {cfg.max_hint_px:g} of the start hint (nearest "
             f"{hint_px:.0f} px): the hint points at something else?"
+        )
+    elif cfg.max_hint_widths > 0 and hint_px > cfg.max_hint_widths * max(width, 8.0):
+        doubts.append(
+            f"the start hint is {hint_px:.0f} px ({hint_px / width:.1f} widths, > "
+            f"max_hint_widths {cfg.max_hint_widths:g}) from the nearest end: the mask lost "
+            "the cable there, or the hint points at something else?"
         )
     return doubts
 

@@ -365,9 +365,11 @@ def pick_cable(
       width counted as at least 8 px, a click's precision; 0: no limit but
       ``max_hint_px``): the mask may have lost the cable between the hint and that end (the
       path is a piece), or the hint points at another cable;
-    * its far end has another cable's end within ``reach_widths`` widths, or lies on another
-      cable (within 1.5 widths of it): it may be only a piece of the cable (cut where
-      another crosses on top of it, or stopped at a crossing) or two cables meeting.
+    * its far end has another cable's end within ``reach_widths`` widths (a width counted as
+      at least 8 px: a segmenter's holes in a thin cable are wider than the cable), or lies
+      on another cable (within 1.5 widths of it): it may be only a piece of the cable (cut
+      where another crosses on top of it, stopped at a crossing, or a thin cable the mask
+      broke) or two cables meeting.
     """
     hint = _as_points(start_hint, "start_hint")
     prev = _as_points(previous, "previous", 2)
@@ -437,7 +439,7 @@ def pick_cable(
                 f"{acquire_confidence:g} on a first frame: the path may turn onto another "
                 "cable at a crossing or stop where the cable goes on"
             )
-        elif gap < reach_widths * w:
+        elif gap < reach_widths * max(w, 8.0):
             why = (
                 f"another cable's end {gap:.0f} px beyond its far end: only a piece of the "
                 "cable (cut or stopped where another crosses it?), or two cables meeting"

@@ -180,7 +180,7 @@ class CentrelineTracker:
         self.min_colour_fraction = float(min_colour_fraction)
         # once the cable was found, the hint only orients a re-acquisition (the gripper end
         # has moved since the hint was given)
-        self._orient_only = replace(config, max_hint_px=1e9)
+        self._orient_only = replace(config, max_hint_px=1e9, max_hint_widths=0.0)
         self.hint_locates = bool(hint_locates)
         self._acquired = not self.hint_locates
         self.last_good: CentrelineResult | None = None
@@ -246,7 +246,7 @@ class CentrelineTracker:
                         self.start_hint,
                         prev,
                         self.max_motion_px,
-                        hint_widths=0.0 if self._acquired else 3.0,
+                        hint_widths=0.0 if self._acquired else self.config.max_hint_widths,
                         image=frame if colour is not None else None,
                         colour=colour,
                         min_colour_fraction=self.min_colour_fraction,
