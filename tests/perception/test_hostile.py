@@ -199,7 +199,14 @@ def test_a_hint_far_from_every_end_is_not_ok() -> None:
     assert np.min(np.hypot(*(c.centreline[[0, -1]] - far).T)) > 200
     r = extract_centreline(c.mask, 32, start_hint=far)
     assert r.status is Status.LOW_CONFIDENCE and "max_hint_px" in r.message
-    assert extract_centreline(c.mask, 32, start_hint=c.centreline[0] + 30).ok
+    assert extract_centreline(c.mask, 32, start_hint=c.centreline[0] + 10).ok
+    # 42 px is within max_hint_px but 5 widths of this 8 px cable: max_hint_widths (3)
+    near = c.centreline[0] + 30
+    r = extract_centreline(c.mask, 32, start_hint=near)
+    assert r.status is Status.LOW_CONFIDENCE and "max_hint_widths" in r.message
+    assert extract_centreline(
+        c.mask, 32, start_hint=near, config=ExtractorConfig(max_hint_widths=0.0)
+    ).ok
 
 
 def test_the_loops_hint_only_orients() -> None:

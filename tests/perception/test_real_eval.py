@@ -111,3 +111,42 @@ def test_perf_real_cli_on_a_generated_data_set(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit) as exc:  # refused by the parser, before any work
         main(["perf", "perception", "--real", str(tmp_path / "none")])
     assert exc.value.code == 2
+
+
+def _data_set(root: Path, n: int) -> None:
+    import cv2
+
+    (root / "S1" / "images").mkdir(parents=True, exist_ok=True)
+    (root / "S1" / "labels").mkdir(parents=True, exist_ok=True)
+    for k in range(n):
+        c = synth.make_case(np.random.default_rng(10 + k), "smooth", 9.0)
+        rgb, mask = synth.rgb_scene(c.centreline, 9.0, (40, 160, 60), k)
+        cv2.imwrite(str(root / "S1" / "images" / f"img{k}.jpg"), rgb[..., ::-1])
+        cv2.imwrite(str(root / "S1" / "labels" / f"img{k}.png"), mask.astype(np.uint8))
+
+
+def test_every_and_limit_decode_only_the_photographs_taken(tmp_path: Path, monkeypatch) -> None:
+    import cv2
+
+    _data_set(tmp_path, 7)
+    read = []
+    real_imread = cv2.imread
+    monkeypatch.setattr(rev.cv2, "imread", lambda p, *a: read.append(p) or real_imread(p, *a))
+    photos = list(rev.iter_photos(tmp_path, limit=2, every=3))
+    assert [p.name for p in photos] == ["S1/img0", "S1/img3"]
+    assert len(read) == 4  # two photographs and their labels, nothing else decoded
+
+
+def test_a_cables_truth_is_computed_once_per_photograph(monkeypatch) -> None:
+    labels, _, _ = _two_cables()
+    rgb = np.zeros((*labels.shape, 3), np.uint8)
+    photo = rev.Photo("x", rgb, labels)
+    calls = []
+    real = rev.truth_of
+    monkeypatch.setattr(rev, "truth_of", lambda lab, k: calls.append(k) or real(lab, k))
+    for hint in (True, False, True):
+        rows = rev.run_photo(photo, rev.oracle_all_cables, hint=hint)
+        assert [r["outcome"] for r in rows] == (
+            ["right", "right"] if hint else rows and [r["outcome"] for r in rows]
+        )
+    assert sorted(calls) == [1, 2]

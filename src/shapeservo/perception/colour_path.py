@@ -15,8 +15,9 @@ With a calibrated colour range (``shapeservo perception calibrate``), :func:`col
 says how much of a path is of the calibrated cable's colour, which
 :func:`~shapeservo.perception.multi.pick_cable` uses to choose among the cables of the mask.
 
-Colours are sampled every third of a width along the path, each the median of three pixels
-across it within a quarter width of the centreline (a highlight stripe does not decide).
+Colours are sampled every third of a width along a cubic spline through the path's points
+(their chords would cut across bends), each the median of three pixels across it within a
+quarter width of the centreline (a highlight stripe does not decide).
 Pixel coordinates are ``(x, y) = (column, row)``; images are ``(H, W, 3)`` uint8 RGB.
 """
 
@@ -29,6 +30,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
 
 from shapeservo.errors import ConfigError
 from shapeservo.perception.types import CentrelineResult, Status
@@ -85,9 +87,15 @@ def path_colours(
     w = _width(width)
     step = max(1.0, w / 3.0)
     p = np.asarray(points, np.float64)
-    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    keep = np.concatenate(([True], seg > 1e-9))
+    p = p[keep]
+    s = np.concatenate(([0.0], np.cumsum(seg[seg > 1e-9])))
     q = np.linspace(0.0, s[-1], max(2, int(s[-1] / step) + 1))
-    c = np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])
+    if len(p) >= 4:  # a cubic through the points: their chords would cut across bends
+        c = CubicSpline(s, p, bc_type="natural")(q)
+    else:
+        c = np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])
     t = np.gradient(c, axis=0)
     t /= np.maximum(np.hypot(*t.T), 1e-9)[:, None]
     nrm = np.column_stack([-t[:, 1], t[:, 0]])

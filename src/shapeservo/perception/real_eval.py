@@ -32,7 +32,7 @@ import math
 import re
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -61,20 +61,51 @@ USABLE = (Status.OK, Status.GAP)
 
 @dataclass(frozen=True)
 class Photo:
-    """One labelled photograph: ``rgb`` (H, W, 3) uint8 and ``labels`` (H, W) uint8."""
+    """One labelled photograph: ``rgb`` (H, W, 3) uint8 and ``labels`` (H, W) uint8.
+
+    Each cable's truth, box and hint are computed once (:meth:`truth`, :meth:`box`,
+    :meth:`hint`) and kept for every run over the photograph.
+    """
 
     name: str
     rgb: NDArray[np.uint8]
     labels: NDArray[np.uint8]
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def cables(self) -> list[int]:
         """The label values of the cables in the photograph."""
         return [int(k) for k in np.unique(self.labels) if k > 0]
 
+    def truth(self, k: int) -> CableTruth:
+        """Cable ``k``'s truth (:func:`truth_of`), computed once."""
+        key = ("truth", k)
+        if key not in self._cache:
+            self._cache[key] = truth_of(self.labels, k)
+        return self._cache[key]
 
-def iter_photos(root: str | Path, limit: int | None = None) -> Iterator[Photo]:
-    """The photographs under ``root`` in mBEST's layout, in set and image order.
+    def box(self, k: int) -> tuple[int, int, int, int] | None:
+        """The calibration box on cable ``k`` (:func:`box_on_cable`), computed once."""
+        key = ("box", k)
+        if key not in self._cache:
+            self._cache[key] = box_on_cable(self.labels, k, truth=self.truth(k))
+        return self._cache[key]
+
+    def hint(self, k: int) -> NDArray[np.float64]:
+        """The gripper-end hint of cable ``k`` (:func:`hint_for`; it needs a box), computed
+        once."""
+        key = ("hint", k)
+        if key not in self._cache:
+            box = self.box(k)
+            if box is None:
+                raise ConfigError(f"{self.name}: cable {k} has no box, hence no hint")
+            self._cache[key] = hint_for(self.truth(k), box)
+        return self._cache[key]
+
+
+def iter_photos(root: str | Path, limit: int | None = None, every: int = 1) -> Iterator[Photo]:
+    """The photographs under ``root`` in mBEST's layout, in set and image order: every
+    ``every``-th one, at most ``limit`` (only those are read and decoded).
 
     Raises
     ------
@@ -94,7 +125,7 @@ def iter_photos(root: str | Path, limit: int | None = None) -> Iterator[Photo]:
             "SET/labels/NAME.png, as in mBEST's data set)"
         )
     pairs.sort(key=lambda p: p[0])
-    for n, (key, img, lab) in enumerate(pairs):
+    for n, (key, img, lab) in enumerate(pairs[:: max(1, int(every))]):
         if limit is not None and n >= limit:
             return
         bgr = cv2.imread(str(img), cv2.IMREAD_COLOR)  # applies the EXIF orientation
@@ -129,12 +160,15 @@ def truth_of(labels: NDArray, k: int) -> CableTruth:
     return CableTruth(mask, sk, width, ends)
 
 
-def box_on_cable(labels: NDArray, k: int, size: int = 60) -> tuple[int, int, int, int] | None:
+def box_on_cable(
+    labels: NDArray, k: int, size: int = 60, *, truth: CableTruth | None = None
+) -> tuple[int, int, int, int] | None:
     """A ``size`` px box ``(x, y, w, h)`` centred on cable ``k``'s skeleton, as a user would
     draw it: inside the photograph, on a stretch with no other cable in it, as far from the
-    other cables as possible. None when no such stretch exists."""
+    other cables as possible. None when no such stretch exists. ``truth``: cable ``k``'s
+    :func:`truth_of`, when already known."""
     h, w = labels.shape
-    t = truth_of(labels, k)
+    t = truth if truth is not None else truth_of(labels, k)
     half = size // 2
     sk = t.skeleton.astype(np.int64)
     inside = (sk[:, 0] >= half) & (sk[:, 0] < w - half) & (sk[:, 1] >= half) & (sk[:, 1] < h - half)
@@ -228,8 +262,8 @@ def run_photo(
 
     rows = []
     for k in photo.cables:
-        t = truth_of(photo.labels, k)
-        box = box_on_cable(photo.labels, k)
+        t = photo.truth(k)
+        box = photo.box(k)
         row: dict[str, Any] = {"photo": photo.name, "cable": k, "width_px": round(t.width, 1)}
         if box is None:
             rows.append({**row, "outcome": "no box", "status": "", "message": "no box fits"})
@@ -239,7 +273,7 @@ def run_photo(
         except ConfigError as exc:
             rows.append({**row, "outcome": "refused", "status": "calibration", "message": str(exc)})
             continue
-        start = hint_for(t, box) if hint else None
+        start = photo.hint(k) if hint else None
         ext = PerceptionConfig().extractor
         if isinstance(seg, np.ndarray):
             tr = CentrelineTracker(n_points, None, start, config=ext)

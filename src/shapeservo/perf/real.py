@@ -51,21 +51,18 @@ def _timing(photos: list[rev.Photo], n_frames: int) -> dict[str, float]:
 
     frames = []
     for p in photos[:n_frames]:
-        box = rev.box_on_cable(p.labels, 1)
+        box = p.box(1)
         if box is None:
             continue
         try:
             lo, hi, rep = learn_colour_range(p.rgb, box, "auto")
         except ConfigError:
             continue
-        t = rev.truth_of(p.labels, 1)
         h, w = p.rgb.shape[:2]
         size = (640, 480) if w >= h else (480, 640)
         s = size[0] / w
         cfg = PerceptionConfig().with_colour(rep["space"], lo, hi)
-        frames.append(
-            (cv2.resize(p.rgb, size, interpolation=cv2.INTER_AREA), cfg, rev.hint_for(t, box) * s)
-        )
+        frames.append((cv2.resize(p.rgb, size, interpolation=cv2.INTER_AREA), cfg, p.hint(1) * s))
     if not frames:
         return {"median_ms": float("nan"), "p90_ms": float("nan"), "n": 0}
     restore, note = one_core()
@@ -101,7 +98,7 @@ def perf_real(
         raise ConfigError(f"--every must be an integer >= 1, got {every!r}")
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
         raise ConfigError(f"--limit must be an integer >= 1, got {limit!r}")
-    photos = [p for i, p in enumerate(rev.iter_photos(root)) if i % every == 0][:limit]
+    photos = list(rev.iter_photos(root, limit, every))
     table = []
     runs: dict[str, Any] = {}
     for seg in segmenters:
