@@ -220,3 +220,23 @@ def test_a_convolutional_segmenter_sees_only_the_crop() -> None:
     Conv.crops = False
     segment_region(Conv(), frame, (20, 30, 100, 60))
     assert seen == [(100, 120, 3)]
+
+
+def test_a_cable_whose_mask_goes_on_in_specks_is_only_a_piece() -> None:
+    from shapeservo.perception.multi import loose_beyond
+
+    a = _line((60, 100), (300, 100))
+    mask = synth.render_tube(a, 4.0)
+    assert CentrelineTracker(32, start_hint=(60, 100)).update(mask).ok
+    # the segmenter lost the rest of a thin cable but for specks too small to keep
+    broken = mask.copy()
+    for x in range(310, 420, 10):
+        broken[98:102, x : x + 4] = True
+    r = CentrelineTracker(32, start_hint=(60, 100)).update(broken)
+    assert r.status is Status.LOW_CONFIDENCE and "goes on past its far end" in r.message
+    assert loose_beyond(mask, r.points, 4.0) is None
+    # specks off to the side (not ahead of the end) are clutter, not the cable
+    side = mask.copy()
+    for y in range(130, 240, 10):
+        side[y : y + 4, 200:204] = True
+    assert CentrelineTracker(32, start_hint=(60, 100)).update(side).ok

@@ -30,6 +30,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -52,7 +53,7 @@ from shapeservo.perception.colour_path import colour_fraction
 from shapeservo.perception.metrics import _point_to_segments
 from shapeservo.perception.types import CentrelineResult, Status
 
-__all__ = ["CablesResult", "extract_centrelines", "pick_cable"]
+__all__ = ["CablesResult", "extract_centrelines", "loose_beyond", "pick_cable"]
 
 _MAX_EXACT = 8  # branches per region paired exhaustively
 
@@ -472,3 +473,58 @@ def _to_body(p: NDArray, others: list[CentrelineResult]) -> float:
         pts = np.asarray(o.points)
         best = min(best, float(_point_to_segments(p, pts[:-1], pts[1:]).min()))
     return best
+
+
+def loose_beyond(
+    mask: NDArray,
+    points: NDArray,
+    width: float,
+    paths: list[NDArray] = (),  # type: ignore[assignment]
+    reach_widths: float = 6.0,
+    cone_deg: float = 35.0,
+) -> str | None:
+    """Why the mask says a path stops short, or None: past an end of ``points`` (N, 2) px
+    (a cable ``width`` px wide), within ``reach_widths`` widths (a width counted as at least
+    8 px) and ``cone_deg`` of the end's direction, the mask holds at least two widths' worth
+    of a cable's area that lies on none of ``paths`` nor on ``points`` (within 1.5 widths):
+    pieces of the cable too short to be kept (a thin cable the segmenter broke up), so the
+    path is only a piece of it."""
+    p = np.asarray(points, np.float64)
+    if len(p) < 3 or not np.all(np.isfinite(p)):
+        return None
+    m = np.asarray(mask) > 0
+    h, wd = m.shape
+    w = max(width if math.isfinite(width) else 5.0, 3.0)
+    reach = reach_widths * max(w, 8.0)
+    s = _arclen(p)
+    for name, q in (("gripper", p), ("far", p[::-1])):
+        e = q[0]
+        k = min(int(np.searchsorted(_arclen(q), min(2.0 * w, 0.3 * s[-1]))), len(q) - 1)
+        d = q[0] - q[k]
+        if np.hypot(*d) < 1e-6:
+            continue
+        d /= np.hypot(*d)
+        x0, x1 = max(0, int(e[0] - reach)), min(wd, int(e[0] + reach) + 1)
+        y0, y1 = max(0, int(e[1] - reach)), min(h, int(e[1] + reach) + 1)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        win = m[y0:y1, x0:x1]
+        if not win.any():
+            continue
+        near = np.zeros(win.shape, np.uint8)
+        for path in (p, *paths):
+            pts = np.round((np.asarray(path) - [x0, y0]) * 16).astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(near, [pts], False, 1, thickness=max(3, round(3.0 * w)), shift=4)
+        ys, xs = np.nonzero(win & (near == 0))
+        if not len(xs):
+            continue
+        v = np.column_stack([xs + x0 - e[0], ys + y0 - e[1]])
+        r = np.hypot(*v.T)
+        ahead = (r > w) & (r < reach) & (v @ d > np.cos(np.radians(cone_deg)) * r)
+        area = int(ahead.sum())
+        if area >= 2.0 * w * w:
+            return (
+                f"the mask goes on past its {name} end ({area} px of cable not on any path "
+                f"within {reach:.0f} px): only a piece of a cable the mask broke up?"
+            )
+    return None

@@ -17,7 +17,7 @@ from shapeservo.perception.centreline import (
     extract_centreline,
 )
 from shapeservo.perception.colour_path import check_colours, colour_fraction
-from shapeservo.perception.multi import extract_centrelines, pick_cable
+from shapeservo.perception.multi import extract_centrelines, loose_beyond, pick_cable
 from shapeservo.perception.segment import HSVSegmenter, Segmenter, segment_region
 from shapeservo.perception.types import CentrelineResult, Status, empty_result
 from shapeservo.roi import clip_roi
@@ -235,6 +235,7 @@ class CentrelineTracker:
                 cfg = self._orient_only if self._acquired else self.config
                 res = extract_centreline(mask, self.n_points, self.start_hint, prev, cfg)
                 colour = self.pick_colour if frame.ndim == 3 else None
+                cables = None
                 if (
                     self.several_cables
                     and res.status in (Status.SEVERAL_OBJECTS, Status.LOW_CONFIDENCE)
@@ -253,6 +254,17 @@ class CentrelineTracker:
                     )
                     if picked is not None and picked.status is Status.OK:
                         res = picked
+                if prev is None and res.status in (Status.OK, Status.GAP):
+                    # acquiring: the mask must not go on past the path in loose pieces
+                    others = [c.points for c in cables.cables] if cables is not None else []
+                    why = loose_beyond(mask, res.points, res.width_px, others)
+                    if why is not None:
+                        res = replace(
+                            res,
+                            status=Status.LOW_CONFIDENCE,
+                            confidence=min(res.confidence, 0.99 * self.config.min_confidence),
+                            message=f"{why}; {res.message}",
+                        )
             if frame.ndim == 3:
                 res = self._colour_checks(frame, res)
         except Exception as exc:  # a bad frame holds the arm, never crashes
