@@ -240,3 +240,36 @@ def test_a_cable_whose_mask_goes_on_in_specks_is_only_a_piece() -> None:
     for y in range(130, 240, 10):
         side[y : y + 4, 200:204] = True
     assert CentrelineTracker(32, start_hint=(60, 100)).update(side).ok
+
+
+def test_colour_fraction_uses_the_range_not_its_clean_up() -> None:
+    rgb, _mask, a, _b = _two_cables()
+    cleaning = HSVSegmenter(min_blob_px=30, max_hole_px=64, open_px=1)
+    assert colour_fraction(rgb, a, 8.0, cleaning) > 0.9
+
+
+def test_a_path_stopping_where_the_cable_goes_on_in_the_image_is_refused() -> None:
+    img = _frame(4)
+    curve = _line((30, 120), (290, 120))
+    _paint(img, curve, 5.0, ORANGE)
+    rgb = np.clip(img, 0, 255).astype(np.uint8)
+    lost = synth.render_tube(curve[: int(0.6 * len(curve))], 5.0, img.shape[:2])
+    r = CentrelineTracker(32, _AllCables(lost), (30, 120)).update(rgb)
+    assert r.status is Status.LOW_CONFIDENCE and "goes on" in r.message and "far end" in r.message
+    # the whole cable in the mask: ok
+    whole = synth.render_tube(curve, 5.0, img.shape[:2])
+    assert CentrelineTracker(32, _AllCables(whole), (30, 120)).update(rgb).ok
+    # a blob of the cable's colour past its real end is no cable going on
+    img2 = img.copy()
+    img2[100:140, 296:316] = ORANGE
+    rgb2 = np.clip(img2, 0, 255).astype(np.uint8)
+    assert CentrelineTracker(32, _AllCables(whole), (30, 120)).update(rgb2).ok
+    # ... nor a cable running off the frame
+    off = _frame(5)
+    edge = _line((30, 120), (319.5, 120))
+    _paint(off, edge, 5.0, ORANGE)
+    m = synth.render_tube(edge, 5.0, off.shape[:2])
+    rgb3 = np.clip(off, 0, 255).astype(np.uint8)
+    assert CentrelineTracker(32, _AllCables(m), (30, 120)).update(rgb3).ok
+    with pytest.raises(ConfigError):
+        ColourCheck(beyond_widths=-1)

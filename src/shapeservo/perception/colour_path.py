@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, is_dataclass, replace
 
 import cv2
 import numpy as np
@@ -55,18 +55,31 @@ class ColourCheck:
     min_brightness : float
         Samples darker than this (0..255) have no reliable chromaticity: they are compared
         by brightness only.
+    beyond_widths : float
+        How far past each end (from half a width past its tip) the image is looked at along
+        the path's direction there (0: not at all).
+    beyond_fraction : float
+        The colour of the cable's last stretch over at least this fraction of the samples
+        past an end is a doubt: the cable goes on where the path stops.
     """
 
     max_chroma: float = 0.14
     max_brightness_ratio: float = 2.5
     min_run_widths: float = 1.5
     min_brightness: float = 40.0
+    beyond_widths: float = 3.0
+    beyond_fraction: float = 0.8
 
     def __post_init__(self) -> None:
         for name in ("max_chroma", "min_run_widths", "min_brightness"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < math.inf:
                 raise ConfigError(f"{name} must be a finite number > 0, got {v!r}")
+        b, f = self.beyond_widths, self.beyond_fraction
+        if isinstance(b, bool) or not isinstance(b, int | float) or not 0 <= b < math.inf:
+            raise ConfigError(f"beyond_widths must be a finite number >= 0, got {b!r}")
+        if isinstance(f, bool) or not isinstance(f, int | float) or not 0 < f <= 1:
+            raise ConfigError(f"beyond_fraction must be in (0, 1], got {f!r}")
         r = self.max_brightness_ratio
         if isinstance(r, bool) or not isinstance(r, int | float) or not 1 < r < math.inf:
             raise ConfigError(f"max_brightness_ratio must be a finite number > 1, got {r!r}")
@@ -98,7 +111,12 @@ def path_colours(
         c = np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])
     t = np.gradient(c, axis=0)
     t /= np.maximum(np.hypot(*t.T), 1e-9)[:, None]
-    nrm = np.column_stack([-t[:, 1], t[:, 0]])
+    return _sample(rgb, c, np.column_stack([-t[:, 1], t[:, 0]]), w), step
+
+
+def _sample(rgb: NDArray, c: NDArray, nrm: NDArray, w: float) -> NDArray[np.float32]:
+    """Median colour (float32 RGB) of three pixels across each centre ``c`` (n, 2) px, along
+    its unit normal, within a quarter width; NaN where a sample leaves the image."""
     offs = np.array([-0.25 * w, 0.0, 0.25 * w])
     xy = (c[:, None, :] + offs[None, :, None] * nrm[:, None, :]).astype(np.float32)
     vals = cv2.remap(
@@ -113,7 +131,7 @@ def path_colours(
     h, wd = rgb.shape[:2]
     inside = (xy[..., 0] >= 0) & (xy[..., 0] <= wd - 1) & (xy[..., 1] >= 0) & (xy[..., 1] <= h - 1)
     out[~inside.all(axis=1)] = np.nan
-    return out, step
+    return out
 
 
 def _differs(cols: NDArray, ref: NDArray, chk: ColourCheck) -> NDArray[np.bool_]:
@@ -159,7 +177,54 @@ def colour_doubts(
                     "colour than the cable before them (the path runs onto another object?)"
                 )
                 break
+        else:
+            gone = _goes_on(rgb, p if name == "gripper" else p[::-1], c, w, step, check)
+            if gone is not None:
+                doubts.append(
+                    f"the cable's colour goes on {gone:.0f} px past its {name} end (the "
+                    "mask lost the rest of the cable?)"
+                )
     return doubts
+
+
+def _goes_on(
+    rgb: NDArray, p: NDArray, cols: NDArray, w: float, step: float, chk: ColourCheck
+) -> float | None:
+    """How far (px) the colour of the path's first stretch (``cols``, sampled from ``p[0]``)
+    goes on past ``p[0]`` along the path's direction there; None when it does not, or when
+    the frame ends there (a cable running off the frame)."""
+    if chk.beyond_widths <= 0:
+        return None
+    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
+    k = min(int(np.searchsorted(s, min(3.0 * w, 0.5 * s[-1]))), len(p) - 1)
+    d = p[0] - p[k]
+    n = float(np.hypot(*d))
+    if n < 1e-6:
+        return None
+    d /= n
+    i0 = math.ceil(w / step)
+    near = cols[i0 : max(i0 + 1, int(4.0 * w / step))]
+    near = near[np.all(np.isfinite(near), axis=1)]
+    if not len(near):
+        return None
+    dist = np.arange(0.5 * w + 1.0, (0.5 + chk.beyond_widths) * w + 1.0, step)
+    c = p[0][None, :] + dist[:, None] * d[None, :]
+    h, wd = rgb.shape[:2]
+    if not (np.all(c >= 0) and np.all(c[:, 0] <= wd - 1) and np.all(c[:, 1] <= h - 1)):
+        return None
+    ref = np.median(near, axis=0)
+    nrm = np.tile([-d[1], d[0]], (len(c), 1))
+    side = nrm[0] * (w + 2.0)
+    # the cable's colour on the line ahead, and not beside it (a tube, not a blob or a desk
+    # of the cable's colour)
+    on = [_sample(rgb, c + o, nrm, w) for o in (0.0 * side, side, -side)]
+    if not all(np.all(np.isfinite(x)) for x in on):
+        return None
+    same = ~_differs(on[0], ref, chk)
+    tube = same & (_differs(on[1], ref, chk) | _differs(on[2], ref, chk))
+    if tube.mean() >= chk.beyond_fraction:
+        return float(dist[-1] - 0.5 * w)
+    return None
 
 
 def check_colours(
@@ -199,4 +264,8 @@ def colour_fraction(
     if not len(cols):
         return 0.0
     img = np.clip(np.round(cols), 0, 255).astype(np.uint8)[None]
+    if is_dataclass(colour) and all(
+        hasattr(colour, k) for k in ("min_blob_px", "max_hole_px", "open_px")
+    ):  # the range alone: a clean-up of a 1-row image of samples would erase it
+        colour = replace(colour, min_blob_px=0, max_hole_px=0, open_px=0)
     return float(np.mean(np.asarray(colour(img), bool)))

@@ -13,8 +13,13 @@ to the centreline (segmentation, clean-up, extraction), with three segmenters:
   ``auto``), as ``shapeservo perception calibrate`` does;
 * ``learned``: the mask of all cables by the learned segmenter
   (:class:`~shapeservo.perception.learned.LearnedSegmenter`), the cable picked from it by
-  the start hint (:func:`~shapeservo.perception.extract_centrelines` then
-  :func:`~shapeservo.perception.pick_cable`; no pick counts as refused).
+  the start hint;
+* ``learned+colour``: the same, picked also by the calibrated range of ``calibrated``
+  (the tracker's ``pick_colour``; where the calibration refused, as ``learned``).
+
+Each scene is perceived as the first frame of ``shapeservo track`` (a fresh
+:class:`~shapeservo.perception.CentrelineTracker` with the start hint at the cable's
+gripper end: the user's path, several-cables fallback and checks included).
 
 Per scene type and segmenter: fraction usable (``ok``/``gap``), fraction ordered right,
 **usable but wrong** (a silent wrong answer: usable status, not ordered), mean error of the
@@ -33,12 +38,11 @@ import numpy as np
 
 from shapeservo.errors import ConfigError
 from shapeservo.perception import synth
-from shapeservo.perception.centreline import extract_centreline
 from shapeservo.perception.config import learn_colour_range
 from shapeservo.perception.learned import LearnedSegmenter
 from shapeservo.perception.metrics import evaluate
-from shapeservo.perception.multi import extract_centrelines, pick_cable
 from shapeservo.perception.segment import HSVSegmenter, LabSegmenter
+from shapeservo.perception.tracker import CentrelineTracker
 from shapeservo.perception.types import Status
 from shapeservo.perf.output import publish
 from shapeservo.perf.perception import _single_core, _stats
@@ -75,29 +79,27 @@ def perf_scenes(
     prev_aff, pin_note = _single_core()
     rows: dict[tuple[str, str], dict[str, list]] = {}
     try:
-        extract_centreline(default(scenes[0].rgb))  # warm-up
+        CentrelineTracker(n_points, default).update(scenes[0].rgb)  # warm-up
         for sc, d, c in segs:
-            for name, seg in (("default", d), ("calibrated", c), ("learned", learned)):
+            runs = (
+                ("default", d, None),
+                ("calibrated", c, None),
+                ("learned", learned, None),
+                ("learned+colour", learned, c),
+            )
+            for name, seg, colour in runs:
                 keys = ("usable", "ordered", "wrong", "err", "ms", "cpu")
                 acc = rows.setdefault((sc.kind, name), {k: [] for k in keys})
                 if seg is None:  # calibration failed: nothing stands out
                     for k in ("usable", "ordered", "wrong"):
                         acc[k].append(False)
                     continue
+                tr = CentrelineTracker(n_points, seg, sc.centreline[0], pick_colour=colour)
                 c0 = time.thread_time()
                 t0 = time.perf_counter()
-                if seg is learned:
-                    r = pick_cable(
-                        extract_centrelines(seg(sc.rgb), n_points), start_hint=sc.centreline[0]
-                    )
-                else:
-                    r = extract_centreline(seg(sc.rgb), n_points, start_hint=sc.centreline[0])
+                r = tr.update(sc.rgb)
                 acc["ms"].append((time.perf_counter() - t0) * 1e3)
                 acc["cpu"].append((time.thread_time() - c0) * 1e3)
-                if r is None:  # no cable end near the hint: refused
-                    for k in ("usable", "ordered", "wrong"):
-                        acc[k].append(False)
-                    continue
                 usable = r.status in (Status.OK, Status.GAP)
                 a = evaluate(r.points, sc.centreline, sc.width)
                 acc["usable"].append(usable)
