@@ -162,12 +162,12 @@ def _real_dir(text: str) -> str:
 def _segmenters(text: str) -> str:
     names = [t for t in text.split(",")]
     for t in names:
-        if t not in ("colour", "oracle", "hsv", "lab", "learned") and (
+        if t not in ("colour", "oracle", "hsv", "lab", "learned", "learned+colour") and (
             t.count(":") != 1 or not all(x.strip() for x in t.split(":"))
         ):
             raise argparse.ArgumentTypeError(
-                f"--segmenter must be colour, oracle, learned or module:function (comma-"
-                f"separated), got {text!r}"
+                f"--segmenter must be colour, oracle, learned, learned+colour or "
+                f"module:function (comma-separated), got {text!r}"
             )
     return text
 
@@ -217,7 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
         default="colour,oracle",
         type=_segmenters,
         help="--real: comma-separated segmenters: colour (calibrated on each cable), oracle "
-        "(the labels' all-cables mask), or a [perception] segmenter name such as learned or "
+        "(the labels' all-cables mask), learned+colour (the learned mask, the cable picked by "
+        "the colour calibrated on it), or a [perception] segmenter name such as learned or "
         "module:function (default colour,oracle)",
     )
     perf.add_argument(

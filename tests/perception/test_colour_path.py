@@ -227,19 +227,27 @@ def test_a_cable_whose_mask_goes_on_in_specks_is_only_a_piece() -> None:
 
     a = _line((60, 100), (300, 100))
     mask = synth.render_tube(a, 4.0)
-    assert CentrelineTracker(32, start_hint=(60, 100)).update(mask).ok
+    rgb = np.full((*mask.shape, 3), 120, np.uint8)
+    rgb[mask] = synth.ORANGE
+
+    def track(m):
+        return CentrelineTracker(32, _AllCables(m), (60, 100), colour_check=False).update(rgb)
+
+    assert track(mask).ok
     # the segmenter lost the rest of a thin cable but for specks too small to keep
     broken = mask.copy()
     for x in range(310, 420, 10):
         broken[98:102, x : x + 4] = True
-    r = CentrelineTracker(32, start_hint=(60, 100)).update(broken)
+    r = track(broken)
     assert r.status is Status.LOW_CONFIDENCE and "goes on past its far end" in r.message
     assert loose_beyond(mask, r.points, 4.0) is None
     # specks off to the side (not ahead of the end) are clutter, not the cable
     side = mask.copy()
     for y in range(130, 240, 10):
         side[y : y + 4, 200:204] = True
-    assert CentrelineTracker(32, start_hint=(60, 100)).update(side).ok
+    assert track(side).ok
+    # a colour range's mask (pieces of its own cable cut by others) is not judged so
+    assert CentrelineTracker(32, start_hint=(60, 100)).update(broken).ok
 
 
 def test_colour_fraction_uses_the_range_not_its_clean_up() -> None:

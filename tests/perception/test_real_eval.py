@@ -150,3 +150,22 @@ def test_a_cables_truth_is_computed_once_per_photograph(monkeypatch) -> None:
             ["right", "right"] if hint else rows and [r["outcome"] for r in rows]
         )
     assert sorted(calls) == [1, 2]
+
+
+def test_learned_with_the_calibrated_colour(tmp_path: Path) -> None:
+    from shapeservo.perception.config import PerceptionConfig
+
+    _data_set(tmp_path, 1)
+    photo = next(rev.iter_photos(tmp_path))
+    make = rev.colour_segmenter(learned=True)
+    cfg = make(photo, 1, photo.box(1))
+    assert isinstance(cfg, PerceptionConfig) and cfg.segmenter == "learned"
+    assert cfg.lower is not None and cfg.make_tracker().pick_colour is not None
+    rows = rev.run_photo(photo, make, hint=True)
+    assert rows[0]["outcome"] == "right", rows
+    # a calibration that refuses leaves the learned segmenter alone, as for the user
+    grey = replace(photo, rgb=np.full_like(photo.rgb, 128))
+    cfg = make(grey, 1, photo.box(1))
+    assert cfg.segmenter == "learned" and cfg.lower is None
+    with pytest.raises(ConfigError):
+        rev.colour_segmenter()(grey, 1, photo.box(1))

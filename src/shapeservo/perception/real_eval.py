@@ -32,7 +32,7 @@ import math
 import re
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -254,7 +254,8 @@ def run_photo(
     """Run the user's path on every cable of ``photo``; one row per cable.
 
     ``make_segmenter(photo, k, box)`` returns the segmenter to use for cable ``k`` (a
-    callable rgb -> mask, or a mask itself for an oracle), or raises
+    callable rgb -> mask, a mask itself for an oracle, or a whole ``[perception]``
+    :class:`~shapeservo.perception.config.PerceptionConfig`), or raises
     :class:`~shapeservo.errors.ConfigError` when the calibration refuses.
     """
     from shapeservo.perception.config import PerceptionConfig
@@ -275,7 +276,10 @@ def run_photo(
             continue
         start = photo.hint(k) if hint else None
         ext = PerceptionConfig().extractor
-        if isinstance(seg, np.ndarray):
+        if isinstance(seg, PerceptionConfig):
+            tr = seg.make_tracker(n_points, start)
+            frame = photo.rgb
+        elif isinstance(seg, np.ndarray):
             tr = CentrelineTracker(n_points, None, start, config=ext)
             frame = seg
         else:
@@ -300,18 +304,33 @@ def run_photo(
     return rows
 
 
-def colour_segmenter(point: bool = False, space: str = "auto") -> Callable[..., Any]:
-    """``make_segmenter`` for :func:`run_photo`: calibrate on the box (or its centre point)."""
+def colour_segmenter(
+    point: bool = False, space: str = "auto", learned: bool = False
+) -> Callable[..., Any]:
+    """``make_segmenter`` for :func:`run_photo`: calibrate on the box (or its centre point).
+
+    ``learned``: the learned segmenter's mask of every cable, the cable picked among them by
+    the calibrated colour too (``[perception] segmenter = "learned"`` with the range); where
+    the calibration refuses, the learned segmenter alone (what the user then has).
+    """
     from shapeservo.perception.config import PerceptionConfig, learn_colour_range
 
     def make(photo: Photo, k: int, box: tuple[int, int, int, int]) -> Any:
         x, y, w, h = box
-        if point:
-            centre = (x + w // 2, y + h // 2)
-            lower, upper, rep = learn_colour_range(photo.rgb, None, space, point=centre)
-        else:
-            lower, upper, rep = learn_colour_range(photo.rgb, box, space)
-        return PerceptionConfig().with_colour(rep["space"], lower, upper).make_segmenter()
+        try:
+            if point:
+                centre = (x + w // 2, y + h // 2)
+                lower, upper, rep = learn_colour_range(photo.rgb, None, space, point=centre)
+            else:
+                lower, upper, rep = learn_colour_range(photo.rgb, box, space)
+        except ConfigError:
+            if learned:
+                return PerceptionConfig(segmenter="learned")
+            raise
+        cfg = PerceptionConfig().with_colour(rep["space"], lower, upper)
+        if learned:
+            return replace(cfg, segmenter="learned")
+        return cfg.make_segmenter()
 
     return make
 

@@ -103,10 +103,13 @@ class CentrelineTracker:
         *target* shape, which may lie far from where the gripper is now).
     colour_check : bool or None
         On RGB frames, make a usable result ``low_confidence`` when the image's colours
-        along it say it ran onto another object at an end
-        (:func:`~shapeservo.perception.colour_path.check_colours`). ``None``: on for a
-        segmenter that marks every cable whatever its colour (``all_cables = True``, as
-        :class:`~shapeservo.perception.LearnedSegmenter`), off for a colour range.
+        along it say it ran onto another object at an end, or that the cable goes on past
+        an end (:func:`~shapeservo.perception.colour_path.check_colours`). ``None``: on for
+        a segmenter that marks every cable whatever its colour (``all_cables = True``, as
+        :class:`~shapeservo.perception.LearnedSegmenter`), off for a colour range. With such
+        a segmenter the first frame's path is also refused when the mask goes on past an
+        end in loose pieces (:func:`~shapeservo.perception.multi.loose_beyond`: a thin cable
+        the network broke up).
     pick_colour : callable or None
         A pixelwise segmenter of the calibrated cable's colour range (``[perception]``
         ``lower``/``upper`` with ``segmenter = "learned"``): on RGB frames, only a cable of
@@ -177,6 +180,7 @@ class CentrelineTracker:
             else colour_check
         )
         self.pick_colour = pick_colour
+        self._all_cables = bool(getattr(self.segmenter, "all_cables", False))
         self.min_colour_fraction = float(min_colour_fraction)
         # once the cable was found, the hint only orients a re-acquisition (the gripper end
         # has moved since the hint was given)
@@ -254,8 +258,9 @@ class CentrelineTracker:
                     )
                     if picked is not None and picked.status is Status.OK:
                         res = picked
-                if prev is None and res.status in (Status.OK, Status.GAP):
-                    # acquiring: the mask must not go on past the path in loose pieces
+                if self._all_cables and prev is None and res.status in (Status.OK, Status.GAP):
+                    # acquiring from a mask of every cable (where a thin one comes in
+                    # pieces): the mask must not go on past the path in loose pieces
                     others = [c.points for c in cables.cables] if cables is not None else []
                     why = loose_beyond(mask, res.points, res.width_px, others)
                     if why is not None:

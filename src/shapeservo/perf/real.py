@@ -35,6 +35,8 @@ SEGMENTERS = ("colour", "oracle")
 def _make(segmenter: str, point: bool) -> Any:
     if segmenter == "colour":
         return rev.colour_segmenter(point=point)
+    if segmenter == "learned+colour":
+        return rev.colour_segmenter(point=point, learned=True)
     if segmenter == "oracle":
         return rev.oracle_all_cables
     from shapeservo.perception.config import PerceptionConfig
@@ -109,7 +111,7 @@ def perf_real(
             rows = [r for p in photos for r in rev.run_photo(p, make, hint=hint)]
             n = sum(r["outcome"] in rev.OUTCOMES for r in rows)
             tally = rev.tally(rows)
-            name = f"{seg}{' (point)' if point and seg == 'colour' else ''}, " + (
+            name = f"{seg}{' (point)' if point and 'colour' in seg else ''}, " + (
                 "with hint" if hint else "no hint"
             )
             runs[name] = {"counts": tally, "n_cables": n, "rows": rows}
