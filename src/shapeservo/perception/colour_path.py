@@ -27,7 +27,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, is_dataclass, replace
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
@@ -118,32 +117,68 @@ def _sample(rgb: NDArray, c: NDArray, nrm: NDArray, w: float) -> NDArray[np.floa
     """Median colour (float32 RGB) of three pixels across each centre ``c`` (n, 2) px, along
     its unit normal, within a quarter width; NaN where a sample leaves the image."""
     offs = np.array([-0.25 * w, 0.0, 0.25 * w])
-    xy = (c[:, None, :] + offs[None, :, None] * nrm[:, None, :]).astype(np.float32)
-    vals = cv2.remap(
-        np.ascontiguousarray(rgb, np.uint8).astype(np.float32),
-        xy[..., 0],
-        xy[..., 1],
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=(0, 0, 0),
+    xy = c[:, None, :] + offs[None, :, None] * nrm[:, None, :]
+    h, wd = rgb.shape[:2]
+    # bilinear, by hand: a few hundred samples (cv2.remap costs far more to set up)
+    x = np.clip(xy[..., 0], 0.0, wd - 1.0)
+    y = np.clip(xy[..., 1], 0.0, h - 1.0)
+    x0 = np.minimum(x.astype(np.intp), wd - 2 if wd > 1 else 0)
+    y0 = np.minimum(y.astype(np.intp), h - 2 if h > 1 else 0)
+    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
+    x1, y1 = np.minimum(x0 + 1, wd - 1), np.minimum(y0 + 1, h - 1)
+    img = np.asarray(rgb)
+    vals = (1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x1]) + fy * (
+        (1 - fx) * img[y1, x0] + fx * img[y1, x1]
     )
     out = np.median(vals, axis=1).astype(np.float32)
-    h, wd = rgb.shape[:2]
     inside = (xy[..., 0] >= 0) & (xy[..., 0] <= wd - 1) & (xy[..., 1] >= 0) & (xy[..., 1] <= h - 1)
     out[~inside.all(axis=1)] = np.nan
     return out
 
 
 def _differs(cols: NDArray, ref: NDArray, chk: ColourCheck) -> NDArray[np.bool_]:
-    """Whether each colour of ``cols`` (n, 3) is not the colour ``ref`` (3,)."""
-    b = cols.mean(axis=1)
-    b_ref = max(float(ref.mean()), 1.0)
+    """Whether each colour of ``cols`` (n, 3) is not the colour ``ref``: (n,) for one
+    reference (3,), (K, n) for K references (K, 3)."""
+    ref = np.asarray(ref, np.float64)
+    one = ref.ndim == 1
+    ref = np.atleast_2d(ref)
+    b = cols.mean(axis=1)[None, :]
+    b_ref = np.maximum(ref.mean(axis=1), 1.0)[:, None]
     ratio = np.maximum(b, 1.0) / b_ref
     far = (ratio > chk.max_brightness_ratio) | (ratio < 1.0 / chk.max_brightness_ratio)
     lit = (b >= chk.min_brightness) & (b_ref >= chk.min_brightness)
     chroma = cols / np.maximum(cols.sum(axis=1, keepdims=True), 1e-6)
-    dc = np.linalg.norm(chroma - ref / (3.0 * b_ref), axis=1)
-    return far | (lit & (dc > chk.max_chroma))
+    c_ref = ref / (3.0 * b_ref)
+    diff = chroma[None, :, :] - c_ref[:, None, :]
+    dc2 = np.einsum("knc,knc->kn", diff, diff)
+    out = far | (lit & (dc2 > chk.max_chroma**2))
+    return out[0] if one else out
+
+
+def _end_run(c: NDArray, tip: int, need: int, inner: int, chk: ColourCheck) -> int | None:
+    """The first ``k`` (samples) such that the end stretch ``c[tip:k]`` (at least ``need``
+    long) and the next ``inner`` samples inward differ in colour, each from the other's
+    median, in >= 80 % of their samples; None when there is none in the path's first half.
+    Samples outside the image (NaN) count as agreeing."""
+    n = len(c)
+    ks = np.arange(tip + need, n // 2 - inner + 1)
+    ks = ks[:: max(1, len(ks) // 32)]  # at most ~32 candidate boundaries
+    if not len(ks):
+        return None
+    fin = np.all(np.isfinite(c), axis=1)
+    cc = np.where(fin[:, None], c, np.median(c[fin], axis=0))
+    win = np.lib.stride_tricks.sliding_window_view(cc, inner, axis=0)  # (n - inner + 1, 3, inner)
+    ref_b = np.median(win[ks], axis=2)  # (K, 3): median of c[k : k + inner]
+    csum = np.cumsum(cc, axis=0)
+    ref_a = (csum[ks - 1] - csum[tip - 1]) / (ks - tip)[:, None]  # mean of c[tip:k]
+    d_b = _differs(cc, ref_b, chk) & fin[None, :]  # (K, n)
+    cs = np.cumsum(d_b, axis=1)
+    frac_a = (cs[np.arange(len(ks)), ks - 1] - cs[:, tip - 1]) / (ks - tip)
+    d_a = _differs(cc, ref_a, chk) & fin[None, :]
+    idx = ks[:, None] + np.arange(inner)[None, :]
+    frac_b = d_a[np.arange(len(ks))[:, None], idx].mean(axis=1)
+    hit = np.nonzero((frac_a >= 0.8) & (frac_b >= 0.8))[0]
+    return int(ks[hit[0]]) if len(hit) else None
 
 
 def colour_doubts(
@@ -161,22 +196,15 @@ def colour_doubts(
     need = math.ceil(check.min_run_widths * w / step)
     inner = math.ceil(3.0 * w / step)
     doubts = []
+    if not np.any(np.all(np.isfinite(cols), axis=1)):
+        return []
     for name, c in (("gripper", cols), ("far", cols[::-1])):
-        for k in range(tip + need, len(c) // 2 - inner + 1):
-            a, b = c[tip:k], c[k : k + inner]
-            a = a[np.all(np.isfinite(a), axis=1)]
-            b = b[np.all(np.isfinite(b), axis=1)]
-            if len(a) <= need // 2 or len(b) <= inner // 2:
-                continue
-            if (
-                np.mean(_differs(a, np.median(b, axis=0), check)) >= 0.8
-                and np.mean(_differs(b, np.median(a, axis=0), check)) >= 0.8
-            ):
-                doubts.append(
-                    f"the last {(k - tip) * step:.0f} px at its {name} end are of another "
-                    "colour than the cable before them (the path runs onto another object?)"
-                )
-                break
+        k = _end_run(c, tip, need, inner, check)
+        if k is not None:
+            doubts.append(
+                f"the last {(k - tip) * step:.0f} px at its {name} end are of another "
+                "colour than the cable before them (the path runs onto another object?)"
+            )
         else:
             gone = _goes_on(rgb, p if name == "gripper" else p[::-1], c, w, step, check)
             if gone is not None:
