@@ -193,5 +193,5 @@ def test_perf_scenes_reports_the_clutter_desk_and_the_learned_segmenter() -> Non
     out = perf_scenes(per_kind=1, verbose=False)
     assert "clutter" in out["per_scene"]
     for kind, per in out["per_scene"].items():
-        assert set(per) == {"default", "calibrated", "learned"}, kind
+        assert set(per) == {"default", "calibrated", "learned", "learned+colour"}, kind
         assert 0.0 <= per["learned"]["usable_but_wrong_fraction"] <= 1.0

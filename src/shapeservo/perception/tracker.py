@@ -102,7 +102,8 @@ class CentrelineTracker:
         end is the gripper's (``False``: the closed loop's hint is the gripper end of the
         *target* shape, which may lie far from where the gripper is now).
     colour_check : bool or None
-        On RGB frames, make a usable result ``low_confidence`` when the image's colours
+        On RGB frames without a previous result (acquiring the cable), make a usable
+        result ``low_confidence`` when the image's colours
         along it say it ran onto another object at an end, or that the cable goes on past
         an end (:func:`~shapeservo.perception.colour_path.check_colours`). ``None``: on for
         a segmenter that marks every cable whatever its colour (``all_cables = True``, as
@@ -271,7 +272,7 @@ class CentrelineTracker:
                             message=f"{why}; {res.message}",
                         )
             if frame.ndim == 3:
-                res = self._colour_checks(frame, res)
+                res = self._colour_checks(frame, res, acquiring=prev is None)
         except Exception as exc:  # a bad frame holds the arm, never crashes
             res = empty_result(
                 self.n_points,
@@ -292,12 +293,14 @@ class CentrelineTracker:
                 self.last_good = None
         return res
 
-    def _colour_checks(self, rgb: NDArray, res: CentrelineResult) -> CentrelineResult:
-        """The image's colours against a usable result (see ``colour_check``,
-        ``pick_colour``)."""
+    def _colour_checks(
+        self, rgb: NDArray, res: CentrelineResult, acquiring: bool
+    ) -> CentrelineResult:
+        """The image's colours against a usable result (see ``colour_check``, on acquiring
+        only: later frames have the previous one's checks; ``pick_colour``)."""
         if res.status not in (Status.OK, Status.GAP):
             return res
-        if self.colour_check:
+        if self.colour_check and acquiring:
             res = check_colours(rgb, res, min_confidence=self.config.min_confidence)
         if self.pick_colour is not None and res.status in (Status.OK, Status.GAP):
             f = colour_fraction(rgb, res.points, res.width_px, self.pick_colour)
