@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
+from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
 from shapeservo.perception.types import CentrelineResult, Status
 
@@ -70,18 +71,13 @@ class ColourCheck:
     beyond_fraction: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("max_chroma", "min_run_widths", "min_brightness"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < math.inf:
-                raise ConfigError(f"{name} must be a finite number > 0, got {v!r}")
-        b, f = self.beyond_widths, self.beyond_fraction
-        if isinstance(b, bool) or not isinstance(b, int | float) or not 0 <= b < math.inf:
-            raise ConfigError(f"beyond_widths must be a finite number >= 0, got {b!r}")
-        if isinstance(f, bool) or not isinstance(f, int | float) or not 0 < f <= 1:
+        for name in ("max_chroma", "min_run_widths", "min_brightness", "beyond_widths"):
+            check_positive(getattr(self, name), name, allow_zero=name == "beyond_widths")
+        r, f = self.max_brightness_ratio, self.beyond_fraction
+        if check_positive(r, "max_brightness_ratio") <= 1:
+            raise ConfigError(f"max_brightness_ratio must be > 1, got {r!r}")
+        if not check_positive(f, "beyond_fraction") <= 1:
             raise ConfigError(f"beyond_fraction must be in (0, 1], got {f!r}")
-        r = self.max_brightness_ratio
-        if isinstance(r, bool) or not isinstance(r, int | float) or not 1 < r < math.inf:
-            raise ConfigError(f"max_brightness_ratio must be a finite number > 1, got {r!r}")
 
 
 DEFAULT_CHECK = ColourCheck()
