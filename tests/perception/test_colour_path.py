@@ -192,14 +192,33 @@ def test_a_hint_many_widths_from_the_end_is_refused() -> None:
     assert tr.update(mask | other).ok
 
 
-def test_a_thin_cable_broken_by_the_mask_is_not_a_whole_cable() -> None:
-    # a 3 px cable the segmenter broke: a 30 px hole (10 widths, but 4 of 8 px)
+def test_a_thin_cable_broken_by_the_mask_is_chained_or_refused() -> None:
+    from shapeservo.perception.metrics import evaluate
+
+    # a 3 px cable the segmenter broke: a 30 px hole (10 widths, but 4 of 8 px) on its line
     a, b = _line((60, 100), (300, 100)), _line((330, 100), (560, 100))
     mask = synth.render_tube(a, 3.0) | synth.render_tube(b, 3.0)
     cables = extract_centrelines(mask, 32)
     assert len(cables.cables) == 2
     p = pick_cable(cables, start_hint=(60, 100))
+    assert p.status is Status.GAP and 25 < p.gap_px < 35 and "2 pieces chained" in p.message
+    assert evaluate(p.points, np.vstack([a, b]), 3.0).ordered
+    # without bridging: a piece of the cable, refused
+    p = pick_cable(cables, start_hint=(60, 100), bridge=False)
     assert p.status is Status.LOW_CONFIDENCE and "only a piece" in p.message
+    # a piece off the line (60 degrees away) is no continuation: refused, not chained
+    c = _line((320, 110), (420, 283))
+    cables = extract_centrelines(synth.render_tube(a, 3.0) | synth.render_tube(c, 3.0), 32)
+    p = pick_cable(cables, start_hint=(60, 100))
+    assert p.status is Status.LOW_CONFIDENCE and "only a piece" in p.message
+    # two pieces about as near on its line: which one continues it is unclear
+    d = _line((325, 92), (560, 60))
+    m = synth.render_tube(a, 3.0) | synth.render_tube(b, 3.0) | synth.render_tube(d, 3.0)
+    p = pick_cable(extract_centrelines(m, 32), start_hint=(60, 100))
+    assert p.status is Status.LOW_CONFIDENCE and "only a piece" in p.message
+    # the tracker takes the chained cable (gap) on a first frame
+    t = CentrelineTracker(32, start_hint=(60, 100)).update(mask)
+    assert t.status is Status.GAP, t.message
 
 
 def test_a_convolutional_segmenter_sees_only_the_crop() -> None:

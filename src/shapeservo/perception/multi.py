@@ -340,6 +340,7 @@ def pick_cable(
     *,
     acquire_confidence: float = 0.7,
     hint_widths: float = 3.0,
+    bridge: bool = True,
     image: NDArray | None = None,
     colour: Callable[[NDArray], NDArray] | None = None,
     min_colour_fraction: float = 0.6,
@@ -355,6 +356,13 @@ def pick_cable(
     candidates; then, with neither a hint nor a previous frame, the one such cable is picked
     (none when several are), its topmost end first. The result's message says which cable
     of how many was picked and why.
+
+    Acquiring (no previous frame), with ``bridge`` the picked cable is followed from its far
+    end across gaps of the mask onto other cables that continue it (:func:`_bridge`: an end
+    within ``reach_widths`` widths, >= 8 px each, on its line, the two directions and widths
+    agreeing, no rival of about as near): the pieces of one cable the mask broke (a thin
+    cable, a shadow across it). The result is then ``GAP`` (``gap_px`` bridged, its
+    confidence lowered by the bridged fraction).
 
     Picked without a previous frame (acquiring the cable), a cable is ``LOW_CONFIDENCE``
     (confidence under ``min_confidence``, the message says why) when
@@ -424,8 +432,31 @@ def pick_cable(
     out = replace(c, points=pts, message=msg, time_ms=cables.time_ms)
     if prev is None:
         others = [o for j, o in enumerate(cs) if j != i]
-        gap = _next_end(pts[-1], others)
         w = max(c.width_px if math.isfinite(c.width_px) else 5.0, 3.0)
+        if bridge:
+            joined = _bridge(pts, others, w, reach_widths * max(w, 8.0))
+            if joined is not None:
+                pts, others, gap_px, n_joined = joined
+                msg += (
+                    f"; {n_joined + 1} pieces chained across {gap_px:.0f} px (gaps of the mask "
+                    "on the cable's line)"
+                )
+                total = float(_arclen(pts)[-1])
+                res_pts = resample(pts, len(c.points))
+                res_pts.flags.writeable = False
+                out = replace(
+                    out,
+                    points=res_pts,
+                    status=Status.GAP if out.status is Status.OK else out.status,
+                    confidence=out.confidence * max(0.0, 1.0 - gap_px / max(total, 1e-9)),
+                    length_px=total,
+                    gap_px=gap_px,
+                    message=msg,
+                )
+                pts = res_pts
+                if out.status is Status.GAP and out.confidence < min_confidence:
+                    out = replace(out, status=Status.LOW_CONFIDENCE)
+        gap = _next_end(pts[-1], others)
         why = None
         d_hint = math.hypot(*(pts[0] - hint)) if hint is not None else 0.0
         if hint_widths > 0 and d_hint > hint_widths * max(w, 8.0):
@@ -434,7 +465,7 @@ def pick_cable(
                 f"hint (> hint_widths {hint_widths:g}): the mask may have lost the cable "
                 "there, or the hint points at another cable"
             )
-        elif out.status is Status.OK and out.confidence < acquire_confidence:
+        elif out.status in (Status.OK, Status.GAP) and out.confidence < acquire_confidence:
             why = (
                 f"confidence {out.confidence:.2f} < acquire_confidence "
                 f"{acquire_confidence:g} on a first frame: the path may turn onto another "
@@ -458,6 +489,64 @@ def pick_cable(
                 message=f"{why}; {msg}",
             )
     return out
+
+
+def _direction(pts: NDArray, span: float) -> NDArray:
+    """Unit direction (x, y) of ``pts`` at its last point, over ``span`` px of arc."""
+    s = _arclen(pts)
+    k = int(np.searchsorted(s, s[-1] - min(span, 0.5 * s[-1])))
+    d = pts[-1] - pts[min(k, len(pts) - 2)]
+    return d / max(float(np.hypot(*d)), 1e-9)
+
+
+def _bridge(
+    pts: NDArray, others: list[CentrelineResult], w: float, reach: float, max_bend: float = 0.8
+) -> tuple[NDArray, list[CentrelineResult], float, int] | None:
+    """Chain the cables of ``others`` that continue ``pts`` (N, 2) px past its far end.
+
+    A continuation has an end within ``reach`` px of the far end, the gap's direction and
+    its own direction there each within ``max_bend`` rad (together) of the path's, and a
+    width within 1.6x; when a second candidate is within 1.5x the first one's distance the
+    chain stops (ambiguous). Returns ``(points, the others left, px bridged, pieces
+    joined)``, or None when nothing continues it.
+    """
+    span = max(2.0 * w, 10.0)
+    left = list(others)
+    bridged, joined = 0.0, 0
+    for _ in range(16):
+        end = pts[-1]
+        t_end = _direction(pts, span)
+        cands = []
+        for j, o in enumerate(left):
+            ow = o.width_px if math.isfinite(o.width_px) else w
+            if not 1 / 1.6 <= max(ow, 3.0) / w <= 1.6:
+                continue
+            for q in (np.asarray(o.points), np.asarray(o.points)[::-1]):
+                gvec = q[0] - end
+                dist = float(np.hypot(*gvec))
+                if dist > reach or len(q) < 2:
+                    continue
+                t_q = -_direction(q[::-1], span)  # the piece's direction leaving its end
+                if dist > 1e-6:
+                    g = gvec / dist
+                    bend = math.acos(np.clip(t_end @ g, -1, 1)) + math.acos(np.clip(g @ t_q, -1, 1))
+                else:
+                    bend = math.acos(np.clip(t_end @ t_q, -1, 1))
+                cands.append((dist, bend, j, q))
+        ok = sorted(x for x in cands if x[1] <= max_bend)
+        if not ok:
+            break
+        near = [x for x in cands if x[0] <= 1.5 * ok[0][0] + 2.0 and x[2] != ok[0][2]]
+        if near:
+            break  # another cable's end about as near: which one continues it is unclear
+        dist, _, j, q = ok[0]
+        pts = np.vstack([pts, q])
+        bridged += dist
+        joined += 1
+        left.pop(j)
+    if not joined:
+        return None
+    return pts, left, bridged, joined
 
 
 def _next_end(p: NDArray, others: list[CentrelineResult]) -> float:

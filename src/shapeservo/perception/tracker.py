@@ -257,7 +257,7 @@ class CentrelineTracker:
                         colour=colour,
                         min_colour_fraction=self.min_colour_fraction,
                     )
-                    if picked is not None and picked.status is Status.OK:
+                    if picked is not None and picked.status in (Status.OK, Status.GAP):
                         res = picked
                 if self._all_cables and prev is None and res.status in (Status.OK, Status.GAP):
                     # acquiring from a mask of every cable (where a thin one comes in
