@@ -200,25 +200,27 @@ def test_a_thin_cable_broken_by_the_mask_is_chained_or_refused() -> None:
     mask = synth.render_tube(a, 3.0) | synth.render_tube(b, 3.0)
     cables = extract_centrelines(mask, 32)
     assert len(cables.cables) == 2
-    p = pick_cable(cables, start_hint=(60, 100))
+    p = pick_cable(cables, start_hint=(60, 100), bridge=True)
     assert p.status is Status.GAP and 25 < p.gap_px < 35 and "2 pieces chained" in p.message
     assert evaluate(p.points, np.vstack([a, b]), 3.0).ordered
-    # without bridging: a piece of the cable, refused
-    p = pick_cable(cables, start_hint=(60, 100), bridge=False)
+    # without bridging (the default): a piece of the cable, refused
+    p = pick_cable(cables, start_hint=(60, 100))
     assert p.status is Status.LOW_CONFIDENCE and "only a piece" in p.message
     # a piece off the line (60 degrees away) is no continuation: refused, not chained
     c = _line((320, 110), (420, 283))
     cables = extract_centrelines(synth.render_tube(a, 3.0) | synth.render_tube(c, 3.0), 32)
-    p = pick_cable(cables, start_hint=(60, 100))
+    p = pick_cable(cables, start_hint=(60, 100), bridge=True)
     assert p.status is Status.LOW_CONFIDENCE and "only a piece" in p.message
     # two pieces about as near on its line: which one continues it is unclear
     d = _line((325, 92), (560, 60))
     m = synth.render_tube(a, 3.0) | synth.render_tube(b, 3.0) | synth.render_tube(d, 3.0)
-    p = pick_cable(extract_centrelines(m, 32), start_hint=(60, 100))
+    p = pick_cable(extract_centrelines(m, 32), start_hint=(60, 100), bridge=True)
     assert p.status is Status.LOW_CONFIDENCE and "only a piece" in p.message
-    # the tracker takes the chained cable (gap) on a first frame
-    t = CentrelineTracker(32, start_hint=(60, 100)).update(mask)
-    assert t.status is Status.GAP, t.message
+    # the tracker bridges on a mask of every cable (a first frame)
+    rgb = np.full((*mask.shape, 3), 120, np.uint8)
+    rgb[synth.render_tube(_line((60, 100), (560, 100)), 3.0)] = synth.ORANGE
+    t = CentrelineTracker(32, _AllCables(mask), (60, 100)).update(rgb)
+    assert t.status is Status.GAP and "pieces" in t.message, t.message
 
 
 def test_a_convolutional_segmenter_sees_only_the_crop() -> None:

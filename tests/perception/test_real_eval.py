@@ -66,10 +66,10 @@ def test_a_piece_of_a_cable_cut_by_a_crossing_is_not_ok() -> None:
     m[:, 300:316] = False
     cs = extract_centrelines(m)
     assert len(cs.cables) == 2
-    p = pick_cable(cs, start_hint=a[0], bridge=False)
+    p = pick_cable(cs, start_hint=a[0])
     assert p is not None and p.status is Status.LOW_CONFIDENCE and "piece" in p.message
     # bridged across the cut (on its line, same width): the whole cable, as a gap
-    p = pick_cable(cs, start_hint=a[0])
+    p = pick_cable(cs, start_hint=a[0], bridge=True)
     assert p.status is Status.GAP and 15 < p.gap_px < 30
     assert np.hypot(*(p.points[-1] - a[-1])) < 8.0
 

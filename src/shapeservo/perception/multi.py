@@ -340,7 +340,7 @@ def pick_cable(
     *,
     acquire_confidence: float = 0.7,
     hint_widths: float = 3.0,
-    bridge: bool = True,
+    bridge: bool = False,
     image: NDArray | None = None,
     colour: Callable[[NDArray], NDArray] | None = None,
     min_colour_fraction: float = 0.6,
@@ -362,7 +362,10 @@ def pick_cable(
     within ``reach_widths`` widths, >= 8 px each, on its line, the two directions and widths
     agreeing, no rival of about as near): the pieces of one cable the mask broke (a thin
     cable, a shadow across it). The result is then ``GAP`` (``gap_px`` bridged, its
-    confidence lowered by the bridged fraction).
+    confidence lowered by the bridged fraction). The tracker bridges on masks of every
+    cable only (the learned segmenter's): on a colour range's mask, where the pieces are
+    one cable cut by others crossing on top, chaining some of them left paths of 8-50 % of
+    the cable ``ok`` on mBEST's photographs (3 of 87 cables).
 
     Picked without a previous frame (acquiring the cable), a cable is ``LOW_CONFIDENCE``
     (confidence under ``min_confidence``, the message says why) when

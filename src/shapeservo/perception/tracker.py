@@ -253,6 +253,7 @@ class CentrelineTracker:
                         prev,
                         self.max_motion_px,
                         hint_widths=0.0 if self._acquired else self.config.max_hint_widths,
+                        bridge=self._all_cables,
                         image=frame if colour is not None else None,
                         colour=colour,
                         min_colour_fraction=self.min_colour_fraction,
