@@ -203,8 +203,6 @@ class JacobianController(ABC):
         #: steps whose output was shaped by the joint-position box / limit avoidance
         self.n_position_limited = 0
         self._box_lsq = config.allocation == "box-lsq" and self._pinv_law
-        self._lo_v = np.array(config.u_min)
-        self._hi_v = np.array(config.u_max)
         #: frames the innovation gate took for a jump (see ``innovation_gate``)
         self.n_jumps = 0
         #: the last frame's innovation over its scale (see ``innovation_gate``)
@@ -460,30 +458,14 @@ class JacobianController(ABC):
         The box is the velocity limits, narrowed by the position band with ``q`` (rad);
         ``None`` (then the saturation model applies) when the solver failed.
         """
-        lo, hi = self._lo_v, self._hi_v
+        lo, hi = self.u_min, self.u_max
         J = self.estimator._J
-        limited = False
-        if self.position_limits is not None and q is not None:
-            try:
-                qa = np.asarray(q, dtype=np.float64)
-            except (TypeError, ValueError):
-                qa = None
-            if qa is not None and qa.shape == (self.q,) and all_finite(qa):
-                pl = self.position_limits
-                if self.p < self.q and self.config.null_gain > 0.0:
-                    v = v + self._null_term(qa, J)
-                if min_gap(qa, self._q_lo, self._q_hi) <= pl.margin + pl.band:
-                    lo, hi, _, _ = position_box(
-                        qa,
-                        self._q_lo,
-                        self._q_hi,
-                        -self.u_min,
-                        self.u_max,
-                        self.dt,
-                        pl.margin,
-                        pl.band,
-                    )
-                    limited = True
+        qa = self._usable_q(q)
+        limited = qa is not None and self._near_limit(qa)
+        if qa is not None:
+            v = self._with_null_term(qa, v, J)
+            if limited:
+                lo, hi = self._position_box(qa)
         u, ok, scale = allocate(J, v, lo, hi, self.config.allocation_damping)
         if not ok:
             return None
@@ -491,6 +473,45 @@ class JacobianController(ABC):
         if limited and scale < 1.0:
             self.n_position_limited += 1
         return u
+
+    def _usable_q(self, q: ArrayLike | None) -> NDArray[np.float64] | None:
+        """The joint positions ``q`` (rad) as a finite (q,) array when position limits are
+        set, else ``None`` (then only the velocity limits shape the output)."""
+        if q is None or self.position_limits is None:
+            return None
+        try:
+            qa = np.asarray(q, dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        return qa if qa.shape == (self.q,) and all_finite(qa) else None
+
+    def _near_limit(self, q: NDArray[np.float64]) -> bool:
+        """Whether a joint is inside its position band (then the box is narrower than the
+        velocity limits)."""
+        pl = self.position_limits
+        assert pl is not None
+        return bool(min_gap(q, self._q_lo, self._q_hi) <= pl.margin + pl.band)
+
+    def _position_box(
+        self, q: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(lo, hi)``, rad/s: the velocity limits narrowed by the position band at ``q``
+        (:func:`~shapeservo.joint_limits.position_box`)."""
+        pl = self.position_limits
+        assert pl is not None
+        lo, hi, _, _ = position_box(
+            q, self._q_lo, self._q_hi, -self.u_min, self.u_max, self.dt, pl.margin, pl.band
+        )
+        return lo, hi
+
+    def _with_null_term(
+        self, q: NDArray[np.float64], v: NDArray[np.float64], J: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """``v`` plus the null-space term towards the middle of the range (``p < q``, a
+        ``J_hat^+`` law and ``null_gain > 0``), else ``v``."""
+        if self.p < self.q and self.config.null_gain > 0.0 and self._pinv_law:
+            return v + self._null_term(q, J)
+        return v
 
     def _in_box(self, q: ArrayLike | None, v: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """The output inside the joint-position box, or ``None`` when the box does not bind.
@@ -511,26 +532,16 @@ class JacobianController(ABC):
         For ``p < q`` a null-space term first moves the joints the task does not need
         towards the middle of their range (``null_gain``).
         """
-        if q is None:
-            return None
-        try:
-            qa = np.asarray(q, dtype=np.float64)
-        except (TypeError, ValueError):
-            return None
-        if qa.shape != (self.q,) or not all_finite(qa):
+        qa = self._usable_q(q)
+        if qa is None:
             return None
         c = self.config
-        pl = self.position_limits
-        assert pl is not None
         null_term = self.p < self.q and c.null_gain > 0.0 and self._pinv_law
-        if not null_term and min_gap(qa, self._q_lo, self._q_hi) > pl.margin + pl.band:
+        if not null_term and not self._near_limit(qa):
             return None  # every joint outside its band: the box is the velocity limits
         J = self.estimator._J
-        if null_term:
-            v = v + self._null_term(qa, J)
-        lo, hi, _, _ = position_box(
-            qa, self._q_lo, self._q_hi, -self.u_min, self.u_max, self.dt, pl.margin, pl.band
-        )
+        v = self._with_null_term(qa, v, J)
+        lo, hi = self._position_box(qa)
         u_plain = clip(self.saturation(v), self.u_min, self.u_max)
         if not all_finite(u_plain):
             return None
