@@ -9,7 +9,10 @@ import numpy as np
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
 
-__all__ = ["LoopConfig"]
+__all__ = ["EXECUTED", "LoopConfig"]
+
+#: what the controller may be told the arm executed (``LoopConfig.executed``)
+EXECUTED = ("motion", "command")
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,12 @@ class LoopConfig:
         A *stall at a limit* is logged (an event, see :func:`run_episode`) when for this long
         a joint's designed command pushed into a position limit it had reached and the error
         did not fall by 5 %, s.
+    executed : str
+        What the controller is told the arm executed over the last period (rad/s), for its
+        estimator and anti-windup: ``motion`` (default), the measured joint motion
+        ``(q_k - q_{k-1}) / dt`` -- what a real arm did, after its command latency and
+        acceleration ramp; ``command``, the safe command sent (exact for an arm that
+        executes it at once, late or rounded off for a real one).
     """
 
     duration: float = 30.0
@@ -87,6 +96,7 @@ class LoopConfig:
     position_band: float = 0.15
     feature_tau: float = 0.0
     stall_s: float = 3.0
+    executed: str = "motion"
 
     def __post_init__(self) -> None:
         check_positive(self.duration, "loop.duration")
@@ -102,6 +112,10 @@ class LoopConfig:
         check_positive(self.position_band, "loop.position_band")
         check_positive(self.feature_tau, "loop.feature_tau", allow_zero=True)
         check_positive(self.stall_s, "loop.stall_s")
+        if self.executed not in EXECUTED:
+            raise ConfigError(
+                f"loop.executed must be one of {list(EXECUTED)}, got {self.executed!r}"
+            )
         for name, lo, hi in (
             ("n_points", 4, 1000),
             ("explore_frames", 1, 1000),

@@ -158,6 +158,7 @@ class _Servo:
         self.frames: list[tuple[float, NDArray[np.uint8], Array | None]] = []
         self.events_log: list[dict[str, Any]] = []
         self.u_applied = np.zeros(self.u_min.size)
+        self.q_last: Array | None = None
         self.last_valid_t = 0.0
         self.converged_since: float | None = None
         self.ms: dict[str, float] = {}
@@ -321,7 +322,10 @@ class _Servo:
         last period (a fault output when it refuses the features)."""
         if st.s is not None:
             self.last_valid_t = st.t
-            st.fault = self.controller.estimate(st.s, u_applied=self.u_applied)
+            u_exec = self.u_applied
+            if self.cfg.executed == "motion" and self.q_last is not None:
+                u_exec = (np.asarray(st.q, dtype=np.float64) - self.q_last) / self.dt
+            st.fault = self.controller.estimate(st.s, u_applied=u_exec)
 
     def command(self, st: _Step) -> None:
         """The control law's command, or zero velocity (the arm held, the controller not
@@ -354,6 +358,7 @@ class _Servo:
         A world on a real-time clock waits for the end of the period on its pacer
         (:mod:`.pacing`): its lateness is logged (``late_ms``)."""
         self.ms["ms_frame_to_command"] = 1e3 * (time.perf_counter() - self.t_frame)
+        self.q_last = np.array(st.q, dtype=np.float64)
         self.world.step(st.u, self.dt)
         self.u_applied = st.u
         if self.pacer is not None:
