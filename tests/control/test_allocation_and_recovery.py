@@ -83,7 +83,7 @@ def _jump_run(gate: float, seed: int) -> tuple[float, float, int]:
     J = well_conditioned(6, 6, seed=seed)
     plant = LinearPlant(J, np.zeros(6), DT)
     ctl = make_controller(
-        "smc-box",
+        "smc",
         n_features=6,
         n_joints=6,
         dt=DT,
@@ -128,7 +128,7 @@ def test_measured_robust_sizing_meets_the_chattering_condition() -> None:
     for hz in (30.0, 60.0, 120.0):
         dt = 1.0 / hz
         ctl = make_controller(
-            "smc-box", n_features=6, n_joints=6, dt=dt, u_min=(-0.1,) * 6, u_max=(0.2,) * 6
+            "smc", n_features=6, n_joints=6, dt=dt, u_min=(-0.1,) * 6, u_max=(0.2,) * 6
         )
         assert ctl.config.robust == "measured"
         for scale, noise in ((10.0, 0.0), (300.0, 0.05), (30.0, 1.0)):

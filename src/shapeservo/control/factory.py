@@ -53,34 +53,41 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
     ),
 }
 
-#: The SMC variants' law on the real loop (docs/paper-notes.md, issue 22): the paper's
-#: unit gains (``lambda1 = k1 = 2`` is faster but missed under ur-sim's latency), the robust
-#: term sized from the noise and ``J0`` measured before the servoing, the innovation gate
-#: for changes ``J_hat`` cannot explain.
+#: The default ``smc``'s law on the real loop (docs/paper-notes.md, issue 22): the designed
+#: feature rate allocated by box-constrained least squares inside the velocity and position
+#: limits (ridge 0.03 ``||J_hat||_F``), ``lambda1 = k1 = 2`` (the paper's 1 leaves an
+#: exponential tail of about 3 s once the limits stop binding; 3 lost targets under
+#: ur-sim), the robust term sized from the noise and ``J0`` measured before the servoing,
+#: the innovation gate for changes ``J_hat`` cannot explain.
 SMC_LAW: dict[str, Any] = {
-    "lambda1": 1.0,
-    "k1": 1.0,
+    "lambda1": 2.0,
+    "k1": 2.0,
     "robust": "measured",
     "innovation_gate": 10.0,
+    "allocation": "box-lsq",
+    "allocation_damping": 0.03,
 }
 
 #: The registry of controllers: name -> (description, default estimator, config overrides).
 #: Everything that lists controller names (the CLI's choices, the run's validation, the
 #: benchmark's default set, the configuration reference) reads it; :func:`make_controller`
 #: builds every entry (``mpc``'s module, which needs OSQP, is imported only when built).
+#: The ``smc-*`` variants other than the default keep the law of before issue 22 (gains 1,
+#: a fixed robust term, no innovation gate) and differ in how ``v`` reaches the joints.
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "smc": (
-        "the paper's integral SMC, anti-windup, eq. 23 applied to the whole vector "
-        "(direction-preserving erf saturation; default)",
+        "the paper's integral SMC on the real loop (default): the designed feature rate "
+        "allocated by box-constrained least squares inside the velocity and position limits, "
+        "anti-windup, lambda1 = k1 = 2, the robust term sized from measured quantities, the "
+        "innovation gate",
+        "paper",
+        dict(SMC_LAW),
+    ),
+    "smc-vector": (
+        "the default before issue 22: gains 1, a fixed robust term, eq. 23 applied to the "
+        "whole vector (direction-preserving erf saturation)",
         "paper",
         {},
-    ),
-    "smc-box": (
-        "the SMC on the real loop (issue 22): the designed feature rate allocated by "
-        "box-constrained least squares inside the velocity and position limits, the robust "
-        "term sized from measured quantities, the innovation gate",
-        "paper",
-        {**SMC_LAW, "allocation": "box-lsq", "allocation_damping": 0.03},
     ),
     "smc-erf-joint": (
         "the same with the paper's per-joint erf saturation (eq. 23 per joint)",
@@ -121,8 +128,9 @@ def make_controller(
     Parameters
     ----------
     name : str
-        A key of :data:`CONTROLLERS`: ``smc``, ``smc-erf-joint``, ``smc-clip``,
-        ``smc-paper``, ``smc-scaled``, ``classic``, ``mpc`` (:mod:`shapeservo.control.mpc`).
+        A key of :data:`CONTROLLERS`: ``smc``, ``smc-vector``, ``smc-erf-joint``,
+        ``smc-clip``, ``smc-paper``, ``smc-scaled``, ``classic``, ``mpc``
+        (:mod:`shapeservo.control.mpc`).
     n_features, n_joints : int
         ``p`` and ``q``.
     dt : float
