@@ -64,25 +64,17 @@ _REAL_DEFAULTS = {"segmenter": "colour,oracle", "limit": None, "every": 1}
 
 
 def _check_real_options(args: argparse.Namespace) -> None:
-    """``--real DIR`` names a folder and is for ``perf perception``; ``--segmenter``,
-    ``--limit`` and ``--every`` go with it (refused alone rather than ignored)."""
+    """``--real DIR`` is for ``perf perception``; ``--segmenter``, ``--limit`` and
+    ``--every`` go with it (refused alone rather than ignored). The values themselves were
+    checked by the parser (:func:`_real_dir`, :func:`_segmenters`, ``int_in``)."""
     real = getattr(args, "real", None)
     given = [f"--{k}" for k, v in _REAL_DEFAULTS.items() if getattr(args, k, v) != v]
     if real is None:
         if given:
             raise ConfigError(f"{', '.join(given)} go(es) with --real DIR (perf perception)")
         return
-    from pathlib import Path
-
-    from shapeservo.io import check_path_text
-
-    check_path_text(real, "--real")
     if args.what != "perception":
         raise ConfigError(f"--real is for perf perception, not perf {args.what}")
-    if not str(real).strip() or not Path(real).is_dir():
-        raise ConfigError(f"--real {str(real)[:60]!r} is not a folder of labelled photographs")
-    if not [s for s in str(args.segmenter).split(",") if s.strip()]:
-        raise ConfigError(f"--segmenter {args.segmenter!r} names no segmenter")
 
 
 def _figure(args: argparse.Namespace) -> int:
@@ -155,19 +147,18 @@ def _real_dir(text: str) -> str:
     except (OSError, ValueError):  # a name too long, a NUL byte
         ok = False
     if not ok:
-        raise argparse.ArgumentTypeError(f"--real must be an existing folder, got {text[:80]!r}")
+        raise argparse.ArgumentTypeError(f"must be an existing folder, got {text[:80]!r}")
     return text
 
 
 def _segmenters(text: str) -> str:
-    names = [t for t in text.split(",")]
-    for t in names:
+    for t in text.split(","):
         if t not in ("colour", "oracle", "hsv", "lab", "learned") and (
             t.count(":") != 1 or not all(x.strip() for x in t.split(":"))
         ):
             raise argparse.ArgumentTypeError(
-                f"--segmenter must be colour, oracle, learned or module:function (comma-"
-                f"separated), got {text!r}"
+                f"must be colour, oracle, learned or module:function (comma-separated), "
+                f"got {text!r}"
             )
     return text
 
