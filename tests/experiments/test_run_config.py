@@ -138,3 +138,24 @@ def test_image_noise_on_3d_depth_features_is_refused_when_the_config_is_made() -
     with pytest.raises(ConfigError, match=r"noise_px = 1\.0 is image noise in px"):
         RunConfig(features="points3d", disturbance=Scenario(noise_px=1.0))
     RunConfig(features="points3d", sensing="stereo", disturbance=Scenario(noise_px=1.0))
+
+
+def test_every_bound_refuses_a_larger_value() -> None:
+    import numpy as np
+
+    from shapeservo.experiments.config import BOUNDS
+    from shapeservo.loop import LoopConfig
+
+    assert {"loop.duration", "world.reset_noise"} <= set(BOUNDS)  # one table of bounds
+    for key, (limit, _unit) in BOUNDS.items():
+        shown = key.replace("extractor.", "")  # a [perception] key in the file
+        *sections, name = shown.split(".")
+        table: dict = {name: limit * 2}
+        for sec in reversed(sections):
+            table = {sec: table}
+        with pytest.raises(ConfigError, match=f"{shown} must be at most"):
+            RunConfig.from_dict(table)
+    # a numpy number made in Python (no file) is bounded as well
+    for name in ("duration", "hold_s", "stall_s"):
+        with pytest.raises(ConfigError, match=f"loop.{name} must be at most 3600 s"):
+            RunConfig(loop=LoopConfig(**{name: np.int64(10**6)}))

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -97,12 +98,14 @@ MAX_RESET_NOISE = 0.5
 #: the rest before any work: ``key -> (largest value, unit)``. The other sizes have bounds
 #: of their own classes; every number of a file is at most ``MAX_CONFIG_NUMBER``.
 BOUNDS: dict[str, tuple[float, str]] = {
+    "loop.duration": (MAX_DURATION_S, "s"),
     "loop.explore_duration": (60.0, "s"),
     "loop.explore_settle": (60.0, "s"),
     "loop.feature_tau": (60.0, "s"),
     "loop.hold_s": (MAX_DURATION_S, "s"),
     "loop.stall_s": (MAX_DURATION_S, "s"),
     "world.dt": (1.0, "s"),
+    "world.reset_noise": (MAX_RESET_NOISE, "rad"),
     "world.settle_time": (60.0, "s"),
     "world.post_drift_start": (MAX_DURATION_S, "s"),
     "perception.open_px": (50, "px"),
@@ -210,11 +213,9 @@ class RunConfig:
             raise ConfigError(f"unknown sensing {self.sensing!r}; expected one of {list(SENSING)}")
         if not isinstance(self.loop, LoopConfig):
             raise ConfigError(f"loop must be a LoopConfig, got {type(self.loop).__name__}")
-        check_at_most(self.loop.duration, MAX_DURATION_S, "loop.duration", " s")
         self._check_world()
         self._check_bounds()
         if self.world is not None:
-            check_at_most(self.world.reset_noise, MAX_RESET_NOISE, "world.reset_noise", " rad")
             check_limits(self.world.u_min, self.world.u_max, max_speed=MAX_JOINT_SPEED)
         if isinstance(self.depth_sensor, Mapping):
             object.__setattr__(self, "depth_sensor", DepthSensorConfig.from_dict(self.depth_sensor))
@@ -378,7 +379,7 @@ class RunConfig:
             obj: Any = self
             for part in key.split("."):
                 obj = getattr(obj, part, None)
-            if isinstance(obj, int | float) and not isinstance(obj, bool):
+            if isinstance(obj, numbers.Real) and not isinstance(obj, bool):
                 shown = key.replace("extractor.", "")
                 check_at_most(obj, limit, shown, f" {unit}" if unit else "")
 
