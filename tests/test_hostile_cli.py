@@ -270,8 +270,9 @@ def _kind(hint: Any) -> str:
 #: Values of the wrong type (or out of every range) for each kind of key.
 WRONG: dict[str, list[Any]] = {
     "bool": ["false", "yes", "no", 1, 0, None, [], 1.0],
-    "int": ["1", 1.5, True, [], {}, 10**30, -(10**30), float("nan")],
-    "float": ["1", True, [], {}, float("nan"), 1e308, -1e308, 10**30],
+    "int": ["1", 1.5, True, [], {}, 10**30, -(10**30), 10**400, float("nan")],
+    # 10**400: a JSON or YAML integer that float() cannot convert (OverflowError)
+    "float": ["1", True, [], {}, float("nan"), 1e308, -1e308, 10**30, 10**400],
     "str": [1, True, [], {}, "", "   ", 1.5],
     "literal": [1, True, [], "", "nope"],
     "list": ["x", 1, True, {}, [float("nan")] * 3, [1e308] * 3, [[]] * 3],

@@ -138,12 +138,11 @@ def _expected(value: Any, hint: Any, name: str) -> str | None:
         ok = isinstance(value, int | float | np.integer | np.floating)
         if not ok or isinstance(value, bool):
             return "a number"
-        v = float(value) if not isinstance(value, int) or abs(value) < 2**1000 else math.inf
-        if math.isfinite(v) and abs(v) > MAX_CONFIG_NUMBER:
-            return f"a number of at most {MAX_CONFIG_NUMBER:g} in size"
-        if isinstance(value, int) and abs(value) > MAX_CONFIG_INT:
-            return f"a number of at most {MAX_CONFIG_NUMBER:g} in size"
-        return None
+        if isinstance(value, int | np.integer):  # exact: float() of a huge int overflows
+            big = abs(int(value)) > MAX_CONFIG_NUMBER
+        else:  # nan and inf are left to the class, which asks for a finite number
+            big = math.isfinite(value) and abs(float(value)) > MAX_CONFIG_NUMBER
+        return f"a number of at most {MAX_CONFIG_NUMBER:g} in size" if big else None
     if hint is str:
         if isinstance(value, str) and not value.strip():
             return "a non-empty string"
