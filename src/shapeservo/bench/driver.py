@@ -282,7 +282,6 @@ def _run_bench(
     say: Callable[[str], None] = print if verbose else (lambda _m: None)
     wall0 = time.perf_counter()
     outp = Path(out)
-    outp.mkdir(parents=True, exist_ok=True)
     _check_manifest(config, outp)
     targets = _targets(config, outp, say)
     store = EpisodeStore(outp / "episodes.jsonl")
