@@ -122,3 +122,23 @@ def test_bad_bag_paths_are_refused_before_any_work(tmp_path: Path) -> None:
         rb.topic_counts(tmp_path / "missing.mcap")
     with pytest.raises(ConfigError, match="must be"):
         rb.image_msg(np.zeros((4, 4), np.uint8), 0)
+
+
+@pytest.mark.parametrize("threaded", [True, False])
+def test_a_recorder_keeps_each_frame_of_a_reused_buffer(tmp_path: Path, threaded: bool) -> None:
+    """A camera may fill one buffer every frame: each frame is in the bag as it was when
+    recorded (copied only for the writer's thread; unthreaded it is written at once)."""
+    from shapeservo.record import BagRecorder
+
+    buf = np.zeros((6, 8, 3), np.uint8)
+    depth = np.zeros((6, 8), np.float32)
+    with BagRecorder(tmp_path / "a.mcap", threaded=threaded) as rec:
+        for k in range(4):
+            buf[:] = 10 * k
+            depth[:] = k
+            rec.frame(0.1 * k, buf, None, depth)
+        assert rec._kept(buf) is not buf if threaded else rec._kept(buf) is buf
+    got = [rb.image_of(m) for _, _, m in rb.messages(tmp_path / "a.mcap", [rb.IMAGE])]
+    assert [int(g.max()) for g in got] == [0, 10, 20, 30]
+    got = [rb.image_of(m) for _, _, m in rb.messages(tmp_path / "a.mcap", [rb.DEPTH])]
+    assert [float(g.max()) for g in got] == [0.0, 1.0, 2.0, 3.0]

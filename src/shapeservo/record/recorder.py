@@ -44,7 +44,9 @@ class BagRecorder:
     frame_id : str
         The camera's frame in the message headers.
     threaded : bool
-        Serialise and write in a background thread (see :class:`~shapeservo.ros2bag.BagWriter`).
+        Serialise and write in a background thread (see :class:`~shapeservo.ros2bag.BagWriter`);
+        the images are then copied, since the caller may reuse its buffer before the thread
+        serialises them (unthreaded, a message is serialised before the call returns).
     overwrite : bool
         Replace a bag already at ``path`` (else it is refused).
     """
@@ -61,6 +63,7 @@ class BagRecorder:
         overwrite: bool = False,
     ) -> None:
         self.bag = rb.BagWriter(path, threaded=threaded, overwrite=overwrite)
+        self.threaded = threaded
         self.path = self.bag.path
         self.info = dict(info or {})
         self.joint_names = None if joint_names is None else list(joint_names)
@@ -86,6 +89,10 @@ class BagRecorder:
         """The stamp (ns) of loop time ``t`` (s)."""
         return self.t0_ns + round(1e9 * float(t))
 
+    def _kept(self, image: NDArray[Any]) -> NDArray[Any]:
+        """``image`` as the bag's message may hold it: a copy when a thread writes it later."""
+        return image.copy() if self.threaded else image
+
     def _names(self, n: int) -> list[str]:
         if self.joint_names is None:
             self.joint_names = [f"joint_{i + 1}" for i in range(n)]
@@ -109,7 +116,7 @@ class BagRecorder:
         t0 = time.perf_counter()
         ns, names, fid, bag = self.stamp(view.t), self._names(view.q.size), self.frame_id, self.bag
         if view.frame is not None:
-            bag.write(rb.IMAGE, ns, rb.image_msg(view.frame.copy(), ns, fid))
+            bag.write(rb.IMAGE, ns, rb.image_msg(self._kept(view.frame), ns, fid))
         bag.write(rb.JOINTS, ns, rb.joint_state(ns, names, position=view.q))
         bag.write(rb.CENTRELINE, ns, rb.line_marker(ns, view.centreline_px, "centreline"))
         bag.write(rb.TARGET, ns, rb.line_marker(ns, view.target_px, "target", (0.9, 0.2, 0.9, 1.0)))
@@ -134,9 +141,9 @@ class BagRecorder:
             self.bag.write(rb.EPISODE, self.t0_ns, rb.string_msg(json.dumps(doc)))
             self._started, self._t_first = True, float(t)
         ns = self.stamp(t - self._t_first)
-        self.bag.write(rb.IMAGE, ns, rb.image_msg(rgb.copy(), ns, self.frame_id))
+        self.bag.write(rb.IMAGE, ns, rb.image_msg(self._kept(rgb), ns, self.frame_id))
         if depth is not None:
-            self.bag.write(rb.DEPTH, ns, rb.depth_msg(depth.copy(), ns, self.frame_id))
+            self.bag.write(rb.DEPTH, ns, rb.depth_msg(self._kept(depth), ns, self.frame_id))
         self.bag.write(rb.CENTRELINE, ns, rb.line_marker(ns, centreline_px, "centreline"))
         self.step_ms.append(1e3 * (time.perf_counter() - t0))
 
