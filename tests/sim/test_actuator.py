@@ -52,16 +52,19 @@ def test_actuate_bounds_the_leading_axis_and_keeps_the_direction() -> None:
 
 
 def test_a_snapshot_keeps_the_actuator_state() -> None:
-    with CableWorld(WorldConfig(settle_time=0.3, command_latency=1, accel_limit=1.0)) as w:
+    # latency 2: the queue of commands is shifted in place, the snapshot keeps its own copy
+    with CableWorld(WorldConfig(settle_time=0.3, command_latency=2, accel_limit=1.0)) as w:
         w.step(U)
+        w.step(0.5 * U)
         snap = w.snapshot()
-        w.step(-U)
-        w.step(U)
+        for _ in range(3):
+            w.step(-U)
         a = w.q
-        w.restore(snap)
-        w.step(-U)
-        w.step(U)
-        assert np.array_equal(a, w.q)
+        for _ in range(2):  # the same future from the same snapshot, twice
+            w.restore(snap)
+            for _ in range(3):
+                w.step(-U)
+            assert np.array_equal(a, w.q)
 
 
 def test_bad_actuator_settings_are_refused() -> None:

@@ -167,7 +167,11 @@ class ArmWorld:
             uv = np.clip(uv, self._u_min, self._u_max)
         c = self.config
         if c.command_latency:  # the command of this step acts `command_latency` steps later
-            uv, self._pending = self._pending[0].copy(), np.vstack([self._pending[1:], uv])
+            queue = self._pending  # oldest first, shifted in place (a snapshot copies it)
+            acting = queue[0].copy()
+            queue[:-1] = queue[1:]
+            queue[-1] = uv
+            uv = acting
         if c.accel_limit > 0.0 or c.tracking_tau > 0.0:
             n = max(1, int(np.ceil(duration / c.timestep - 1e-9)))
             h = duration / n
