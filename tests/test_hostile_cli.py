@@ -270,14 +270,15 @@ def _kind(hint: Any) -> str:
 #: Values of the wrong type (or out of every range) for each kind of key.
 WRONG: dict[str, list[Any]] = {
     "bool": ["false", "yes", "no", 1, 0, None, [], 1.0],
-    "int": ["1", 1.5, True, [], {}, 10**30, -(10**30), 10**400, float("nan")],
-    # 10**400: a JSON or YAML integer that float() cannot convert (OverflowError)
-    "float": ["1", True, [], {}, float("nan"), 1e308, -1e308, 10**30, 10**400],
+    "int": ["1", 1.5, True, [], {}, 10**30, -(10**30), float("nan")],
+    "float": ["1", True, [], {}, float("nan"), 1e308, -1e308, 10**30],
     "str": [1, True, [], {}, "", "   ", 1.5],
     "literal": [1, True, [], "", "nope"],
     "list": ["x", 1, True, {}, [float("nan")] * 3, [1e308] * 3, [[]] * 3],
     "union": [True, [], {}, 1.5, ""],
 }
+#: A JSON or YAML integer that float() cannot convert (OverflowError), for the file's keys.
+HUGE: dict[str, list[Any]] = {"int": [10**400], "float": [10**400]}
 #: Keys of the file that a wrong-type value cannot reach (tables of their own kind).
 SKIP_KEYS = {"factory"}  # tested below: any string names a factory
 
@@ -304,7 +305,8 @@ def _config_cases() -> list[tuple[str, str, str, Any]]:
             if f.name in sec.skip or f.name in SKIP_KEYS or f.name.endswith("_params"):
                 continue
             kind = _kind(hints[f.name])
-            out += [(sec.header, f.name, kind, v) for v in WRONG.get(kind, [])]
+            wrong = [*WRONG.get(kind, []), *HUGE.get(kind, [])]
+            out += [(sec.header, f.name, kind, v) for v in wrong]
     return out
 
 
@@ -452,6 +454,16 @@ def _param_cases() -> list[tuple[str, str, str, Any]]:
             kind = _kind(hints[name])
             out += [("estimator_params", name, kind, v) for v in WRONG.get(kind, [])]
     return out
+
+
+def test_a_number_too_large_for_a_float_is_refused_not_an_overflow() -> None:
+    from shapeservo._validate import check_positive
+    from shapeservo.experiments.config import RunConfig
+
+    with pytest.raises(ConfigError, match="x must be finite and > 0"):
+        check_positive(10**400, "x")
+    with pytest.raises(ConfigError, match="k1 must be finite"):
+        RunConfig.from_dict({"controller_params": {"k1": 10**400}})
 
 
 def test_every_controller_and_estimator_parameter_refuses_wrong_types() -> None:

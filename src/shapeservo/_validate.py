@@ -95,6 +95,8 @@ def check_positive(value: float, name: str, allow_zero: bool = False) -> float:
     """Return ``value`` as float if it is finite and > 0 (or >= 0), else raise ConfigError."""
     try:
         v = float(value)
+    except OverflowError:  # an integer too large for a float (a JSON or YAML 10**400)
+        v = math.inf
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{name} must be a number, got {short(value)}") from exc
     ok = np.isfinite(v) and (v >= 0 if allow_zero else v > 0)
