@@ -298,21 +298,24 @@ def _terminate_as_interrupt() -> Iterator[None]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``shapeservo`` console script; returns the exit status.
 
-    0: done; 1: done, but some episodes failed (``bench``); 2: bad input or a file that
-    could not be read or written (one ``shapeservo: error: ...`` line, no traceback; a bad
-    command line raises ``SystemExit(2)`` after that line, as argparse does); 130:
-    interrupted (Ctrl-C); 141: the output's pipe was closed (quietly).
+    0: done; 1: done, but some episodes failed (``bench``), or the episode could not finish
+    (``run``: its world raised; one ``shapeservo: error: ...`` line, the results folder
+    marked incomplete); 2: bad input or a file that could not be read or written (one
+    ``shapeservo: error: ...`` line, no traceback; a bad command line raises
+    ``SystemExit(2)`` after that line, as argparse does); 130: interrupted (Ctrl-C); 141:
+    the output's pipe was closed (quietly).
     """
     _quiet_native_libraries()
     parser = build_parser()
     if any("\x00" in a for a in argv or ()):  # only in-process: no OS passes a NUL byte
         parser.error("an argument holds a NUL byte")
     args = parser.parse_args(argv)  # a bad command line: one line and exit 2
+    status = 2
     with _own_warnings_only(), _terminate_as_interrupt():
         try:
             return int(args.func(args))
         except ShapeServoError as exc:
-            msg = str(exc)
+            msg, status = str(exc), int(getattr(exc, "exit_status", 2))
         except UnicodeError as exc:
             msg = f"cannot decode a file as text: {exc}"
         except BrokenPipeError:
@@ -329,7 +332,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"shapeservo: error: {one_line(msg)}", file=sys.stderr)
     except BrokenPipeError:  # pragma: no cover - stderr closed as well
         pass
-    return 2
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -37,6 +37,19 @@ class SimulationError(ShapeServoError, RuntimeError):
     """The physics simulation became unstable (NaN or blow-up)."""
 
 
+class EpisodeError(ShapeServoError, RuntimeError):
+    """An episode could not finish: its world raised. The message names the world factory,
+    the exception and how far the episode got; ``log`` holds the log rows of the steps that
+    ran (a DataFrame, or ``None``). The command line's exit status for it is
+    :attr:`exit_status` (1: the work started and failed, not bad input)."""
+
+    exit_status = 1
+
+    def __init__(self, message: str, log: Any = None) -> None:
+        super().__init__(message)
+        self.log = log
+
+
 def one_line(text: str) -> str:
     """``text`` on one line, at most :data:`MAX_MESSAGE` characters."""
     line = " ".join(str(text).split())

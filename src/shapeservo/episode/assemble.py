@@ -12,6 +12,8 @@ through the run's world factory, draws (or takes) a reachable target, and runs
   target configuration, observed; ground truth with perfect perception), so the
   perception's bias cancels; the ground truth scores the episode;
 - :mod:`~shapeservo.episode.parts`: the features, the controller, the perceiver's disturbance;
+- :mod:`~shapeservo.episode.failures`: a world that raises during the episode (the arm
+  held, an :class:`~shapeservo.errors.EpisodeError` with the steps that ran);
 - here: the initial Jacobian of a changed scene, the camera-move event
   (at the scenario's time the camera moves and the target centreline is re-expressed in
   the new view; the controller is not told), and the exploration taken from the cache.
@@ -33,6 +35,7 @@ import numpy as np
 
 from shapeservo.episode import parts
 from shapeservo.episode.explore_cache import ExploreCache, exploration_key
+from shapeservo.episode.failures import KeptRows, world_errors
 from shapeservo.episode.scenes import EpisodeScenes
 from shapeservo.episode.sensing import Sensing
 from shapeservo.errors import ConfigError
@@ -254,40 +257,53 @@ def assembled(
     scenes = EpisodeScenes.of(config)
     world = scenes.make("episode")
     try:
-        if target is None:
-            target = draw_target(config, scenes, world)
-        fmap = parts.features(config)
-        sensing = Sensing(config, scenes, target, fmap.three_d)
-        lo, hi = world.velocity_limits()
-        dt = control_period(scenes, world)
-        fmap, J0, explore_s = nominal_jacobian(
-            config, scenes, sensing, fmap, (lo, hi), dt, reset_seed
-        )
-        ctl = parts.controller(config, fmap.dim, lo, hi, dt)
-        events = camera_move_events(config, sensing, world)
-        world.reset(seed=reset_seed)
-        perceiver = parts.with_disturbance(sensing.perceiver(world), config)
-        key = None
-        if explore_cache is not None:
-            key = cache_key(config, scenes, ctl, target, reset_seed)
-        explored, cached = None, False
-        restorable = hasattr(world, "snapshot") and hasattr(world, "restore")
-        if key is not None and J0 is None and config.loop.explore and restorable:
-            explored, perceiver, cached = cached_exploration(
-                explore_cache, key, world, perceiver, fmap, ctl, config, dt
-            )
-        task = Task(
-            target.centreline_px,
-            fmap,
-            target_measured=sensing.seen_target(world, explore_cache, key),
-            target_3d=target.centreline_3d,
-            events=events,
-            truth=ground_truth_of(world),
-        )
-        start = Start(J0=J0, explored=explored)
-        yield Assembled(world, task, ctl, perceiver, start, target, dt, explore_s, cached)
+        with world_errors(config.world_factory, world):
+            if target is None:
+                target = draw_target(config, scenes, world)
+            sensing = Sensing(config, scenes, target, parts.features(config).three_d)
+            a = _assemble(config, scenes, sensing, world, reset_seed, explore_cache)
+        yield a
     finally:
         world.close()
+
+
+def _assemble(
+    config: RunConfig,
+    scenes: EpisodeScenes,
+    sensing: Sensing,
+    world: Any,
+    reset_seed: int | None,
+    explore_cache: ExploreCache | None,
+) -> Assembled:
+    """:func:`assembled`'s parts around the episode's ``world``, for ``sensing.target``."""
+    target = sensing.target
+    fmap = parts.features(config)
+    lo, hi = world.velocity_limits()
+    dt = control_period(scenes, world)
+    fmap, J0, explore_s = nominal_jacobian(config, scenes, sensing, fmap, (lo, hi), dt, reset_seed)
+    ctl = parts.controller(config, fmap.dim, lo, hi, dt)
+    events = camera_move_events(config, sensing, world)
+    world.reset(seed=reset_seed)
+    perceiver = parts.with_disturbance(sensing.perceiver(world), config)
+    key = None
+    if explore_cache is not None:
+        key = cache_key(config, scenes, ctl, target, reset_seed)
+    explored, cached = None, False
+    restorable = hasattr(world, "snapshot") and hasattr(world, "restore")
+    if key is not None and J0 is None and config.loop.explore and restorable:
+        explored, perceiver, cached = cached_exploration(
+            explore_cache, key, world, perceiver, fmap, ctl, config, dt
+        )
+    task = Task(
+        target.centreline_px,
+        fmap,
+        target_measured=sensing.seen_target(world, explore_cache, key),
+        target_3d=target.centreline_3d,
+        events=events,
+        truth=ground_truth_of(world),
+    )
+    start = Start(J0=J0, explored=explored)
+    return Assembled(world, task, ctl, perceiver, start, target, dt, explore_s, cached)
 
 
 def run_configured(
@@ -317,18 +333,26 @@ def run_configured(
     observer : StepObserver, optional
         Told how the episode starts and what each step did (``run --record``'s
         :class:`~shapeservo.record.BagRecorder`).
+
+    Raises
+    ------
+    EpisodeError
+        When the world raises during the episode (see :mod:`.failures`): the arm is held,
+        the error holds the log of the steps that ran.
     """
+    kept = KeptRows(observer)
     with assembled(config, target, reset_seed, explore_cache) as a:
-        ep = run_episode(
-            a.world,
-            a.task,
-            a.controller,
-            a.perceiver,
-            config.loop,
-            start=a.start,
-            progress=progress,
-            observer=observer,
-        )
+        with world_errors(config.world_factory, a.world, a.task.truth, kept, a.dt):
+            ep = run_episode(
+                a.world,
+                a.task,
+                a.controller,
+                a.perceiver,
+                config.loop,
+                start=a.start,
+                progress=progress,
+                observer=kept,
+            )
     sc = config.disturbance
     ep.summary["explore_cached"] = a.cached
     if a.explore_s:

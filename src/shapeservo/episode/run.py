@@ -19,7 +19,7 @@ from typing import Any
 from tqdm import tqdm
 
 from shapeservo.episode.assemble import run_configured
-from shapeservo.errors import ConfigError
+from shapeservo.errors import ConfigError, EpisodeError, ShapeServoError
 from shapeservo.experiments.config import RunConfig
 from shapeservo.io import LOCK_NAME, folder_lock, prepare_out_dir
 from shapeservo.loop import Episode
@@ -148,6 +148,13 @@ def run(
         Record the episode into this ROS 2 bag (``FILE.mcap``, see
         :class:`~shapeservo.record.BagRecorder`); checked before any work, replaced with
         ``overwrite``.
+
+    Raises
+    ------
+    EpisodeError
+        When the world raises during the episode: the arm is held, ``out`` holds the
+        configuration, the log of the steps that ran and ``INCOMPLETE.txt`` saying why (no
+        summary), and the message says so.
     """
     from shapeservo.episode.scenes import EpisodeScenes
     from shapeservo.report.run_report import format_summary, write_run_report
@@ -196,6 +203,10 @@ def run(
                 ep, _ = run_configured(config, progress=tick, observer=recorder)
                 if recorder is not None:
                     recorder.close(stopped_by=ep.summary["stopped_by"])
+        except EpisodeError as exc:
+            if outp is None:
+                raise
+            raise _incomplete(exc, outp, config) from exc.__cause__
         finally:
             if bar is not None:
                 bar.close()
@@ -211,6 +222,20 @@ def run(
         if files is not None:
             say(f"results in {outp}/; open:\n{_files_to_open(files)}")
     return ep
+
+
+def _incomplete(exc: EpisodeError, out: Path, config: RunConfig) -> EpisodeError:
+    """The results folder of an episode that could not finish, written; the error that
+    says so."""
+    from shapeservo.report.run_report import INCOMPLETE, write_incomplete_report
+
+    try:
+        files = write_incomplete_report(out, exc.log, config.to_dict(), str(exc))
+    except ShapeServoError as failed:  # a full disk: both are said
+        return EpisodeError(f"{exc}; {failed}", exc.log)
+    n = 0 if exc.log is None else len(exc.log)
+    kept = f", log.csv of {n} steps" if "log" in files else ""
+    return EpisodeError(f"{exc}; the results in {out} are incomplete ({INCOMPLETE}{kept})", exc.log)
 
 
 def _recorder(record: str | Path | None, config: RunConfig, overwrite: bool) -> Any:

@@ -32,7 +32,14 @@ from shapeservo.io import atomic_write_bytes, atomic_write_text, figure_bytes, w
 from shapeservo.loop import Episode
 from shapeservo.report.lyapunov_story import lyapunov_story
 
-__all__ = ["INCOMPLETE", "RUN_FILES", "draw_centrelines", "format_summary", "write_run_report"]
+__all__ = [
+    "INCOMPLETE",
+    "RUN_FILES",
+    "draw_centrelines",
+    "format_summary",
+    "write_incomplete_report",
+    "write_run_report",
+]
 
 TARGET_RGB = (0, 200, 255)
 CURRENT_RGB = (40, 220, 40)
@@ -341,21 +348,55 @@ def format_summary(summary: dict[str, Any], lyapunov: Any = None) -> str:
     return "\n".join(lines)
 
 
-def _incomplete_note(out: Path, why: str = "") -> str:
+def _incomplete_note(out: Path, why: str = "", what: str = "could not finish writing it") -> str:
     import os
     import time
 
     return (
         f"This folder's run report is incomplete: shapeservo run (pid {os.getpid()}, "
         f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}) "
-        + (
-            f"could not finish writing it: {why}.\n"
-            if why
-            else "is writing it, or was cut short.\n"
-        )
+        + (f"{what}: {why}.\n" if why else "is writing it, or was cut short.\n")
         + "summary.json is written last: without it, nothing here is a finished run. "
         "Run again with --overwrite to replace this folder.\n"
     )
+
+
+def write_incomplete_report(
+    out: Path, log: Any, config: dict[str, Any] | None, why: str
+) -> dict[str, Path]:
+    """The results folder of an episode that could not finish (its world raised):
+    ``config.json``, the log of the steps that ran (``log.csv``, when there were any) and
+    :data:`INCOMPLETE` saying ``why``; no summary. A previous run's files of
+    :data:`RUN_FILES` are removed, no other file is touched. Returns the files by role.
+
+    Raises
+    ------
+    ShapeServoError
+        When a file cannot be written (the message names it).
+    """
+    out = Path(out)
+    marker = out / INCOMPLETE
+    files: dict[str, Path] = {}
+    try:
+        atomic_write_text(marker, _incomplete_note(out))
+        if config is not None:
+            files["config"] = write_json(out / "config.json", config)
+        if log is not None and len(log):
+            files["log"] = atomic_write_text(out / "log.csv", log.to_csv(index=False))
+        written = {p.name for p in files.values()} | {INCOMPLETE}
+        for name in RUN_FILES:
+            stale = out / name
+            if name not in written and stale.is_file():
+                stale.unlink()
+        files["incomplete"] = atomic_write_text(
+            marker, _incomplete_note(out, why, "could not finish the episode")
+        )
+    except OSError as exc:
+        name = Path(exc.filename).name if exc.filename else "a file"
+        raise ShapeServoError(
+            f"the results in {out} are incomplete: cannot write {name}: {exc.strerror or exc}"
+        ) from None
+    return files
 
 
 def write_run_report(
