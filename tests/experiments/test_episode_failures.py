@@ -1,9 +1,12 @@
-"""A world that raises mid-episode ends ``shapeservo run`` safely and says so in one line."""
+"""A world that raises mid-episode ends ``shapeservo run`` safely and says so in one line; a
+user segmenter that raises on every frame is named, once, in the summary."""
 
 from __future__ import annotations
 
 import functools
 import json
+import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +14,8 @@ import numpy as np
 import pytest
 
 from shapeservo.cli import main
-from shapeservo.errors import ConfigError, EpisodeError
+from shapeservo.errors import ConfigError, EpisodeError, ShapeServoError
+from shapeservo.experiments.config import RunConfig
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 #: The world raises at this loop time (s): after the exploration, during the servoing.
@@ -143,3 +147,55 @@ def test_an_error_from_elsewhere_is_not_blamed_on_the_world() -> None:
     with pytest.raises(ConfigError, match="u must be"):
         with world_errors("w", refusing):
             refusing.step(0)
+
+
+#: Calls of :func:`flaky_segmenter` so far, and after how many it starts to raise.
+SEGMENTER = {"calls": 0, "works": 0}
+
+
+def flaky_segmenter(rgb: np.ndarray) -> np.ndarray:
+    """The default colour segmenter for ``SEGMENTER["works"]`` frames, then an exception."""
+    from shapeservo.perception.config import PerceptionConfig
+
+    SEGMENTER["calls"] += 1
+    if SEGMENTER["calls"] > SEGMENTER["works"]:
+        raise ValueError("the model's weights are not loaded")
+    return PerceptionConfig().make_segmenter()(rgb)
+
+
+def _segmented_run(works: int) -> RunConfig:
+    SEGMENTER.update(calls=0, works=works)
+    return RunConfig.from_dict(
+        {
+            "world": {"factory": "planar_world:make_world"},
+            "perception": {"segmenter": f"{__name__}:flaky_segmenter"},
+            "loop": {"frame_every": 0, "watchdog_s": 0.5},
+        }
+    )
+
+
+def test_a_user_segmenter_raising_on_every_frame_is_said_once() -> None:
+    from shapeservo.episode.assemble import run_configured
+    from shapeservo.report.run_report import format_summary
+
+    # working: nothing is said; it counts the frames segmented before the servoing starts
+    ep, _ = run_configured(_segmented_run(works=sys.maxsize))
+    assert "perception_error" not in ep.summary
+    before = SEGMENTER["calls"] - len(ep.log)  # the target's and the exploration's frames
+    assert before > 0
+    why = f"segmenter '{__name__}:flaky_segmenter' raised ValueError: the model's weights"
+    # works for the target, the exploration and 5 steps, then raises on every frame: the
+    # arm is held until the watchdog, and the summary says why
+    ep, _ = run_configured(_segmented_run(works=before + 5))
+    s = ep.summary
+    assert s["stopped_by"] == "watchdog" and len(ep.log) > 5
+    assert s["perception_error"].startswith(why)
+    assert s["perception_error_frames"] == SEGMENTER["calls"] - before - 5 > 0
+    assert (ep.log["status"].iloc[5:] == "bad_input").all() and not ep.log["u_0"].iloc[6:].any()
+    text = format_summary(s)
+    assert text.count("the model's weights are not loaded") == 1
+    assert f"perception error:     {why}" in text
+    # raising from the first frame: the episode cannot start, and the error says why
+    seen = r"perception (could not see the target|failed \d+ frames in a row): bad_input; "
+    with pytest.raises(ShapeServoError, match=seen + re.escape(why)):
+        run_configured(_segmented_run(works=0))

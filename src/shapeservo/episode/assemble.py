@@ -13,7 +13,8 @@ through the run's world factory, draws (or takes) a reachable target, and runs
   perception's bias cancels; the ground truth scores the episode;
 - :mod:`~shapeservo.episode.parts`: the features, the controller, the perceiver's disturbance;
 - :mod:`~shapeservo.episode.failures`: a world that raises during the episode (the arm
-  held, an :class:`~shapeservo.errors.EpisodeError` with the steps that ran);
+  held, an :class:`~shapeservo.errors.EpisodeError` with the steps that ran), a user
+  segmenter that raises (said once in the summary);
 - here: the initial Jacobian of a changed scene, the camera-move event
   (at the scenario's time the camera moves and the target centreline is re-expressed in
   the new view; the controller is not told), and the exploration taken from the cache.
@@ -35,7 +36,7 @@ import numpy as np
 
 from shapeservo.episode import parts
 from shapeservo.episode.explore_cache import ExploreCache, exploration_key
-from shapeservo.episode.failures import KeptRows, world_errors
+from shapeservo.episode.failures import KeptRows, SegmenterWatch, perception_said, world_errors
 from shapeservo.episode.scenes import EpisodeScenes
 from shapeservo.episode.sensing import Sensing
 from shapeservo.errors import ConfigError
@@ -232,6 +233,8 @@ class Assembled:
         Simulated seconds of an exploration outside the episode (0 when none).
     cached : bool
         Whether the exploration came from the cache.
+    segmenter : SegmenterWatch or None
+        The watch on a user segmenter (``None`` for a built-in one).
     """
 
     world: Any
@@ -243,6 +246,7 @@ class Assembled:
     dt: float
     explore_s: float
     cached: bool
+    segmenter: SegmenterWatch | None = None
 
 
 @contextmanager
@@ -261,7 +265,8 @@ def assembled(
             if target is None:
                 target = draw_target(config, scenes, world)
             sensing = Sensing(config, scenes, target, parts.features(config).three_d)
-            a = _assemble(config, scenes, sensing, world, reset_seed, explore_cache)
+            with perception_said(lambda: sensing.watch):
+                a = _assemble(config, scenes, sensing, world, reset_seed, explore_cache)
         yield a
     finally:
         world.close()
@@ -303,7 +308,9 @@ def _assemble(
         truth=ground_truth_of(world),
     )
     start = Start(J0=J0, explored=explored)
-    return Assembled(world, task, ctl, perceiver, start, target, dt, explore_s, cached)
+    return Assembled(
+        world, task, ctl, perceiver, start, target, dt, explore_s, cached, sensing.watch
+    )
 
 
 def run_configured(
@@ -342,7 +349,10 @@ def run_configured(
     """
     kept = KeptRows(observer)
     with assembled(config, target, reset_seed, explore_cache) as a:
-        with world_errors(config.world_factory, a.world, a.task.truth, kept, a.dt):
+        with (
+            perception_said(lambda: a.segmenter),
+            world_errors(config.world_factory, a.world, a.task.truth, kept, a.dt),
+        ):
             ep = run_episode(
                 a.world,
                 a.task,
@@ -353,6 +363,9 @@ def run_configured(
                 progress=progress,
                 observer=kept,
             )
+    if a.segmenter is not None and a.segmenter.first is not None:
+        ep.summary["perception_error"] = a.segmenter.first
+        ep.summary["perception_error_frames"] = a.segmenter.failures
     sc = config.disturbance
     ep.summary["explore_cached"] = a.cached
     if a.explore_s:

@@ -8,21 +8,26 @@
   :class:`~shapeservo.errors.EpisodeError` names the world factory, the exception and how
   far the episode got, and holds the log rows of the steps that ran (:class:`KeptRows`),
   which ``shapeservo run`` writes as an incomplete results folder.
+- :class:`SegmenterWatch`: a user's segmenter (``module:function``) that raises makes its
+  frame bad input (the arm is held), frame after frame until the watchdog; the watch keeps
+  the first exception and counts them, so the summary can say why, once, and so can an
+  error on a perception that kept failing (:func:`perception_said`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
-from shapeservo.errors import ConfigError, EpisodeError
+from shapeservo.errors import ConfigError, EpisodeError, ShapeServoError
 from shapeservo.loop.observer import StepObserver, StepView
 
-__all__ = ["KeptRows", "world_errors"]
+__all__ = ["KeptRows", "SegmenterWatch", "perception_said", "world_errors"]
 
 
 class KeptRows:
@@ -130,3 +135,54 @@ def world_errors(
         if failed is None:
             raise
         raise failed from exc
+
+
+class SegmenterWatch:
+    """A user's segmenter that remembers why it failed: the first exception's message
+    (``first``) and the number of frames that raised (``failures``). The exception still
+    goes on to the tracker, which makes the frame bad input, as without the watch.
+
+    ``__slots__``: the exploration cache takes it from the episode's fresh perceiver, as it
+    is (:mod:`.explore_cache`), so the episode's watch is the one that counts.
+    """
+
+    __slots__ = ("failures", "first", "inner")
+    pixelwise = False  # as a user's FunctionSegmenter: it sees the whole frame
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.failures = 0
+        self.first: str | None = None
+
+    @classmethod
+    def of(cls, perception: Any) -> SegmenterWatch | None:
+        """A watch on the user segmenter of ``perception`` (a PerceptionConfig); ``None``
+        when its segmenter is a built-in one."""
+        if ":" not in str(perception.segmenter):
+            return None
+        return cls(perception.make_segmenter())
+
+    def __call__(self, rgb: NDArray[np.uint8]) -> NDArray[np.bool_]:
+        try:
+            return self.inner(rgb)
+        except Exception as exc:
+            self.failures += 1
+            if self.first is None:
+                own = isinstance(exc, ShapeServoError)  # FunctionSegmenter names itself
+                self.first = str(exc) if own else f"{type(exc).__name__}: {exc}"
+            raise
+
+
+@contextmanager
+def perception_said(watch: Callable[[], SegmenterWatch | None]) -> Iterator[None]:
+    """Inside the block, shapeservo's own error on a perception that kept failing
+    (``perception failed 10 frames in a row: bad_input``) also says what the user's
+    segmenter raised (``watch()``: the episode's watch, ``None`` without one)."""
+    try:
+        yield
+    except ShapeServoError as exc:
+        w = watch()
+        why = None if w is None else w.first
+        if why is None or type(exc) is not ShapeServoError or why in str(exc):
+            raise
+        raise ShapeServoError(f"{exc}; {why}") from exc

@@ -48,11 +48,17 @@ def controller(
     return config.build_controller(n_features, np.ravel(u_min), np.ravel(u_max), dt)
 
 
-def image_perceiver(config: RunConfig, start_hint: ArrayLike) -> ImagePerception:
+def image_perceiver(
+    config: RunConfig, start_hint: ArrayLike, segmenter: Any = None
+) -> ImagePerception:
     """The loop's colour-image perceiver: ``config.loop.n_points`` points, the
-    ``[perception]`` settings, the tracker oriented by ``start_hint`` (px, the gripper end)."""
+    ``[perception]`` settings, the tracker oriented by ``start_hint`` (px, the gripper end);
+    ``segmenter`` replaces the configured one (the episode's watch on a user segmenter)."""
     return ImagePerception(
-        config.loop.n_points, start_hint=np.asarray(start_hint), perception=config.perception
+        config.loop.n_points,
+        start_hint=np.asarray(start_hint),
+        perception=config.perception,
+        segmenter=segmenter,
     )
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from shapeservo.episode import parts
 from shapeservo.episode.explore_cache import ExploreCache
+from shapeservo.episode.failures import SegmenterWatch
 from shapeservo.episode.scenes import EpisodeScenes
 from shapeservo.errors import ShapeServoError
 from shapeservo.experiments.config import RunConfig
@@ -71,6 +72,14 @@ class Sensing:
         self.kind = config.sensing_kind
         self.cameras = episode_cameras(config)
         self.perfect = config.loop.perfect_perception
+        #: The watch on a user segmenter, shared by the perceivers made here (made with the
+        #: first that segments; ``None`` until then and for a built-in segmenter).
+        self.watch: SegmenterWatch | None = None
+
+    def _segmenter(self) -> SegmenterWatch | None:
+        if self.watch is None:
+            self.watch = SegmenterWatch.of(self.config.perception)
+        return self.watch
 
     def perceiver(self, world: Any, role: int = 0) -> Any:
         """A fresh perceiver; ``role`` seeds the depth sensor (0 episode, 1 target).
@@ -104,10 +113,11 @@ class Sensing:
                 radius=_cable_radius(scene, world),
                 sensor=sensor,
                 perception=cfg.perception,
+                segmenter=self._segmenter(),
             )
         if self.perfect:
             return PerfectPerception(cam, n)
-        return parts.image_perceiver(cfg, hint)
+        return parts.image_perceiver(cfg, hint, segmenter=self._segmenter())
 
     def measure_target(self, world: Any) -> np.ndarray | None:
         """The target as the episode's own perception sees it from ``world``'s cameras.

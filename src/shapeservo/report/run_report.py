@@ -336,6 +336,9 @@ def format_summary(summary: dict[str, Any], lyapunov: Any = None) -> str:
         f"simulated {summary['sim_time_s']:.1f} s in {summary['wall_s']:.1f} s wall "
         f"(+ {summary['explore_s']:.1f} s exploration)",
     ]
+    if summary.get("perception_error"):  # a user segmenter raised (episode/failures.py)
+        n = summary.get("perception_error_frames", 0)
+        lines.append(f"perception error:     {summary['perception_error']} (on {n} frames)")
     if "deadline_misses" in summary:  # a world on a real-time clock (loop/pacing.py)
         lines.append(
             f"deadline misses:      {summary['deadline_misses']} "
