@@ -95,6 +95,8 @@ def check_positive(value: float, name: str, allow_zero: bool = False) -> float:
     """Return ``value`` as float if it is finite and > 0 (or >= 0), else raise ConfigError."""
     try:
         v = float(value)
+    except OverflowError:  # an integer too large for a float (a JSON or YAML 10**400)
+        v = math.inf
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{name} must be a number, got {short(value)}") from exc
     ok = np.isfinite(v) and (v >= 0 if allow_zero else v > 0)
@@ -138,12 +140,11 @@ def _expected(value: Any, hint: Any, name: str) -> str | None:
         ok = isinstance(value, int | float | np.integer | np.floating)
         if not ok or isinstance(value, bool):
             return "a number"
-        v = float(value) if not isinstance(value, int) or abs(value) < 2**1000 else math.inf
-        if math.isfinite(v) and abs(v) > MAX_CONFIG_NUMBER:
-            return f"a number of at most {MAX_CONFIG_NUMBER:g} in size"
-        if isinstance(value, int) and abs(value) > MAX_CONFIG_INT:
-            return f"a number of at most {MAX_CONFIG_NUMBER:g} in size"
-        return None
+        if isinstance(value, int | np.integer):  # exact: float() of a huge int overflows
+            big = abs(int(value)) > MAX_CONFIG_NUMBER
+        else:  # nan and inf are left to the class, which asks for a finite number
+            big = math.isfinite(value) and abs(float(value)) > MAX_CONFIG_NUMBER
+        return f"a number of at most {MAX_CONFIG_NUMBER:g} in size" if big else None
     if hint is str:
         if isinstance(value, str) and not value.strip():
             return "a non-empty string"
