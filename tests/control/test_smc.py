@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shapeservo.control import ChatteringWarning, IntegralSMC, SMCConfig
-from shapeservo.errors import ShapeError
+from shapeservo.errors import ConfigError, ShapeError
 from shapeservo.estimation import make_estimator
 from shapeservo.plants import LinearPlant, NonlinearPlant
 from shapeservo.robust import LEMMA1_DELTA, adaptive_gain_step, phi, robust_term
@@ -193,6 +193,10 @@ def test_invalid_inputs_raise_clear_errors() -> None:
         ctl.reset(np.ones(6), np.zeros(6), J[:5])
     with pytest.raises(ValueError, match="u_min"):
         SMCConfig(u_min=(0.1,) * 6, u_max=(1.0,) * 6)
+    # an integer too large for a float (a JSON or YAML 10**400) is one clear error
+    for bad in (10**400, "x", 1.5):
+        with pytest.raises(ConfigError, match="pinv_threshold"):
+            SMCConfig(u_min=(-1.0,) * 6, u_max=(1.0,) * 6, pinv_threshold=bad)
 
 
 def test_step_never_raises_and_reports_faults() -> None:

@@ -108,7 +108,7 @@ class ControllerConfig:
             raise ConfigError(
                 f"unknown saturation {self.saturation!r}; expected one of {sorted(SATURATIONS)}"
             )
-        if not 0.0 < float(self.pinv_threshold) < 1.0:
+        if not 0.0 < check_positive(self.pinv_threshold, "pinv_threshold") < 1.0:
             raise ConfigError(f"pinv_threshold must be in (0, 1), got {self.pinv_threshold}")
         check_positive(self.null_gain, "null_gain", allow_zero=True)
         check_positive(self.allocation_damping, "allocation_damping", allow_zero=True)
