@@ -155,3 +155,29 @@ def test_bad_allocation_and_gate_settings_are_refused() -> None:
         SMCConfig(u_min=(-1.0,), u_max=(1.0,), allocation_damping=-0.1)
     with pytest.raises(ConfigError, match="robust"):
         SMCConfig(u_min=(-1.0,), u_max=(1.0,), robust="adaptive")
+
+
+@pytest.mark.parametrize("name", ["smc", "smc-vector", "classic"])
+def test_the_gate_and_the_allocation_are_logged_where_they_act(name: str) -> None:
+    """``innovation`` is reported by every controller with the gate on, the
+    ``allocation_scale`` by every controller with the box allocation, whatever its law."""
+    params = {} if name == "smc" else {"innovation_gate": 10.0}
+    ctl = make_controller(
+        name,
+        n_features=6,
+        n_joints=6,
+        dt=DT,
+        u_min=(-0.1,) * 6,
+        u_max=(0.2,) * 6,
+        controller_params=params,
+    )
+    J = well_conditioned(6, 6, seed=1)
+    ctl.reset(np.zeros(6), np.full(6, 30.0), J)
+    s = np.zeros(6)
+    for _ in range(10):
+        s = s + DT * (J @ ctl.step(s).u)
+    d = ctl.diagnostics()
+    assert np.isfinite(d["innovation"])
+    assert ("allocation_scale" in d) == (ctl.config.allocation == "box-lsq")
+    if "allocation_scale" in d:
+        assert 0.0 < d["allocation_scale"] < 1.0  # the target is far: the box binds

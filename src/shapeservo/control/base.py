@@ -601,8 +601,15 @@ class JacobianController(ABC):
     # ------------------------------------------------ what the loop asks (hooks)
     def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
         """The law's internal state after this step, for the log: name -> a float or a
-        (p,) array (feature units). Empty by default; the loop logs what it is given."""
-        return {}
+        (p,) array (feature units); the loop logs what it is given. Here: the frame's
+        ``innovation`` ratio when the innovation gate is on, the ``allocation_scale`` with
+        the ``box-lsq`` allocation (see :class:`ControllerConfig`); the laws add theirs."""
+        out: dict[str, float | NDArray[np.float64]] = {}
+        if self.config.innovation_gate > 0.0:
+            out["innovation"] = self.innovation
+        if self._box_lsq:
+            out["allocation_scale"] = self.allocation_scale
+        return out
 
     def counters(self) -> dict[str, int]:
         """Counts over the episode, for the summary (``n_faults``: steps refused)."""

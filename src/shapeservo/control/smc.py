@@ -224,15 +224,14 @@ class IntegralSMC(JacobianController):
 
     def diagnostics(self) -> dict[str, float | NDArray[np.float64]]:
         """After this step: ``sigma1`` (p,), the adaptive gain ``eta1``, the episode's
-        robust sizing ``eta1_max`` and ``eps1`` (feature units / s, feature units), the
-        frame's ``innovation`` ratio and the ``allocation_scale`` (see the base class)."""
+        robust sizing ``eta1_max`` and ``eps1`` (feature units / s, feature units), and
+        the base class's ``innovation`` and ``allocation_scale`` where they apply."""
         return {
             "sigma1": self.sigma1,
             "eta1": float(self.eta1),
             "eta1_max": self.eta1_max,
             "eps1": self.eps1,
-            "innovation": self.innovation,
-            "allocation_scale": self.allocation_scale,
+            **super().diagnostics(),
         }
 
     def counters(self) -> dict[str, int]:
