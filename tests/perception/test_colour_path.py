@@ -302,3 +302,24 @@ def test_a_path_stopping_where_the_cable_goes_on_in_the_image_is_refused() -> No
     assert CentrelineTracker(32, _AllCables(m), (30, 120)).update(rgb3).ok
     with pytest.raises(ConfigError):
         ColourCheck(beyond_widths=-1)
+
+
+def test_pick_cable_refuses_bad_settings_at_the_door() -> None:
+    rgb, mask, _a, _b = _two_cables()
+    cables = extract_centrelines(mask, 32)
+    for kw in (
+        {"acquire_confidence": 1.5},
+        {"acquire_confidence": float("nan")},
+        {"hint_widths": -1.0},
+        {"hint_widths": float("inf")},
+        {"min_colour_fraction": 0.0},
+        {"min_colour_fraction": True},
+        {"colour": "orange"},
+    ):
+        with pytest.raises(ConfigError):
+            pick_cable(cables, start_hint=(40, 60), image=rgb, **kw)
+    with pytest.raises(ConfigError):
+        ExtractorConfig(max_hint_widths=-1.0)
+    # a path that cannot be judged (NaN, too short) raises no doubt
+    assert colour_doubts(rgb, np.full((8, 2), np.nan), 8.0) == []
+    assert colour_doubts(rgb, np.array([[10.0, 10.0], [11.0, 10.0]]), 8.0) == []

@@ -385,6 +385,16 @@ def pick_cable(
     """
     hint = _as_points(start_hint, "start_hint")
     prev = _as_points(previous, "previous", 2)
+    for name, v, lo, hi in (
+        ("acquire_confidence", acquire_confidence, 0.0, 1.0),
+        ("hint_widths", hint_widths, 0.0, math.inf),
+        ("min_colour_fraction", min_colour_fraction, 1e-9, 1.0),
+    ):
+        number = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        if not number or not lo <= v <= hi:
+            raise ConfigError(f"{name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+    if colour is not None and not callable(colour):
+        raise ConfigError(f"colour must be a pixelwise segmenter (rgb -> mask), got {colour!r}")
     cs = cables.cables
     if not cs or (hint is None and prev is None and colour is None):
         return None
