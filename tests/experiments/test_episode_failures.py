@@ -94,7 +94,12 @@ def test_a_world_raising_mid_episode_ends_the_run_safely(
     MADE.clear()
     spec = f"{__name__}:{factory}"
     out = tmp_path / "run"
-    argv = ["run", "--world", spec, "--out", str(out), "--no-progress", "--perfect-perception"]
+    # hold_s = 0: the whole budget runs, so the world's time reaches RAISE_AT_S however
+    # fast the controller converges
+    cfg = tmp_path / "hold0.toml"
+    cfg.write_text("[loop]\nhold_s = 0.0\n")
+    argv = ["run", "--config", str(cfg), "--world", spec, "--out", str(out), "--no-progress"]
+    argv.append("--perfect-perception")
     assert main(argv) == 1  # the work started and failed: not bad input (2)
     err = capsys.readouterr().err
     lines = err.strip().splitlines()
