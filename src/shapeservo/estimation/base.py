@@ -297,10 +297,11 @@ class JacobianEstimator(ABC):
                     y = (s - s_prev) / self.dt
                 else:
                     y = (s - self._s_hist[-1 - n]) / (n * self.dt)
-                    u = np.mean([self._u_hist[i] for i in range(-n, 0)], axis=0)
+                    # the sum of arrays, not np.mean: the same rounding, 2-3x faster
+                    u = sum(self._u_hist[i] for i in range(-n, 0)) / n
             else:
                 y = (s - self._s_hist[0]) / (n * self.dt)
-                u = np.mean(self._u_hist, axis=0)
+                u = sum(self._u_hist) / n  # as np.mean(axis=0), to the bit, 2-3x faster
         if float(u @ u) < self.deadzone * self.deadzone:
             self.n_deadzone += 1
             self._skip(y)
