@@ -44,10 +44,13 @@ def test_a_pause_begins_a_new_period_instead_of_a_miss() -> None:
 def test_the_wall_clock_pacer_holds_the_period() -> None:
     p = Pacer(WallClock(), 0.02)
     t0 = time.monotonic()
+    late = 0.0
     for _ in range(10):
-        p.wait()
+        late += p.wait()
     elapsed = time.monotonic() - t0
-    assert 0.19 <= elapsed < 0.19 + 0.02 * max(p.n_misses, 1) + 0.05
+    # a loaded machine oversleeps: each miss restarts the schedule from its late wake-up,
+    # which the pacer measures; only the last wake-up is not measured
+    assert 0.19 <= elapsed < 0.19 + late + 0.02 * max(p.n_misses, 1) + 0.05
 
 
 def test_bad_settings_are_refused() -> None:
