@@ -25,13 +25,19 @@ def test_library_defaults_are_the_tuned_settings_and_paper_is_a_preset() -> None
 
     kw = {"n_features": 6, "n_joints": 6, "dt": 1 / 30, "u_min": (-0.1,) * 6, "u_max": (0.1,) * 6}
     tuned = make_controller("smc", **kw)
-    assert tuned.config.eps1 == 1.0 and tuned.config.saturation == "erf-vector"
+    from shapeservo.control.factory import SMC_LAW
+
+    assert tuned.config.eps1 == 1.0
+    assert all(getattr(tuned.config, k) == v for k, v in SMC_LAW.items())
     est = tuned.estimator
     assert (est.lambda2, est.k2, est.eps2, est.deadzone) == (9.0, 0.0, 1.0, 0.003)
     assert est.window == 5 and not est.auto_window
     assert make_controller("classic", **kw).estimator.alpha == 0.3
     paper = make_controller("smc", preset="paper", **kw)
     assert (paper.config.k1, paper.config.lambda1, paper.config.eps1) == (1.0, 1.0, 0.05)
+    # the paper's saturation: no box allocation, no gate, the robust term as given
+    assert (paper.config.allocation, paper.config.innovation_gate) == ("saturation", 0.0)
+    assert paper.config.robust == "fixed" and paper.config.saturation == "erf-vector"
     pe = paper.estimator
     assert (pe.lambda2, pe.k2, pe.eps2, pe.window) == (1.0, 1.0, 0.05, 1)
     assert make_controller("classic", preset="paper", **kw).estimator.alpha == 0.3

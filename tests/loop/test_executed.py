@@ -75,6 +75,57 @@ def test_motion_tells_the_controller_what_the_arm_executed() -> None:
     assert len(told) >= 50
     for k, u in enumerate(told):
         np.testing.assert_allclose(u, executed[k], atol=1e-9)
+    # not vacuous: under the latency the arm did not execute what it was sent
+    sent = np.array(w.sent[n_explore:][: len(told)])
+    assert np.max(np.abs(sent - np.array(executed[: len(told)]))) > 0.05
+    assert ep.summary["executed_fallbacks"] == 0
+
+
+class StaleArm(LateArm):
+    """An arm whose joint reading updates only every third period (a slow joint feed)."""
+
+    def __init__(self) -> None:
+        super().__init__(latency=0)
+        self.n_reads = 0
+        self.shown = np.zeros(6)
+
+    @property
+    def q(self) -> np.ndarray:
+        self.n_reads += 1
+        if self.n_reads % 3 == 0:
+            self.shown = self.qpos.copy()
+        return self.shown.copy()
+
+
+def test_an_implausible_motion_falls_back_to_the_command_and_is_counted() -> None:
+    """A stale reading shows no motion, then three periods at once: beyond 1.5 times the
+    limits over one period, so the command is told instead, and counted."""
+    w = StaleArm()
+    lo, hi = w.velocity_limits()
+    ctl = make_controller(
+        "smc", n_features=6, n_joints=6, dt=1 / 30, u_min=tuple(lo), u_max=tuple(hi)
+    )
+    spy = Spy(ctl)
+    cfg = LoopConfig(duration=3.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
+    task = Task(w.shape(Q_GOAL), make_features("bezier3"), truth=w)
+    ep = run_episode(w, task, spy, None, cfg)  # type: ignore[arg-type]
+    assert ep.summary["executed_fallbacks"] > 0
+    told = np.array([u for u in spy.told if u is not None])
+    assert np.all(told <= 1.5 * hi + 1e-12) and np.all(told >= 1.5 * lo - 1e-12)
+
+
+def test_a_recording_from_before_executed_replays_with_the_command_and_the_old_law() -> None:
+    from shapeservo.episode.replay import _as_recorded
+
+    old = {"controller": "smc", "loop": {"duration": 5.0}}
+    assert _as_recorded(old) == {
+        "controller": "smc-vector",
+        "loop": {"duration": 5.0, "executed": "command"},
+    }
+    new = {"controller": "smc", "loop": {"executed": "motion"}}
+    assert _as_recorded(new) == new
+    other = {"controller": "classic", "loop": {}}
+    assert _as_recorded(other)["controller"] == "classic"
 
 
 def test_command_tells_the_controller_what_was_sent() -> None:

@@ -1,8 +1,10 @@
 """Shape controllers acting through an estimated deformation Jacobian.
 
 ==============  ===================================================================
-``smc``         the paper's integral SMC (direction-preserving erf saturation, eq. 23
-                on the whole vector, + anti-windup by default)
+``smc``         the paper's integral SMC on the real loop: the designed feature rate
+                allocated by box-constrained least squares, anti-windup, measured
+                robust sizing, innovation gate (``smc-vector``: the law before issue 22,
+                eq. 23 on the whole vector)
 ``classic``     proportional baseline ``v = -lambda J_hat^+ e`` (hard clip)
 ==============  ===================================================================
 

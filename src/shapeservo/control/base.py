@@ -203,6 +203,10 @@ class JacobianController(ABC):
         #: steps whose output was shaped by the joint-position box / limit avoidance
         self.n_position_limited = 0
         self._box_lsq = config.allocation == "box-lsq" and self._pinv_law
+        # writable copies: the position box is writable too, and one array type means one
+        # compiled specialisation of the allocation (warmed up before the episode)
+        self._lo_v = np.array(config.u_min)
+        self._hi_v = np.array(config.u_max)
         #: frames the innovation gate took for a jump (see ``innovation_gate``)
         self.n_jumps = 0
         #: the last frame's innovation over its scale (see ``innovation_gate``)
@@ -458,7 +462,7 @@ class JacobianController(ABC):
         The box is the velocity limits, narrowed by the position band with ``q`` (rad);
         ``None`` (then the saturation model applies) when the solver failed.
         """
-        lo, hi = self.u_min, self.u_max
+        lo, hi = self._lo_v, self._hi_v
         J = self.estimator._J
         qa = self._usable_q(q)
         limited = qa is not None and self._near_limit(qa)

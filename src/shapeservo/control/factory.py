@@ -16,7 +16,8 @@ __all__ = ["CONTROLLERS", "PRESETS", "make_controller"]
 #: Parameter presets: name -> (controller parameters for the SMC variants, estimator
 #: parameters per estimator). ``tuned`` (the default) is the library's own defaults, the
 #: settings tuned on the default scene (features in px, 30 Hz); ``paper`` the paper's literal
-#: gains (k1 = lambda1 = k2 = lambda2 = 1, eps = 0.05, gamma = 0.5) with the frame-to-frame
+#: gains (k1 = lambda1 = k2 = lambda2 = 1, eps = 0.05, gamma = 0.5) and saturation (the
+#: saturation model, no box allocation, no innovation gate) with the frame-to-frame
 #: pairing and a small dead-zone (the cap eta_max = 1 keeps the discrete chattering
 #: condition; docs/paper-notes.md).
 PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
@@ -30,6 +31,8 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
             "eta1_max": 1.0,
             "robust": "fixed",
             "innovation_gate": 0.0,
+            "allocation": "saturation",
+            "allocation_damping": 0.0,
         },
         {
             "paper": {
@@ -101,7 +104,7 @@ CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
         {"saturation": "erf", "anti_windup": False},
     ),
     "smc-scaled": (
-        "the same with direction-preserving scaling instead of erf (not in the paper)",
+        "the law of smc-vector with direction-preserving scaling instead of erf (not in the paper)",
         "paper",
         {"saturation": "scaled"},
     ),

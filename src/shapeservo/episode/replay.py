@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -64,6 +65,19 @@ class Replay:
         return len(self.replayed_u)
 
 
+def _as_recorded(config: dict[str, Any]) -> dict[str, Any]:
+    """The recorded configuration as the code of its run read it: a bag recorded before
+    ``loop.executed`` existed (issue 22) told the controller the command it sent, and its
+    ``smc`` was the law now named ``smc-vector``."""
+    loop = config.get("loop")
+    if not isinstance(loop, dict) or "executed" in loop:
+        return config
+    old = {**config, "loop": {**loop, "executed": "command"}}
+    if config.get("controller", "smc") == "smc":
+        old["controller"] = "smc-vector"
+    return old
+
+
 def replay(path: str | Path) -> Replay:
     """Replay the recorded episode ``path`` through its perception and controller.
 
@@ -78,7 +92,7 @@ def replay(path: str | Path) -> Replay:
         info = world.info
         if "config" not in info:
             raise ConfigError(f"{str(path)!r} does not hold the run configuration")
-        config = RunConfig.from_dict(info["config"])
+        config = RunConfig.from_dict(_as_recorded(info["config"]))
         why = _not_replayable(config)
         if why:
             raise ConfigError(f"{str(path)!r} cannot be replayed: {why}")

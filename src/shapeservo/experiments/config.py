@@ -136,8 +136,8 @@ class RunConfig:
     loop : LoopConfig
         Episode settings.
     controller : str
-        The controller: smc, smc-clip, smc-paper, smc-scaled, classic or mpc (see
-        ``shapeservo.control.CONTROLLERS``).
+        The controller: smc (default), smc-vector, smc-erf-joint, smc-clip, smc-paper,
+        smc-scaled, classic or mpc (see ``shapeservo.control.CONTROLLERS``).
     estimator : str or None
         The Jacobian estimator: paper, paper-literal, broyden, rls, kalman or fixed (see
         ``shapeservo.estimation.ESTIMATORS``); ``None`` takes the controller's.

@@ -158,7 +158,9 @@ class _Servo:
         self.frames: list[tuple[float, NDArray[np.uint8], Array | None]] = []
         self.events_log: list[dict[str, Any]] = []
         self.u_applied = np.zeros(self.u_min.size)
-        self.q_last: Array | None = None
+        #: the joint positions (rad) and step of the last frame the controller was given
+        self.q_ref: tuple[Array | None, int] = (None, 0)
+        self.executed_fallbacks = 0
         self.last_valid_t = 0.0
         self.converged_since: float | None = None
         self.ms: dict[str, float] = {}
@@ -281,10 +283,12 @@ class _Servo:
                 "render", grab, self.world, self.perceiver, self.cam, keep
             )
             self.t_frame = _frame_time(self.world, self.cam, self.t_frame)
+            st.q = self.world.q  # with the frame: a real arm moves while perception runs
             self.m = self._timed("perceive", self.perceiver, seen, self.world)
         else:
             self.ms["ms_render"] = self.ms["ms_perceive"] = 0.0
-        st.m, st.q = self.m, self.world.q
+            st.q = self.world.q
+        st.m = self.m
 
     def features_of(self, st: _Step) -> None:
         """The features of the measurement (``None``: unusable), low-pass filtered."""
@@ -322,10 +326,25 @@ class _Servo:
         last period (a fault output when it refuses the features)."""
         if st.s is not None:
             self.last_valid_t = st.t
-            u_exec = self.u_applied
-            if self.cfg.executed == "motion" and self.q_last is not None:
-                u_exec = (np.asarray(st.q, dtype=np.float64) - self.q_last) / self.dt
-            st.fault = self.controller.estimate(st.s, u_applied=u_exec)
+            st.fault = self.controller.estimate(st.s, u_applied=self._executed(st))
+
+    def _executed(self, st: _Step) -> Array:
+        """What the controller is told the arm executed since its last update, rad/s
+        (``LoopConfig.executed``): the measured motion since the last frame it was given
+        over one period (so ``dt J u`` is the displacement the feature change spans, also
+        after held frames), or the last safe command; the command too where the motion is
+        not finite or exceeds 1.5 times a limit (a stale or wrapped joint reading), counted
+        in ``executed_fallbacks``."""
+        q = np.asarray(st.q, dtype=np.float64)
+        (q_ref, k_ref), self.q_ref = self.q_ref, (q.copy(), st.k)
+        if self.cfg.executed != "motion" or q_ref is None:
+            return self.u_applied
+        u = (q - q_ref) / self.dt
+        bound = 1.5 * (st.k - k_ref)  # the periods the displacement spans
+        if not (np.all(u <= bound * self.u_max) and np.all(u >= bound * self.u_min)):
+            self.executed_fallbacks += 1
+            return self.u_applied
+        return u
 
     def command(self, st: _Step) -> None:
         """The control law's command, or zero velocity (the arm held, the controller not
@@ -358,7 +377,6 @@ class _Servo:
         A world on a real-time clock waits for the end of the period on its pacer
         (:mod:`.pacing`): its lateness is logged (``late_ms``)."""
         self.ms["ms_frame_to_command"] = 1e3 * (time.perf_counter() - self.t_frame)
-        self.q_last = np.array(st.q, dtype=np.float64)
         self.world.step(st.u, self.dt)
         self.u_applied = st.u
         if self.pacer is not None:
@@ -474,6 +492,7 @@ class _Servo:
                 "events": events,
                 "stall_events": sum(e["event"] == "stall_at_limit" for e in events),
                 "cond_guard_events": sum(e["event"] == "cond_guard" for e in events),
+                "executed_fallbacks": self.executed_fallbacks,
                 "estimator_name": est.name,
                 "features": self.features.label,
                 "p": ctl.p,
