@@ -175,11 +175,28 @@ class SimulatedUR:
         self.frozen = True
 
 
-class RTDEControlDouble:
-    """``rtde_control.RTDEControlInterface`` on a :class:`SimulatedUR`."""
+class _Connection:
+    """The connection calls both ur-rtde interfaces have, on a :class:`SimulatedUR`."""
 
     def __init__(self, robot: SimulatedUR) -> None:
         self.robot = robot
+
+    def isConnected(self) -> bool:
+        """Whether the connection is up."""
+        return self.robot.connected
+
+    def disconnect(self) -> None:
+        """Close the connection."""
+        self.robot.connected = False
+
+    def reconnect(self) -> bool:
+        """Open the connection again."""
+        self.robot.connected = True
+        return True
+
+
+class RTDEControlDouble(_Connection):
+    """``rtde_control.RTDEControlInterface`` on a :class:`SimulatedUR`."""
 
     def speedJ(self, qd: list[float], acceleration: float = 0.5, time: float = 0.0) -> bool:
         """Ramp to joint speeds ``qd`` (rad/s) at ``acceleration`` (rad/s^2, leading axis)."""
@@ -261,25 +278,9 @@ class RTDEControlDouble:
         self.robot.sync()
         return not np.any(self.robot.v)
 
-    def isConnected(self) -> bool:
-        """Whether the connection is up."""
-        return self.robot.connected
 
-    def disconnect(self) -> None:
-        """Close the connection."""
-        self.robot.connected = False
-
-    def reconnect(self) -> bool:
-        """Open the connection again."""
-        self.robot.connected = True
-        return True
-
-
-class RTDEReceiveDouble:
+class RTDEReceiveDouble(_Connection):
     """``rtde_receive.RTDEReceiveInterface`` on a :class:`SimulatedUR`."""
-
-    def __init__(self, robot: SimulatedUR) -> None:
-        self.robot = robot
 
     def getActualQ(self) -> list[float]:
         """Joint positions, rad."""
@@ -320,16 +321,3 @@ class RTDEReceiveDouble:
     def getTimestamp(self) -> float:
         """Time since the controller started, s."""
         return self.robot.timestamp()
-
-    def isConnected(self) -> bool:
-        """Whether the connection is up."""
-        return self.robot.connected
-
-    def disconnect(self) -> None:
-        """Close the connection."""
-        self.robot.connected = False
-
-    def reconnect(self) -> bool:
-        """Open the connection again."""
-        self.robot.connected = True
-        return True
