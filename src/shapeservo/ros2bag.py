@@ -100,22 +100,28 @@ def _header(stamp_ns: int, frame_id: str) -> Any:
     )
 
 
+def _image(pixels: NDArray[Any], encoding: str, stamp_ns: int, frame_id: str) -> Any:
+    """``sensor_msgs/msg/Image`` of a C-contiguous little-endian (H, W[, C]) array, its
+    bytes not copied (row stride: a row's bytes)."""
+    h, w = pixels.shape[:2]
+    return _t("sensor_msgs/msg/Image")(
+        header=_header(stamp_ns, frame_id),
+        height=h,
+        width=w,
+        encoding=encoding,
+        is_bigendian=0,
+        step=pixels.strides[0],
+        data=pixels.reshape(-1).view(np.uint8),
+    )
+
+
 # ------------------------------------------------------------------ messages
 def image_msg(rgb: NDArray[np.uint8], stamp_ns: int, frame_id: str = "camera") -> Any:
     """``sensor_msgs/msg/Image`` (``rgb8``) of an (H, W, 3) uint8 RGB frame (not copied)."""
     rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ConfigError(f"an image must be (H, W, 3) uint8 RGB, got shape {rgb.shape}")
-    h, w = rgb.shape[:2]
-    return _t("sensor_msgs/msg/Image")(
-        header=_header(stamp_ns, frame_id),
-        height=h,
-        width=w,
-        encoding="rgb8",
-        is_bigendian=0,
-        step=3 * w,
-        data=rgb.reshape(-1),
-    )
+    return _image(rgb, "rgb8", stamp_ns, frame_id)
 
 
 def depth_msg(depth: NDArray[Any], stamp_ns: int, frame_id: str = "camera") -> Any:
@@ -123,16 +129,7 @@ def depth_msg(depth: NDArray[Any], stamp_ns: int, frame_id: str = "camera") -> A
     d = np.ascontiguousarray(depth, dtype="<f4")
     if d.ndim != 2:
         raise ConfigError(f"a depth image must be (H, W), got shape {d.shape}")
-    h, w = d.shape
-    return _t("sensor_msgs/msg/Image")(
-        header=_header(stamp_ns, frame_id),
-        height=h,
-        width=w,
-        encoding="32FC1",
-        is_bigendian=0,
-        step=4 * w,
-        data=d.view(np.uint8).reshape(-1),
-    )
+    return _image(d, "32FC1", stamp_ns, frame_id)
 
 
 def image_of(msg: Any) -> NDArray[Any]:
