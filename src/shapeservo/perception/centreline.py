@@ -153,6 +153,11 @@ class ExtractorConfig:
         of the longest piece's).
     far_blob_fraction : float
         See ``drop_far_blobs``.
+    max_dropped_widths : float
+        Without a previous frame, a piece left out as clutter with an end within this many
+        widths (a width counted as at least 8 px) of a real end of the path makes the path
+        ``LOW_CONFIDENCE``: it may be the cable's own far stretch beyond a gap of the mask
+        (0: off).
     """
 
     min_blob_px: int = 30
@@ -176,6 +181,7 @@ class ExtractorConfig:
     max_crossing_turn_deg: float = 45.0
     drop_far_blobs: bool = True
     far_blob_fraction: float = 0.25
+    max_dropped_widths: float = 6.0
 
     def __post_init__(self) -> None:
         for name in ("min_blob_px", "max_hole_px", "max_components"):
@@ -193,6 +199,7 @@ class ExtractorConfig:
             "max_bridge_widths",
             "max_hint_px",
             "max_hint_widths",
+            "max_dropped_widths",
         ):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
@@ -1035,7 +1042,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
         pieces, n_tiny = _walk_pieces(prep, config)
         if prev is not None:
             _break_ties_with_previous(prep.reg, pieces, prev)
-        pieces, ch, n_dropped = _chain_over_gaps(pieces, prep.width, config)
+        pieces, ch, dropped = _chain_over_gaps(pieces, prep.width, config)
         pts, fixed, ends, gaps, bridged = _join_pieces(pieces, ch, prep.width, config)
         pts, fixed, ends = _orient(pts, fixed, ends, hint, prev)
         # subpixel
@@ -1048,6 +1055,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
             if prev is None and hint is not None
             else 0.0
         )
+        near = _near_dropped(pts, ends, dropped, prep.width, config) if prev is None else None
         return _judge(
             prep,
             pieces,
@@ -1058,11 +1066,12 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
             gaps,
             local_w,
             n_meas,
-            prep.n_dropped + n_dropped + n_tiny,
+            prep.n_dropped + len(dropped) + n_tiny,
             hint_px,
             n_points,
             config,
             t_start,
+            [near] if near else [],
         )
     except _Refused as r:
         return done(r.status, r.message, prep.n_kept)
@@ -1120,15 +1129,16 @@ def _break_ties_with_previous(reg: _Regions, pieces: list[_Piece], prev: NDArray
 
 
 def _chain_over_gaps(pieces: list[_Piece], width: float, config: ExtractorConfig):
-    """Chain the pieces across gaps, dropping clutter; ``(pieces, chain or None, n dropped)``."""
-    n_dropped = 0
+    """Chain the pieces across gaps, dropping clutter; ``(pieces, chain or None, the pieces
+    dropped)``."""
+    dropped: list[_Piece] = []
     ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
     if ch is None and len(pieces) > 1 and config.drop_far_blobs:
         # clutter of the cable's colour near it: leave out the small pieces and try again
         longest = max(p.total for p in pieces)
         big = [p for p in pieces if p.total >= config.far_blob_fraction * longest]
         if len(big) < len(pieces):
-            n_dropped += len(pieces) - len(big)
+            dropped += [p for p in pieces if p.total < config.far_blob_fraction * longest]
             pieces = big
             ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
     while ch is not None and config.drop_far_blobs:
@@ -1144,10 +1154,39 @@ def _chain_over_gaps(pieces: list[_Piece], width: float, config: ExtractorConfig
         }
         if not tips:
             break
-        n_dropped += len(tips)
+        dropped += [p for i, p in enumerate(pieces) if i in tips]
         pieces = [p for i, p in enumerate(pieces) if i not in tips]
         ch = _chain_pieces(pieces, width, config) if len(pieces) > 1 else None
-    return pieces, ch, n_dropped
+    return pieces, ch, dropped
+
+
+def _near_dropped(
+    pts: NDArray, ends: list[bool], dropped: list[_Piece], width: float, cfg: ExtractorConfig
+) -> str | None:
+    """Why the path may be only part of the cable, or None: a piece left out as clutter has
+    an end within ``max_dropped_widths`` widths (a width counted as at least 8 px) of one of
+    the path's real ends. The piece was too small, too far or too bent to chain, but a
+    cable's own far stretch, cut off by a gap of the mask (a thin cable, a shadow, blur),
+    looks exactly like that; clutter of the cable's colour lies farther away."""
+    if cfg.max_dropped_widths <= 0 or not dropped or len(pts) < 2:
+        return None
+    reach = cfg.max_dropped_widths * max(width, 8.0)
+    best = None
+    for name, i, real in (("gripper", 0, ends[0]), ("far", -1, ends[1])):
+        if not real:
+            continue
+        for p in dropped:
+            d = min(math.hypot(*(q - pts[i])) for q in (p.pts[0], p.pts[-1]))
+            if d <= reach and (best is None or d < best[0]):
+                best = (d, name, p.total)
+    if best is None:
+        return None
+    d, name, length = best
+    return (
+        f"a piece of {length:.0f} px left out as clutter ends {d:.0f} px from its {name} end "
+        f"(<= max_dropped_widths {cfg.max_dropped_widths:g}): the path may be only part of "
+        "the cable"
+    )
 
 
 def _join_pieces(pieces: list[_Piece], ch, width: float, config: ExtractorConfig):
@@ -1227,6 +1266,7 @@ def _judge(
     n_points: int,
     config: ExtractorConfig,
     t_start: float,
+    extra_doubts: list[str] = (),  # type: ignore[assignment]
 ) -> CentrelineResult:
     """Confidence, status and message of the refined path; the result."""
     g, reg, width = prep.g, prep.reg, prep.width
@@ -1265,6 +1305,7 @@ def _judge(
         )
     doubts = _doubts(reg, pieces, pts, bridged, length, w_est, width, config)
     doubts += _piece_doubts(g, pieces, gaps, hint_px, width, config)
+    doubts += list(extra_doubts)
     if n_dropped:
         msgs.append(f"{n_dropped} small piece(s) off the cable dropped (clutter)")
     if len(pieces) > 1:

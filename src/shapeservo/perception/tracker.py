@@ -120,6 +120,13 @@ class CentrelineTracker:
         ``low_confidence``.
     min_colour_fraction : float
         In (0, 1]; see ``pick_colour``.
+    acquire_confidence : float
+        In [0, 1]. Acquiring the cable (no previous result), a usable result of lower
+        confidence is ``low_confidence``: an end hidden in a crossing (0.6: the end lies on
+        another stretch of cable, so where the cable stops is known to about a width only)
+        or a crossing paired with a small margin. The same limit applies to the cable
+        picked among several (:func:`~shapeservo.perception.multi.pick_cable`). Once the
+        cable is tracked, the previous frame's checks take over. 0: off.
     """
 
     def __init__(
@@ -138,6 +145,7 @@ class CentrelineTracker:
         colour_check: bool | None = None,
         pick_colour: Segmenter | None = None,
         min_colour_fraction: float = 0.6,
+        acquire_confidence: float = 0.7,
     ) -> None:
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 2:
             raise ConfigError(f"n_points must be an integer >= 2, got {n_points!r}")
@@ -160,6 +168,9 @@ class CentrelineTracker:
         f = min_colour_fraction
         if isinstance(f, bool) or not isinstance(f, int | float) or not 0 < f <= 1:
             raise ConfigError(f"min_colour_fraction must be in (0, 1], got {f!r}")
+        a = acquire_confidence
+        if isinstance(a, bool) or not isinstance(a, int | float) or not 0 <= a <= 1:
+            raise ConfigError(f"acquire_confidence must be in [0, 1], got {a!r}")
         if colour_check is not None and not isinstance(colour_check, bool):
             raise ConfigError(f"colour_check must be true, false or None, got {colour_check!r}")
         self.n_points = n_points
@@ -183,6 +194,7 @@ class CentrelineTracker:
         self.pick_colour = pick_colour
         self._all_cables = bool(getattr(self.segmenter, "all_cables", False))
         self.min_colour_fraction = float(min_colour_fraction)
+        self.acquire_confidence = float(acquire_confidence)
         # once the cable was found, the hint only orients a re-acquisition (the gripper end
         # has moved since the hint was given)
         self._orient_only = replace(config, max_hint_px=1e9, max_hint_widths=0.0)
@@ -257,9 +269,23 @@ class CentrelineTracker:
                         image=frame if colour is not None else None,
                         colour=colour,
                         min_colour_fraction=self.min_colour_fraction,
+                        acquire_confidence=self.acquire_confidence,
                     )
                     if picked is not None and picked.status in (Status.OK, Status.GAP):
                         res = picked
+                if (
+                    prev is None
+                    and res.status in (Status.OK, Status.GAP)
+                    and res.confidence < self.acquire_confidence
+                ):
+                    res = replace(
+                        res,
+                        status=Status.LOW_CONFIDENCE,
+                        confidence=min(res.confidence, 0.99 * self.config.min_confidence),
+                        message=f"confidence {res.confidence:.2f} < acquire_confidence "
+                        f"{self.acquire_confidence:g} on a first frame (an end hidden in a "
+                        f"crossing is placed to about a width only); {res.message}",
+                    )
                 if self._all_cables and prev is None and res.status in (Status.OK, Status.GAP):
                     # acquiring from a mask of every cable (where a thin one comes in
                     # pieces): the mask must not go on past the path in loose pieces
