@@ -215,8 +215,15 @@ def _goes_on(
     rgb: NDArray, p: NDArray, cols: NDArray, w: float, step: float, chk: ColourCheck
 ) -> float | None:
     """How far (px) the colour of the path's first stretch (``cols``, sampled from ``p[0]``)
-    goes on past ``p[0]`` along the path's direction there; None when it does not, or when
-    the frame ends there (a cable running off the frame)."""
+    goes on past ``p[0]`` as a tube, followed step by step from the path's direction there
+    (a cable bends: a straight line would leave a thin one within a few widths); None when
+    it does not, or when the frame ends first (a cable running off the frame).
+
+    The tube is followed over ``beyond_widths`` widths (a width counted as at least 5 px, so
+    that a thin cable is followed over more pixels than a mask's hole); at each step of a
+    third of a width the centre may move sideways by up to half a step (bends down to a
+    radius of about a width), keeping the cable's colour there while the image a width beside
+    it on at least one side is not of that colour (a tube, not a blob or a desk of the cable's colour)."""
     if chk.beyond_widths <= 0:
         return None
     s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
@@ -231,23 +238,35 @@ def _goes_on(
     near = near[np.all(np.isfinite(near), axis=1)]
     if not len(near):
         return None
-    dist = np.arange(0.5 * w + 1.0, (0.5 + chk.beyond_widths) * w + 1.0, step)
-    c = p[0][None, :] + dist[:, None] * d[None, :]
-    h, wd = rgb.shape[:2]
-    if not (np.all(c >= 0) and np.all(c[:, 0] <= wd - 1) and np.all(c[:, 1] <= h - 1)):
-        return None
     ref = np.median(near, axis=0)
-    nrm = np.tile([-d[1], d[0]], (len(c), 1))
-    side = nrm[0] * (w + 2.0)
-    # the cable's colour on the line ahead, and not beside it (a tube, not a blob or a desk
-    # of the cable's colour)
-    on = [_sample(rgb, c + o, nrm, w) for o in (0.0 * side, side, -side)]
-    if not all(np.all(np.isfinite(x)) for x in on):
-        return None
-    same = ~_differs(on[0], ref, chk)
-    tube = same & (_differs(on[1], ref, chk) | _differs(on[2], ref, chk))
-    if tube.mean() >= chk.beyond_fraction:
-        return float(dist[-1] - 0.5 * w)
+    h, wd = rgb.shape[:2]
+    length = chk.beyond_widths * max(w, 5.0)
+    pos = p[0] + (0.5 * w + 1.0 - step) * d
+    lateral = np.array([-0.5, -0.25, 0.0, 0.25, 0.5]) * step
+    order = np.argsort(np.abs(lateral), kind="stable")  # the straightest candidate first
+    traced = 0.0
+    while traced < length:
+        nrm = np.array([-d[1], d[0]])
+        c = pos[None, :] + step * d[None, :] + lateral[:, None] * nrm[None, :]
+        side = (w + 2.0) * nrm
+        nn = np.tile(nrm, (len(c), 1))
+        pts = (c, c + side, c - side)
+        if not all(
+            np.all(q >= 0) and np.all(q[:, 0] <= wd - 1) and np.all(q[:, 1] <= h - 1)
+            for q in pts
+        ):
+            break  # the frame ends: as far as it is seen
+        on = [_sample(rgb, q, nn, w) for q in pts]
+        tube = ~_differs(on[0], ref, chk) & (_differs(on[1], ref, chk) | _differs(on[2], ref, chk))
+        j = next((int(j) for j in order if tube[j]), None)
+        if j is None:
+            break
+        nd = c[j] - pos
+        d = nd / max(float(np.hypot(*nd)), 1e-9)
+        pos = c[j]
+        traced += step
+    if traced >= chk.beyond_fraction * length:
+        return float(traced)
     return None
 
 
