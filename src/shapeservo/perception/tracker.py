@@ -197,7 +197,13 @@ class CentrelineTracker:
         self.acquire_confidence = float(acquire_confidence)
         # once the cable was found, the hint only orients a re-acquisition (the gripper end
         # has moved since the hint was given)
-        self._orient_only = replace(config, max_hint_px=1e9, max_hint_widths=0.0)
+        # a piece dropped near an end (``max_dropped_widths``) means a lost stretch of the
+        # cable in a mask of every cable; in a colour range's mask the cable's pieces beyond
+        # a crossing (another cable on top) are the rule, and the path up to it is the cable
+        self._whole = (
+            config if self._all_cables else replace(config, max_dropped_widths=0.0)
+        )
+        self._orient_only = replace(self._whole, max_hint_px=1e9, max_hint_widths=0.0)
         self.hint_locates = bool(hint_locates)
         self._acquired = not self.hint_locates
         self.last_good: CentrelineResult | None = None
@@ -249,7 +255,7 @@ class CentrelineTracker:
                     )
             if res is None:
                 mask = self.segmenter(frame) if frame.ndim == 3 else frame
-                cfg = self._orient_only if self._acquired else self.config
+                cfg = self._orient_only if self._acquired else self._whole
                 res = extract_centreline(mask, self.n_points, self.start_hint, prev, cfg)
                 colour = self.pick_colour if frame.ndim == 3 else None
                 cables = None
