@@ -93,6 +93,13 @@ def path_colours(
     """The colours along ``points`` (K, 2) px of a cable ``width`` px wide: ``(colours (n, 3)
     float32 RGB, NaN where a sample leaves the image; the sample spacing, px)``."""
     w = _width(width)
+    c, t, step = _centres(points, w)
+    return _sample(rgb, c, np.column_stack([-t[:, 1], t[:, 0]]), w), step
+
+
+def _centres(points: NDArray, w: float) -> tuple[NDArray, NDArray, float]:
+    """Sample centres along ``points`` every third of the width ``w`` px: ``(centres (n, 2)
+    px, unit tangents (n, 2), the spacing px)``."""
     step = max(1.0, w / 3.0)
     p = np.asarray(points, np.float64)
     seg = np.hypot(*np.diff(p, axis=0).T)
@@ -106,7 +113,7 @@ def path_colours(
         c = np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])
     t = np.gradient(c, axis=0)
     t /= np.maximum(np.hypot(*t.T), 1e-9)[:, None]
-    return _sample(rgb, c, np.column_stack([-t[:, 1], t[:, 0]]), w), step
+    return c, t, step
 
 
 def _sample(rgb: NDArray, c: NDArray, nrm: NDArray, w: float) -> NDArray[np.float32]:
@@ -187,7 +194,8 @@ def colour_doubts(
     if p.ndim != 2 or len(p) < 2 or not np.all(np.isfinite(p)):
         return []
     w = _width(width)
-    cols, step = path_colours(rgb, p, w)
+    centres, tan, step = _centres(p, w)
+    cols = _sample(rgb, centres, np.column_stack([-tan[:, 1], tan[:, 0]]), w)
     tip = math.ceil(w / step)
     need = math.ceil(check.min_run_widths * w / step)
     inner = math.ceil(3.0 * w / step)
@@ -202,7 +210,8 @@ def colour_doubts(
                 "colour than the cable before them (the path runs onto another object?)"
             )
         else:
-            gone = _goes_on(rgb, p if name == "gripper" else p[::-1], c, w, step, check)
+            cs, ts = (centres, -tan) if name == "gripper" else (centres[::-1], tan[::-1])
+            gone = _goes_on(rgb, cs[0], ts[:tip].mean(axis=0), c, w, step, check)
             if gone is not None:
                 doubts.append(
                     f"the cable's colour goes on {gone:.0f} px past its {name} end (the "
@@ -212,27 +221,31 @@ def colour_doubts(
 
 
 def _goes_on(
-    rgb: NDArray, p: NDArray, cols: NDArray, w: float, step: float, chk: ColourCheck
+    rgb: NDArray,
+    tip: NDArray,
+    d: NDArray,
+    cols: NDArray,
+    w: float,
+    step: float,
+    chk: ColourCheck,
 ) -> float | None:
-    """How far (px) the colour of the path's first stretch (``cols``, sampled from ``p[0]``)
-    goes on past ``p[0]`` as a tube, followed step by step from the path's direction there
-    (a cable bends: a straight line would leave a thin one within a few widths); None when
-    it does not, or when the frame ends first (a cable running off the frame).
+    """How far (px) the colour of the path's first stretch (``cols``, sampled from ``tip``)
+    goes on past ``tip`` as a tube, followed step by step from the path's outward direction
+    ``d`` there (a cable bends: a straight line would leave a thin one within a few widths);
+    None when it does not, or when the frame ends first (a cable running off the frame).
 
     The tube is followed over ``beyond_widths`` widths (a width counted as at least 5 px, so
     that a thin cable is followed over more pixels than a mask's hole); at each step of a
-    third of a width the centre may move sideways by up to half a step (bends down to a
-    radius of about a width), keeping the cable's colour there while the image a width beside
+    third of a width (>= 2 px) the centre may move sideways by up to half a step (bends down
+    to a radius of about a width; the direction is the mean of the last move and the one
+    before), to the candidate nearest the cable's chromaticity, keeping the cable's colour there while the image a width beside
     it on at least one side is not of that colour (a tube, not a blob or a desk of the cable's colour)."""
     if chk.beyond_widths <= 0:
         return None
-    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
-    k = min(int(np.searchsorted(s, min(3.0 * w, 0.5 * s[-1]))), len(p) - 1)
-    d = p[0] - p[k]
     n = float(np.hypot(*d))
     if n < 1e-6:
         return None
-    d /= n
+    d = d / n
     i0 = math.ceil(w / step)
     near = cols[i0 : max(i0 + 1, int(4.0 * w / step))]
     near = near[np.all(np.isfinite(near), axis=1)]
@@ -241,9 +254,10 @@ def _goes_on(
     ref = np.median(near, axis=0)
     h, wd = rgb.shape[:2]
     length = chk.beyond_widths * max(w, 5.0)
-    pos = p[0] + (0.5 * w + 1.0 - step) * d
+    step = max(step, 2.0)  # steps of a pixel: the direction would follow pixel noise
+    pos = tip + (0.5 * w + 1.0 - step) * d
     lateral = np.array([-0.5, -0.25, 0.0, 0.25, 0.5]) * step
-    order = np.argsort(np.abs(lateral), kind="stable")  # the straightest candidate first
+    c_ref = ref / max(float(ref.sum()), 1e-6)
     traced = 0.0
     while traced < length:
         nrm = np.array([-d[1], d[0]])
@@ -258,10 +272,14 @@ def _goes_on(
             break  # the frame ends: as far as it is seen
         on = [_sample(rgb, q, nn, w) for q in pts]
         tube = ~_differs(on[0], ref, chk) & (_differs(on[1], ref, chk) | _differs(on[2], ref, chk))
-        j = next((int(j) for j in order if tube[j]), None)
-        if j is None:
+        if not tube.any():
             break
+        # the candidate nearest the cable's chromaticity (the tube's middle), then straightest
+        chroma = on[0] / np.maximum(on[0].sum(axis=1, keepdims=True), 1e-6)
+        dist = np.hypot(*(chroma[:, :2] - c_ref[:2]).T) + 1e-3 * np.abs(lateral)
+        j = int(np.argmin(np.where(tube, dist, np.inf)))
         nd = c[j] - pos
+        nd = d + nd / max(float(np.hypot(*nd)), 1e-9)  # the direction, smoothed over steps
         d = nd / max(float(np.hypot(*nd)), 1e-9)
         pos = c[j]
         traced += step
