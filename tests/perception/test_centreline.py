@@ -178,3 +178,28 @@ def test_uint8_255_and_bool_masks_agree() -> None:
     a = extract_centreline(c.mask, 32, c.centreline[0])
     b = extract_centreline(c.mask.astype(np.uint8) * 255, 32, c.centreline[0])
     assert np.allclose(a.points, b.points)
+
+
+@pytest.mark.parametrize("width", [4.0, 6.0, 9.0])
+def test_a_piece_left_out_near_an_end_makes_a_first_frame_doubtful(width: float) -> None:
+    # the cable's own far stretch beyond a gap of the mask, too small to chain across it
+    # (dropped as clutter): the path is maybe only part of the cable
+    t = np.linspace(0.0, 1.0, 200)[:, None]
+    main = (1 - t) * np.array([30.0, 120.0]) + t * np.array([220.0, 120.0])
+    shape = (240, 360)
+    for gap, doubtful in ((20.0, True), (30.0, True), (70.0, False)):
+        tip = np.column_stack([np.linspace(220 + gap, 250 + gap, 50), np.full(50, 120.0)])
+        m = synth.render_tube(main, width, shape) | synth.render_tube(tip, width, shape)
+        r = extract_centreline(m, 32, start_hint=(30, 120))
+        assert "dropped (clutter)" in r.message
+        if doubtful:  # within max_dropped_widths (6) widths of >= 8 px
+            assert r.status is Status.LOW_CONFIDENCE and "left out as clutter" in r.message
+            assert r.confidence < 0.5
+        else:
+            assert r.ok, r.message
+        # tracking (a previous frame), or the check off: the path as before
+        assert extract_centreline(m, 32, previous=r.points).ok
+        off = ExtractorConfig(max_dropped_widths=0.0)
+        assert extract_centreline(m, 32, start_hint=(30, 120), config=off).ok
+    with pytest.raises(ConfigError, match="max_dropped_widths"):
+        ExtractorConfig(max_dropped_widths=-1.0)

@@ -323,3 +323,37 @@ def test_pick_cable_refuses_bad_settings_at_the_door() -> None:
     # a path that cannot be judged (NaN, too short) raises no doubt
     assert colour_doubts(rgb, np.full((8, 2), np.nan), 8.0) == []
     assert colour_doubts(rgb, np.array([[10.0, 10.0], [11.0, 10.0]]), 8.0) == []
+
+
+@pytest.mark.parametrize("width", [3.5, 5.0, 8.0])
+def test_a_bending_cable_the_mask_lost_is_followed_in_the_image(width: float) -> None:
+    # the image shows the cable bending on past where the mask stops (a thin cable the
+    # network lost): followed as a tube from the path's end, it is a doubt; its real end
+    # is not (the desk past it), however the cable bends before it
+    img = _frame(6)
+    ang = np.linspace(0.0, 1.6, 600)
+    curve = np.column_stack([160 + 110 * np.sin(ang), 210 - 110 * np.cos(ang) - 60])
+    curve = np.vstack([_line((30, 40), (160, 40), 300), curve[1:]])
+    _paint(img, curve, width, ORANGE)
+    rgb = np.clip(img, 0, 255).astype(np.uint8)
+    lost = synth.render_tube(curve[: int(0.6 * len(curve))], width, img.shape[:2])
+    r = CentrelineTracker(32, _AllCables(lost), (30, 40)).update(rgb)
+    assert r.status is Status.LOW_CONFIDENCE and "goes on" in r.message and "far end" in r.message
+    whole = synth.render_tube(curve, width, img.shape[:2])
+    assert CentrelineTracker(32, _AllCables(whole), (30, 40)).update(rgb).ok
+
+
+def test_a_piece_dropped_near_an_end_is_judged_on_masks_of_every_cable_only() -> None:
+    # a mask of every cable that lost a stretch: the far piece is left out as clutter
+    img = _frame(7)
+    a, b = _line((30, 120), (220, 120)), _line((245, 120), (275, 120), 50)
+    _paint(img, _line((30, 120), (275, 120)), 6.0, ORANGE)
+    rgb = np.clip(img, 0, 255).astype(np.uint8)
+    mask = synth.render_tube(a, 6.0, img.shape[:2]) | synth.render_tube(b, 6.0, img.shape[:2])
+    r = CentrelineTracker(32, _AllCables(mask), (30, 120), colour_check=False).update(rgb)
+    # (the single path leaves the piece out as clutter; among several cables it is too short
+    # to keep, and the mask goes on past the end)
+    assert r.status is Status.LOW_CONFIDENCE
+    assert "left out as clutter" in r.message or "mask goes on past its far end" in r.message
+    # a colour range's mask of one cable is cut wherever another crosses on top: not judged
+    assert CentrelineTracker(32, lambda im: mask, (30, 120)).update(rgb).ok

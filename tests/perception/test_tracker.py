@@ -79,3 +79,35 @@ def test_tracker_validation() -> None:
         tr.update(np.zeros((4, 4, 4, 4), np.uint8))
     with pytest.raises(ShapeError, match="frame"):
         tr.update("image")  # type: ignore[arg-type]
+
+
+def _line(p, q, n: int = 200) -> np.ndarray:
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    return (1 - t) * np.asarray(p, float) + t * np.asarray(q, float)
+
+
+def _curl(width: float, end_y: float) -> np.ndarray:
+    """A cable that runs right, curls round and comes back up to stop at ``end_y``: on its
+    own first stretch (y = 100) when ``end_y`` is about 100 (its end hidden in a crossing)."""
+    ang = np.radians(np.linspace(-90, 180, 400))
+    arc = np.column_stack([205 + 55 * np.cos(ang), 155 + 55 * np.sin(ang)])
+    return np.vstack([_line((40, 100), (205, 100)), arc[1:], _line((150, 155), (150, end_y), 100)])
+
+
+@pytest.mark.parametrize("width", [6.0, 8.0, 10.0])
+def test_acquiring_an_end_hidden_in_a_crossing_is_not_sure(width: float) -> None:
+    # the end lies on the cable's own first stretch: where it stops is known to a width
+    # only, so a first frame is refused (the extractor alone says ok at 0.6)
+    hidden = synth.render_tube(_curl(width, 100.0 + 0.5 * width), width, (240, 320))
+    r = CentrelineTracker(32, None, (40, 100)).update(hidden)
+    assert r.status is Status.LOW_CONFIDENCE and r.confidence < 0.5
+    assert "acquire_confidence" in r.message and "hidden in a crossing" in r.message
+    assert CentrelineTracker(32, None, (40, 100), acquire_confidence=0.0).update(hidden).ok
+    # a cable tracked from a clear frame keeps being followed when its end touches
+    free = synth.render_tube(_curl(width, 100.0 + 3.0 * width), width, (240, 320))
+    tr = CentrelineTracker(32, None, (40, 100))
+    assert tr.update(free).ok
+    assert tr.update(hidden).status in (Status.OK, Status.GAP)
+    for bad in (-0.1, 1.5, True):
+        with pytest.raises(ConfigError, match="acquire_confidence"):
+            CentrelineTracker(8, acquire_confidence=bad)

@@ -238,8 +238,9 @@ def _goes_on(
     that a thin cable is followed over more pixels than a mask's hole); at each step of a
     third of a width (>= 2 px) the centre may move sideways by up to half a step (bends down
     to a radius of about a width; the direction is the mean of the last move and the one
-    before), to the candidate nearest the cable's chromaticity, keeping the cable's colour there while the image a width beside
-    it on at least one side is not of that colour (a tube, not a blob or a desk of the cable's colour)."""
+    before), to the candidate nearest the cable's chromaticity, keeping the cable's colour
+    there while the image a width beside it on at least one side is not of that colour (a
+    tube, not a blob or a desk of the cable's colour)."""
     if chk.beyond_widths <= 0:
         return None
     n = float(np.hypot(*d))
@@ -266,8 +267,7 @@ def _goes_on(
         nn = np.tile(nrm, (len(c), 1))
         pts = (c, c + side, c - side)
         if not all(
-            np.all(q >= 0) and np.all(q[:, 0] <= wd - 1) and np.all(q[:, 1] <= h - 1)
-            for q in pts
+            np.all(q >= 0) and np.all(q[:, 0] <= wd - 1) and np.all(q[:, 1] <= h - 1) for q in pts
         ):
             break  # the frame ends: as far as it is seen
         on = [_sample(rgb, q, nn, w) for q in pts]

@@ -200,9 +200,7 @@ class CentrelineTracker:
         # a piece dropped near an end (``max_dropped_widths``) means a lost stretch of the
         # cable in a mask of every cable; in a colour range's mask the cable's pieces beyond
         # a crossing (another cable on top) are the rule, and the path up to it is the cable
-        self._whole = (
-            config if self._all_cables else replace(config, max_dropped_widths=0.0)
-        )
+        self._whole = config if self._all_cables else replace(config, max_dropped_widths=0.0)
         self._orient_only = replace(self._whole, max_hint_px=1e9, max_hint_widths=0.0)
         self.hint_locates = bool(hint_locates)
         self._acquired = not self.hint_locates
