@@ -270,12 +270,14 @@ def _goes_on(
             np.all(q >= 0) and np.all(q[:, 0] <= wd - 1) and np.all(q[:, 1] <= h - 1) for q in pts
         ):
             break  # the frame ends: as far as it is seen
-        on = [_sample(rgb, q, nn, w) for q in pts]
-        tube = ~_differs(on[0], ref, chk) & (_differs(on[1], ref, chk) | _differs(on[2], ref, chk))
+        on = _sample(rgb, np.vstack(pts), np.vstack((nn, nn, nn)), w)  # centres, sides
+        diff = _differs(on, ref, chk).reshape(3, -1)
+        tube = ~diff[0] & (diff[1] | diff[2])
         if not tube.any():
             break
         # the candidate nearest the cable's chromaticity (the tube's middle), then straightest
-        chroma = on[0] / np.maximum(on[0].sum(axis=1, keepdims=True), 1e-6)
+        mid = on[: len(c)]
+        chroma = mid / np.maximum(mid.sum(axis=1, keepdims=True), 1e-6)
         dist = np.hypot(*(chroma[:, :2] - c_ref[:2]).T) + 1e-3 * np.abs(lateral)
         j = int(np.argmin(np.where(tube, dist, np.inf)))
         nd = c[j] - pos
