@@ -240,7 +240,8 @@ def _goes_on(
     to a radius of about a width; the direction is the mean of the last move and the one
     before), to the candidate nearest the cable's chromaticity, keeping the cable's colour
     there while the image a width beside it on at least one side is not of that colour (a
-    tube, not a blob or a desk of the cable's colour)."""
+    tube, not a blob or a desk of the cable's colour). A step without such a candidate goes
+    on straight; the cable goes on when >= ``beyond_fraction`` of the steps found it."""
     if chk.beyond_widths <= 0:
         return None
     n = float(np.hypot(*d))
@@ -259,8 +260,9 @@ def _goes_on(
     pos = tip + (0.5 * w + 1.0 - step) * d
     lateral = np.array([-0.5, -0.25, 0.0, 0.25, 0.5]) * step
     c_ref = ref / max(float(ref.sum()), 1e-6)
-    traced = 0.0
-    while traced < length:
+    n_steps = math.ceil(length / step)
+    hits = misses = 0
+    for _ in range(n_steps):
         nrm = np.array([-d[1], d[0]])
         c = pos[None, :] + step * d[None, :] + lateral[:, None] * nrm[None, :]
         side = (w + 2.0) * nrm
@@ -273,8 +275,13 @@ def _goes_on(
         on = _sample(rgb, np.vstack(pts), np.vstack((nn, nn, nn)), w)  # centres, sides
         diff = _differs(on, ref, chk).reshape(3, -1)
         tube = ~diff[0] & (diff[1] | diff[2])
-        if not tube.any():
-            break
+        if not tube.any():  # no tube here (a highlight, something beside it): go on straight
+            misses += 1
+            if misses > (1.0 - chk.beyond_fraction) * n_steps:
+                break
+            pos = c[len(c) // 2]
+            continue
+        hits += 1
         # the candidate nearest the cable's chromaticity (the tube's middle), then straightest
         mid = on[: len(c)]
         chroma = mid / np.maximum(mid.sum(axis=1, keepdims=True), 1e-6)
@@ -284,9 +291,8 @@ def _goes_on(
         nd = d + nd / max(float(np.hypot(*nd)), 1e-9)  # the direction, smoothed over steps
         d = nd / max(float(np.hypot(*nd)), 1e-9)
         pos = c[j]
-        traced += step
-    if traced >= chk.beyond_fraction * length:
-        return float(traced)
+    if hits >= chk.beyond_fraction * n_steps:
+        return float((hits + misses) * step)
     return None
 
 
