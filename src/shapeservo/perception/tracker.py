@@ -288,7 +288,8 @@ class CentrelineTracker:
                         confidence=min(res.confidence, 0.99 * self.config.min_confidence),
                         message=f"confidence {res.confidence:.2f} < acquire_confidence "
                         f"{self.acquire_confidence:g} on a first frame (an end hidden in a "
-                        f"crossing is placed to about a width only); {res.message}",
+                        "crossing is placed to about a width only, a crossing paired with a "
+                        f"small margin may turn onto another strand); {res.message}",
                     )
                 if self._all_cables and prev is None and res.status in (Status.OK, Status.GAP):
                     # acquiring from a mask of every cable (where a thin one comes in
