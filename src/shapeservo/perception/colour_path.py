@@ -170,11 +170,13 @@ def _end_run(c: NDArray, tip: int, need: int, inner: int, chk: ColourCheck) -> i
         return None
     fin = np.all(np.isfinite(c), axis=1)
     cc = np.where(fin[:, None], c, np.median(c[fin], axis=0))
-    win = np.lib.stride_tricks.sliding_window_view(cc, inner, axis=0)  # (n - inner + 1, 3, inner)
+    m = int(ks[-1]) + inner  # no sample past the last candidate's inner stretch is looked at
+    cc, fin = cc[:m], fin[:m]
+    win = np.lib.stride_tricks.sliding_window_view(cc, inner, axis=0)  # (m - inner + 1, 3, inner)
     ref_b = np.median(win[ks], axis=2)  # (K, 3): median of c[k : k + inner]
     csum = np.cumsum(cc, axis=0)
     ref_a = (csum[ks - 1] - csum[tip - 1]) / (ks - tip)[:, None]  # mean of c[tip:k]
-    d_b = _differs(cc, ref_b, chk) & fin[None, :]  # (K, n)
+    d_b = _differs(cc, ref_b, chk) & fin[None, :]  # (K, m)
     cs = np.cumsum(d_b, axis=1)
     frac_a = (cs[np.arange(len(ks)), ks - 1] - cs[:, tip - 1]) / (ks - tip)
     d_a = _differs(cc, ref_a, chk) & fin[None, :]
@@ -272,9 +274,11 @@ def _goes_on(
             np.all(q >= 0) and np.all(q[:, 0] <= wd - 1) and np.all(q[:, 1] <= h - 1) for q in pts
         ):
             break  # the frame ends: as far as it is seen
-        on = _sample(rgb, np.vstack(pts), np.vstack((nn, nn, nn)), w)  # centres, sides
-        diff = _differs(on, ref, chk).reshape(3, -1)
-        tube = ~diff[0] & (diff[1] | diff[2])
+        mid = _sample(rgb, c, nn, w)
+        tube = ~_differs(mid, ref, chk)
+        if tube.any():  # the cable's colour in the middle: is it a tube (not so beside it)?
+            sides = _differs(_sample(rgb, np.vstack(pts[1:]), np.vstack((nn, nn)), w), ref, chk)
+            tube &= sides[: len(c)] | sides[len(c) :]
         if not tube.any():  # no tube here (a highlight, something beside it): go on straight
             misses += 1
             if misses > (1.0 - chk.beyond_fraction) * n_steps:
@@ -283,7 +287,6 @@ def _goes_on(
             continue
         hits += 1
         # the candidate nearest the cable's chromaticity (the tube's middle), then straightest
-        mid = on[: len(c)]
         chroma = mid / np.maximum(mid.sum(axis=1, keepdims=True), 1e-6)
         dist = np.hypot(*(chroma[:, :2] - c_ref[:2]).T) + 1e-3 * np.abs(lateral)
         j = int(np.argmin(np.where(tube, dist, np.inf)))
