@@ -213,10 +213,6 @@ class JacobianController(ABC):
         self.innovation = 0.0
         self._nu2 = 0.0
         self._nu_alpha = 1.0 - float(np.exp(-config.dt / config.innovation_tau))
-        self._reset_motion_noise()
-        #: whether each frame's innovation is computed: for the gate, or for the law's
-        #: sizing from :attr:`motion_noise2`
-        self._innovating = config.innovation_gate > 0.0 or self._uses_motion_noise()
         #: the last allocation's scale ``||J_hat u|| / ||J_hat v||`` (1: the designed rate ran)
         self.allocation_scale = 1.0
 
@@ -264,7 +260,6 @@ class JacobianController(ABC):
         self.n_jumps = 0
         self.innovation = 0.0
         self._nu2 = 0.0
-        self._reset_motion_noise()
         self.allocation_scale = 1.0
         self.s_last = s0
         self._reset_law(s0)
@@ -399,7 +394,7 @@ class JacobianController(ABC):
                     self._executed(u_prev, ua)
                 u_prev = ua
         self.u_executed = u_prev
-        if self.k > 0 and self._innovating and self._is_jump(s, u_prev):
+        if self.k > 0 and self.config.innovation_gate > 0.0 and self._is_jump(s, u_prev):
             self.n_jumps += 1
             self.estimator.forget()
             info = self.estimator.update(s, None)  # stores s only: the jump is not learnt
@@ -412,54 +407,17 @@ class JacobianController(ABC):
         self._estimated = (s, sd_dot, info.reason)
         return None
 
-    def _uses_motion_noise(self) -> bool:
-        """Whether the law sizes itself from :attr:`motion_noise2` (then every frame's
-        innovation is computed, also with the gate off). Override to say so."""
-        return False
-
-    def _reset_motion_noise(self) -> None:
-        #: the feature noise measured on the servo's own frames, ``||sigma_f||^2`` (feature
-        #: units^2; 0 until two innovations are known): with ``nu_k`` the innovation of
-        #: frame k (see ``innovation_gate``), white noise ``n_k`` gives ``nu_k = n_k -
-        #: n_{k-1} + m_k`` for a slowly varying model error ``m_k``, so ``E||nu||^2 = 2
-        #: ||sigma_f||^2 + E||m||^2`` and ``E nu_k . nu_{k-1} = -||sigma_f||^2 + E||m||^2``:
-        #: their difference over 3 is the noise alone, whatever ``J_hat``'s error. The
-        #: still frames before the servoing (the estimator's ``feature_noise``) miss the
-        #: noise that only motion makes (pixel quantisation of a moving cable: 20x larger
-        #: on the simulated camera, see docs/paper-notes.md).
-        self.motion_noise2 = 0.0
-        self._nu_last = self._zero_p  # none yet
-        self._nu_pairs = 0
-        self._nu_sum2 = 0.0
-        self._nu_sumc = 0.0
-
     def _is_jump(self, s: NDArray[np.float64], u_prev: NDArray[np.float64]) -> bool:
         """Whether the frame's innovation exceeds the gate (see ``innovation_gate``); a
-        frame that does not updates the running mean of the innovation and the measured
-        :attr:`motion_noise2`."""
-        n2, scale2, c1, nu = innovation(
-            self.estimator._J,
-            s,
-            self.s_last,
-            u_prev,
-            self.dt,
-            self._nu2,
-            self.estimator._noise2,
-            self._nu_last,
+        frame that does not updates the running mean of the innovation."""
+        n2, scale2 = innovation(
+            self.estimator._J, s, self.s_last, u_prev, self.dt, self._nu2, self.estimator._noise2
         )
         self.innovation = math.sqrt(n2 / scale2)
-        gate = self.config.innovation_gate
         # the first frames build the running mean (a rough J0 would look like a jump)
-        if gate > 0.0 and self.k > 5 and n2 > gate * gate * scale2:
-            self._nu_last = self._zero_p  # the pair across a jump is not noise
+        if self.k > 5 and n2 > self.config.innovation_gate**2 * scale2:
             return True
         self._nu2 += self._nu_alpha * (n2 - self._nu2)
-        if self._nu_last is not self._zero_p:
-            self._nu_pairs += 1
-            self._nu_sum2 += n2
-            self._nu_sumc += c1
-            self.motion_noise2 = max(0.0, (self._nu_sum2 - self._nu_sumc) / (3 * self._nu_pairs))
-        self._nu_last = nu
         return False
 
     def command(self, q: ArrayLike | None = None) -> ControlOutput:

@@ -37,9 +37,6 @@ from shapeservo.robust import adaptive_gain_step, phi
 
 __all__ = ["ChatteringWarning", "IntegralSMC", "SMCConfig"]
 
-#: innovation pairs (frames) measured before the servo's own noise may resize the robust term
-MOTION_NOISE_FRAMES = 30
-
 
 class ChatteringWarning(UserWarning):
     """The discrete chattering condition ``dt (k1 + eta1_max / eps1) <= 1`` is violated."""
@@ -170,44 +167,21 @@ class IntegralSMC(JacobianController):
         self.theta1 = np.zeros(self.p)
         self.eta1 = float(self.config.eta1_0)
         self._restart = False
-        self._model_rate = self._model_error_rate()
-        self._sized_noise2 = float(self.estimator._noise2)
-        self.eta1_max, self.eps1 = self._robust_size(self._sized_noise2)
+        self.eta1_max, self.eps1 = self._robust_size()
 
-    def _uses_motion_noise(self) -> bool:
-        return self.config.robust == "measured"
-
-    def _model_error_rate(self) -> float:
-        """``model_error * s_max(J0) ||M||`` (feature units / s; 0 with ``robust =
-        "fixed"``), ``M_i = max(u_max,i, -u_min,i)``: the feature rate of that fraction of
-        model error with every joint at its faster limit."""
-        if self.config.robust == "fixed":
-            return 0.0
-        J = self.estimator._J
-        s_max = float(np.linalg.norm(J, 2)) if np.all(np.isfinite(J)) else 0.0
-        M = np.maximum(self.u_max, -self.u_min)
-        return self.config.model_error * s_max * float(np.linalg.norm(M))
-
-    def _robust_size(self, noise2: float) -> tuple[float, float]:
-        """``(eta1_max, eps1)`` for the feature noise ``noise2 = ||sigma_f||^2`` (feature
-        units^2; see ``SMCConfig.robust``)."""
+    def _robust_size(self) -> tuple[float, float]:
+        """``(eta1_max, eps1)`` of this episode (see ``SMCConfig.robust``)."""
         c = self.config
         if c.robust == "fixed":
             return float(c.eta1_max), float(c.eps1)
-        noise = math.sqrt(noise2)
-        eta = max(self._model_rate + 3.0 * math.sqrt(2.0) * noise / c.dt, float(c.eta1_max))
+        J = self.estimator._J
+        m = np.minimum(self.u_max, -self.u_min)
+        s_max = float(np.linalg.norm(J, 2)) if np.all(np.isfinite(J)) else 0.0
+        noise = float(np.sqrt(self.estimator._noise2))
+        eta = c.model_error * s_max * float(np.linalg.norm(m)) + 3.0 * np.sqrt(2.0) * noise / c.dt
+        eta = max(eta, float(c.eta1_max))
         eps = max(float(c.eps1), 3.0 * noise, c.dt * eta / (c.chattering_max - c.k1 * c.dt))
         return eta, eps
-
-    def _resize(self) -> None:
-        """``robust = "measured"``: once the servo's own frames measure more feature noise
-        than the still frames did (:attr:`motion_noise2`, after ``MOTION_NOISE_FRAMES``
-        pairs), the sizing grows to it; it never shrinks within an episode."""
-        if self._nu_pairs < MOTION_NOISE_FRAMES or self.motion_noise2 <= self._sized_noise2:
-            return
-        self._sized_noise2 = self.motion_noise2
-        eta, eps = self._robust_size(self.motion_noise2)
-        self.eta1_max, self.eps1 = max(self.eta1_max, eta), max(self.eps1, eps)
 
     def _retarget(self) -> None:
         # Restart the surface at the next frame's error so sigma1 is 0 again (the features
@@ -237,8 +211,6 @@ class IntegralSMC(JacobianController):
         self, e1: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]
     ) -> None:
         c = self.config
-        if c.robust == "measured":
-            self._resize()
         self.eta1 = adaptive_gain_step(self.eta1, self._r, c.gamma1, self.eps1, c.dt, self.eta1_max)
         self.I1 = _smc_integral(self.I1, e1, u, v, self.estimator._J, c.lambda1, self._a, c.dt)
 
@@ -313,11 +285,7 @@ class SMCLyapunov:
         return len(self.monitor)
 
     def check(self) -> LyapunovCheck:
-        """The bound over the recorded steps, with the episode's final (largest) sizing
-        ``eta1_max``, ``eps1`` (``robust = "measured"`` grows them with the noise the servo
-        measures)."""
-        self.monitor.eta1_bound = self.controller.eta1_max
-        self.monitor.eps1 = self.controller.eps1
+        """The bound over the recorded steps."""
         return self.monitor.check()
 
 
