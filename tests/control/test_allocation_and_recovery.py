@@ -47,10 +47,9 @@ def test_allocation_runs_v_when_it_fits_and_beats_scaling_when_not() -> None:
     worse = 0
     for _ in range(300):
         J, lo, hi, v = _case(rng, p=int(rng.choice([3, 6])))
-        vs = 1e-3 * v * np.minimum(hi, -lo).min()
-        u, ok, scale = allocate(J, vs, J @ vs, lo, hi, 0.0)
+        u, ok, scale = allocate(J, 1e-3 * v * np.minimum(hi, -lo).min(), lo, hi, 0.0)
         assert ok and scale == 1.0  # inside: exactly the designed command
-        u, ok, scale = allocate(J, v, J @ v, lo, hi, 0.0)
+        u, ok, scale = allocate(J, v, lo, hi, 0.0)
         assert ok and np.all(u >= lo) and np.all(u <= hi)
         # direction-preserving scaling lets the most loaded joint set the pace
         r = np.max(np.abs(v) / np.where(v >= 0, hi, -lo))

@@ -225,12 +225,10 @@ def jacobi_pinv(J, rel_threshold):  # type: ignore[no-untyped-def]  # pragma: no
 
 
 @numba.njit(cache=True)
-def allocate(J, v, w, lo, hi, damping):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """``(u, ok, scale)`` for the designed ``v`` (rad/s) and feature rate ``w`` (feature
-    units / s) inside ``lo <= u <= hi``: ``v`` itself when it fits, else :func:`box_lsq` of
-    ``w``; ``scale`` is the executed share of the designed feature rate, ``w^T J u /
-    ||w||^2`` (1 when ``v`` fits). ``w = J v`` when the law has no rate of its own; the SMC
-    passes its designed rate, which the damped pseudo-inverse may not fully give in ``v``.
+def allocate(J, v, lo, hi, damping):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``(u, ok, scale)`` for the designed ``v`` (rad/s) inside ``lo <= u <= hi``: ``v``
+    itself when it fits, else :func:`box_lsq` of the feature rate ``J v``; ``scale`` is the
+    executed share of the designed feature rate, ``w^T J u / ||w||^2`` (1 when ``v`` fits).
     ``ok`` is False when the solver failed or gave a non-finite ``u``."""
     inside = True
     for i in range(v.size):
@@ -239,6 +237,7 @@ def allocate(J, v, w, lo, hi, damping):  # type: ignore[no-untyped-def]  # pragm
             break
     if inside:
         return v.copy(), True, 1.0
+    w = J @ v
     u, ok = box_lsq(J, w, v, lo, hi, damping)
     for i in range(u.size):
         if not np.isfinite(u[i]):

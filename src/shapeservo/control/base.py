@@ -470,20 +470,13 @@ class JacobianController(ABC):
             v = self._with_null_term(qa, v, J)
             if limited:
                 lo, hi = self._position_box(qa)
-        w = self._designed_rate(v, J)
-        u, ok, scale = allocate(J, v, w, lo, hi, self.config.allocation_damping)
+        u, ok, scale = allocate(J, v, lo, hi, self.config.allocation_damping)
         if not ok:
             return None
         self.allocation_scale = scale
         if limited and scale < 1.0:
             self.n_position_limited += 1
         return u
-
-    def _designed_rate(self, v: NDArray[np.float64], J: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The feature rate (feature units / s) the last :meth:`_command` designed, which the
-        ``box-lsq`` allocation executes as closely as the box allows: ``J_hat v`` here; a
-        law whose ``v`` is a damped pseudo-inverse of its own rate returns that rate."""
-        return J @ v
 
     def _usable_q(self, q: ArrayLike | None) -> NDArray[np.float64] | None:
         """The joint positions ``q`` (rad) as a finite (q,) array when position limits are

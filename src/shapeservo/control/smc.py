@@ -202,24 +202,17 @@ class IntegralSMC(JacobianController):
             self._restart = False
             self.e1_0 = e1.copy()
             self.I1 = np.zeros(self.p)
-        v, self.sigma1, self.theta1, self._r, self._w = _smc_command(
+        v, self.sigma1, self.theta1, self._r = _smc_command(
             e1, self.e1_0, self.I1, self.eta1, self.eps1, c.k1, c.lambda1, s_d_dot, pinv
         )
         return v
-
-    def _designed_rate(self, v: NDArray[np.float64], J: NDArray[np.float64]) -> NDArray[np.float64]:
-        return self._w
 
     def _after(
         self, e1: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64]
     ) -> None:
         c = self.config
         self.eta1 = adaptive_gain_step(self.eta1, self._r, c.gamma1, self.eps1, c.dt, self.eta1_max)
-        J = self.estimator._J
-        # the deficit against the designed rate w (box-lsq: also what the damped
-        # pseudo-inverse left out of v), else against J_hat v
-        ref = self._w if self._box_lsq else J @ v
-        self.I1 = _smc_integral(self.I1, e1, u, ref, J, c.lambda1, self._a, c.dt)
+        self.I1 = _smc_integral(self.I1, e1, u, v, self.estimator._J, c.lambda1, self._a, c.dt)
 
     def _executed(self, u_returned: NDArray[np.float64], u_executed: NDArray[np.float64]) -> None:
         # the last integral step used the returned u; the anti-windup term must see the
@@ -298,19 +291,18 @@ class SMCLyapunov:
 
 @numba.njit(cache=True)
 def _smc_command(e1, e1_0, I1, eta1, eps1, k1, lambda1, s_d_dot, pinv):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """sigma1 = e1 - e1_0 + I1; Theta1 = -eta1 phi(|sigma1|) sigma1; the designed feature
-    rate w = s_d_dot - lambda1 e1 - k1 sigma1 + Theta1 and v = pinv w."""
+    """sigma1 = e1 - e1_0 + I1; Theta1 = -eta1 phi(|sigma1|) sigma1; v = pinv (...)."""
     sigma1 = e1 - e1_0 + I1
     r = math.sqrt(np.dot(sigma1, sigma1))
     theta1 = (-eta1 * phi(r, eps1)) * sigma1
-    w = s_d_dot - lambda1 * e1 - k1 * sigma1 + theta1
-    return pinv @ w, sigma1, theta1, r, w
+    v = pinv @ (s_d_dot - lambda1 * e1 - k1 * sigma1 + theta1)
+    return v, sigma1, theta1, r
 
 
 @numba.njit(cache=True)
-def _smc_integral(I1, e1, u, ref, J, lambda1, a, dt):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """I1 + dt (lambda1 e1 - a (J u - ref)), ``ref`` the designed feature rate."""
+def _smc_integral(I1, e1, u, v, J, lambda1, a, dt):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """I1 + dt (lambda1 e1 - a J (u - v))."""
     drive = lambda1 * e1
     if a != 0.0:
-        drive = drive - a * (J @ u - ref)
+        drive = drive - a * (J @ (u - v))
     return I1 + dt * drive
