@@ -121,12 +121,14 @@ class CentrelineTracker:
     min_colour_fraction : float
         In (0, 1]; see ``pick_colour``.
     acquire_confidence : float
-        In [0, 1]. Acquiring the cable (no previous result), a usable result of lower
+        In [0, 1]. Acquiring the cable (no previous result), an ``ok`` path of lower
         confidence is ``low_confidence``: an end hidden in a crossing (0.6: the end lies on
         another stretch of cable, so where the cable stops is known to about a width only)
-        or a crossing paired with a small margin. The same limit applies to the cable
-        picked among several (:func:`~shapeservo.perception.multi.pick_cable`). Once the
-        cable is tracked, the previous frame's checks take over. 0: off.
+        or a crossing paired with a small margin. (A ``gap`` path's confidence holds the
+        bridged fraction too, which ``max_bridge_widths`` judges: an occluder across the
+        cable is no doubt about it.) The same limit applies to the cable picked among
+        several (:func:`~shapeservo.perception.multi.pick_cable`). Once the cable is
+        tracked, the previous frame's checks take over. 0: off.
     """
 
     def __init__(
@@ -279,7 +281,7 @@ class CentrelineTracker:
                         res = picked
                 if (
                     prev is None
-                    and res.status in (Status.OK, Status.GAP)
+                    and res.status is Status.OK
                     and res.confidence < self.acquire_confidence
                 ):
                     res = replace(
