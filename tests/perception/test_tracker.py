@@ -111,3 +111,13 @@ def test_acquiring_an_end_hidden_in_a_crossing_is_not_sure(width: float) -> None
     for bad in (-0.1, 1.5, True):
         with pytest.raises(ConfigError, match="acquire_confidence"):
             CentrelineTracker(8, acquire_confidence=bad)
+
+
+def test_acquiring_a_cable_across_an_occluder_is_not_refused_for_the_gap() -> None:
+    # a gap bridged across an occluder lowers the confidence by its share of the length:
+    # that is no doubt about an end or a crossing, so a first frame stays usable
+    curve = _line((30, 120), (290, 120), 400)
+    m = synth.render_tube(curve, 8.0, (240, 320))
+    m[:, 140:185] = False  # an occluder across a fifth of the cable
+    r = CentrelineTracker(32, None, (30, 120)).update(m)
+    assert r.status is Status.GAP and r.confidence < 0.7, (r.status, r.confidence)
