@@ -187,3 +187,17 @@ def test_px_mm_figure_draws_episodes(tmp_path) -> None:  # type: ignore[no-untyp
     }
     out = px_mm_figure(logs, tmp_path / "f.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_perf_scenes_takes_its_count_and_seed(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "scenes.json"
+    argv = ["perf", "perception", "--scenes", "--per-kind", "1", "--scene-seed", "5"]
+    assert main([*argv, "--json", str(out)]) == 0
+    settings = json.loads(out.read_text())["settings"]
+    assert settings["per_kind"] == 1 and settings["seed"] == 5
+    for alone in (
+        ["perf", "perception", "--per-kind", "2"],
+        ["perf", "control", "--scene-seed", "1"],
+    ):
+        assert main(alone) == 2
+        assert "go with perf perception --scenes" in capsys.readouterr().err

@@ -47,6 +47,11 @@ def _perf(args: argparse.Namespace) -> int:
     kw: dict[str, Any] = {}
     if args.what == "episode":
         kw["seeds"] = seeds
+    scene_kw = {"per_kind": args.per_kind, "seed": args.scene_seed}
+    if any(v is not None for v in scene_kw.values()):
+        if args.what != "perception" or not args.scenes:
+            raise ConfigError("--per-kind and --scene-seed go with perf perception --scenes")
+        kw |= {k: v for k, v in scene_kw.items() if v is not None}
     if args.what == "perception" and args.real is not None:
         kw |= {
             "root": args.real,
@@ -220,6 +225,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     perf.add_argument(
         "--every", type=int_in(1, 10**7), default=1, help="--real: every N-th photo only"
+    )
+    perf.add_argument(
+        "--per-kind",
+        type=int_in(1, 10**5),
+        default=None,
+        help="--scenes: scenes per scene type (default 30)",
+    )
+    perf.add_argument(
+        "--scene-seed",
+        type=int_in(0, 2**63 - 1),
+        default=None,
+        help="--scenes: seed of the generated scenes (default 0)",
     )
     perf.add_argument("--seeds", default="0-4", help="episode: target seeds to time (default 0-4)")
     perf.set_defaults(func=_perf)
