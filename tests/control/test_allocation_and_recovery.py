@@ -11,6 +11,7 @@ from scipy.optimize import lsq_linear
 from shapeservo._kernels import damped_pinv_kernel
 from shapeservo.control import SMCConfig, make_controller
 from shapeservo.control.allocation import allocate, box_lsq, jacobi_pinv
+from shapeservo.control.base import MOTION_NOISE_FRAMES
 from shapeservo.errors import ConfigError
 from shapeservo.plants import LinearPlant
 
@@ -47,9 +48,9 @@ def test_allocation_runs_v_when_it_fits_and_beats_scaling_when_not() -> None:
     worse = 0
     for _ in range(300):
         J, lo, hi, v = _case(rng, p=int(rng.choice([3, 6])))
-        u, ok, scale = allocate(J, 1e-3 * v * np.minimum(hi, -lo).min(), lo, hi, 0.0)
+        u, ok, scale = allocate(J, 1e-3 * v * np.minimum(hi, -lo).min(), lo, hi, 0.0, 0.0)
         assert ok and scale == 1.0  # inside: exactly the designed command
-        u, ok, scale = allocate(J, v, lo, hi, 0.0)
+        u, ok, scale = allocate(J, v, lo, hi, 0.0, 0.0)
         assert ok and np.all(u >= lo) and np.all(u <= hi)
         # direction-preserving scaling lets the most loaded joint set the pace
         r = np.max(np.abs(v) / np.where(v >= 0, hi, -lo))
@@ -181,3 +182,95 @@ def test_the_gate_and_the_allocation_are_logged_where_they_act(name: str) -> Non
     assert ("allocation_scale" in d) == (ctl.config.allocation == "box-lsq")
     if "allocation_scale" in d:
         assert 0.0 < d["allocation_scale"] < 1.0  # the target is far: the box binds
+
+
+def _noisy_servo(sigma: float, model_gain: float, seed: int, steps: int = 600):  # type: ignore[no-untyped-def]
+    """The default ``smc`` with a fixed ``J_hat = model_gain * J`` on a linear plant whose
+    features are measured with white noise of ``sigma`` per feature (feature units); the
+    target moves every 2 s, so the arm keeps moving and the model error stays in the
+    innovation. Returns the controller and the naive noise estimate ``E||nu||^2 / 2``."""
+    rng = np.random.default_rng(seed)
+    J = well_conditioned(6, 6, seed=seed, scale=300.0)
+    ctl = make_controller(
+        "smc",
+        n_features=6,
+        n_joints=6,
+        dt=DT,
+        u_min=(-0.1,) * 6,
+        u_max=(0.15,) * 6,
+        estimator="fixed",
+    )
+    ctl.estimator.set_feature_noise(0.0)  # still frames that saw no noise
+    plant = LinearPlant(J, np.zeros(6), DT)
+    ctl.reset(plant.measure(), rng.normal(size=6) * 40.0, model_gain * J)
+    nu2, s_last, u = [], None, np.zeros(6)
+    for k in range(steps):
+        if k and k % 60 == 0:
+            ctl.set_target(rng.normal(size=6) * 40.0)
+        s = plant.measure() + rng.normal(size=6) * sigma
+        if s_last is not None:
+            nu = s - s_last - DT * (ctl.estimator._J @ u)
+            nu2.append(float(nu @ nu))
+        s_last = s
+        u = ctl.step(s).u
+        plant.step(u)
+    return ctl, 0.5 * float(np.mean(nu2))
+
+
+def test_motion_noise_is_measured_on_the_servos_own_frames_whatever_the_model_error() -> None:
+    """The noise only motion makes (the still frames before the servoing saw none) is
+    measured from the innovation's lag-1 structure: within 25 % of the true ``||sigma||^2``
+    on 4 of 4 seeds with a 50 % model error in ``J_hat``, where half the innovation's mean
+    square (the naive estimate) counts the model error as noise."""
+    for seed in range(4):
+        true2 = 6 * 0.5**2
+        ctl, naive2 = _noisy_servo(0.5, 0.5, seed)
+        assert abs(ctl.motion_noise2 / true2 - 1.0) < 0.25, (seed, ctl.motion_noise2, true2)
+        assert naive2 > 1.2 * true2, (seed, naive2)
+
+
+def test_the_estimator_is_given_the_noise_measured_while_servoing() -> None:
+    """Once ``MOTION_NOISE_FRAMES`` innovation pairs measure more noise than the still
+    frames did, the estimator's ``feature_noise`` is that level in every feature; a quiet
+    servo leaves it alone, and the robust term's sizing (from the still frames, before the
+    run) does not move."""
+    quiet, _ = _noisy_servo(0.0, 1.0, 0, steps=120)
+    assert quiet.motion_noise2 < 1e-12 and not np.any(quiet.estimator.feature_noise)
+    ctl, _ = _noisy_servo(0.5, 1.0, 0, steps=120)
+    sized = ctl.eta1_max
+    np.testing.assert_allclose(
+        ctl.estimator.feature_noise, np.sqrt(ctl.motion_noise2 / 6), rtol=0.2
+    )
+    assert 0.4 < ctl.estimator.feature_noise[0] < 0.65
+    assert ctl.eta1_max == sized
+    early, _ = _noisy_servo(0.5, 1.0, 0, steps=MOTION_NOISE_FRAMES)
+    assert not np.any(early.estimator.feature_noise)
+
+
+def test_allocation_reach_keeps_the_executed_direction_of_a_rate_far_outside_the_box() -> None:
+    """A designed ``v`` at most ``reach`` times outside the box is allocated as without the
+    reach (bit for bit); one far outside is aimed at ``reach`` times the box: its executed
+    feature rate stays closer in direction to the design on most of 300 drawn cases (the
+    unscaled least squares is nearly a linear program there), inside the box, with the
+    scale still the share of the unscaled rate."""
+    rng = np.random.default_rng(7)
+    closer = 0
+    n = 300
+    for _ in range(n):
+        J, lo, hi, v = _case(rng)
+        r = np.max(np.where(v >= 0, v / hi, v / lo))
+        near = v * (2.0 / r)  # 2x outside the box
+        a = allocate(J, near, lo, hi, 0.03, 6.0)
+        b = allocate(J, near, lo, hi, 0.03, 0.0)
+        assert np.array_equal(a[0], b[0]) and a[2] == b[2]
+        far = v * (40.0 / r)  # 40x outside
+        u6, ok6, sc6 = allocate(J, far, lo, hi, 0.03, 6.0)
+        u0, ok0, _ = allocate(J, far, lo, hi, 0.03, 0.0)
+        assert ok6 and ok0 and np.all(u6 >= lo) and np.all(u6 <= hi)
+        w = J @ far
+        cos = [float(w @ (J @ u) / (np.linalg.norm(w) * np.linalg.norm(J @ u))) for u in (u6, u0)]
+        np.testing.assert_allclose(sc6, w @ (J @ u6) / (w @ w), rtol=1e-12)
+        closer += cos[0] >= cos[1] - 1e-12
+    assert closer >= 0.8 * n, closer
+    with pytest.raises(ConfigError, match="allocation_reach"):
+        SMCConfig(u_min=(-1.0,), u_max=(1.0,), allocation_reach=0.5)

@@ -37,6 +37,10 @@ __all__ = [
 #: the ways a designed velocity outside the box reaches the joints (``ControllerConfig``)
 ALLOCATIONS = ("saturation", "box-lsq")
 
+#: innovation pairs (frames) measured before the servo's own feature noise is given to the
+#: estimator (see ``JacobianController._reset_motion_noise``)
+MOTION_NOISE_FRAMES = 30
+
 
 @dataclass(frozen=True)
 class ControllerConfig:
@@ -74,6 +78,15 @@ class ControllerConfig:
         ``box-lsq`` only: the ridge ``mu = allocation_damping * ||J_hat||_F`` on ``u`` in the
         least squares, so that directions ``J_hat`` barely resolves do not take the headroom
         (0: none).
+    allocation_reach : float
+        ``box-lsq`` only: how far outside the box the least squares may aim, as the largest
+        ratio ``v_i / limit_i`` of the designed ``v`` to the limit each joint heads for. A
+        ``v`` beyond it is scaled down to it, its feature rate with it, before the least
+        squares (the anti-windup term still sees the unscaled ``v``): the least squares of
+        a rate far outside the box is nearly a linear program, which maximises the progress
+        along the rate and leaves the rest of the executed motion free, so the executed
+        direction jumps between the box's corners and the error wanders (tight velocity
+        limits, an ill-conditioned ``J_hat``). 0: no limit; else >= 1 (dimensionless).
     innovation_gate : float
         0 (off) or the ratio beyond which the innovation of a frame marks a jump: with
         ``nu = (s_k - s_{k-1}) - dt J_hat u_{k-1}`` (feature units), its scale
@@ -96,6 +109,7 @@ class ControllerConfig:
     null_gain: float = 0.5
     allocation: str = "saturation"
     allocation_damping: float = 0.0
+    allocation_reach: float = 0.0
     innovation_gate: float = 0.0
     innovation_tau: float = 0.5
 
@@ -112,6 +126,12 @@ class ControllerConfig:
             raise ConfigError(f"pinv_threshold must be in (0, 1), got {self.pinv_threshold}")
         check_positive(self.null_gain, "null_gain", allow_zero=True)
         check_positive(self.allocation_damping, "allocation_damping", allow_zero=True)
+        if check_positive(self.allocation_reach, "allocation_reach", True) and not (
+            self.allocation_reach >= 1.0
+        ):
+            raise ConfigError(
+                f"allocation_reach must be 0 (no limit) or >= 1, got {self.allocation_reach}"
+            )
         check_positive(self.innovation_gate, "innovation_gate", allow_zero=True)
         check_positive(self.innovation_tau, "innovation_tau")
         if self.allocation not in ALLOCATIONS:
@@ -213,6 +233,7 @@ class JacobianController(ABC):
         self.innovation = 0.0
         self._nu2 = 0.0
         self._nu_alpha = 1.0 - float(np.exp(-config.dt / config.innovation_tau))
+        self._reset_motion_noise()
         #: the last allocation's scale ``||J_hat u|| / ||J_hat v||`` (1: the designed rate ran)
         self.allocation_scale = 1.0
 
@@ -260,6 +281,7 @@ class JacobianController(ABC):
         self.n_jumps = 0
         self.innovation = 0.0
         self._nu2 = 0.0
+        self._reset_motion_noise()
         self.allocation_scale = 1.0
         self.s_last = s0
         self._reset_law(s0)
@@ -407,17 +429,60 @@ class JacobianController(ABC):
         self._estimated = (s, sd_dot, info.reason)
         return None
 
+    def _reset_motion_noise(self) -> None:
+        #: the feature noise measured on the servo's own frames, ``||sigma_f||^2`` (feature
+        #: units^2; 0 until two innovations are known; with the innovation gate on). With
+        #: ``nu_k`` the innovation of frame k (see ``innovation_gate``), white noise ``n_k``
+        #: gives ``nu_k = n_k - n_{k-1} + m_k`` for a slowly varying model error ``m_k``, so
+        #: ``E||nu||^2 = 2 ||sigma_f||^2 + E||m||^2`` and ``E nu_k . nu_{k-1} =
+        #: -||sigma_f||^2 + E||m||^2``: their difference over 3 is the noise alone, whatever
+        #: ``J_hat``'s error. The still frames before the servoing, from which the
+        #: estimator's ``feature_noise`` is set, miss the noise that only motion makes (the
+        #: pixels of a moving cable are quantised differently each frame: 0.82 px against
+        #: 0.036 px on the simulated camera, docs/robustness.md); once
+        #: ``MOTION_NOISE_FRAMES`` pairs measure more than 1.5x the estimator's noise, the
+        #: estimator is given the measured level (the same in every feature), so its
+        #: averaging window and shrinkage fit the noise of the servoing.
+        self.motion_noise2 = 0.0
+        self._nu_last = self._zero_p  # none yet
+        self._nu_pairs = 0
+        self._nu_sum2 = 0.0
+        self._nu_sumc = 0.0
+
     def _is_jump(self, s: NDArray[np.float64], u_prev: NDArray[np.float64]) -> bool:
         """Whether the frame's innovation exceeds the gate (see ``innovation_gate``); a
-        frame that does not updates the running mean of the innovation."""
-        n2, scale2 = innovation(
-            self.estimator._J, s, self.s_last, u_prev, self.dt, self._nu2, self.estimator._noise2
+        frame that does not updates the running mean of the innovation and the measured
+        ``motion_noise2`` (see ``_reset_motion_noise``)."""
+        n2, scale2, c1, nu = innovation(
+            self.estimator._J,
+            s,
+            self.s_last,
+            u_prev,
+            self.dt,
+            self._nu2,
+            self.estimator._noise2,
+            self._nu_last,
         )
         self.innovation = math.sqrt(n2 / scale2)
+        gate = self.config.innovation_gate
         # the first frames build the running mean (a rough J0 would look like a jump)
-        if self.k > 5 and n2 > self.config.innovation_gate**2 * scale2:
+        if gate > 0.0 and self.k > 5 and n2 > gate * gate * scale2:
+            self._nu_last = self._zero_p  # the pair across a jump is not noise
             return True
         self._nu2 += self._nu_alpha * (n2 - self._nu2)
+        if self._nu_last is not self._zero_p:
+            self._nu_pairs += 1
+            self._nu_sum2 += n2
+            self._nu_sumc += c1
+            self.motion_noise2 = max(0.0, (self._nu_sum2 - self._nu_sumc) / (3 * self._nu_pairs))
+            est = self.estimator
+            # (1e-20: above the rounding of a noise-free plant's innovation)
+            if (
+                self._nu_pairs >= MOTION_NOISE_FRAMES
+                and self.motion_noise2 > 1.5 * est._noise2 + 1e-20
+            ):
+                est.set_feature_noise(math.sqrt(self.motion_noise2 / self.p))
+        self._nu_last = nu
         return False
 
     def command(self, q: ArrayLike | None = None) -> ControlOutput:
@@ -470,7 +535,8 @@ class JacobianController(ABC):
             v = self._with_null_term(qa, v, J)
             if limited:
                 lo, hi = self._position_box(qa)
-        u, ok, scale = allocate(J, v, lo, hi, self.config.allocation_damping)
+        c = self.config
+        u, ok, scale = allocate(J, v, lo, hi, c.allocation_damping, c.allocation_reach)
         if not ok:
             return None
         self.allocation_scale = scale
