@@ -48,9 +48,9 @@ def test_allocation_runs_v_when_it_fits_and_beats_scaling_when_not() -> None:
     worse = 0
     for _ in range(300):
         J, lo, hi, v = _case(rng, p=int(rng.choice([3, 6])))
-        u, ok, scale = allocate(J, 1e-3 * v * np.minimum(hi, -lo).min(), lo, hi, 0.0, 0.0)
+        u, ok, scale = allocate(J, 1e-3 * v * np.minimum(hi, -lo).min(), lo, hi, 0.0)
         assert ok and scale == 1.0  # inside: exactly the designed command
-        u, ok, scale = allocate(J, v, lo, hi, 0.0, 0.0)
+        u, ok, scale = allocate(J, v, lo, hi, 0.0)
         assert ok and np.all(u >= lo) and np.all(u <= hi)
         # direction-preserving scaling lets the most loaded joint set the pace
         r = np.max(np.abs(v) / np.where(v >= 0, hi, -lo))
@@ -245,32 +245,3 @@ def test_the_estimator_is_given_the_noise_measured_while_servoing() -> None:
     assert ctl.eta1_max == sized
     early, _ = _noisy_servo(0.5, 1.0, 0, steps=MOTION_NOISE_FRAMES)
     assert not np.any(early.estimator.feature_noise)
-
-
-def test_allocation_reach_keeps_the_executed_direction_of_a_rate_far_outside_the_box() -> None:
-    """A designed ``v`` at most ``reach`` times outside the box is allocated as without the
-    reach (bit for bit); one far outside is aimed at ``reach`` times the box: its executed
-    feature rate stays closer in direction to the design on most of 300 drawn cases (the
-    unscaled least squares is nearly a linear program there), inside the box, with the
-    scale still the share of the unscaled rate."""
-    rng = np.random.default_rng(7)
-    closer = 0
-    n = 300
-    for _ in range(n):
-        J, lo, hi, v = _case(rng)
-        r = np.max(np.where(v >= 0, v / hi, v / lo))
-        near = v * (2.0 / r)  # 2x outside the box
-        a = allocate(J, near, lo, hi, 0.03, 6.0)
-        b = allocate(J, near, lo, hi, 0.03, 0.0)
-        assert np.array_equal(a[0], b[0]) and a[2] == b[2]
-        far = v * (40.0 / r)  # 40x outside
-        u6, ok6, sc6 = allocate(J, far, lo, hi, 0.03, 6.0)
-        u0, ok0, _ = allocate(J, far, lo, hi, 0.03, 0.0)
-        assert ok6 and ok0 and np.all(u6 >= lo) and np.all(u6 <= hi)
-        w = J @ far
-        cos = [float(w @ (J @ u) / (np.linalg.norm(w) * np.linalg.norm(J @ u))) for u in (u6, u0)]
-        np.testing.assert_allclose(sc6, w @ (J @ u6) / (w @ w), rtol=1e-12)
-        closer += cos[0] >= cos[1] - 1e-12
-    assert closer >= 0.8 * n, closer
-    with pytest.raises(ConfigError, match="allocation_reach"):
-        SMCConfig(u_min=(-1.0,), u_max=(1.0,), allocation_reach=0.5)

@@ -225,32 +225,20 @@ def jacobi_pinv(J, rel_threshold):  # type: ignore[no-untyped-def]  # pragma: no
 
 
 @numba.njit(cache=True)
-def allocate(J, v, lo, hi, damping, reach):  # type: ignore[no-untyped-def]  # pragma: no cover
+def allocate(J, v, lo, hi, damping):  # type: ignore[no-untyped-def]  # pragma: no cover
     """``(u, ok, scale)`` for the designed ``v`` (rad/s) inside ``lo <= u <= hi``: ``v``
-    itself when it fits, else :func:`box_lsq` of the feature rate ``J v`` -- of ``f J v``
-    from ``f v``, ``f = reach / r``, when ``v`` is ``r > reach`` times outside the box (``r =
-    max_i v_i / hi_i or v_i / lo_i``, the limit it heads for; ``reach = 0``: never scaled).
-    ``scale`` is the executed share of the designed feature rate, ``w^T J u / ||w||^2`` (1
-    when ``v`` fits), ``w = J v`` unscaled. ``ok`` is False when the solver failed or gave
-    a non-finite ``u``."""
-    r = 0.0
+    itself when it fits, else :func:`box_lsq` of the feature rate ``J v``; ``scale`` is the
+    executed share of the designed feature rate, ``w^T J u / ||w||^2`` (1 when ``v`` fits).
+    ``ok`` is False when the solver failed or gave a non-finite ``u``."""
+    inside = True
     for i in range(v.size):
-        if lo[i] <= v[i] <= hi[i]:
-            continue
-        if v[i] > hi[i] and hi[i] > 0.0:
-            r = max(r, v[i] / hi[i])
-        elif v[i] < lo[i] and lo[i] < 0.0:
-            r = max(r, v[i] / lo[i])
-        else:  # towards a closed side of the box, or not a number
-            r = np.inf
-    if r == 0.0:
+        if not (lo[i] <= v[i] <= hi[i]):
+            inside = False
+            break
+    if inside:
         return v.copy(), True, 1.0
     w = J @ v
-    if reach > 0.0 and reach < r < np.inf:
-        f = reach / r
-        u, ok = box_lsq(J, f * w, f * v, lo, hi, damping)
-    else:
-        u, ok = box_lsq(J, w, v, lo, hi, damping)
+    u, ok = box_lsq(J, w, v, lo, hi, damping)
     for i in range(u.size):
         if not np.isfinite(u[i]):
             return u, False, 0.0

@@ -78,15 +78,6 @@ class ControllerConfig:
         ``box-lsq`` only: the ridge ``mu = allocation_damping * ||J_hat||_F`` on ``u`` in the
         least squares, so that directions ``J_hat`` barely resolves do not take the headroom
         (0: none).
-    allocation_reach : float
-        ``box-lsq`` only: how far outside the box the least squares may aim, as the largest
-        ratio ``v_i / limit_i`` of the designed ``v`` to the limit each joint heads for. A
-        ``v`` beyond it is scaled down to it, its feature rate with it, before the least
-        squares (the anti-windup term still sees the unscaled ``v``): the least squares of
-        a rate far outside the box is nearly a linear program, which maximises the progress
-        along the rate and leaves the rest of the executed motion free, so the executed
-        direction jumps between the box's corners and the error wanders (tight velocity
-        limits, an ill-conditioned ``J_hat``). 0: no limit; else >= 1 (dimensionless).
     innovation_gate : float
         0 (off) or the ratio beyond which the innovation of a frame marks a jump: with
         ``nu = (s_k - s_{k-1}) - dt J_hat u_{k-1}`` (feature units), its scale
@@ -109,7 +100,6 @@ class ControllerConfig:
     null_gain: float = 0.5
     allocation: str = "saturation"
     allocation_damping: float = 0.0
-    allocation_reach: float = 0.0
     innovation_gate: float = 0.0
     innovation_tau: float = 0.5
 
@@ -126,12 +116,6 @@ class ControllerConfig:
             raise ConfigError(f"pinv_threshold must be in (0, 1), got {self.pinv_threshold}")
         check_positive(self.null_gain, "null_gain", allow_zero=True)
         check_positive(self.allocation_damping, "allocation_damping", allow_zero=True)
-        if check_positive(self.allocation_reach, "allocation_reach", True) and not (
-            self.allocation_reach >= 1.0
-        ):
-            raise ConfigError(
-                f"allocation_reach must be 0 (no limit) or >= 1, got {self.allocation_reach}"
-            )
         check_positive(self.innovation_gate, "innovation_gate", allow_zero=True)
         check_positive(self.innovation_tau, "innovation_tau")
         if self.allocation not in ALLOCATIONS:
@@ -535,8 +519,7 @@ class JacobianController(ABC):
             v = self._with_null_term(qa, v, J)
             if limited:
                 lo, hi = self._position_box(qa)
-        c = self.config
-        u, ok, scale = allocate(J, v, lo, hi, c.allocation_damping, c.allocation_reach)
+        u, ok, scale = allocate(J, v, lo, hi, self.config.allocation_damping)
         if not ok:
             return None
         self.allocation_scale = scale

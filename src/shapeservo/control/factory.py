@@ -33,7 +33,6 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
             "innovation_gate": 0.0,
             "allocation": "saturation",
             "allocation_damping": 0.0,
-            "allocation_reach": 0.0,
         },
         {
             "paper": {
@@ -70,7 +69,6 @@ SMC_LAW: dict[str, Any] = {
     "innovation_gate": 10.0,
     "allocation": "box-lsq",
     "allocation_damping": 0.03,
-    "allocation_reach": 6.0,
 }
 
 #: The registry of controllers: name -> (description, default estimator, config overrides).
@@ -82,8 +80,7 @@ SMC_LAW: dict[str, Any] = {
 CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "smc": (
         "the paper's integral SMC on the real loop (default): the designed feature rate "
-        "allocated by box-constrained least squares inside the velocity and position limits "
-        "(aiming at most 6x outside them), "
+        "allocated by box-constrained least squares inside the velocity and position limits, "
         "anti-windup, lambda1 = k1 = 2, the robust term sized from measured quantities, the "
         "innovation gate",
         "paper",
