@@ -133,7 +133,8 @@ def _sample(rgb: NDArray, c: NDArray, nrm: NDArray, w: float) -> NDArray[np.floa
     vals = (1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x1]) + fy * (
         (1 - fx) * img[y1, x0] + fx * img[y1, x1]
     )
-    out = np.median(vals, axis=1).astype(np.float32)
+    a, b, c3 = vals[:, 0], vals[:, 1], vals[:, 2]  # the median of three, exactly
+    out = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c3)).astype(np.float32)
     inside = (xy[..., 0] >= 0) & (xy[..., 0] <= wd - 1) & (xy[..., 1] >= 0) & (xy[..., 1] <= h - 1)
     out[~inside.all(axis=1)] = np.nan
     return out
@@ -264,21 +265,19 @@ def _goes_on(
     c_ref = ref / max(float(ref.sum()), 1e-6)
     n_steps = math.ceil(length / step)
     hits = misses = 0
+    k = len(lateral)
     for _ in range(n_steps):
         nrm = np.array([-d[1], d[0]])
         c = pos[None, :] + step * d[None, :] + lateral[:, None] * nrm[None, :]
         side = (w + 2.0) * nrm
-        nn = np.tile(nrm, (len(c), 1))
-        pts = (c, c + side, c - side)
-        if not all(
-            np.all(q >= 0) and np.all(q[:, 0] <= wd - 1) and np.all(q[:, 1] <= h - 1) for q in pts
-        ):
+        pts = np.vstack((c, c + side, c - side))  # the candidates, and a width beside them
+        if not (pts.min() >= 0 and pts[:, 0].max() <= wd - 1 and pts[:, 1].max() <= h - 1):
             break  # the frame ends: as far as it is seen
-        mid = _sample(rgb, c, nn, w)
-        tube = ~_differs(mid, ref, chk)
-        if tube.any():  # the cable's colour in the middle: is it a tube (not so beside it)?
-            sides = _differs(_sample(rgb, np.vstack(pts[1:]), np.vstack((nn, nn)), w), ref, chk)
-            tube &= sides[: len(c)] | sides[len(c) :]
+        cols_all = _sample(rgb, pts, np.tile(nrm, (len(pts), 1)), w)
+        mid = cols_all[:k]
+        dif = _differs(cols_all, ref, chk)  # row by row: one call for the three rows
+        # the cable's colour in the middle, and not so beside it on one side: a tube
+        tube = ~dif[:k] & (dif[k : 2 * k] | dif[2 * k :])
         if not tube.any():  # no tube here (a highlight, something beside it): go on straight
             misses += 1
             if misses > (1.0 - chk.beyond_fraction) * n_steps:
