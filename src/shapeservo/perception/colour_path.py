@@ -128,10 +128,13 @@ def _sample(rgb: NDArray, c: NDArray, nrm: NDArray, w: float) -> NDArray[np.floa
     x0 = np.minimum(x.astype(np.intp), wd - 2 if wd > 1 else 0)
     y0 = np.minimum(y.astype(np.intp), h - 2 if h > 1 else 0)
     fx, fy = (x - x0)[..., None], (y - y0)[..., None]
-    x1, y1 = np.minimum(x0 + 1, wd - 1), np.minimum(y0 + 1, h - 1)
-    img = np.asarray(rgb)
-    vals = (1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x1]) + fy * (
-        (1 - fx) * img[y1, x0] + fx * img[y1, x1]
+    dx, dy = (1 if wd > 1 else 0), (wd if h > 1 else 0)  # to the next column, row
+    # one index per pixel (cheaper than (row, col) pairs); a view of a contiguous image
+    flat = np.ascontiguousarray(rgb).reshape(-1, 3)
+    i00 = y0 * wd + x0
+    i10 = i00 + dy
+    vals = (1 - fy) * ((1 - fx) * flat[i00] + fx * flat[i00 + dx]) + fy * (
+        (1 - fx) * flat[i10] + fx * flat[i10 + dx]
     )
     a, b, c3 = vals[:, 0], vals[:, 1], vals[:, 2]  # the median of three, exactly
     out = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c3)).astype(np.float32)
@@ -177,11 +180,15 @@ def _end_run(c: NDArray, tip: int, need: int, inner: int, chk: ColourCheck) -> i
     ref_b = np.median(win[ks], axis=2)  # (K, 3): median of c[k : k + inner]
     csum = np.cumsum(cc, axis=0)
     ref_a = (csum[ks - 1] - csum[tip - 1]) / (ks - tip)[:, None]  # mean of c[tip:k]
-    d_b = _differs(cc, ref_b, chk) & fin[None, :]  # (K, m)
+    # only the samples each test looks at: c[tip : ks[-1]] against the inner stretches'
+    # medians, c[ks[0] : m] against the end stretches' means
+    e = int(ks[-1])
+    d_b = _differs(cc[tip:e], ref_b, chk) & fin[None, tip:e]  # (K, e - tip)
     cs = np.cumsum(d_b, axis=1)
-    frac_a = (cs[np.arange(len(ks)), ks - 1] - cs[:, tip - 1]) / (ks - tip)
-    d_a = _differs(cc, ref_a, chk) & fin[None, :]
-    idx = ks[:, None] + np.arange(inner)[None, :]
+    frac_a = cs[np.arange(len(ks)), ks - 1 - tip] / (ks - tip)
+    s0 = int(ks[0])
+    d_a = _differs(cc[s0:], ref_a, chk) & fin[None, s0:]
+    idx = (ks - s0)[:, None] + np.arange(inner)[None, :]
     frac_b = d_a[np.arange(len(ks))[:, None], idx].mean(axis=1)
     hit = np.nonzero((frac_a >= 0.8) & (frac_b >= 0.8))[0]
     return int(ks[hit[0]]) if len(hit) else None
