@@ -594,7 +594,7 @@ def loose_beyond(
     p = np.asarray(points, np.float64)
     if len(p) < 3 or not np.all(np.isfinite(p)):
         return None
-    m = np.asarray(mask) > 0
+    m = np.asarray(mask)  # looked at in the ends' windows only
     h, wd = m.shape
     w = max(width if math.isfinite(width) else 5.0, 3.0)
     reach = reach_widths * max(w, 8.0)
@@ -610,7 +610,7 @@ def loose_beyond(
         y0, y1 = max(0, int(e[1] - reach)), min(h, int(e[1] + reach) + 1)
         if x1 <= x0 or y1 <= y0:
             continue
-        win = m[y0:y1, x0:x1]
+        win = m[y0:y1, x0:x1] > 0
         if not win.any():
             continue
         near = np.zeros(win.shape, np.uint8)
