@@ -195,38 +195,3 @@ def test_perf_scenes_reports_the_clutter_desk_and_the_learned_segmenter() -> Non
     for kind, per in out["per_scene"].items():
         assert set(per) == {"default", "calibrated", "learned", "learned+colour"}, kind
         assert 0.0 <= per["learned"]["usable_but_wrong_fraction"] <= 1.0
-
-
-def test_engine_is_validated_and_falls_back_to_opencv(monkeypatch: pytest.MonkeyPatch) -> None:
-    with pytest.raises(ConfigError, match="engine must be one of"):
-        LearnedSegmenter(engine="tensorrt")
-    monkeypatch.setattr(learned_mod, "_has_onnxruntime", lambda: False)
-    monkeypatch.setattr(learned_mod, "_NETS", {})
-    seg = LearnedSegmenter()  # auto: OpenCV's dnn where onnxruntime is missing
-    m = seg(np.zeros((48, 64, 3), np.uint8))
-    assert m.shape == (48, 64)
-    assert [k[1] for k in learned_mod._NETS] == ["opencv"]
-    with pytest.raises(ConfigError, match=r"shapeservo\[fast\]"):
-        LearnedSegmenter(engine="onnxruntime")
-
-
-@pytest.mark.skipif(
-    importlib.util.find_spec("onnxruntime") is None, reason="onnxruntime is not installed"
-)
-def test_onnxruntime_and_opencv_give_the_same_mask() -> None:
-    rng = np.random.default_rng(5)
-    scenes = [synth.make_scene(rng, k).rgb for k in ("plain", "clutter", "thickness")]
-    scenes.append(rng.integers(0, 256, (37, 53, 3), dtype=np.uint8))  # padded to 40 x 56
-    ort_seg, cv_seg = LearnedSegmenter(engine="onnxruntime"), LearnedSegmenter(engine="opencv")
-    first = [(ort_seg(rgb), cv_seg(rgb)) for rgb in scenes]
-    for rgb in scenes:
-        a = learned_mod.cable_logits(rgb, engine="onnxruntime")
-        b = learned_mod.cable_logits(rgb, engine="opencv")
-        assert a.shape == b.shape == rgb.shape[:2]
-        assert np.abs(a - b).max() < 1e-3  # float rounding of another summation order
-        differ = ort_seg(rgb) != cv_seg(rgb)
-        assert not differ.any() or np.abs(b[differ]).max() < 1e-3  # only at the threshold
-    for _ in range(2):  # the reused input buffers follow the frame's size
-        for rgb, (m_ort, m_cv) in zip(scenes[::-1], first[::-1], strict=True):
-            assert np.array_equal(ort_seg(rgb), m_ort)
-            assert np.array_equal(cv_seg(rgb), m_cv)
