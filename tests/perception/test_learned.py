@@ -195,3 +195,17 @@ def test_perf_scenes_reports_the_clutter_desk_and_the_learned_segmenter() -> Non
     for kind, per in out["per_scene"].items():
         assert set(per) == {"default", "calibrated", "learned", "learned+colour"}, kind
         assert 0.0 <= per["learned"]["usable_but_wrong_fraction"] <= 1.0
+
+
+def test_the_reused_input_buffer_follows_the_frame_size() -> None:
+    rng = np.random.default_rng(5)
+    frames = [synth.make_scene(rng, "plain").rgb, rng.integers(0, 256, (37, 53, 3), np.uint8)]
+    net = learned_mod._net(learned_mod.DEFAULT_MODEL)
+    fresh = []
+    for rgb in frames:  # a fresh input array each time, as before the buffer
+        img = np.pad(rgb, ((0, (-rgb.shape[0]) % 8), (0, (-rgb.shape[1]) % 8), (0, 0)), "symmetric")
+        net.setInput(learned_mod.to_input(img))
+        fresh.append(net.forward()[0, 0, : rgb.shape[0], : rgb.shape[1]].copy())
+    for _ in range(2):
+        for rgb, want in zip(frames, fresh, strict=True):
+            assert np.array_equal(learned_mod.cable_logits(rgb), want)

@@ -35,15 +35,21 @@ _NETS: dict[str, cv2.dnn.Net] = {}
 _LOCK = threading.Lock()
 
 
-def to_input(rgb: NDArray[np.uint8]) -> NDArray[np.float32]:
+#: the input buffer of each network (reused while the frames keep their size), under _LOCK
+_INPUTS: dict[str, NDArray[np.float32]] = {}
+
+
+def to_input(rgb: NDArray[np.uint8], out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
     """The network's input for an (H, W, 3) uint8 RGB image, H and W even.
 
     Space-to-depth by 2: a ``(1, 12, H/2, W/2)`` float32 array in 0..1 whose channel
-    ``4 c + 2 dy + dx`` holds colour ``c`` of pixel ``(2 y + dy, 2 x + dx)``.
+    ``4 c + 2 dy + dx`` holds colour ``c`` of pixel ``(2 y + dy, 2 x + dx)``; written into
+    ``out`` when given (of that shape, float32).
     """
     h, w = rgb.shape[:2]
     x = rgb.reshape(h // 2, 2, w // 2, 2, 3).transpose(4, 1, 3, 0, 2)
-    out = np.empty((1, 12, h // 2, w // 2), np.float32)
+    if out is None:
+        out = np.empty((1, 12, h // 2, w // 2), np.float32)
     np.multiply(x.reshape(12, h // 2, w // 2), np.float32(1.0 / 255.0), out=out[0])
     return out
 
@@ -71,8 +77,12 @@ def cable_logits(rgb: NDArray[np.uint8], model: Path | str = DEFAULT_MODEL) -> N
     if ph or pw:
         img = cv2.copyMakeBorder(img, 0, ph, 0, pw, cv2.BORDER_REFLECT)
     net = _net(Path(model))
-    with _LOCK:  # a cv2.dnn.Net is not re-entrant
-        net.setInput(to_input(img))
+    key, shape = str(model), (1, 12, img.shape[0] // 2, img.shape[1] // 2)
+    with _LOCK:  # a cv2.dnn.Net (and its input buffer) is not re-entrant
+        buf = _INPUTS.get(key)
+        if buf is None or buf.shape != shape:  # a new buffer's pages cost more than filling
+            buf = _INPUTS[key] = np.empty(shape, np.float32)
+        net.setInput(to_input(img, buf))
         out = net.forward()
     return out[0, 0, :h, :w]
 
@@ -114,5 +124,7 @@ class LearnedSegmenter:
         _net(Path(self.model))  # refuse a missing or unreadable model before any frame
 
     def __call__(self, rgb: NDArray[np.uint8]) -> NDArray[np.bool_]:
-        m = (cable_logits(rgb, self.model) > self.threshold).view(np.uint8)
-        return _finish(m, self)
+        m = cable_logits(rgb, self.model) > self.threshold
+        if self.min_blob_px == 0 and self.max_hole_px == 0 and self.open_px == 0:
+            return m  # what _finish gives without a clean-up, one pass over the frame less
+        return _finish(m.view(np.uint8), self)
