@@ -128,12 +128,16 @@ def _sample(rgb: NDArray, c: NDArray, nrm: NDArray, w: float) -> NDArray[np.floa
     x0 = np.minimum(x.astype(np.intp), wd - 2 if wd > 1 else 0)
     y0 = np.minimum(y.astype(np.intp), h - 2 if h > 1 else 0)
     fx, fy = (x - x0)[..., None], (y - y0)[..., None]
-    x1, y1 = np.minimum(x0 + 1, wd - 1), np.minimum(y0 + 1, h - 1)
-    img = np.asarray(rgb)
-    vals = (1 - fy) * ((1 - fx) * img[y0, x0] + fx * img[y0, x1]) + fy * (
-        (1 - fx) * img[y1, x0] + fx * img[y1, x1]
+    dx, dy = (1 if wd > 1 else 0), (wd if h > 1 else 0)  # to the next column, row
+    # one index per pixel (cheaper than (row, col) pairs); a view of a contiguous image
+    flat = np.ascontiguousarray(rgb).reshape(-1, 3)
+    i00 = y0 * wd + x0
+    i10 = i00 + dy
+    vals = (1 - fy) * ((1 - fx) * flat[i00] + fx * flat[i00 + dx]) + fy * (
+        (1 - fx) * flat[i10] + fx * flat[i10 + dx]
     )
-    out = np.median(vals, axis=1).astype(np.float32)
+    a, b, c3 = vals[:, 0], vals[:, 1], vals[:, 2]  # the median of three, exactly
+    out = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c3)).astype(np.float32)
     inside = (xy[..., 0] >= 0) & (xy[..., 0] <= wd - 1) & (xy[..., 1] >= 0) & (xy[..., 1] <= h - 1)
     out[~inside.all(axis=1)] = np.nan
     return out
@@ -176,11 +180,15 @@ def _end_run(c: NDArray, tip: int, need: int, inner: int, chk: ColourCheck) -> i
     ref_b = np.median(win[ks], axis=2)  # (K, 3): median of c[k : k + inner]
     csum = np.cumsum(cc, axis=0)
     ref_a = (csum[ks - 1] - csum[tip - 1]) / (ks - tip)[:, None]  # mean of c[tip:k]
-    d_b = _differs(cc, ref_b, chk) & fin[None, :]  # (K, m)
+    # only the samples each test looks at: c[tip : ks[-1]] against the inner stretches'
+    # medians, c[ks[0] : m] against the end stretches' means
+    e = int(ks[-1])
+    d_b = _differs(cc[tip:e], ref_b, chk) & fin[None, tip:e]  # (K, e - tip)
     cs = np.cumsum(d_b, axis=1)
-    frac_a = (cs[np.arange(len(ks)), ks - 1] - cs[:, tip - 1]) / (ks - tip)
-    d_a = _differs(cc, ref_a, chk) & fin[None, :]
-    idx = ks[:, None] + np.arange(inner)[None, :]
+    frac_a = cs[np.arange(len(ks)), ks - 1 - tip] / (ks - tip)
+    s0 = int(ks[0])
+    d_a = _differs(cc[s0:], ref_a, chk) & fin[None, s0:]
+    idx = (ks - s0)[:, None] + np.arange(inner)[None, :]
     frac_b = d_a[np.arange(len(ks))[:, None], idx].mean(axis=1)
     hit = np.nonzero((frac_a >= 0.8) & (frac_b >= 0.8))[0]
     return int(ks[hit[0]]) if len(hit) else None
@@ -264,21 +272,19 @@ def _goes_on(
     c_ref = ref / max(float(ref.sum()), 1e-6)
     n_steps = math.ceil(length / step)
     hits = misses = 0
+    k = len(lateral)
     for _ in range(n_steps):
         nrm = np.array([-d[1], d[0]])
         c = pos[None, :] + step * d[None, :] + lateral[:, None] * nrm[None, :]
         side = (w + 2.0) * nrm
-        nn = np.tile(nrm, (len(c), 1))
-        pts = (c, c + side, c - side)
-        if not all(
-            np.all(q >= 0) and np.all(q[:, 0] <= wd - 1) and np.all(q[:, 1] <= h - 1) for q in pts
-        ):
+        pts = np.vstack((c, c + side, c - side))  # the candidates, and a width beside them
+        if not (pts.min() >= 0 and pts[:, 0].max() <= wd - 1 and pts[:, 1].max() <= h - 1):
             break  # the frame ends: as far as it is seen
-        mid = _sample(rgb, c, nn, w)
-        tube = ~_differs(mid, ref, chk)
-        if tube.any():  # the cable's colour in the middle: is it a tube (not so beside it)?
-            sides = _differs(_sample(rgb, np.vstack(pts[1:]), np.vstack((nn, nn)), w), ref, chk)
-            tube &= sides[: len(c)] | sides[len(c) :]
+        cols_all = _sample(rgb, pts, np.tile(nrm, (len(pts), 1)), w)
+        mid = cols_all[:k]
+        dif = _differs(cols_all, ref, chk)  # row by row: one call for the three rows
+        # the cable's colour in the middle, and not so beside it on one side: a tube
+        tube = ~dif[:k] & (dif[k : 2 * k] | dif[2 * k :])
         if not tube.any():  # no tube here (a highlight, something beside it): go on straight
             misses += 1
             if misses > (1.0 - chk.beyond_fraction) * n_steps:
