@@ -1071,7 +1071,7 @@ def _extract(m8, n_points, hint, prev, config, t_start, offset) -> CentrelineRes
             n_points,
             config,
             t_start,
-            [near] if near else [],
+            (near,) if near else (),
         )
     except _Refused as r:
         return done(r.status, r.message, prep.n_kept)
@@ -1266,7 +1266,7 @@ def _judge(
     n_points: int,
     config: ExtractorConfig,
     t_start: float,
-    extra_doubts: list[str] = (),  # type: ignore[assignment]
+    extra_doubts: tuple[str, ...] = (),
 ) -> CentrelineResult:
     """Confidence, status and message of the refined path; the result."""
     g, reg, width = prep.g, prep.reg, prep.width
