@@ -33,7 +33,7 @@ from scipy.interpolate import CubicSpline
 
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
-from shapeservo.perception.types import CentrelineResult, Status
+from shapeservo.perception.types import CentrelineResult, Status, doubted
 
 __all__ = ["ColourCheck", "check_colours", "colour_doubts", "colour_fraction", "path_colours"]
 
@@ -320,12 +320,7 @@ def check_colours(
     if not doubts:
         return result
     msg = "; ".join(doubts) + ("" if result.message == "ok" else "; " + result.message)
-    return replace(
-        result,
-        status=Status.LOW_CONFIDENCE,
-        confidence=min(result.confidence, 0.99 * min_confidence),
-        message=msg,
-    )
+    return doubted(result, msg, min_confidence)
 
 
 def colour_fraction(

@@ -51,7 +51,7 @@ from shapeservo.perception.centreline import (
 )
 from shapeservo.perception.colour_path import colour_fraction
 from shapeservo.perception.metrics import _point_to_segments
-from shapeservo.perception.types import CentrelineResult, Status
+from shapeservo.perception.types import CentrelineResult, Status, doubted
 
 __all__ = ["CablesResult", "extract_centrelines", "loose_beyond", "pick_cable"]
 
@@ -495,12 +495,7 @@ def pick_cable(
                 "stopped where another crosses it?), or two cables meeting"
             )
         if why is not None:
-            out = replace(
-                out,
-                status=Status.LOW_CONFIDENCE,
-                confidence=min(out.confidence, 0.99 * min_confidence),
-                message=f"{why}; {msg}",
-            )
+            out = doubted(out, f"{why}; {msg}", min_confidence)
     return out
 
 

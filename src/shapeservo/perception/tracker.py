@@ -19,7 +19,7 @@ from shapeservo.perception.centreline import (
 from shapeservo.perception.colour_path import check_colours, colour_fraction
 from shapeservo.perception.multi import extract_centrelines, loose_beyond, pick_cable
 from shapeservo.perception.segment import HSVSegmenter, Segmenter, segment_region
-from shapeservo.perception.types import CentrelineResult, Status, empty_result
+from shapeservo.perception.types import CentrelineResult, Status, doubted, empty_result
 from shapeservo.roi import clip_roi
 
 
@@ -284,14 +284,13 @@ class CentrelineTracker:
                     and res.status is Status.OK
                     and res.confidence < self.acquire_confidence
                 ):
-                    res = replace(
+                    res = doubted(
                         res,
-                        status=Status.LOW_CONFIDENCE,
-                        confidence=min(res.confidence, 0.99 * self.config.min_confidence),
-                        message=f"confidence {res.confidence:.2f} < acquire_confidence "
+                        f"confidence {res.confidence:.2f} < acquire_confidence "
                         f"{self.acquire_confidence:g} on a first frame (an end hidden in a "
                         "crossing is placed to about a width only, a crossing paired with a "
                         f"small margin may turn onto another strand); {res.message}",
+                        self.config.min_confidence,
                     )
                 if self._all_cables and prev is None and res.status in (Status.OK, Status.GAP):
                     # acquiring from a mask of every cable (where a thin one comes in
@@ -299,12 +298,7 @@ class CentrelineTracker:
                     others = [c.points for c in cables.cables] if cables is not None else []
                     why = loose_beyond(mask, res.points, res.width_px, others)
                     if why is not None:
-                        res = replace(
-                            res,
-                            status=Status.LOW_CONFIDENCE,
-                            confidence=min(res.confidence, 0.99 * self.config.min_confidence),
-                            message=f"{why}; {res.message}",
-                        )
+                        res = doubted(res, f"{why}; {res.message}", self.config.min_confidence)
             if frame.ndim == 3:
                 res = self._colour_checks(frame, res, acquiring=prev is None)
         except Exception as exc:  # a bad frame holds the arm, never crashes
@@ -339,13 +333,12 @@ class CentrelineTracker:
         if self.pick_colour is not None and res.status in (Status.OK, Status.GAP):
             f = colour_fraction(rgb, res.points, res.width_px, self.pick_colour)
             if f < self.min_colour_fraction:
-                res = replace(
+                res = doubted(
                     res,
-                    status=Status.LOW_CONFIDENCE,
-                    confidence=min(res.confidence, 0.99 * self.config.min_confidence),
-                    message=f"only {f:.0%} of the path is of the calibrated colour (< "
+                    f"only {f:.0%} of the path is of the calibrated colour (< "
                     f"min_colour_fraction {self.min_colour_fraction:g}): another cable?; "
                     + res.message,
+                    self.config.min_confidence,
                 )
         return res
 

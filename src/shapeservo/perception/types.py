@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,4 +103,15 @@ def empty_result(
     pts.flags.writeable = False
     return CentrelineResult(
         pts, status, 0.0, n_components=n_components, time_ms=time_ms, message=message
+    )
+
+
+def doubted(result: CentrelineResult, message: str, min_confidence: float) -> CentrelineResult:
+    """``result`` made ``LOW_CONFIDENCE`` with ``message``: its confidence is lowered under
+    ``min_confidence`` (to ``0.99 min_confidence`` at most), so status and confidence agree."""
+    return replace(
+        result,
+        status=Status.LOW_CONFIDENCE,
+        confidence=min(result.confidence, 0.99 * min_confidence),
+        message=message,
     )
