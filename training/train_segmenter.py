@@ -78,11 +78,12 @@ def _augment(rng: np.random.Generator, rgb: np.ndarray, mask: np.ndarray):
     return rgb, mask
 
 
-def _to_input(rgb: np.ndarray) -> np.ndarray:
-    """(N, H, W, 3) float 0..255 -> (N, 12, H/2, W/2) as ``learned.to_input``."""
+def _to_input(rgb: np.ndarray, block: int = 2) -> np.ndarray:
+    """(N, H, W, 3) float 0..255 -> (N, 3 block^2, H/block, W/block) as ``learned.to_input``."""
     n, h, w, _ = rgb.shape
-    x = rgb.reshape(n, h // 2, 2, w // 2, 2, 3).transpose(0, 5, 2, 4, 1, 3)
-    return np.ascontiguousarray(x.reshape(n, 12, h // 2, w // 2), np.float32) / 255.0
+    b = block
+    x = rgb.reshape(n, h // b, b, w // b, b, 3).transpose(0, 5, 2, 4, 1, 3)
+    return np.ascontiguousarray(x.reshape(n, 3 * b * b, h // b, w // b), np.float32) / 255.0
 
 
 def _iou(pred: np.ndarray, gt: np.ndarray) -> float:
@@ -92,24 +93,35 @@ def _iou(pred: np.ndarray, gt: np.ndarray) -> float:
 
 
 def train(
-    data: Path, val: Path, out: Path, minutes: float, seed: int, batch: int, lr: float
+    data: Path,
+    val: Path,
+    out: Path,
+    minutes: float,
+    seed: int,
+    batch: int,
+    lr: float,
+    arch: str = "u3",
 ) -> None:
     import torch
 
     sys.path.insert(0, str(Path(__file__).parent))
-    from seg_model import CableNet
+    from seg_model import make
 
     torch.set_num_threads(1)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     d = np.load(data)
     rgb, mask = d["rgb"], d["mask"]
+    model = make(arch)
+    block = 4 if model.inp == "s2d4" else 2
     v = np.load(val)
-    vx = torch.from_numpy(_to_input(v["rgb"].astype(np.float32)))
+    vx = torch.from_numpy(_to_input(v["rgb"].astype(np.float32), block))
     vm = v["mask"]
-    model = CableNet()
     n_par = sum(p.numel() for p in model.parameters())
-    print(f"{len(rgb)} training crops, {len(vm)} validation crops, {n_par} weights", flush=True)
+    print(
+        f"arch {arch}: {len(rgb)} training crops, {len(vm)} validation crops, {n_par} weights",
+        flush=True,
+    )
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     pos_w = torch.tensor(3.0)
     budget = 60.0 * minutes
@@ -124,7 +136,7 @@ def train(
             g["lr"] = lr * (0.02 + 0.98 * 0.5 * (1 + np.cos(np.pi * min(1.0, el / budget))))
         idx = rng.integers(0, len(rgb), batch)
         br, bm = _augment(rng, rgb[idx], mask[idx].copy())
-        x = torch.from_numpy(_to_input(br))
+        x = torch.from_numpy(_to_input(br, block))
         y = torch.from_numpy(np.ascontiguousarray(bm[:, None], np.float32))
         model.train()
         logit = model(x)
@@ -153,16 +165,17 @@ def train(
     model.load_state_dict(best_state)
     model.eval()
     out.parent.mkdir(parents=True, exist_ok=True)
-    x = torch.from_numpy(_to_input(v["rgb"][:1].astype(np.float32)))
+    x = torch.from_numpy(_to_input(v["rgb"][:1].astype(np.float32), block))
+    name = "rgb_s2d" if block == 2 else "rgb_s2d4"
     torch.onnx.export(
         model,
         x,
         str(out),
         opset_version=13,
         dynamo=False,
-        input_names=["rgb_s2d"],
+        input_names=[name],
         output_names=["logit"],
-        dynamic_axes={"rgb_s2d": {2: "h", 3: "w"}, "logit": {2: "H", 3: "W"}},
+        dynamic_axes={name: {2: "h", 3: "w"}, "logit": {2: "H", 3: "W"}},
     )
     import cv2
 
@@ -173,6 +186,7 @@ def train(
         want = model(x).numpy()
     err = float(np.abs(got - want).max())
     summary = {
+        "arch": arch,
         "steps": step,
         "minutes": (time.perf_counter() - t0) / 60,
         "best_val_iou": best,
@@ -207,12 +221,15 @@ def main(argv: list[str] | None = None) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--batch", type=int, default=16)
     b.add_argument("--lr", type=float, default=4e-3)
+    b.add_argument("--arch", default="u3", help="network (seg_model.ARCHS): u3 or lite")
     args = ap.parse_args(argv)
     if args.cmd == "data":
         shape = tuple(int(v) for v in args.shape.split(","))
         make_data(args.out, args.scenes, args.seed, shape, args.crops)  # type: ignore[arg-type]
     else:
-        train(args.data, args.val, args.out, args.minutes, args.seed, args.batch, args.lr)
+        train(
+            args.data, args.val, args.out, args.minutes, args.seed, args.batch, args.lr, args.arch
+        )
 
 
 if __name__ == "__main__":
