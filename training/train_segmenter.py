@@ -92,6 +92,42 @@ def _iou(pred: np.ndarray, gt: np.ndarray) -> float:
     return float(inter / union) if union else 1.0
 
 
+def to_cells(src: Path, out: Path) -> float:
+    """Write ``src`` without its last layer, the depth-to-space by 4, to ``out``: the network
+    then gives 16 logits per 4 x 4 cell, which ``learned.cable_logits`` rearranges faster
+    (``cv2.merge``). Returns the largest difference of the two files' logits on a random
+    input (both run by ``cv2.dnn``); refuses one over 1e-5."""
+    import cv2
+    import onnx
+
+    from shapeservo.perception.learned import _depth_to_space, _input_channels
+
+    block = {12: 2, 48: 4}[_input_channels(src.read_bytes())]
+    a = cv2.dnn.readNetFromONNX(str(src))  # read before ``out`` may replace it
+    m = onnx.load(str(src))
+    g = m.graph
+    last = g.node[-1]
+    if last.op_type != "DepthToSpace" or last.output[0] != g.output[0].name:
+        raise SystemExit(f"{src}: its last layer is {last.op_type}, not the output's DepthToSpace")
+    for node in g.node:
+        node.output[:] = [g.output[0].name if o == last.input[0] else o for o in node.output]
+    g.node.remove(last)
+    dims = g.output[0].type.tensor_type.shape.dim
+    dims[1].dim_value = 16
+    dims[2].dim_param, dims[3].dim_param = "H4", "W4"
+    onnx.checker.check_model(m)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    onnx.save(m, str(out))
+    x = np.random.default_rng(0).random((1, 3 * block**2, 64 // block, 96 // block), np.float32)
+    b = cv2.dnn.readNetFromONNX(str(out))
+    a.setInput(x)
+    b.setInput(x)
+    err = float(np.abs(_depth_to_space(b.forward()[0]) - a.forward()[0, 0]).max())
+    if err > 1e-5:
+        raise SystemExit(f"{out} and {src} disagree: max |diff| {err}")
+    return err
+
+
 def train(
     data: Path,
     val: Path,
@@ -101,6 +137,7 @@ def train(
     batch: int,
     lr: float,
     arch: str = "u3",
+    cells: bool = False,
 ) -> None:
     import torch
 
@@ -198,10 +235,14 @@ def train(
         "batch": batch,
         "lr": lr,
     }
-    print(json.dumps(summary))
-    out.with_suffix(".json").write_text(json.dumps({"summary": summary, "log": log}, indent=1))
     if err > 1e-3:
         raise SystemExit(f"cv2.dnn and torch disagree: max |diff| {err}")
+    if cells:
+        summary["cells_vs_depth_to_space_max_abs_logit_diff"] = to_cells(out, out)
+        summary["onnx_bytes"] = out.stat().st_size
+    summary["cells"] = cells
+    print(json.dumps(summary))
+    out.with_suffix(".json").write_text(json.dumps({"summary": summary, "log": log}, indent=1))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -222,13 +263,29 @@ def main(argv: list[str] | None = None) -> None:
     b.add_argument("--batch", type=int, default=16)
     b.add_argument("--lr", type=float, default=4e-3)
     b.add_argument("--arch", default="u3", help="network (seg_model.ARCHS): u3 or lite")
+    b.add_argument(
+        "--cells", action="store_true", help="export without the last depth-to-space (see cells)"
+    )
+    c = sub.add_parser("cells", help="drop an exported network's last depth-to-space")
+    c.add_argument("src", type=Path)
+    c.add_argument("out", type=Path)
     args = ap.parse_args(argv)
     if args.cmd == "data":
         shape = tuple(int(v) for v in args.shape.split(","))
         make_data(args.out, args.scenes, args.seed, shape, args.crops)  # type: ignore[arg-type]
+    elif args.cmd == "cells":
+        print(f"wrote {args.out}: max |logit difference| {to_cells(args.src, args.out):.2g}")
     else:
         train(
-            args.data, args.val, args.out, args.minutes, args.seed, args.batch, args.lr, args.arch
+            args.data,
+            args.val,
+            args.out,
+            args.minutes,
+            args.seed,
+            args.batch,
+            args.lr,
+            args.arch,
+            args.cells,
         )
 
 

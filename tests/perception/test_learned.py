@@ -200,12 +200,66 @@ def test_perf_scenes_reports_the_clutter_desk_and_the_learned_segmenter() -> Non
 def test_the_reused_input_buffer_follows_the_frame_size() -> None:
     rng = np.random.default_rng(5)
     frames = [synth.make_scene(rng, "plain").rgb, rng.integers(0, 256, (37, 53, 3), np.uint8)]
-    net = learned_mod._net(learned_mod.DEFAULT_MODEL)
+    net, block = learned_mod._net(learned_mod.DEFAULT_MODEL)
     fresh = []
     for rgb in frames:  # a fresh input array each time, as before the buffer
         img = np.pad(rgb, ((0, (-rgb.shape[0]) % 8), (0, (-rgb.shape[1]) % 8), (0, 0)), "symmetric")
-        net.setInput(learned_mod.to_input(img))
-        fresh.append(net.forward()[0, 0, : rgb.shape[0], : rgb.shape[1]].copy())
+        net.setInput(learned_mod.to_input(img, block=block))
+        out = net.forward()[0]
+        if len(out) == 16:  # logits of 4 x 4 cells (ONNX DepthToSpace, mode CRD)
+            out = out.reshape(4, 4, *out.shape[1:]).transpose(2, 0, 3, 1).reshape(1, *img.shape[:2])
+        fresh.append(out[0, : rgb.shape[0], : rgb.shape[1]].copy())
     for _ in range(2):
         for rgb, want in zip(frames, fresh, strict=True):
             assert np.array_equal(learned_mod.cable_logits(rgb), want)
+
+
+@pytest.mark.parametrize("block", [2, 4])
+def test_the_input_is_the_frame_space_to_depth(block: int) -> None:
+    rgb = np.random.default_rng(1).integers(0, 256, (16, 24, 3), dtype=np.uint8)
+    x = learned_mod.to_input(rgb, block=block)
+    b = block
+    assert x.shape == (1, 3 * b * b, 16 // b, 24 // b) and x.dtype == np.float32
+    for c, dy, dx, y, xx in [(0, 0, 0, 0, 0), (2, b - 1, 1, 3, 5), (1, 1, b - 1, 2, 0)]:
+        assert x[0, b * b * c + b * dy + dx, y, xx] == pytest.approx(
+            rgb[b * y + dy, b * xx + dx, c] / 255, abs=1e-7
+        )
+
+
+def test_the_depth_to_space_of_cell_logits_is_onnx_crd() -> None:
+    cells = np.random.default_rng(2).random((16, 5, 7), np.float32)
+    want = cells.reshape(4, 4, 5, 7).transpose(2, 0, 3, 1).reshape(20, 28)
+    assert np.array_equal(learned_mod._depth_to_space(cells), want)
+
+
+def _pb(field: int, payload: bytes | int) -> bytes:
+    """One protobuf field: a varint, or a length-delimited payload."""
+
+    def varint(v: int) -> bytes:
+        out = b""
+        while True:
+            out += bytes([(v & 0x7F) | (0x80 if v > 0x7F else 0)])
+            v >>= 7
+            if not v:
+                return out
+
+    if isinstance(payload, int):
+        return varint(field << 3) + varint(payload)
+    return varint(field << 3 | 2) + varint(len(payload)) + payload
+
+
+def test_the_input_channels_are_read_from_the_model_file(monkeypatch: pytest.MonkeyPatch) -> None:
+    data = learned_mod.DEFAULT_MODEL.read_bytes()
+    assert (
+        learned_mod._input_channels(data) == 3 * learned_mod._net(learned_mod.DEFAULT_MODEL)[1] ** 2
+    )
+    # ModelProto.graph.input[0].type.tensor_type.shape = [1, 300, 64, 64], after other fields
+    dims = b"".join(_pb(1, _pb(1, v)) for v in (1, 300, 64, 64))
+    model = _pb(1, 7) + _pb(
+        7, _pb(1, b"node") + _pb(11, _pb(1, b"x") + _pb(2, _pb(1, _pb(2, dims))))
+    )
+    assert learned_mod._input_channels(model) == 300
+    monkeypatch.setattr(learned_mod, "_NETS", {})
+    monkeypatch.setattr(learned_mod, "_input_channels", lambda data: 300)
+    with pytest.raises(ConfigError, match="300 channels, expected 12"):
+        LearnedSegmenter()
