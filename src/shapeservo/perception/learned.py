@@ -19,6 +19,7 @@ input's channel count, 12 or 48, says).
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,7 +71,7 @@ def _varint(buf: bytes, i: int) -> tuple[int, int]:
             return value, i
 
 
-def _fields(buf: bytes):
+def _fields(buf: bytes) -> Iterator[tuple[int, int | bytes | None]]:
     """``(field number, value)`` of a protobuf message: an int, or the bytes of a message."""
     i = 0
     while i < len(buf):
@@ -111,9 +112,9 @@ def _net(path: Path) -> tuple[cv2.dnn.Net, int]:
                 raise ConfigError(f"cannot read the segmenter model {key!r}: {exc}") from None
             try:
                 channels = _input_channels(path.read_bytes())
-            except (StopIteration, IndexError, ValueError):
+            except (StopIteration, IndexError, TypeError, ValueError):
                 channels = None
-            block = {12: 2, 48: 4}.get(channels)  # type: ignore[arg-type]
+            block = {12: 2, 48: 4}.get(channels or 0)
             if block is None:
                 raise ConfigError(
                     f"segmenter model {key!r}: its input has {channels} channels, expected 12"
