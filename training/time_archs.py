@@ -146,12 +146,12 @@ def main(argv: list[str] | None = None) -> None:
         )
         times = json.loads(child.stdout.strip().splitlines()[-1])
     base = times[-1]
-    print(f"{'network':42s} {'M mult-adds':>11s} {'weights':>7s} {'ms':>6s} {'speed-up':>8s}")
+    print(f"{'network':46s} {'M mult-adds':>11s} {'weights':>7s} {'ms':>6s} {'speed-up':>8s}")
     for r, t in zip(rows, times, strict=True):
         r.pop("path")
         r |= {"ms": t, "speed-up vs shipped": base / t}
         mac = "" if r["Mmac"] is None else f"{r['Mmac']:.0f}"
-        print(f"{r['network']:42s} {mac:>11s} {r.get('weights', ''):>7} {t:6.2f} {base / t:8.2f}")
+        print(f"{r['network']:46s} {mac:>11s} {r.get('weights', ''):>7} {t:6.2f} {base / t:8.2f}")
     print(f"{args.runs} calls each, one pinned core, load average {os.getloadavg()[0]:.1f}")
     if args.out is not None:
         args.out.write_text(json.dumps(rows, indent=1) + "\n")
