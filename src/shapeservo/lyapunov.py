@@ -26,6 +26,26 @@ Which ``eta_i`` and which parts (what the run summaries report):
   the check stays meaningful with ``k2 = 0``: it is the controller's part ``V1 =
   1/2 ||sigma1||^2 + 1/2 (eta1_hat - eta1)^2`` with ``a = min(2 k1, gamma1)``.
 - Without the paper's Jacobian law (no ``sigma2``) the second terms are dropped.
+
+Measurement noise (issue 22). ``sigma1 = e1 - e1_0 + I1`` carries the feature noise of its
+frame and of the first one, ``n_k - n_0``, directly: it is output noise on the surface, not a
+disturbance of its dynamics, and the finite-difference ``d_k`` above turns it into a
+differenced noise of ``~sqrt(2) ||n|| / dt`` (0.8 px a frame at 30 Hz is ~30 px/s). Charging
+that to ``eta1`` made the check fail on every good run under tight limits, where the design
+``eta1`` is small, from the first frames on. When the monitor is given the feature
+innovations ``nu_k = (s_k - s_{k-1}) - dt J_hat u_{k-1}`` it separates the two:
+
+- the white part of the feature noise is estimated from the innovation's lag-1
+  autocovariance, ``N^2 = max(0, -mean(nu_k . nu_{k-1}))`` (white noise differenced has
+  lag-1 covariance ``-E||n||^2``; a model error, smooth, adds a positive part, so a broken
+  estimate can only make ``N`` smaller and the check stricter);
+- ``V`` is checked against the bound of the noise-free surface ``z = sigma1 - (n_k - n_0)``
+  plus what the noise adds to ``V``: with ``||n_k - n_0|| <= n = 3 sqrt(2) N`` (three
+  standard deviations) and ``1/2 ||z||^2 <= bound - 1/2 (eta_hat - eta)^2``, ``V <= bound +
+  sqrt(2 (bound - 1/2 (eta_hat - eta)^2)) n + n^2 / 2``.
+
+Without innovations (or with a noise-free signal) the allowance is 0 and the check is the
+section-6 bound itself.
 """
 
 from __future__ import annotations
@@ -52,7 +72,7 @@ class LyapunovCheck:
     V : ndarray (n,)
         Logged Lyapunov function.
     bound : ndarray (n,)
-        The section-6 bound.
+        The section-6 bound, plus the measurement-noise allowance (module doc).
     holds : bool
         ``V <= bound`` at every logged step (with a relative tolerance of 1e-9).
     eta1, eta2 : float
@@ -65,6 +85,9 @@ class LyapunovCheck:
         ``"sigma1"`` or ``"sigma1+sigma2"``: the parts of ``V`` checked.
     d1_max : float
         ``sup ||d1||`` measured on the run (equals ``eta1`` without a design bound).
+    noise : float
+        White feature noise estimated from the innovations, RMS of ``||n||`` (feature units);
+        0 without innovations.
     """
 
     t: NDArray[np.float64]
@@ -77,6 +100,7 @@ class LyapunovCheck:
     a: float = float("nan")
     parts: str = "sigma1"
     d1_max: float = float("nan")
+    noise: float = 0.0
 
 
 class LyapunovMonitor:
@@ -121,6 +145,7 @@ class LyapunovMonitor:
         self._sigma2: list[NDArray[np.float64]] = []
         self._eta1: list[float] = []
         self._eta2: list[float] = []
+        self._nu: list[NDArray[np.float64]] = []
 
     def record(
         self,
@@ -128,9 +153,20 @@ class LyapunovMonitor:
         eta1: float,
         sigma2: ArrayLike | None = None,
         eta2: float | None = None,
+        innovation: ArrayLike | None = None,
     ) -> None:
-        """Log one step (call after each controller step)."""
+        """Log one step (call after each controller step).
+
+        ``innovation``: the step's feature innovation ``nu_k`` (p,), feature units, or
+        ``None`` where it is not known (the first step, a skipped frame); see the module doc.
+        """
         self._sigma1.append(np.array(sigma1, dtype=np.float64))
+        if innovation is not None:
+            self._nu.append(np.array(innovation, dtype=np.float64))
+        elif self._nu:
+            self._nu.append(np.full(self._nu[-1].shape, np.nan))
+        else:
+            self._nu.append(np.full(self._sigma1[-1].shape, np.nan))
         self._eta1.append(float(eta1))
         if self.has2:
             self._sigma2.append(np.array(sigma2, dtype=np.float64))
@@ -152,6 +188,18 @@ class LyapunovMonitor:
         d = np.diff(sig, axis=0) / dt + k * sig[:-1] - theta[:-1]
         return float(np.max(np.linalg.norm(d, axis=1)))
 
+    def noise(self) -> float:
+        """White feature noise ``N`` (feature units, RMS of ``||n||``) from the logged
+        innovations' lag-1 autocovariance (module doc); 0 when none were logged."""
+        if len(self._nu) < 3:
+            return 0.0
+        nu = np.array(self._nu)
+        prod = np.sum(nu[1:] * nu[:-1], axis=1)
+        prod = prod[np.isfinite(prod)]
+        if prod.size == 0:
+            return 0.0
+        return float(np.sqrt(max(0.0, -float(np.mean(prod)))))
+
     def check(self) -> LyapunovCheck:
         """Compute ``V``, the bound and whether it holds over the logged run."""
         s1 = np.array(self._sigma1)
@@ -161,6 +209,7 @@ class LyapunovMonitor:
         d1 = self._disturbance(s1, e1, self.k1, self.eps1, self.dt)
         eta1 = d1 if self.eta1_bound is None else self.eta1_bound
         V = 0.5 * np.sum(s1 * s1, axis=1) + 0.5 * (e1 - eta1) ** 2
+        gain_terms = 0.5 * (e1 - eta1) ** 2
         a = min(2.0 * self.k1, self.gamma1)
         b = 0.5 * self.gamma1 * eta1**2 + LEMMA1_DELTA * eta1 * self.eps1
         eta2 = 0.0
@@ -174,6 +223,7 @@ class LyapunovMonitor:
                 d2 = self._disturbance(s2, e2, self.k2, self.eps2, self.dt)
                 eta2 = d2 if self.eta2_bound is None else self.eta2_bound
                 V = V + 0.5 * np.sum(s2 * s2, axis=1) + 0.5 * (e2 - eta2) ** 2
+                gain_terms = gain_terms + 0.5 * (e2 - eta2) ** 2
                 a = min(a, a2)
                 b += 0.5 * self.gamma2 * eta2**2 + LEMMA1_DELTA * eta2 * self.eps2
                 parts = "sigma1+sigma2"
@@ -182,6 +232,10 @@ class LyapunovMonitor:
             bound = V[0] * decay + (b / a) * (1.0 - decay)
         else:
             bound = V[0] + b * t
+        noise = self.noise()
+        n = 3.0 * np.sqrt(2.0) * noise  # ||n_k - n_0|| at three standard deviations
+        if n > 0.0:
+            bound = bound + np.sqrt(2.0 * np.maximum(bound - gain_terms, 0.0)) * n + 0.5 * n * n
         slack = bound - V
         holds = bool(np.all(slack >= -1e-9 * np.maximum(1.0, np.abs(bound))))
         return LyapunovCheck(
@@ -195,4 +249,5 @@ class LyapunovMonitor:
             a=float(a),
             parts=parts,
             d1_max=d1,
+            noise=noise,
         )

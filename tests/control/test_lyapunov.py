@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from ctl_helpers import DT
 
 from shapeservo.control import IntegralSMC, SMCConfig
@@ -65,3 +66,51 @@ def test_zero_rate_part_is_left_out_and_design_bound_can_fail() -> None:
     for k in range(300):
         ok.record(np.full(2, 0.2 * (1 - np.exp(-k * DT))), 1.0, np.zeros(2), 0.0)
     assert ok.check().holds
+
+
+def _noisy_record(
+    drift: float, noise_sd: float, innovations: bool, seed: int = 0
+) -> LyapunovMonitor:
+    """sigma1 = z + (n_k - n_0): a surface z driven by a disturbance of ``drift`` units/s
+    (design bound 1) seen through white feature noise, the way a camera sees it."""
+    rng = np.random.default_rng(seed)
+    mon = LyapunovMonitor(
+        DT, k1=1.0, gamma1=0.5, eps1=1.0, k2=0.0, gamma2=0.5, eps2=1.0, eta1_bound=1.0
+    )
+    n = rng.normal(0.0, noise_sd, (301, 2))
+    for k in range(300):
+        z = np.full(2, drift * (1 - np.exp(-k * DT)))
+        nu = n[k + 1] - n[k] + DT * drift * np.exp(-k * DT)  # differenced noise + model part
+        mon.record(z + n[k] - n[0], 1.0, np.zeros(2), 0.0, innovation=nu if innovations else None)
+    return mon
+
+
+def test_white_noise_is_measured_from_the_innovations() -> None:
+    """Differenced white noise: lag-1 covariance -E||n||^2; a smooth model error adds a
+    positive part and can only lower the estimate."""
+    rng = np.random.default_rng(3)
+    n = rng.normal(0.0, 0.5, (3001, 3))
+    white = LyapunovMonitor(DT, k1=1.0, gamma1=0.5, eps1=1.0)
+    smooth = LyapunovMonitor(DT, k1=1.0, gamma1=0.5, eps1=1.0)
+    mixed = LyapunovMonitor(DT, k1=1.0, gamma1=0.5, eps1=1.0)
+    for k in range(3000):
+        drift = np.full(3, 0.3 * np.sin(0.01 * k))
+        white.record(np.zeros(3), 0.0, innovation=n[k + 1] - n[k])
+        smooth.record(np.zeros(3), 0.0, innovation=drift)
+        mixed.record(np.zeros(3), 0.0, innovation=n[k + 1] - n[k] + drift)
+    true = 0.5 * np.sqrt(3.0)  # RMS of ||n||
+    assert white.noise() == pytest.approx(true, rel=0.1)
+    assert smooth.noise() == 0.0
+    assert mixed.noise() <= white.noise() + 1e-12
+    assert LyapunovMonitor(DT, k1=1.0, gamma1=0.5, eps1=1.0).noise() == 0.0
+
+
+def test_noise_allowance_keeps_a_good_run_and_still_catches_a_bad_one() -> None:
+    """Feature noise of 0.3 units on a run within the design: the section-6 bound alone is
+    violated by the noise from the first frames; with the innovations the check allows for
+    it and holds. A run 20 times over the design fails either way."""
+    for seed in range(3):
+        assert not _noisy_record(0.2, 0.3, innovations=False, seed=seed).check().holds
+        chk = _noisy_record(0.2, 0.3, innovations=True, seed=seed).check()
+        assert chk.holds and chk.noise > 0.3
+        assert not _noisy_record(20.0, 0.3, innovations=True, seed=seed).check().holds

@@ -79,3 +79,11 @@ def test_summary_text_tells_the_same_story(tmp_path) -> None:
     text = format_summary(summary, check)
     story = lyapunov_story(summary, check)
     assert story is not None and story.verdict in text and story.why in text
+
+
+def test_a_run_with_measured_noise_says_what_the_bound_allowed_for() -> None:
+    check = _check([1.0, 2.0], [1.0, 3.0], eta1=24.0, d1=120.0)
+    summary = {**_summary(check), "lyapunov_noise": 0.8}
+    story = lyapunov_story(summary, check)
+    assert story is not None and story.holds
+    assert "white feature noise of 0.8 feature units RMS" in story.why

@@ -269,16 +269,26 @@ class SMCLyapunov:
             eta1_bound=controller.eta1_max,
             eta2_bound=gains2.get("eta_max"),
         )
+        #: (step count, features, J_hat) of the last recorded step, for the innovation
+        self._last: tuple[int, NDArray[np.float64], NDArray[np.float64]] | None = None
 
     def record(self) -> None:
-        """Record this step's sliding variables and adaptive gains."""
+        """Record this step's sliding variables, adaptive gains and feature innovation
+        ``nu = (s_k - s_{k-1}) - dt J_hat_{k-1} u_{k-1}`` (from the last recorded step's
+        ``J_hat``; ``None`` when the controller did not step exactly once since)."""
         ctl = self.controller
         d2 = ctl.estimator.diagnostics() if self.has2 else {}
+        nu = None
+        if self._last is not None and ctl.k == self._last[0] + 1:
+            _, s_prev, J_prev = self._last
+            nu = (ctl.s_last - s_prev) - ctl.dt * (J_prev @ ctl.u_executed)
+        self._last = (ctl.k, np.array(ctl.s_last), np.array(ctl.estimator._J))
         self.monitor.record(
             ctl.sigma1,
             ctl.eta1,
             d2["sigma2"] if self.monitor.has2 else None,
             float(d2.get("eta2", math.nan)),  # type: ignore[arg-type]
+            innovation=nu,
         )
 
     def __len__(self) -> int:

@@ -139,6 +139,7 @@ def summarise(
         "lyapunov_parts": None if lyap is None else lyap.parts,
         "lyapunov_rate": None if lyap is None else lyap.a,
         "lyapunov_d1_max": None if lyap is None else lyap.d1_max,
+        "lyapunov_noise": None if lyap is None else lyap.noise,
     }
     summary["in_3d"] = _describe_3d(summary, cfg.converge_px, cfg.converge_mm)
     return summary

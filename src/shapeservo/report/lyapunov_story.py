@@ -46,7 +46,7 @@ class LyapunovStory:
 def _facts(summary: dict[str, Any]) -> dict[str, Any]:
     table = summary.get("lyapunov")
     facts: dict[str, Any] = dict(table) if isinstance(table, dict) else {}
-    for key in ("holds", "parts", "rate", "d1_max"):
+    for key in ("holds", "parts", "rate", "d1_max", "noise"):
         flat = summary.get(f"lyapunov_{key}")
         if key not in facts and flat is not None:
             facts[key] = flat
@@ -115,6 +115,13 @@ def lyapunov_story(summary: dict[str, Any], check: Any = None) -> LyapunovStory 
         disturbance = (
             f"the disturbance the run met, sup ||d1|| = {d1:.3g} {rel} the bound the check "
             f"assumes, eta1 = {eta1:.3g} (feature units/s)"
+        )
+    noise = _finite(facts.get("noise", getattr(check, "noise", None)))
+    if noise:
+        disturbance += (
+            f"{'; ' if disturbance else ''}the bound allows for white feature noise of "
+            f"{noise:.3g} feature units RMS, estimated from the innovations (sup ||d1|| "
+            "includes it, differenced)"
         )
     scope = f" ({what})" if what else ""
     if holds:
