@@ -9,7 +9,9 @@
 * **time**: median ms per 640 x 480 frame on one pinned core (``cv2.setNumThreads(1)``): the
   segmenter alone, and segmenter + :func:`~shapeservo.perception.extract_centrelines`; both
   the thread's CPU time (what one free core takes; the run is single-threaded) and the
-  wall time (longer on a loaded machine; the load average is printed).
+  wall time (longer on a loaded machine; the load average is printed). With ``--against
+  OTHER.onnx`` the other network is timed too, frame by frame in turn with this one (a
+  shared machine's load then falls on both alike), and its IoU rows are printed beside.
 
 IoU is pooled (all intersections over all unions of a set) and also given as the median of
 the per-image IoU. Prints a table and writes it (text) and the numbers (JSON)::
@@ -76,66 +78,76 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--real", type=Path, default=MBEST, help="mBEST folder")
     ap.add_argument("--max-real", type=int, default=None, help="at most this many photos")
     ap.add_argument("--model", default=None, help="ONNX file (default: the shipped one)")
+    ap.add_argument("--against", default=None, help="another ONNX file, scored and timed too")
     ap.add_argument("--out", type=Path, default=None, help="write OUT.txt and OUT.json")
     args = ap.parse_args(argv)
     seg = LearnedSegmenter() if args.model is None else LearnedSegmenter(args.model)
+    segs = (
+        {"": seg}
+        if args.against is None
+        else {"": seg, " [against]": LearnedSegmenter(args.against)}
+    )
     rng = np.random.default_rng(args.seed)
     scenes = [desk_scene(rng, (480, 640)) for _ in range(args.synthetic)]
     rows = []
-    syn = _IoU()
-    for sc in scenes:
-        syn.add(seg(sc.rgb), sc.mask)
-    rows.append(syn.row("synthetic desk 480x640"))
-    real_rows = []
+    for tag, sg in segs.items():
+        syn = _IoU()
+        for sc in scenes:
+            syn.add(sg(sc.rgb), sc.mask)
+        rows.append(syn.row("synthetic desk 480x640" + tag))
     if args.real.is_dir():
-        acc = {}
+        acc: dict = {}
         for n, (s, _, rgb, gt) in enumerate(mbest_samples(args.real)):
             if args.max_real is not None and n >= args.max_real:
                 break
-            for scale in ("native", "480x640"):
-                key = (s, scale)
-                if scale == "native":
-                    pred = seg(rgb)
-                else:
-                    small = cv2.resize(rgb, (480, 640), interpolation=cv2.INTER_AREA)
-                    pred = seg(small)
-                    gt = cv2.resize(gt.view(np.uint8), (480, 640), cv2.INTER_NEAREST) > 0
-                acc.setdefault(key, _IoU()).add(pred, gt)
-                acc.setdefault(("all", scale), _IoU()).add(pred, gt)
-        for (s, scale), a in sorted(acc.items(), key=lambda kv: (kv[0][1], kv[0][0])):
-            real_rows.append(a.row(f"real mBEST {s} ({scale})"))
+            small = cv2.resize(rgb, (480, 640), interpolation=cv2.INTER_AREA)
+            gt_small = cv2.resize(gt.view(np.uint8), (480, 640), cv2.INTER_NEAREST) > 0
+            for tag, sg in segs.items():
+                for scale, img, want in (("native", rgb, gt), ("480x640", small, gt_small)):
+                    pred = sg(img)
+                    acc.setdefault((tag, scale, s), _IoU()).add(pred, want)
+                    acc.setdefault((tag, scale, "all"), _IoU()).add(pred, want)
+        for (tag, scale, s), a in sorted(
+            acc.items(), key=lambda kv: (kv[0][1], kv[0][2], kv[0][0])
+        ):
+            rows.append(a.row(f"real mBEST {s} ({scale}){tag}"))
     else:
         print(f"no real photographs at {args.real}: real rows skipped")
-    rows += real_rows
     restore, note = one_core()
     try:
         frames = [sc.rgb for sc in scenes[: min(30, len(scenes))]]
-        seg(frames[0])
-        t_seg, t_all, c_seg, c_all = [], [], [], []
+        ms: dict[str, tuple[list[float], ...]] = {tag: ([], [], [], []) for tag in segs}
+        for sg in segs.values():
+            sg(frames[0])
         for _ in range(3):
             for f in frames:
-                c0, t0 = time.thread_time(), time.perf_counter()
-                m = seg(f)
-                c1, t1 = time.thread_time(), time.perf_counter()
-                extract_centrelines(m)
-                c2, t2 = time.thread_time(), time.perf_counter()
-                t_seg.append(1e3 * (t1 - t0))
-                t_all.append(1e3 * (t2 - t0))
-                c_seg.append(1e3 * (c1 - c0))
-                c_all.append(1e3 * (c2 - c0))
+                for tag, sg in segs.items():  # in turn, frame by frame
+                    c0, t0 = time.thread_time(), time.perf_counter()
+                    m = sg(f)
+                    c1, t1 = time.thread_time(), time.perf_counter()
+                    extract_centrelines(m)
+                    c2, t2 = time.thread_time(), time.perf_counter()
+                    for lst, v in zip(ms[tag], (t1 - t0, t2 - t0, c1 - c0, c2 - c0), strict=True):
+                        lst.append(1e3 * v)
     finally:
         restore()
-    timing = {
-        "segmenter median ms (CPU time of the thread)": float(np.median(c_seg)),
-        "segmenter median ms (wall)": float(np.median(t_seg)),
-        "segmenter + extract_centrelines median ms (CPU time)": float(np.median(c_all)),
-        "segmenter + extract_centrelines median ms (wall)": float(np.median(t_all)),
-        "frames": len(t_seg),
+    timing: dict = {}
+    for tag, (t_seg, t_all, c_seg, c_all) in ms.items():
+        timing |= {
+            f"segmenter median ms (CPU time of the thread){tag}": float(np.median(c_seg)),
+            f"segmenter median ms (wall){tag}": float(np.median(t_seg)),
+            f"segmenter + extract_centrelines median ms (CPU time){tag}": float(np.median(c_all)),
+            f"segmenter + extract_centrelines median ms (wall){tag}": float(np.median(t_all)),
+        }
+    timing |= {
+        "frames": len(frames) * 3,
         "cpu": note,
         "load average": [round(v, 2) for v in os.getloadavg()],
     }
     text = (
-        "learned segmenter: IoU of the all-cables mask\n"
+        "learned segmenter: IoU of the all-cables mask"
+        + ("" if args.against is None else f" ([against]: {args.against})")
+        + "\n"
         + format_table(rows, floatfmt=".3f")
         + "\n\ntime per 640 x 480 frame, one core\n"
         + "\n".join(

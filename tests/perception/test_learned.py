@@ -185,6 +185,15 @@ def test_the_benchmark_prints_iou_and_time_and_writes_a_table(
     assert (tmp_path / "t.txt").read_text().startswith("learned segmenter")
     assert (tmp_path / "t.json").is_file()
     assert 0.0 <= out["rows"][0]["IoU pooled"] <= 1.0
+    two = mod.main(
+        ["--synthetic", "1", "--max-real", "0", "--against", str(out["settings"]["model"])]
+    )
+    assert [r["set"] for r in two["rows"]] == [
+        "synthetic desk 480x640",
+        "synthetic desk 480x640 [against]",
+    ]
+    assert two["rows"][0]["IoU pooled"] == two["rows"][1]["IoU pooled"]  # the same network
+    assert "segmenter median ms (CPU time of the thread) [against]" in two["timing"]
 
 
 def test_perf_scenes_reports_the_clutter_desk_and_the_learned_segmenter() -> None:
