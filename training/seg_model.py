@@ -21,6 +21,9 @@ Architectures (``ARCHS``, ``--arch`` of the training script), multiply-adds a 64
   as ``up(W_a x8) + W_b x4`` (``skip="add"``: the concatenation's 1x1 convolution split,
   nearest upsampling commutes with it), the decoder's spatial convolution a depthwise 3x3
   (``dec="dw"``); 46 million, 5 712 weights, the same receptive field (116 px against 118).
+* ``lite2``: ``lite`` with the input and first convolution of ``u3`` (the frame
+  space-to-depth by 2, a 3x3 stride-2 convolution: 6 x 6 px windows that overlap, where
+  ``lite``'s 1x1 sees one 4 x 4 cell); 64 million, 6 672 weights.
 * the options each alone (``s1_k=2``: a 2x2 stride-2 first convolution; ``dec="none"``) were
   timed too (``training/time_archs.py``).
 """
@@ -34,6 +37,7 @@ from torch import nn
 ARCHS: dict[str, dict] = {
     "u3": {},
     "lite": {"inp": "s2d4", "down": "sep", "c2": 32, "s8": "sep", "skip": "add", "dec": "dw"},
+    "lite2": {"down": "sep", "c2": 32, "s8": "sep", "skip": "add", "dec": "dw"},
 }
 
 

@@ -47,6 +47,12 @@ CANDIDATES: dict[str, dict] = {
     "lite (+ separable step down, c2 32)": {"arch": "lite"},
     "lite, depth-to-space by cv2.merge (--cells)": {"arch": "lite", "shuffle": False},
     "lite, c2 48": {"arch": "lite", "c2": 48},
+    "lite, the u3 input and first conv (--cells)": {
+        "arch": "lite",
+        "inp": "s2d2",
+        "shuffle": False,
+    },
+    "lite, c1 24 (--cells)": {"arch": "lite", "c1": 24, "shuffle": False},
     "lite, no decoder conv": {"arch": "lite", "dec": "none"},
 }
 

@@ -272,3 +272,17 @@ def test_the_input_channels_are_read_from_the_model_file(monkeypatch: pytest.Mon
     monkeypatch.setattr(learned_mod, "_input_channels", lambda data: 300)
     with pytest.raises(ConfigError, match="300 channels, expected 12"):
         LearnedSegmenter()
+
+
+def test_the_first_frame_benchmark_times_each_part(capsys: pytest.CaptureFixture[str]) -> None:
+    spec = importlib.util.spec_from_file_location(
+        "ff_bench", REPO / "benchmarks" / "first_frame.py"
+    )
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = mod.main(["--kinds", "plain", "--scenes", "1", "--passes", "1"])
+    assert list(out) == ["shipped plain"]
+    assert set(out["shipped plain"]) == set(mod.PARTS)
+    assert all(0 < v < 10_000 for v in out["shipped plain"].values())
+    assert "first frame" in capsys.readouterr().out
