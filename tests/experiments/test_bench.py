@@ -375,3 +375,29 @@ def test_summary_counts_within_mm_with_a_proportion_interval() -> None:
     assert row["success_mm_rate"] == pytest.approx(1 / 3)
     assert 0.0 <= row["success_mm_ci_low"] <= 1 / 3 <= row["success_mm_ci_high"] <= 1.0
     assert row["final_rms_mm_median"] == pytest.approx(30.0)
+
+
+def test_cli_applies_the_configs_controller_params(tmp_path, monkeypatch, capsys) -> None:
+    """``--config``'s [controller_params] reach its controller (they used to be ignored),
+    and params for a controller the bench does not run are an error."""
+    import shapeservo.bench.driver as driver
+
+    seen = {}
+
+    def fake_run_bench(cfg, out, **kw):
+        seen["params"] = cfg.params_of("smc")
+        raise SystemExit(0)
+
+    monkeypatch.setattr(driver, "run_bench", fake_run_bench)
+    conf = tmp_path / "k1.toml"
+    conf.write_text("[controller_params]\nk1 = 1.5\n")
+    with pytest.raises(SystemExit):
+        main(["bench", "--out", str(tmp_path / "b"), "--config", str(conf), "--controllers", "smc"])
+    assert seen["params"]["k1"] == 1.5
+    code = main(
+        ["bench", "--out", str(tmp_path / "c"), "--config", str(conf), "--controllers", "mpc"]
+    )
+    assert code == 2
+    assert "controller_params for 'smc', which --controllers does not run (mpc)" in (
+        capsys.readouterr().err
+    )

@@ -163,9 +163,18 @@ def bench_command(args: argparse.Namespace) -> int:
         loop_converge_px=args.converge_px,
         loop_frame_every=0,
     )
+    # the configuration's [controller_params] are its controller's (they were ignored)
+    own = {run.controller: dict(run.controller_params)} if run.controller_params else {}
+    names = [c.strip() for c in str(args.controllers).split(",")]
+    if own and run.controller not in names:
+        raise ConfigError(
+            f"--config sets controller_params for {run.controller!r}, which --controllers "
+            f"does not run ({', '.join(names)})"
+        )
     cfg = BenchConfig(
         n_targets=args.targets,
         controllers=args.controllers,
+        controller_params=own,
         seeds=args.seeds,
         run=run,
         reset_noise=args.reset_noise,
