@@ -58,13 +58,15 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, dict[str, Any]]]] = {
 
 #: The default ``smc``'s law on the real loop (docs/paper-notes.md, issue 22): the designed
 #: feature rate allocated by box-constrained least squares inside the velocity and position
-#: limits (ridge 0.03 ``||J_hat||_F``), ``lambda1 = k1 = 2`` (the paper's 1 leaves an
-#: exponential tail of about 3 s once the limits stop binding; 3 lost targets under
-#: ur-sim), the robust term sized from the noise and ``J0`` measured before the servoing,
-#: the innovation gate for changes ``J_hat`` cannot explain.
+#: limits (ridge 0.03 ``||J_hat||_F``), ``lambda1 = 2`` (the paper's 1 leaves an exponential
+#: tail of about 3 s once the limits stop binding; 3 lost targets under ur-sim), ``k1 = 1``
+#: (with anti-windup ``sigma1`` integrates the model error, and ``k1`` is how hard it is fed
+#: back through ``J_hat``: 2 lost 2 of 10 tight-limit targets, where the box goes bang-bang),
+#: the robust term sized from the noise and ``J0`` measured before the servoing, the
+#: innovation gate for changes ``J_hat`` cannot explain.
 SMC_LAW: dict[str, Any] = {
     "lambda1": 2.0,
-    "k1": 2.0,
+    "k1": 1.0,
     "robust": "measured",
     "innovation_gate": 10.0,
     "allocation": "box-lsq",
@@ -81,7 +83,7 @@ CONTROLLERS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "smc": (
         "the paper's integral SMC on the real loop (default): the designed feature rate "
         "allocated by box-constrained least squares inside the velocity and position limits, "
-        "anti-windup, lambda1 = k1 = 2, the robust term sized from measured quantities, the "
+        "anti-windup, lambda1 = 2, k1 = 1, the robust term sized from measured quantities, the "
         "innovation gate",
         "paper",
         dict(SMC_LAW),
