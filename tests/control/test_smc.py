@@ -242,3 +242,23 @@ def test_closed_loop_nonlinear_plant_estimated_jacobian() -> None:
         s = plant.step(out.u)
     assert np.linalg.norm(s - target) < 1e-3 * e0
     assert saturated / n > 0.25
+
+
+def test_k1_acts_only_on_the_model_error() -> None:
+    """With anti-windup sigma1' = -k1 sigma1 + Theta1 + delta (the fourth round of issue 22,
+    docs/robustness.md): with the exact model sigma1 stays 0 even with every step saturated,
+    whatever k1; with a constant model error delta it settles at delta / k1, so k1 is the
+    gain of the model-error feedback, not of the error's tail."""
+    J = well_conditioned(6, 6, seed=2)
+    s0 = 20.0 * np.random.default_rng(4).normal(size=6)
+    for k1 in (0.5, 1.0, 2.0):
+        _, sig, us = run_linear(make_smc(lim=0.05, k1=k1, lambda1=2.0), J, s0, 60)
+        assert np.all(np.abs(us).max(axis=1) >= 0.05 - 1e-12)  # saturated every step
+        assert np.abs(sig).max() < 1e-9
+    d = np.full(6, 0.3)  # feature units / s the model does not know
+    settled = {}
+    for k1 in (0.5, 2.0):  # without the robust term (eta1_max = 0): sigma1 -> delta / k1
+        _, sig, _ = run_linear(make_smc(k1=k1, lambda1=2.0, eta1_max=0.0), J, s0, 600, d=d)
+        settled[k1] = np.linalg.norm(sig[-1])
+        assert settled[k1] == pytest.approx(np.linalg.norm(d) / k1, rel=0.1)
+    assert settled[0.5] > 3.0 * settled[2.0]
