@@ -115,3 +115,19 @@ def make(arch: str = "u3", **over) -> CableNet:
     if arch not in ARCHS:
         raise SystemExit(f"unknown --arch {arch!r}: expected one of {', '.join(ARCHS)}")
     return CableNet(**(ARCHS[arch] | over))
+
+
+def export_onnx(model: nn.Module, x: torch.Tensor, path: str, block: int) -> None:
+    """Export ``model`` to ONNX opset 13 at ``path`` with the input layout the runtime reads
+    (``rgb_s2d`` for space-to-depth by 2, ``rgb_s2d4`` by 4; any height and width)."""
+    name = "rgb_s2d" if block == 2 else "rgb_s2d4"
+    torch.onnx.export(
+        model,
+        x,
+        path,
+        opset_version=13,
+        dynamo=False,
+        input_names=[name],
+        output_names=["logit"],
+        dynamic_axes={name: {2: "h", 3: "w"}, "logit": {2: "H", 3: "W"}},
+    )

@@ -64,7 +64,7 @@ def export(out_dir: Path) -> list[dict]:
     from torch import nn
 
     sys.path.insert(0, str(Path(__file__).parent))
-    from seg_model import make
+    from seg_model import export_onnx, make
 
     warnings.filterwarnings("ignore")
     torch.manual_seed(0)
@@ -88,21 +88,11 @@ def export(out_dir: Path) -> list[dict]:
             m.register_forward_hook(count) for m in model.modules() if isinstance(m, nn.Conv2d)
         ]
         path = out_dir / f"c{i}.onnx"
-        name_in = "rgb_s2d" if b == 2 else "rgb_s2d4"
         with torch.no_grad():
             model(x)
             for h in hooks:
                 h.remove()
-            torch.onnx.export(
-                model,
-                x,
-                str(path),
-                opset_version=13,
-                dynamo=False,
-                input_names=[name_in],
-                output_names=["logit"],
-                dynamic_axes={name_in: {2: "h", 3: "w"}, "logit": {2: "H", 3: "W"}},
-            )
+            export_onnx(model, x, str(path), b)
         n_par = sum(p.numel() for p in model.parameters())
         rows.append({"network": name, "path": str(path), "Mmac": macs[0] / 1e6, "weights": n_par})
     return rows

@@ -142,7 +142,7 @@ def train(
     import torch
 
     sys.path.insert(0, str(Path(__file__).parent))
-    from seg_model import make
+    from seg_model import export_onnx, make
 
     torch.set_num_threads(1)
     torch.manual_seed(seed)
@@ -203,17 +203,7 @@ def train(
     model.eval()
     out.parent.mkdir(parents=True, exist_ok=True)
     x = torch.from_numpy(_to_input(v["rgb"][:1].astype(np.float32), block))
-    name = "rgb_s2d" if block == 2 else "rgb_s2d4"
-    torch.onnx.export(
-        model,
-        x,
-        str(out),
-        opset_version=13,
-        dynamo=False,
-        input_names=[name],
-        output_names=["logit"],
-        dynamic_axes={name: {2: "h", 3: "w"}, "logit": {2: "H", 3: "W"}},
-    )
+    export_onnx(model, x, str(out), block)
     import cv2
 
     net = cv2.dnn.readNetFromONNX(str(out))
