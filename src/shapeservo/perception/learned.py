@@ -192,7 +192,4 @@ class LearnedSegmenter:
         _net(Path(self.model))  # refuse a missing or unreadable model before any frame
 
     def __call__(self, rgb: NDArray[np.uint8]) -> NDArray[np.bool_]:
-        m = cable_logits(rgb, self.model) > self.threshold
-        if self.min_blob_px == 0 and self.max_hole_px == 0 and self.open_px == 0:
-            return m  # what _finish gives without a clean-up, one pass over the frame less
-        return _finish(m.view(np.uint8), self)
+        return _finish(cable_logits(rgb, self.model) > self.threshold, self)

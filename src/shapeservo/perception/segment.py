@@ -227,9 +227,13 @@ class LabSegmenter:
         return _finish(m, self)
 
 
-def _finish(m: NDArray[np.uint8], seg: Any) -> NDArray[np.bool_]:
+def _finish(m: NDArray[np.uint8] | NDArray[np.bool_], seg: Any) -> NDArray[np.bool_]:
+    """The mask ``m`` (uint8, non-zero = cable, or bool) cleaned as ``seg`` says; a bool mask
+    without a clean-up is returned as it is (no pass over the frame)."""
     if seg.min_blob_px == 0 and seg.max_hole_px == 0 and seg.open_px == 0:
-        return m > 0
+        return m if m.dtype == np.bool_ else m > 0
+    if m.dtype == np.bool_:
+        m = m.view(np.uint8)
     return clean_mask(m, seg.min_blob_px, seg.max_hole_px, seg.open_px)
 
 
