@@ -161,12 +161,10 @@ class LyapunovMonitor:
         ``None`` where it is not known (the first step, a skipped frame); see the module doc.
         """
         self._sigma1.append(np.array(sigma1, dtype=np.float64))
-        if innovation is not None:
-            self._nu.append(np.array(innovation, dtype=np.float64))
-        elif self._nu:
-            self._nu.append(np.full(self._nu[-1].shape, np.nan))
-        else:
-            self._nu.append(np.full(self._sigma1[-1].shape, np.nan))
+        p = self._sigma1[-1].shape  # the innovation is of the features, as sigma1
+        self._nu.append(
+            np.full(p, np.nan) if innovation is None else np.array(innovation, dtype=np.float64)
+        )
         self._eta1.append(float(eta1))
         if self.has2:
             self._sigma2.append(np.array(sigma2, dtype=np.float64))
