@@ -139,6 +139,7 @@ def bench_command(args: argparse.Namespace) -> int:
     """Handler of ``shapeservo bench``."""
     from pathlib import Path
 
+    from shapeservo.bench.config import parse_controllers
     from shapeservo.bench.driver import BenchConfig, run_bench
     from shapeservo.bench.executors import check_ray
     from shapeservo.errors import ConfigError
@@ -165,8 +166,7 @@ def bench_command(args: argparse.Namespace) -> int:
     )
     # the configuration's [controller_params] are its controller's (they were ignored)
     own = {run.controller: dict(run.controller_params)} if run.controller_params else {}
-    names = [c.strip() for c in str(args.controllers).split(",")]
-    if own and run.controller not in names:
+    if own and run.controller not in (names := parse_controllers(args.controllers)):
         raise ConfigError(
             f"--config sets controller_params for {run.controller!r}, which --controllers "
             f"does not run ({', '.join(names)})"
