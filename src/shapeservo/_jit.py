@@ -25,6 +25,7 @@ HOT_MODULES = (
     "shapeservo.control.smc",
     "shapeservo.estimation.paper",
     "shapeservo.perception._core",
+    "shapeservo.perception._colour_core",
 )
 
 

@@ -33,6 +33,7 @@ from scipy.interpolate import CubicSpline
 
 from shapeservo._validate import check_positive
 from shapeservo.errors import ConfigError
+from shapeservo.perception import _colour_core
 from shapeservo.perception.types import CentrelineResult, Status, doubted
 
 __all__ = ["ColourCheck", "check_colours", "colour_doubts", "colour_fraction", "path_colours"]
@@ -118,80 +119,27 @@ def _centres(points: NDArray, w: float) -> tuple[NDArray, NDArray, float]:
 
 def _sample(rgb: NDArray, c: NDArray, nrm: NDArray, w: float) -> NDArray[np.float32]:
     """Median colour (float32 RGB) of three pixels across each centre ``c`` (n, 2) px, along
-    its unit normal, within a quarter width; NaN where a sample leaves the image."""
-    offs = np.array([-0.25 * w, 0.0, 0.25 * w])
-    xy = c[:, None, :] + offs[None, :, None] * nrm[:, None, :]
-    h, wd = rgb.shape[:2]
-    # bilinear, by hand: a few hundred samples (cv2.remap costs far more to set up)
-    x = np.clip(xy[..., 0], 0.0, wd - 1.0)
-    y = np.clip(xy[..., 1], 0.0, h - 1.0)
-    x0 = np.minimum(x.astype(np.intp), wd - 2 if wd > 1 else 0)
-    y0 = np.minimum(y.astype(np.intp), h - 2 if h > 1 else 0)
-    fx, fy = (x - x0)[..., None], (y - y0)[..., None]
-    dx, dy = (1 if wd > 1 else 0), (wd if h > 1 else 0)  # to the next column, row
-    # one index per pixel (cheaper than (row, col) pairs); a view of a contiguous image
-    flat = np.ascontiguousarray(rgb).reshape(-1, 3)
-    i00 = y0 * wd + x0
-    i10 = i00 + dy
-    vals = (1 - fy) * ((1 - fx) * flat[i00] + fx * flat[i00 + dx]) + fy * (
-        (1 - fx) * flat[i10] + fx * flat[i10 + dx]
-    )
-    a, b, c3 = vals[:, 0], vals[:, 1], vals[:, 2]  # the median of three, exactly
-    out = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c3)).astype(np.float32)
-    inside = (xy[..., 0] >= 0) & (xy[..., 0] <= wd - 1) & (xy[..., 1] >= 0) & (xy[..., 1] <= h - 1)
-    out[~inside.all(axis=1)] = np.nan
-    return out
+    its unit normal, within a quarter width, bilinear; NaN where a sample leaves the image."""
+    return _colour_core.sample_path(rgb, np.asarray(c, np.float64), nrm, float(w))
 
 
-def _differs(cols: NDArray, ref: NDArray, chk: ColourCheck) -> NDArray[np.bool_]:
-    """Whether each colour of ``cols`` (n, 3) is not the colour ``ref``: (n,) for one
-    reference (3,), (K, n) for K references (K, 3)."""
-    ref = np.asarray(ref, np.float64)
-    one = ref.ndim == 1
-    ref = np.atleast_2d(ref)
-    b = cols.mean(axis=1)[None, :]
-    b_ref = np.maximum(ref.mean(axis=1), 1.0)[:, None]
-    ratio = np.maximum(b, 1.0) / b_ref
-    far = (ratio > chk.max_brightness_ratio) | (ratio < 1.0 / chk.max_brightness_ratio)
-    lit = (b >= chk.min_brightness) & (b_ref >= chk.min_brightness)
-    chroma = cols / np.maximum(cols.sum(axis=1, keepdims=True), 1e-6)
-    c_ref = ref / (3.0 * b_ref)
-    diff = chroma[None, :, :] - c_ref[:, None, :]
-    dc2 = np.einsum("knc,knc->kn", diff, diff)
-    out = far | (lit & (dc2 > chk.max_chroma**2))
-    return out[0] if one else out
+def _limits(chk: ColourCheck) -> tuple[float, float, float, float]:
+    """The thresholds of ``chk`` as the kernels take them (``_colour_core._differs``)."""
+    r = chk.max_brightness_ratio
+    return r, 1.0 / r, chk.min_brightness, chk.max_chroma**2
 
 
 def _end_run(c: NDArray, tip: int, need: int, inner: int, chk: ColourCheck) -> int | None:
     """The first ``k`` (samples) such that the end stretch ``c[tip:k]`` (at least ``need``
     long) and the next ``inner`` samples inward differ in colour, each from the other's
-    median, in >= 80 % of their samples; None when there is none in the path's first half.
-    Samples outside the image (NaN) count as agreeing."""
-    n = len(c)
-    ks = np.arange(tip + need, n // 2 - inner + 1)
+    median (the end stretch: its mean), in >= 80 % of their samples; None when there is
+    none in the path's first half. Samples outside the image (NaN) count as agreeing."""
+    ks = np.arange(tip + need, len(c) // 2 - inner + 1)
     ks = ks[:: max(1, len(ks) // 32)]  # at most ~32 candidate boundaries
     if not len(ks):
         return None
-    fin = np.all(np.isfinite(c), axis=1)
-    cc = np.where(fin[:, None], c, np.median(c[fin], axis=0))
-    m = int(ks[-1]) + inner  # no sample past the last candidate's inner stretch is looked at
-    cc, fin = cc[:m], fin[:m]
-    win = np.lib.stride_tricks.sliding_window_view(cc, inner, axis=0)  # (m - inner + 1, 3, inner)
-    ref_b = np.median(win[ks], axis=2)  # (K, 3): median of c[k : k + inner]
-    csum = np.cumsum(cc, axis=0)
-    ref_a = (csum[ks - 1] - csum[tip - 1]) / (ks - tip)[:, None]  # mean of c[tip:k]
-    # only the samples each test looks at: c[tip : ks[-1]] against the inner stretches'
-    # medians, c[ks[0] : m] against the end stretches' means
-    e = int(ks[-1])
-    d_b = _differs(cc[tip:e], ref_b, chk) & fin[None, tip:e]  # (K, e - tip)
-    cs = np.cumsum(d_b, axis=1)
-    frac_a = cs[np.arange(len(ks)), ks - 1 - tip] / (ks - tip)
-    s0 = int(ks[0])
-    d_a = _differs(cc[s0:], ref_a, chk) & fin[None, s0:]
-    idx = (ks - s0)[:, None] + np.arange(inner)[None, :]
-    frac_b = d_a[np.arange(len(ks))[:, None], idx].mean(axis=1)
-    hit = np.nonzero((frac_a >= 0.8) & (frac_b >= 0.8))[0]
-    return int(ks[hit[0]]) if len(hit) else None
+    k = _colour_core.end_run(np.ascontiguousarray(c), tip, ks, inner, *_limits(chk))
+    return int(k) if k >= 0 else None
 
 
 def colour_doubts(
@@ -264,42 +212,22 @@ def _goes_on(
     if not len(near):
         return None
     ref = np.median(near, axis=0)
-    h, wd = rgb.shape[:2]
-    length = chk.beyond_widths * max(w, 5.0)
     step = max(step, 2.0)  # steps of a pixel: the direction would follow pixel noise
     pos = tip + (0.5 * w + 1.0 - step) * d
-    lateral = np.array([-0.5, -0.25, 0.0, 0.25, 0.5]) * step
     c_ref = ref / max(float(ref.sum()), 1e-6)
-    n_steps = math.ceil(length / step)
-    hits = misses = 0
-    k = len(lateral)
-    for _ in range(n_steps):
-        nrm = np.array([-d[1], d[0]])
-        c = pos[None, :] + step * d[None, :] + lateral[:, None] * nrm[None, :]
-        side = (w + 2.0) * nrm
-        pts = np.vstack((c, c + side, c - side))  # the candidates, and a width beside them
-        if not (pts.min() >= 0 and pts[:, 0].max() <= wd - 1 and pts[:, 1].max() <= h - 1):
-            break  # the frame ends: as far as it is seen
-        cols_all = _sample(rgb, pts, np.tile(nrm, (len(pts), 1)), w)
-        mid = cols_all[:k]
-        dif = _differs(cols_all, ref, chk)  # row by row: one call for the three rows
-        # the cable's colour in the middle, and not so beside it on one side: a tube
-        tube = ~dif[:k] & (dif[k : 2 * k] | dif[2 * k :])
-        if not tube.any():  # no tube here (a highlight, something beside it): go on straight
-            misses += 1
-            if misses > (1.0 - chk.beyond_fraction) * n_steps:
-                break
-            pos = c[len(c) // 2]
-            continue
-        hits += 1
-        # the candidate nearest the cable's chromaticity (the tube's middle), then straightest
-        chroma = mid / np.maximum(mid.sum(axis=1, keepdims=True), 1e-6)
-        dist = np.hypot(*(chroma[:, :2] - c_ref[:2]).T) + 1e-3 * np.abs(lateral)
-        j = int(np.argmin(np.where(tube, dist, np.inf)))
-        nd = c[j] - pos
-        nd = d + nd / max(float(np.hypot(*nd)), 1e-9)  # the direction, smoothed over steps
-        d = nd / max(float(np.hypot(*nd)), 1e-9)
-        pos = c[j]
+    n_steps = math.ceil(chk.beyond_widths * max(w, 5.0) / step)
+    hits, misses = _colour_core.walk_tube(
+        rgb,
+        pos,
+        d,
+        ref.astype(np.float64),
+        c_ref,
+        w,
+        step,
+        n_steps,
+        (1.0 - chk.beyond_fraction) * n_steps,
+        *_limits(chk),
+    )
     if hits >= chk.beyond_fraction * n_steps:
         return float((hits + misses) * step)
     return None
