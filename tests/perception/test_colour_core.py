@@ -196,3 +196,21 @@ def test_kernels_agree_with_the_plain_numpy_code_bit_for_bit(chk: ColourCheck) -
             seen["goes_on"] += g is not None
     # the cases exercise every branch: end stretches found, tubes followed, samples off-frame
     assert min(seen.values()) >= 5, seen
+
+
+def test_the_natural_spline_is_scipys_bit_for_bit() -> None:
+    from scipy.interpolate import CubicSpline
+
+    from shapeservo.perception._colour_core import natural_spline
+
+    rng = np.random.default_rng(4)
+    for i in range(300):
+        n = int(rng.integers(4, 50))
+        # even knots as a path's resampled points give, and uneven ones (row interchanges)
+        dx = rng.uniform(0.01, 10.0, n - 1) if i % 2 else rng.uniform(9, 11, n - 1)
+        x = np.concatenate(([0.0], np.cumsum(dx)))
+        y = rng.normal(300.0, 100.0, (n, 2))
+        q = np.linspace(0.0, x[-1], int(rng.integers(2, 300)))
+        np.testing.assert_array_equal(
+            natural_spline(x, y, q), CubicSpline(x, y, bc_type="natural")(q)
+        )

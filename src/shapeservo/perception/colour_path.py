@@ -108,8 +108,12 @@ def _centres(points: NDArray, w: float) -> tuple[NDArray, NDArray, float]:
     p = p[keep]
     s = np.concatenate(([0.0], np.cumsum(seg[seg > 1e-9])))
     q = np.linspace(0.0, s[-1], max(2, int(s[-1] / step) + 1))
-    if len(p) >= 4:  # a cubic through the points: their chords would cut across bends
-        c = CubicSpline(s, p, bc_type="natural")(q)
+    if len(p) >= 4 and np.all(np.isfinite(p)) and np.all(np.diff(s) > 0):
+        # a cubic through the points (their chords would cut across bends): scipy's natural
+        # CubicSpline, computed as scipy does (bit for bit) without its set-up
+        c = _colour_core.natural_spline(s, p, q)
+    elif len(p) >= 4:
+        c = CubicSpline(s, p, bc_type="natural")(q)  # which refuses such points
     else:
         c = np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])
     t = np.gradient(c, axis=0)
