@@ -610,6 +610,52 @@ def component_stats(labels: np.ndarray, n_labels: int, y0: int, y1: int, x0: int
 
 
 @njit(cache=True, nogil=True)
+def keep_labels(labels: np.ndarray, lut: np.ndarray, y0: int, x0: int, out: np.ndarray) -> None:
+    """``out[i, j] = lut[labels[y0 + i, x0 + j]]`` over ``out``'s shape (a window of kept
+    labels, as numpy's ``lut[labels[window]]`` without its index array)."""
+    h, w = out.shape
+    for i in range(h):
+        for j in range(w):
+            out[i, j] = lut[labels[y0 + i, x0 + j]]
+
+
+@njit(cache=True, nogil=True)
+def open_holes(img: np.ndarray, outside: np.ndarray, holes: np.ndarray) -> int:
+    """``holes`` (0/1) = the holes :func:`fill_holes` left open (``outside == 3`` where ``img``
+    is 0); returns how many pixels they hold."""
+    h, w = img.shape
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            v = 1 if outside[y, x] == 3 and img[y, x] == 0 else 0
+            holes[y, x] = v
+            n += v
+    return n
+
+
+@njit(cache=True, nogil=True)
+def fill_narrow(img: np.ndarray, lab: np.ndarray, n_labels: int, eroded: np.ndarray) -> int:
+    """Fill in ``img`` the holes (labels ``1..n_labels - 1`` of ``lab``) with no pixel left in
+    ``eroded``: the narrow ones. Returns the number of pixels filled."""
+    h, w = img.shape
+    wide = np.zeros(n_labels, np.bool_)
+    wide[0] = True
+    for y in range(h):
+        for x in range(w):
+            if eroded[y, x] > 0:
+                wide[lab[y, x]] = True
+    if wide.all():
+        return 0
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if not wide[lab[y, x]]:
+                img[y, x] = 1
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
 def fill_holes(img: np.ndarray, outside: np.ndarray, max_area: int) -> int:
     """Fill the 4-connected background holes of ``img`` up to ``max_area`` px, in place.
 

@@ -908,21 +908,15 @@ def _fill_narrow_holes(crop: NDArray[np.uint8], outside: NDArray[np.uint8]) -> i
     """Fill holes much narrower than the cable (a highlight along the cable segmented out);
     loop interiors are wider and stay. ``outside`` is the flood fill after ``fill_holes``
     (holes marked 3). Returns the number of pixels filled."""
-    holes = ((outside == 3) & (crop == 0)).view(np.uint8)
-    if not holes.any():
+    holes = np.empty_like(crop)
+    if not _core.open_holes(crop, outside, holes):
         return 0
     w_full = _core.width_estimate(crop | holes)
     r = max(1, math.floor(0.2 * w_full))
     n, lab = cv2.connectedComponents(holes, connectivity=4)
     # a hole wider than 2 r + 1 keeps pixels under an erosion by a (2 r + 1) square
-    wide = np.zeros(n, bool)
-    wide[lab[cv2.erode(holes, np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0]] = True
-    wide[0] = True
-    if wide.all():
-        return 0
-    fill = ~wide[lab]
-    crop[fill] = 1
-    return int(fill.sum())
+    eroded = cv2.erode(holes, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
+    return _core.fill_narrow(crop, lab, n, eroded)
 
 
 @dataclass
@@ -984,7 +978,7 @@ def _prepare(
     else:
         lut = np.zeros(ncc, np.uint8)
         lut[keep] = 1
-        inner[...] = lut[labels[y0:y1, x0:x1]]
+        _core.keep_labels(labels, lut, y0, x0, inner)
     area = int(areas_all[keep].sum())
     # fill small holes (background not reachable from the border, up to max_hole_px)
     if config.max_hole_px > 0:
