@@ -1,5 +1,5 @@
 """The mask kernels of ``_prepare`` (``perception._core``: ``keep_labels``, ``open_holes``,
-``fill_narrow``) give what the numpy expressions they replaced give, on random masks."""
+``fill_narrow``) give what the numpy and OpenCV calls they replaced give, on random masks."""
 
 from __future__ import annotations
 

@@ -634,24 +634,43 @@ def open_holes(img: np.ndarray, outside: np.ndarray, holes: np.ndarray) -> int:
 
 
 @njit(cache=True, nogil=True)
-def fill_narrow(img: np.ndarray, lab: np.ndarray, n_labels: int, eroded: np.ndarray) -> int:
-    """Fill in ``img`` the holes (labels ``1..n_labels - 1`` of ``lab``) with no pixel left in
-    ``eroded``: the narrow ones. Returns the number of pixels filled."""
-    h, w = img.shape
-    wide = np.zeros(n_labels, np.bool_)
-    wide[0] = True
-    for y in range(h):
-        for x in range(w):
-            if eroded[y, x] > 0:
-                wide[lab[y, x]] = True
-    if wide.all():
-        return 0
+def fill_narrow(img: np.ndarray, holes: np.ndarray, eroded: np.ndarray) -> int:
+    """Fill in ``img`` each 4-connected hole of ``holes`` (0/1) with no pixel left in
+    ``eroded`` (``holes`` eroded): the narrow ones. Returns the number of pixels filled."""
+    h, w = holes.shape
+    seen = np.zeros((h, w), np.bool_)
+    stack = np.empty(h * w, np.int64)
+    comp = np.empty(h * w, np.int64)
     n = 0
     for y in range(h):
         for x in range(w):
-            if not wide[lab[y, x]]:
-                img[y, x] = 1
-                n += 1
+            if holes[y, x] == 0 or seen[y, x]:
+                continue
+            seen[y, x] = True
+            stack[0] = y * w + x
+            sp = 1
+            nc = 0
+            wide = False
+            while sp > 0:
+                sp -= 1
+                c = stack[sp]
+                comp[nc] = c
+                nc += 1
+                cy = c // w
+                cx = c % w
+                if eroded[cy, cx] > 0:
+                    wide = True
+                for j in range(4):
+                    yy = cy + (-1 if j == 0 else (1 if j == 1 else 0))
+                    xx = cx + (-1 if j == 2 else (1 if j == 3 else 0))
+                    if 0 <= yy < h and 0 <= xx < w and holes[yy, xx] != 0 and not seen[yy, xx]:
+                        seen[yy, xx] = True
+                        stack[sp] = yy * w + xx
+                        sp += 1
+            if not wide:
+                for k in range(nc):
+                    img[comp[k] // w, comp[k] % w] = 1
+                n += nc
     return n
 
 

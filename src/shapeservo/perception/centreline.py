@@ -913,10 +913,9 @@ def _fill_narrow_holes(crop: NDArray[np.uint8], outside: NDArray[np.uint8]) -> i
         return 0
     w_full = _core.width_estimate(crop | holes)
     r = max(1, math.floor(0.2 * w_full))
-    n, lab = cv2.connectedComponents(holes, connectivity=4)
     # a hole wider than 2 r + 1 keeps pixels under an erosion by a (2 r + 1) square
     eroded = cv2.erode(holes, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
-    return _core.fill_narrow(crop, lab, n, eroded)
+    return _core.fill_narrow(crop, holes, eroded)
 
 
 @dataclass
