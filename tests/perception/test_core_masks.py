@@ -70,3 +70,19 @@ def test_narrow_holes_are_filled_as_before() -> None:
         np.testing.assert_array_equal(crop, ref)
         filled += n_ref > 0
     assert filled >= 5  # the cases fill some holes, not only none
+
+
+def test_the_thinning_table_is_the_guo_hall_test_of_every_neighbourhood() -> None:
+    table = _core._deletable_table()
+    rng = np.random.default_rng(3)
+    img = (rng.random((40, 40)) < 0.55).astype(np.uint8)
+    img[[0, -1]] = 0
+    img[:, [0, -1]] = 0
+    codes = set()
+    for y in range(1, 39):
+        for x in range(1, 39):
+            c = _core._code(img, y, x)
+            codes.add(c)
+            for sub in (0, 1):
+                assert table[sub, c] == _core._guo_hall_deletable(img, y, x, sub)
+    assert len(codes) > 200  # most of the 256 neighbourhoods were seen

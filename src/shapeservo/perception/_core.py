@@ -90,15 +90,39 @@ def _guo_hall_deletable(img: np.ndarray, y: int, x: int, sub: int) -> bool:
 
 
 @njit(cache=True, nogil=True)
-def _guo_hall_pass(img, cy, cx, n: int, sub: int, dy, dx) -> int:
-    """One sub-iteration over the candidates: delete the deletable ones (listed in ``dy, dx``)."""
+def _code(img: np.ndarray, y: int, x: int) -> int:
+    """The 8 neighbours of pixel (y, x) (0/1) as bits, ring order N, NE, E, ... NW."""
+    c = 0
+    for j in range(8):
+        c |= np.int64(img[y + _DY[j], x + _DX[j]]) << j
+    return c
+
+
+@njit(cache=True, nogil=True)
+def _deletable_table() -> np.ndarray:
+    """:func:`_guo_hall_deletable` of every neighbourhood (:func:`_code`), per sub-iteration:
+    (2, 256) bool."""
+    img = np.zeros((3, 3), np.uint8)
+    out = np.empty((2, 256), np.bool_)
+    for c in range(256):
+        for j in range(8):
+            img[1 + _DY[j], 1 + _DX[j]] = (c >> j) & 1
+        for sub in range(2):
+            out[sub, c] = _guo_hall_deletable(img, 1, 1, sub)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _guo_hall_pass(img, cy, cx, n: int, sub: int, dy, dx, table) -> int:
+    """One sub-iteration over the candidates: delete the deletable ones (listed in ``dy, dx``;
+    ``table`` is :func:`_deletable_table`)."""
     nd = 0
     for k in range(n):
         y = cy[k]
         x = cx[k]
         if img[y, x] == 0:
             continue
-        if _guo_hall_deletable(img, y, x, sub):
+        if table[sub, _code(img, y, x)]:
             dy[nd] = y
             dx[nd] = x
             nd += 1
@@ -186,10 +210,11 @@ def thin(img: np.ndarray) -> int:
     dy = np.empty(cap, np.int32)
     dx = np.empty(cap, np.int32)
     n = _border_pixels(img, cy, cx)
+    table = _deletable_table()
     sub = 0
     idle = 0
     while True:
-        nd = _guo_hall_pass(img, cy, cx, n, sub, dy, dx)
+        nd = _guo_hall_pass(img, cy, cx, n, sub, dy, dx, table)
         sub ^= 1
         if nd == 0:
             idle += 1
