@@ -46,6 +46,18 @@ innovations ``nu_k = (s_k - s_{k-1}) - dt J_hat u_{k-1}`` it separates the two:
 
 Without innovations (or with a noise-free signal) the allowance is 0 and the check is the
 section-6 bound itself.
+
+Frames that are not a full measurement (issue 22). The proof assumes the features are the
+cable's, up to that noise. A frame the perception marks as not one (``gap``: a stretch of the
+cable bridged under an occluder; any status but ``ok``) is partly inferred, and its error is
+neither white nor small: on the occluded row of 100 targets the first control frames under a
+bridge jumped by 8-22 feature units (a disturbance of 255-650 feature units/s against a
+design ``eta1`` of 204), and that alone failed the check on 11 of 12 failing runs that
+converged. Such steps are recorded with ``measured=False``: they are not checked, their
+innovations are not used for the noise, and the bound starts again from ``V`` at the first
+measured step after them (a hybrid system's jump: the section-6 bound holds between jumps).
+``checked`` says what fraction of the steps was checked. A run whose measured frames break
+the bound still fails: every measured stretch is held to it from its own start.
 """
 
 from __future__ import annotations
@@ -84,10 +96,14 @@ class LyapunovCheck:
     parts : str
         ``"sigma1"`` or ``"sigma1+sigma2"``: the parts of ``V`` checked.
     d1_max : float
-        ``sup ||d1||`` measured on the run (equals ``eta1`` without a design bound).
+        ``sup ||d1||`` measured on the run, between measured frames (equals ``eta1`` without a
+        design bound).
     noise : float
         White feature noise estimated from the innovations, RMS of ``||n||`` (feature units);
         0 without innovations.
+    checked : float
+        Fraction of the steps checked: those recorded as measured (the module doc); ``bound``
+        is NaN at the others.
     """
 
     t: NDArray[np.float64]
@@ -101,6 +117,7 @@ class LyapunovCheck:
     parts: str = "sigma1"
     d1_max: float = float("nan")
     noise: float = 0.0
+    checked: float = 1.0
 
 
 class LyapunovMonitor:
@@ -146,6 +163,7 @@ class LyapunovMonitor:
         self._eta1: list[float] = []
         self._eta2: list[float] = []
         self._nu: list[NDArray[np.float64]] = []
+        self._measured: list[bool] = []
 
     def record(
         self,
@@ -154,17 +172,21 @@ class LyapunovMonitor:
         sigma2: ArrayLike | None = None,
         eta2: float | None = None,
         innovation: ArrayLike | None = None,
+        measured: bool = True,
     ) -> None:
         """Log one step (call after each controller step).
 
         ``innovation``: the step's feature innovation ``nu_k`` (p,), feature units, or
-        ``None`` where it is not known (the first step, a skipped frame); see the module doc.
+        ``None`` where it is not known (the first step, a skipped frame). ``measured``:
+        whether the step's features are a full measurement (perception status ``ok``); the
+        others are not checked (see the module doc).
         """
         self._sigma1.append(np.array(sigma1, dtype=np.float64))
         p = self._sigma1[-1].shape  # the innovation is of the features, as sigma1
-        self._nu.append(
-            np.full(p, np.nan) if innovation is None else np.array(innovation, dtype=np.float64)
-        )
+        # an innovation is the measurement's only between two measured frames
+        known = innovation is not None and measured and bool(self._measured[-1:] == [True])
+        self._nu.append(np.array(innovation, dtype=np.float64) if known else np.full(p, np.nan))
+        self._measured.append(bool(measured))
         self._eta1.append(float(eta1))
         if self.has2:
             self._sigma2.append(np.array(sigma2, dtype=np.float64))
@@ -173,18 +195,20 @@ class LyapunovMonitor:
     def __len__(self) -> int:
         return len(self._sigma1)
 
-    @staticmethod
     def _disturbance(
-        sig: NDArray[np.float64], eta: NDArray[np.float64], k: float, eps: float, dt: float
+        self, sig: NDArray[np.float64], eta: NDArray[np.float64], k: float, eps: float
     ) -> float:
-        """``sup ||d||`` with ``d_k = (sigma_{k+1} - sigma_k)/dt + k sigma_k - Theta_k``."""
-        if len(sig) < 2:
+        """``sup ||d||`` with ``d_k = (sigma_{k+1} - sigma_k)/dt + k sigma_k - Theta_k``, over
+        the steps between two measured frames (0 without any)."""
+        meas = np.array(self._measured, dtype=bool)
+        pair = meas[1:] & meas[:-1]
+        if len(sig) < 2 or not pair.any():
             return 0.0
         theta = np.array(
             [-e * phi(float(np.linalg.norm(s)), eps) * s for s, e in zip(sig, eta, strict=True)]
         )
-        d = np.diff(sig, axis=0) / dt + k * sig[:-1] - theta[:-1]
-        return float(np.max(np.linalg.norm(d, axis=1)))
+        d = np.diff(sig, axis=0) / self.dt + k * sig[:-1] - theta[:-1]
+        return float(np.max(np.linalg.norm(d[pair], axis=1)))
 
     def noise(self) -> float:
         """White feature noise ``N`` (feature units, RMS of ``||n||``) from the logged
@@ -204,7 +228,7 @@ class LyapunovMonitor:
         e1 = np.array(self._eta1)
         n = len(s1)
         t = np.arange(n) * self.dt
-        d1 = self._disturbance(s1, e1, self.k1, self.eps1, self.dt)
+        d1 = self._disturbance(s1, e1, self.k1, self.eps1)
         eta1 = d1 if self.eta1_bound is None else self.eta1_bound
         V = 0.5 * np.sum(s1 * s1, axis=1) + 0.5 * (e1 - eta1) ** 2
         gain_terms = 0.5 * (e1 - eta1) ** 2
@@ -218,24 +242,31 @@ class LyapunovMonitor:
             if a2 > 0.0 or a <= 0.0:
                 s2 = np.array(self._sigma2)
                 e2 = np.array(self._eta2)
-                d2 = self._disturbance(s2, e2, self.k2, self.eps2, self.dt)
+                d2 = self._disturbance(s2, e2, self.k2, self.eps2)
                 eta2 = d2 if self.eta2_bound is None else self.eta2_bound
                 V = V + 0.5 * np.sum(s2 * s2, axis=1) + 0.5 * (e2 - eta2) ** 2
                 gain_terms = gain_terms + 0.5 * (e2 - eta2) ** 2
                 a = min(a, a2)
                 b += 0.5 * self.gamma2 * eta2**2 + LEMMA1_DELTA * eta2 * self.eps2
                 parts = "sigma1+sigma2"
+        # each stretch of measured steps is held to the bound from its own first step
+        meas = np.array(self._measured, dtype=bool)
+        first = meas & ~np.concatenate(([False], meas[:-1]))
+        start = np.maximum.accumulate(np.where(first, np.arange(n), 0))
+        ts, V0 = t - t[start], V[start]
         if a > 0:
-            decay = np.exp(-a * t)
-            bound = V[0] * decay + (b / a) * (1.0 - decay)
+            decay = np.exp(-a * ts)
+            bound = V0 * decay + (b / a) * (1.0 - decay)
         else:
-            bound = V[0] + b * t
+            bound = V0 + b * ts
         noise = self.noise()
-        n = 3.0 * np.sqrt(2.0) * noise  # ||n_k - n_0|| at three standard deviations
-        if n > 0.0:
-            bound = bound + np.sqrt(2.0 * np.maximum(bound - gain_terms, 0.0)) * n + 0.5 * n * n
-        slack = bound - V
-        holds = bool(np.all(slack >= -1e-9 * np.maximum(1.0, np.abs(bound))))
+        nn = 3.0 * np.sqrt(2.0) * noise  # ||n_k - n_0|| at three standard deviations
+        if nn > 0.0:
+            bound = bound + np.sqrt(2.0 * np.maximum(bound - gain_terms, 0.0)) * nn + 0.5 * nn**2
+        bound = np.where(meas, bound, np.nan)
+        slack = (bound - V)[meas]
+        tol = 1e-9 * np.maximum(1.0, np.abs(bound[meas]))
+        holds = bool(np.all(slack >= -tol))
         return LyapunovCheck(
             t=t,
             V=V,
@@ -243,9 +274,10 @@ class LyapunovMonitor:
             holds=holds,
             eta1=eta1,
             eta2=eta2,
-            margin=float(slack.min()),
+            margin=float(slack.min()) if slack.size else float("nan"),
             a=float(a),
             parts=parts,
             d1_max=d1,
             noise=noise,
+            checked=float(meas.mean()) if n else 1.0,
         )

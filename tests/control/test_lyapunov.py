@@ -114,3 +114,34 @@ def test_noise_allowance_keeps_a_good_run_and_still_catches_a_bad_one() -> None:
         chk = _noisy_record(0.2, 0.3, innovations=True, seed=seed).check()
         assert chk.holds and chk.noise > 0.3
         assert not _noisy_record(20.0, 0.3, innovations=True, seed=seed).check().holds
+
+
+def _jump_record(jump: float, measured: bool, drift: float = 0.2) -> LyapunovMonitor:
+    """A run within the design whose features jump by ``jump`` units for 10 frames (a stretch
+    bridged under an occluder), recorded as measured or not."""
+    mon = LyapunovMonitor(
+        DT, k1=1.0, gamma1=0.5, eps1=1.0, k2=0.0, gamma2=0.5, eps2=1.0, eta1_bound=1.0
+    )
+    for k in range(300):
+        z = np.full(2, drift * (1 - np.exp(-k * DT)))
+        bridged = 100 <= k < 110
+        ok = measured or not bridged
+        mon.record(z + (jump if bridged else 0.0), 1.0, np.zeros(2), 0.0, measured=ok)
+    return mon
+
+
+def test_frames_not_measured_are_not_checked_and_the_bound_restarts_after_them() -> None:
+    """A bridged stretch's jump fails the check when taken as measured; marked as not
+    measured it is left out (the bound starts again after it, ``checked`` says how much was
+    checked), and a run over the design still fails on its measured frames."""
+    assert not _jump_record(15.0, measured=True).check().holds
+    chk = _jump_record(15.0, measured=False).check()
+    assert chk.holds and chk.checked == pytest.approx(290 / 300)
+    assert np.isnan(chk.bound[100:110]).all() and np.isfinite(chk.bound[110:]).all()
+    assert chk.d1_max < 1.0  # the jump is not taken for a disturbance
+    assert not _jump_record(15.0, measured=False, drift=20.0).check().holds
+    # an innovation across a frame not measured is not used for the noise
+    mon = LyapunovMonitor(DT, k1=1.0, gamma1=0.5, eps1=1.0)
+    for k in range(6):
+        mon.record(np.zeros(2), 0.0, innovation=np.full(2, (-1.0) ** k), measured=k != 3)
+    assert np.isnan(np.array(mon._nu)[[0, 3, 4]]).all()

@@ -87,3 +87,14 @@ def test_a_run_with_measured_noise_says_what_the_bound_allowed_for() -> None:
     story = lyapunov_story(summary, check)
     assert story is not None and story.holds
     assert "white feature noise of 0.8 feature units RMS" in story.why
+
+
+def test_a_run_with_frames_not_checked_says_how_much_was_checked() -> None:
+    """Bridged frames are not checked (their bound is NaN): the verdict says what share of
+    the steps was, and the looseness is read at the last checked step."""
+    check = _check([4.0, 2.0, 1.5, 1.0], [4.0, 3.0, 2.5, np.nan], holds=True)
+    summary = {**_summary(check), "lyapunov_checked": 0.75}
+    story = lyapunov_story(summary, check)
+    assert story is not None and story.holds
+    assert "on the 75 % of the steps with measured features" in story.verdict
+    assert "1.67 x V at the end" in story.why

@@ -631,10 +631,11 @@ class JacobianController(ABC):
 
 class LyapunovHook(Protocol):
     """What the loop needs of a controller's Lyapunov monitor: record this step's state
-    (read from the controller it watches), the number of recorded steps, and the check
+    (read from the controller it watches; ``measured``: whether the step's features are a
+    full measurement, perception status ``ok``), the number of recorded steps, and the check
     over them (:class:`~shapeservo.lyapunov.LyapunovCheck`)."""
 
-    def record(self) -> None: ...
+    def record(self, measured: bool = True) -> None: ...
 
     def __len__(self) -> int: ...
 

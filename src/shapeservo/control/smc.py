@@ -272,10 +272,12 @@ class SMCLyapunov:
         #: (step count, features, J_hat) of the last recorded step, for the innovation
         self._last: tuple[int, NDArray[np.float64], NDArray[np.float64]] | None = None
 
-    def record(self) -> None:
+    def record(self, measured: bool = True) -> None:
         """Record this step's sliding variables, adaptive gains and feature innovation
         ``nu = (s_k - s_{k-1}) - dt J_hat_{k-1} u_{k-1}`` (from the last recorded step's
-        ``J_hat``; ``None`` when the controller did not step exactly once since)."""
+        ``J_hat``; ``None`` when the controller did not step exactly once since).
+        ``measured``: whether the step's features are a full measurement (perception status
+        ``ok``; see :meth:`~shapeservo.lyapunov.LyapunovMonitor.record`)."""
         ctl = self.controller
         d2 = ctl.estimator.diagnostics() if self.has2 else {}
         nu = None
@@ -289,6 +291,7 @@ class SMCLyapunov:
             d2["sigma2"] if self.monitor.has2 else None,
             float(d2.get("eta2", math.nan)),  # type: ignore[arg-type]
             innovation=nu,
+            measured=measured,
         )
 
     def __len__(self) -> int:

@@ -140,6 +140,7 @@ def summarise(
         "lyapunov_rate": None if lyap is None else lyap.a,
         "lyapunov_d1_max": None if lyap is None else lyap.d1_max,
         "lyapunov_noise": None if lyap is None else lyap.noise,
+        "lyapunov_checked": None if lyap is None else lyap.checked,
     }
     summary["in_3d"] = _describe_3d(summary, cfg.converge_px, cfg.converge_mm)
     return summary

@@ -394,7 +394,8 @@ class _Servo:
         diag = {**ctl.diagnostics(), **ctl.estimator.diagnostics()}
         nan_p = np.full(p, np.nan)
         if self.monitor is not None and s is not None:
-            self.monitor.record()
+            # a bridged (gap) frame is partly inferred: not checked (shapeservo.lyapunov)
+            self.monitor.record(measured=m.status == "ok")
         row: dict[str, Any] = {
             "t": st.t,
             "rms_px": err.px,

@@ -46,7 +46,7 @@ class LyapunovStory:
 def _facts(summary: dict[str, Any]) -> dict[str, Any]:
     table = summary.get("lyapunov")
     facts: dict[str, Any] = dict(table) if isinstance(table, dict) else {}
-    for key in ("holds", "parts", "rate", "d1_max", "noise"):
+    for key in ("holds", "parts", "rate", "d1_max", "noise", "checked"):
         flat = summary.get(f"lyapunov_{key}")
         if key not in facts and flat is not None:
             facts[key] = flat
@@ -86,11 +86,16 @@ def lyapunov_story(summary: dict[str, Any], check: Any = None) -> LyapunovStory 
     rate = _finite(facts.get("rate", getattr(check, "a", None)))
     d1 = _finite(facts.get("d1_max", getattr(check, "d1_max", None)))
     eta1 = _finite(facts.get("eta1", getattr(check, "eta1", None)))
+    checked = _finite(facts.get("checked", getattr(check, "checked", None)))
     what = ", ".join(
         s
         for s in (
             f"V of {parts}" if parts else "",
             f"rate a = {rate:.3g}/s" if rate is not None else "",
+            # frames not a full measurement (a bridged gap) are not checked (lyapunov.py)
+            f"on the {100 * checked:.0f} % of the steps with measured features"
+            if checked is not None and checked < 1.0
+            else "",
         )
         if s
     )
@@ -107,8 +112,10 @@ def lyapunov_story(summary: dict[str, Any], check: Any = None) -> LyapunovStory 
                 f": V > bound from t = {t[over][0]:.2f} s on {100 * over.mean():.0f} % of the "
                 f"steps, up to {worst:.3g} x the bound"
             )
-        elif V[-1] > 0:
-            loose = f"the bound is {bound[-1] / V[-1]:.3g} x V at the end (it is loose)"
+        elif np.isfinite(bound).any():
+            k = int(np.flatnonzero(np.isfinite(bound))[-1])  # the last checked step
+            if V[k] > 0:
+                loose = f"the bound is {bound[k] / V[k]:.3g} x V at the end (it is loose)"
     disturbance = ""
     if d1 is not None and eta1 is not None:
         rel = ">" if d1 > eta1 else "<="
