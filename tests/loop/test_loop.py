@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -205,6 +207,57 @@ def test_lyapunov_check_with_production_settings_can_fail() -> None:
     assert good.lyapunov.d1_max < eta_good
     assert bad.summary["lyapunov_bound_holds"] is False
     assert bad.lyapunov.d1_max > 2 * eta_bad
+
+
+class Bridged:
+    """Perfect perception whose frames after the ``first`` (counted from the first call, the
+    exploration's included) are shifted by ``shift_px`` and come back as ``status`` (``gap``:
+    partly inferred)."""
+
+    needs_frame = False
+
+    def __init__(self, first: int, shift_px: float = 0.0, status: str = "gap") -> None:
+        self.k, self.first, self.shift, self.status = 0, first, shift_px, status
+        self.inner = PerfectPerception(0, 32)
+
+    def __call__(self, frame, world) -> Measurement:  # type: ignore[no-untyped-def]
+        self.k += 1
+        m = self.inner(frame, world)
+        if self.k <= self.first:
+            return m
+        assert m.centreline is not None
+        return replace(m, centreline=m.centreline + self.shift, status=self.status)
+
+
+def test_bridged_frames_are_not_checked_by_the_lyapunov_monitor() -> None:
+    """The loop tells the monitor which frames are a full measurement (status ``ok``). A
+    jump of 10 px in the features is a disturbance of the check when the frames say ``ok``;
+    said ``gap``, those frames are left out (``lyapunov_checked``, the bound NaN there) and
+    the jump is not taken for one; a run with no measured frame has no check at all."""
+    f = make_features("bezier3")
+    cfg = LoopConfig(duration=6.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
+    eps = {}
+    for case, perceiver in (
+        ("ok", Bridged(125, 10.0, "ok")),
+        ("gap", Bridged(125, 10.0)),
+        ("none", Bridged(0)),
+    ):
+        w = FakeWorld()
+        lo, hi = w.velocity_limits()
+        ctl = make_controller(
+            "smc", n_features=6, n_joints=6, dt=1 / 30, u_min=tuple(lo), u_max=tuple(hi)
+        )
+        eps[case] = run_episode(w, Task(w.shape(Q_GOAL), f, truth=w), ctl, perceiver, cfg)
+    ok, part = eps["ok"], eps["gap"]
+    assert ok.summary["lyapunov_checked"] == 1.0
+    gap = (part.log.status == "gap").to_numpy()
+    assert 0 < gap.sum() < len(gap)
+    assert part.summary["lyapunov_checked"] == pytest.approx(1.0 - gap.mean())
+    assert np.isnan(part.lyapunov.bound[gap]).all()
+    assert np.isfinite(part.lyapunov.bound[~gap]).all()
+    # the one-frame jump is a disturbance (d1 = ds / dt) only where it is taken as measured
+    assert part.summary["lyapunov_d1_max"] < 20.0 < 40.0 < ok.summary["lyapunov_d1_max"]
+    assert eps["none"].lyapunov is None and eps["none"].summary["lyapunov_bound_holds"] is None
 
 
 class _Bare:

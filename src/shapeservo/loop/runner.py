@@ -485,6 +485,8 @@ class _Servo:
         log = pd.DataFrame(self.rows)
         monitor = self.monitor
         lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None
+        if lyap is not None and lyap.checked == 0.0:
+            lyap = None  # no frame was a full measurement (all bridged): nothing was checked
         summary = summarise(log, cfg, self.dt, stopped_by, wall, lyap, self.in_mm)
         events = self.events_log
         summary.update(
