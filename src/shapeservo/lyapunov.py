@@ -51,9 +51,9 @@ Frames that are not a full measurement (issue 22). The proof assumes the feature
 cable's, up to that noise. A frame the perception marks as not one (``gap``: a stretch of the
 cable bridged under an occluder; any status but ``ok``) is partly inferred, and its error is
 neither white nor small: on the occluded row of 100 targets the first control frames under a
-bridge jumped by 8-22 feature units (a disturbance of 255-650 feature units/s against a
-design ``eta1`` of 204), and that alone failed the check on 11 of 12 failing runs that
-converged. Such steps are recorded with ``measured=False``: they are not checked, their
+bridge jumped by 8-22 feature units (a disturbance of 255-654 feature units/s against a
+design ``eta1`` of 204), which failed the check on 12 of the 94 runs that converged (on
+all 94 it holds with those frames left out; docs/robustness.md). Such steps are recorded with ``measured=False``: they are not checked, their
 innovations are not used for the noise, and the bound starts again from ``V`` at the first
 measured step after them (a hybrid system's jump: the section-6 bound holds between jumps).
 ``checked`` says what fraction of the steps was checked. A run whose measured frames break
