@@ -53,11 +53,12 @@ cable bridged under an occluder; any status but ``ok``) is partly inferred, and 
 neither white nor small: on the occluded row of 100 targets the first control frames under a
 bridge jumped by 8-22 feature units (a disturbance of 255-654 feature units/s against a
 design ``eta1`` of 204), which failed the check on 12 of the 94 runs that converged (on
-all 94 it holds with those frames left out; docs/robustness.md). Such steps are recorded with ``measured=False``: they are not checked, their
-innovations are not used for the noise, and the bound starts again from ``V`` at the first
-measured step after them (a hybrid system's jump: the section-6 bound holds between jumps).
-``checked`` says what fraction of the steps was checked. A run whose measured frames break
-the bound still fails: every measured stretch is held to it from its own start.
+all 94 it holds with those frames left out; docs/robustness.md). Such steps are recorded
+with ``measured=False``: they are not checked, their innovations are not used for the
+noise, and the bound starts again from ``V`` at the first measured step after them (a
+hybrid system's jump: the section-6 bound holds between jumps). ``checked`` says what
+fraction of the steps was checked. A run whose measured frames break the bound still
+fails: every measured stretch is held to it from its own start.
 """
 
 from __future__ import annotations
@@ -184,7 +185,7 @@ class LyapunovMonitor:
         self._sigma1.append(np.array(sigma1, dtype=np.float64))
         p = self._sigma1[-1].shape  # the innovation is of the features, as sigma1
         # an innovation is the measurement's only between two measured frames
-        known = innovation is not None and measured and bool(self._measured[-1:] == [True])
+        known = innovation is not None and measured and bool(self._measured and self._measured[-1])
         self._nu.append(np.array(innovation, dtype=np.float64) if known else np.full(p, np.nan))
         self._measured.append(bool(measured))
         self._eta1.append(float(eta1))
