@@ -394,7 +394,8 @@ class _Servo:
         diag = {**ctl.diagnostics(), **ctl.estimator.diagnostics()}
         nan_p = np.full(p, np.nan)
         if self.monitor is not None and s is not None:
-            self.monitor.record()
+            # a bridged (gap) frame is partly inferred: not checked (shapeservo.lyapunov)
+            self.monitor.record(measured=m.status == "ok")
         row: dict[str, Any] = {
             "t": st.t,
             "rms_px": err.px,
@@ -484,6 +485,8 @@ class _Servo:
         log = pd.DataFrame(self.rows)
         monitor = self.monitor
         lyap = monitor.check() if monitor is not None and len(monitor) > 1 else None
+        if lyap is not None and lyap.checked == 0.0:
+            lyap = None  # no frame was a full measurement (all bridged): nothing was checked
         summary = summarise(log, cfg, self.dt, stopped_by, wall, lyap, self.in_mm)
         events = self.events_log
         summary.update(
