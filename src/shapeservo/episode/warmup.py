@@ -44,9 +44,12 @@ def warm_up_controller(name: str, make: Any, p: int, q: int, dt: float) -> None:
 def warm_up_perception(config: RunConfig, width: int = 640, height: int = 480) -> None:
     """Run the image perception of an episode of ``config`` (its ``[perception]`` settings
     and number of points) on a drawn ``width`` x ``height`` frame (px), an orange-red cable on
-    grey, once per process, so that the perception kernels are compiled (or loaded). What it
-    finds does not matter."""
+    grey, once per process, so that the perception kernels are compiled (or loaded), and the
+    colour checks along the drawn cable (a first frame runs them only on a usable path).
+    What it finds does not matter."""
     import cv2
+
+    from shapeservo.perception.colour_path import colour_doubts
 
     key = ("perception", width, height, config.loop.n_points, repr(config.perception))
     if key in _WARM:
@@ -60,6 +63,7 @@ def warm_up_perception(config: RunConfig, width: int = 640, height: int = 480) -
     perceive = parts.image_perceiver(config, (x[0], y[0]))
     for _ in range(2):
         perceive(frame, None)
+    colour_doubts(frame, np.stack([x, y], axis=1), max(3, height // 40))
     _WARM.add(key)
 
 
