@@ -124,7 +124,9 @@ def _centres(points: NDArray, w: float) -> tuple[NDArray, NDArray, float]:
 def _sample(rgb: NDArray, c: NDArray, nrm: NDArray, w: float) -> NDArray[np.float32]:
     """Median colour (float32 RGB) of three pixels across each centre ``c`` (n, 2) px, along
     its unit normal, within a quarter width, bilinear; NaN where a sample leaves the image."""
-    return _colour_core.sample_path(rgb, np.asarray(c, np.float64), nrm, float(w))
+    # contiguous arrays: one compiled version of the kernel (no copy when they are already)
+    c, nrm = (np.ascontiguousarray(v, np.float64) for v in (c, nrm))
+    return _colour_core.sample_path(np.ascontiguousarray(rgb), c, nrm, float(w))
 
 
 def _limits(chk: ColourCheck) -> tuple[float, float, float, float]:
@@ -221,7 +223,7 @@ def _goes_on(
     c_ref = ref / max(float(ref.sum()), 1e-6)
     n_steps = math.ceil(chk.beyond_widths * max(w, 5.0) / step)
     hits, misses = _colour_core.walk_tube(
-        rgb,
+        np.ascontiguousarray(rgb),
         pos,
         d,
         ref.astype(np.float64),
