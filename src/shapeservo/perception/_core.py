@@ -659,39 +659,50 @@ def open_holes(img: np.ndarray, outside: np.ndarray, holes: np.ndarray) -> int:
 
 
 @njit(cache=True, nogil=True)
+def _flood4(a: np.ndarray, y: int, x: int, old: int, new: int, stack, comp) -> int:
+    """Set the 4-connected region of pixels ``== old`` holding (y, x) (one of them) to
+    ``new``; its pixels (flat indices) go to ``comp``. Returns how many."""
+    h, w = a.shape
+    a[y, x] = new
+    stack[0] = y * w + x
+    sp = 1
+    nc = 0
+    while sp > 0:
+        sp -= 1
+        c = stack[sp]
+        comp[nc] = c
+        nc += 1
+        cy = c // w
+        cx = c % w
+        for j in range(4):
+            yy = cy + (-1 if j == 0 else (1 if j == 1 else 0))
+            xx = cx + (-1 if j == 2 else (1 if j == 3 else 0))
+            if 0 <= yy < h and 0 <= xx < w and a[yy, xx] == old:
+                a[yy, xx] = new
+                stack[sp] = yy * w + xx
+                sp += 1
+    return nc
+
+
+@njit(cache=True, nogil=True)
 def fill_narrow(img: np.ndarray, holes: np.ndarray, eroded: np.ndarray) -> int:
-    """Fill in ``img`` each 4-connected hole of ``holes`` (0/1) with no pixel left in
-    ``eroded`` (``holes`` eroded): the narrow ones. Returns the number of pixels filled."""
+    """Fill in ``img`` each 4-connected hole of ``holes`` (0/1; overwritten) with no pixel
+    left in ``eroded`` (``holes`` eroded): the narrow ones. Returns the number of pixels
+    filled."""
     h, w = holes.shape
-    seen = np.zeros((h, w), np.bool_)
     stack = np.empty(h * w, np.int64)
     comp = np.empty(h * w, np.int64)
     n = 0
     for y in range(h):
         for x in range(w):
-            if holes[y, x] == 0 or seen[y, x]:
+            if holes[y, x] != 1:
                 continue
-            seen[y, x] = True
-            stack[0] = y * w + x
-            sp = 1
-            nc = 0
+            nc = _flood4(holes, y, x, 1, 2, stack, comp)
             wide = False
-            while sp > 0:
-                sp -= 1
-                c = stack[sp]
-                comp[nc] = c
-                nc += 1
-                cy = c // w
-                cx = c % w
-                if eroded[cy, cx] > 0:
+            for k in range(nc):
+                if eroded[comp[k] // w, comp[k] % w] > 0:
                     wide = True
-                for j in range(4):
-                    yy = cy + (-1 if j == 0 else (1 if j == 1 else 0))
-                    xx = cx + (-1 if j == 2 else (1 if j == 3 else 0))
-                    if 0 <= yy < h and 0 <= xx < w and holes[yy, xx] != 0 and not seen[yy, xx]:
-                        seen[yy, xx] = True
-                        stack[sp] = yy * w + xx
-                        sp += 1
+                    break
             if not wide:
                 for k in range(nc):
                     img[comp[k] // w, comp[k] % w] = 1
@@ -714,24 +725,7 @@ def fill_holes(img: np.ndarray, outside: np.ndarray, max_area: int) -> int:
         for x in range(1, w - 1):
             if outside[y, x] != 0:
                 continue
-            outside[y, x] = 3
-            stack[0] = y * w + x
-            sp = 1
-            nc = 0
-            while sp > 0:
-                sp -= 1
-                c = stack[sp]
-                comp[nc] = c
-                nc += 1
-                cy = c // w
-                cx = c % w
-                for j in range(4):
-                    yy = cy + (-1 if j == 0 else (1 if j == 1 else 0))
-                    xx = cx + (-1 if j == 2 else (1 if j == 3 else 0))
-                    if outside[yy, xx] == 0:
-                        outside[yy, xx] = 3
-                        stack[sp] = yy * w + xx
-                        sp += 1
+            nc = _flood4(outside, y, x, 0, 3, stack, comp)
             if nc <= max_area:
                 for k in range(nc):
                     img[comp[k] // w, comp[k] % w] = 1
