@@ -11,6 +11,7 @@ from scipy.optimize import lsq_linear
 from shapeservo._kernels import damped_pinv_kernel
 from shapeservo.control import SMCConfig, make_controller
 from shapeservo.control.allocation import allocate, box_lsq, jacobi_pinv
+from shapeservo.control.base import MOTION_NOISE_FRAMES
 from shapeservo.errors import ConfigError
 from shapeservo.plants import LinearPlant
 
@@ -181,3 +182,75 @@ def test_the_gate_and_the_allocation_are_logged_where_they_act(name: str) -> Non
     assert ("allocation_scale" in d) == (ctl.config.allocation == "box-lsq")
     if "allocation_scale" in d:
         assert 0.0 < d["allocation_scale"] < 1.0  # the target is far: the box binds
+
+
+def _noisy_servo(  # type: ignore[no-untyped-def]
+    sigma: float, model_gain: float, seed: int, steps: int = 600, sway: float = 0.0
+):
+    """The default ``smc`` with a fixed ``J_hat = model_gain * J`` on a linear plant whose
+    features are measured with white noise of ``sigma`` per feature (feature units) and,
+    with ``sway``, a slow oscillation of that amplitude (a swaying cable: not noise); the
+    target moves every 2 s, so the arm keeps moving and the model error stays in the
+    innovation. Returns the controller and the naive noise estimate ``E||nu||^2 / 2``."""
+    rng = np.random.default_rng(seed)
+    J = well_conditioned(6, 6, seed=seed, scale=300.0)
+    ctl = make_controller(
+        "smc",
+        n_features=6,
+        n_joints=6,
+        dt=DT,
+        u_min=(-0.1,) * 6,
+        u_max=(0.15,) * 6,
+        estimator="fixed",
+    )
+    ctl.estimator.set_feature_noise(0.0)  # still frames that saw no noise
+    plant = LinearPlant(J, np.zeros(6), DT)
+    ctl.reset(plant.measure(), rng.normal(size=6) * 40.0, model_gain * J)
+    phase = rng.uniform(0, 2 * np.pi, 6)
+    nu2, s_last, u = [], None, np.zeros(6)
+    for k in range(steps):
+        if k and k % 60 == 0:
+            ctl.set_target(rng.normal(size=6) * 40.0)
+        s = plant.measure() + rng.normal(size=6) * sigma
+        s = s + sway * np.sin(2 * np.pi * 1.5 * k * DT + phase)  # 1.5 Hz
+        if s_last is not None:
+            nu = s - s_last - DT * (ctl.estimator._J @ u)
+            nu2.append(float(nu @ nu))
+        s_last = s
+        u = ctl.step(s).u
+        plant.step(u)
+    return ctl, 0.5 * float(np.mean(nu2))
+
+
+def test_motion_noise_is_measured_on_the_servos_own_frames_and_never_overestimated() -> None:
+    """The noise only motion makes (the still frames before the servoing saw none) is
+    measured from the innovation's lag-1 covariance: within 20 % of the true ``||sigma||^2``
+    on 4 of 4 seeds with the exact model; a 50 % model error in ``J_hat`` or a swaying cable
+    can only lower it (a lower bound), where half the innovation's mean square (the naive
+    estimate) counts them as noise."""
+    true2 = 6 * 0.5**2
+    for seed in range(4):
+        exact, _ = _noisy_servo(0.5, 1.0, seed)
+        assert abs(exact.motion_noise2 / true2 - 1.0) < 0.2, (seed, exact.motion_noise2)
+        for gain, sway in ((0.5, 0.0), (1.0, 3.0)):
+            ctl, naive2 = _noisy_servo(0.5, gain, seed, sway=sway)
+            assert ctl.motion_noise2 < 1.1 * true2, (seed, gain, sway, ctl.motion_noise2)
+            assert naive2 > 1.2 * true2, (seed, gain, sway, naive2)
+
+
+def test_the_estimator_is_given_the_noise_measured_while_servoing() -> None:
+    """Once ``MOTION_NOISE_FRAMES`` innovation pairs measure more noise than the still
+    frames did, the estimator's ``feature_noise`` is that level in every feature; a quiet
+    servo leaves it alone, and the robust term's sizing (from the still frames, before the
+    run) does not move."""
+    quiet, _ = _noisy_servo(0.0, 1.0, 0, steps=120)
+    assert quiet.motion_noise2 < 1e-12 and not np.any(quiet.estimator.feature_noise)
+    ctl, _ = _noisy_servo(0.5, 1.0, 0, steps=120)
+    sized = ctl.eta1_max
+    np.testing.assert_allclose(
+        ctl.estimator.feature_noise, np.sqrt(ctl.motion_noise2 / 6), rtol=0.2
+    )
+    assert 0.4 < ctl.estimator.feature_noise[0] < 0.65
+    assert ctl.eta1_max == sized
+    early, _ = _noisy_servo(0.5, 1.0, 0, steps=MOTION_NOISE_FRAMES)
+    assert not np.any(early.estimator.feature_noise)

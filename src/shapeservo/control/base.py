@@ -37,6 +37,10 @@ __all__ = [
 #: the ways a designed velocity outside the box reaches the joints (``ControllerConfig``)
 ALLOCATIONS = ("saturation", "box-lsq")
 
+#: innovation pairs (frames) measured before the servo's own feature noise is given to the
+#: estimator (see ``JacobianController._reset_motion_noise``)
+MOTION_NOISE_FRAMES = 30
+
 
 @dataclass(frozen=True)
 class ControllerConfig:
@@ -213,6 +217,7 @@ class JacobianController(ABC):
         self.innovation = 0.0
         self._nu2 = 0.0
         self._nu_alpha = 1.0 - float(np.exp(-config.dt / config.innovation_tau))
+        self._reset_motion_noise()
         #: the last allocation's scale ``||J_hat u|| / ||J_hat v||`` (1: the designed rate ran)
         self.allocation_scale = 1.0
 
@@ -260,6 +265,7 @@ class JacobianController(ABC):
         self.n_jumps = 0
         self.innovation = 0.0
         self._nu2 = 0.0
+        self._reset_motion_noise()
         self.allocation_scale = 1.0
         self.s_last = s0
         self._reset_law(s0)
@@ -407,17 +413,60 @@ class JacobianController(ABC):
         self._estimated = (s, sd_dot, info.reason)
         return None
 
+    def _reset_motion_noise(self) -> None:
+        #: the feature noise measured on the servo's own frames, ``||sigma_f||^2`` (feature
+        #: units^2; 0 until two innovations are known; with the innovation gate on). With
+        #: ``nu_k`` the innovation of frame k (see ``innovation_gate``), white noise ``n_k``
+        #: gives ``nu_k = n_k - n_{k-1} + m_k`` for a model error ``m_k``, so ``-E nu_k .
+        #: nu_{k-1} = ||sigma_f||^2 - E m_k . m_{k-1}``: the noise, less the model error's
+        #: lag-1 part. A smooth model error, or a swaying cable (the PyElastica rod's
+        #: innovation has a lag-1 ratio of +0.7), only lowers it, so the estimate is a lower
+        #: bound of the noise and never makes the estimator learn less than the noise calls
+        #: for (the level of the same monitor as ``shapeservo.lyapunov``'s). The still frames
+        #: before the servoing, from which the estimator's ``feature_noise`` is set, miss the
+        #: noise that only motion makes (the pixels of a moving cable are quantised
+        #: differently each frame: 0.82 px against 0.036 px on the simulated camera,
+        #: docs/robustness.md); once ``MOTION_NOISE_FRAMES`` pairs measure more than 1.5x the
+        #: estimator's noise, the estimator is given the measured level (the same in every
+        #: feature), so its averaging window and shrinkage fit the noise of the servoing.
+        self.motion_noise2 = 0.0
+        self._nu_last = self._zero_p  # none yet
+        self._nu_pairs = 0
+        self._nu_sumc = 0.0
+
     def _is_jump(self, s: NDArray[np.float64], u_prev: NDArray[np.float64]) -> bool:
         """Whether the frame's innovation exceeds the gate (see ``innovation_gate``); a
-        frame that does not updates the running mean of the innovation."""
-        n2, scale2 = innovation(
-            self.estimator._J, s, self.s_last, u_prev, self.dt, self._nu2, self.estimator._noise2
+        frame that does not updates the running mean of the innovation and the measured
+        ``motion_noise2`` (see ``_reset_motion_noise``)."""
+        n2, scale2, c1, nu = innovation(
+            self.estimator._J,
+            s,
+            self.s_last,
+            u_prev,
+            self.dt,
+            self._nu2,
+            self.estimator._noise2,
+            self._nu_last,
         )
         self.innovation = math.sqrt(n2 / scale2)
+        gate = self.config.innovation_gate
         # the first frames build the running mean (a rough J0 would look like a jump)
-        if self.k > 5 and n2 > self.config.innovation_gate**2 * scale2:
+        if gate > 0.0 and self.k > 5 and n2 > gate * gate * scale2:
+            self._nu_last = self._zero_p  # the pair across a jump is not noise
             return True
         self._nu2 += self._nu_alpha * (n2 - self._nu2)
+        if self._nu_last is not self._zero_p:
+            self._nu_pairs += 1
+            self._nu_sumc += c1
+            self.motion_noise2 = max(0.0, -self._nu_sumc / self._nu_pairs)
+            est = self.estimator
+            # (1e-20: above the rounding of a noise-free plant's innovation)
+            if (
+                self._nu_pairs >= MOTION_NOISE_FRAMES
+                and self.motion_noise2 > 1.5 * est._noise2 + 1e-20
+            ):
+                est.set_feature_noise(math.sqrt(self.motion_noise2 / self.p))
+        self._nu_last = nu
         return False
 
     def command(self, q: ArrayLike | None = None) -> ControlOutput:
