@@ -52,13 +52,13 @@ cable's, up to that noise. A frame the perception marks as not one (``gap``: a s
 cable bridged under an occluder; any status but ``ok``) is partly inferred, and its error is
 neither white nor small: on the occluded row of 100 targets the first control frames under a
 bridge jumped by 8-22 feature units (a disturbance of 255-654 feature units/s against a
-design ``eta1`` of 204), which failed the check on 12 of the 94 runs that converged (on
-all 94 it holds with those frames left out; docs/robustness.md). Such steps are recorded
-with ``measured=False``: they are not checked, their innovations are not used for the
-noise, and the bound starts again from ``V`` at the first measured step after them (a
-hybrid system's jump: the section-6 bound holds between jumps). ``checked`` says what
-fraction of the steps was checked. A run whose measured frames break the bound still
-fails: every measured stretch is held to it from its own start.
+design ``eta1`` of 204), which failed the check on 12 of the 81 runs that converged with
+an ``ok`` frame (on all 81 it holds with those frames left out; docs/robustness.md). Such
+steps are recorded with ``measured=False``: they are not checked, their innovations are
+not used for the noise, and the bound starts again from ``V`` at the first measured step
+after them (a hybrid system's jump: the section-6 bound holds between jumps). ``checked``
+says what fraction of the steps was checked. A run whose measured frames break the bound
+still fails: every measured stretch is held to it from its own start.
 """
 
 from __future__ import annotations
