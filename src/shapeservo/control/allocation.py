@@ -248,13 +248,12 @@ def allocate(J, v, lo, hi, damping):  # type: ignore[no-untyped-def]  # pragma: 
 
 
 @numba.njit(cache=True)
-def innovation(J, s, s_last, u_prev, dt, nu2, noise2, nu_last):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """``(||nu||^2, scale^2, nu . nu_last, nu)`` of one frame: ``nu = (s - s_last) - dt J
-    u_prev`` (feature units), ``scale^2 = nu2 + 2 noise2 + ||dt J u_prev||^2 / 16`` (feature
-    units^2; see ``ControllerConfig.innovation_gate``) and the product with the last frame's
-    innovation ``nu_last`` (see ``JacobianController.motion_noise2``)."""
+def innovation(J, s, s_last, u_prev, dt, nu2, noise2, nu_last, nu):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``(||nu||^2, scale^2, nu . nu_last)`` of one frame, ``nu = (s - s_last) - dt J u_prev``
+    written into ``nu`` (feature units): ``scale^2 = nu2 + 2 noise2 + ||dt J u_prev||^2 / 16``
+    (feature units^2; see ``ControllerConfig.innovation_gate``) and the product with the last
+    frame's innovation ``nu_last`` (see ``JacobianController.motion_noise2``)."""
     pred = dt * (J @ u_prev)
-    nu = np.empty(s.size)
     n2 = 0.0
     pp = 0.0
     c1 = 0.0
@@ -265,4 +264,4 @@ def innovation(J, s, s_last, u_prev, dt, nu2, noise2, nu_last):  # type: ignore[
         c1 += x * nu_last[i]
         pp += pred[i] * pred[i]
     scale2 = nu2 + 2.0 * noise2 + 0.0625 * pp
-    return n2, (scale2 if scale2 > 0.0 else 1e-300), c1, nu
+    return n2, (scale2 if scale2 > 0.0 else 1e-300), c1

@@ -430,7 +430,9 @@ class JacobianController(ABC):
         #: estimator's noise, the estimator is given the measured level (the same in every
         #: feature), so its averaging window and shrinkage fit the noise of the servoing.
         self.motion_noise2 = 0.0
-        self._nu_last = self._zero_p  # none yet
+        # the last frame's innovation and the buffer of this frame's (swapped each frame)
+        self._nu_last, self._nu_new = np.zeros(self.p), np.zeros(self.p)
+        self._has_nu_last = False
         self._nu_pairs = 0
         self._nu_sumc = 0.0
 
@@ -438,7 +440,7 @@ class JacobianController(ABC):
         """Whether the frame's innovation exceeds the gate (see ``innovation_gate``); a
         frame that does not updates the running mean of the innovation and the measured
         ``motion_noise2`` (see ``_reset_motion_noise``)."""
-        n2, scale2, c1, nu = innovation(
+        n2, scale2, c1 = innovation(
             self.estimator._J,
             s,
             self.s_last,
@@ -447,15 +449,16 @@ class JacobianController(ABC):
             self._nu2,
             self.estimator._noise2,
             self._nu_last,
+            self._nu_new,
         )
         self.innovation = math.sqrt(n2 / scale2)
         gate = self.config.innovation_gate
         # the first frames build the running mean (a rough J0 would look like a jump)
         if gate > 0.0 and self.k > 5 and n2 > gate * gate * scale2:
-            self._nu_last = self._zero_p  # the pair across a jump is not noise
+            self._has_nu_last = False  # the pair across a jump is not noise
             return True
         self._nu2 += self._nu_alpha * (n2 - self._nu2)
-        if self._nu_last is not self._zero_p:
+        if self._has_nu_last:
             self._nu_pairs += 1
             self._nu_sumc += c1
             self.motion_noise2 = max(0.0, -self._nu_sumc / self._nu_pairs)
@@ -466,7 +469,8 @@ class JacobianController(ABC):
                 and self.motion_noise2 > 1.5 * est._noise2 + 1e-20
             ):
                 est.set_feature_noise(math.sqrt(self.motion_noise2 / self.p))
-        self._nu_last = nu
+        self._nu_last, self._nu_new = self._nu_new, self._nu_last
+        self._has_nu_last = True
         return False
 
     def command(self, q: ArrayLike | None = None) -> ControlOutput:
