@@ -18,14 +18,15 @@ The base class handles the bookkeeping common to all laws:
   noise of the difference ``sqrt(2) ||sigma||``, i.e. ``m = ceil(window_snr sqrt(2)
   ||sigma|| / (dt ||J_hat u||))``; 1 frame without noise (or while it is unknown), longer
   while the motion is slow against the noise. The last choice is in :meth:`diagnostics`.
-- feature noise (:meth:`JacobianEstimator.set_feature_noise`, e.g. measured from the still
-  frames of the exploration): with a per-feature standard deviation ``sigma`` the noise on
-  ``y`` is ``sigma_y = sqrt(2) sigma / (m dt)``; with the signal ``S^2 = max(||J_hat u||^2,
-  ||y||^2 - ||sigma_y||^2)`` and ``snr^2 = S^2 / ||sigma_y||^2``, the law is fed the shrunk
-  innovation ``y_eff = J_hat u + snr^2 / (1 + snr^2) (y - J_hat u)`` (a Kalman-like gain:
-  a move buried in the noise teaches little), and an update with ``snr < noise_snr`` is
-  skipped (a noise dead-zone, reason ``"noise"``; off by default: on the fake world and the
-  linear plant the shrunk update alone learnt better than skipping);
+- feature noise (:meth:`JacobianEstimator.set_feature_noise`, e.g. measured from the still frames
+  of the exploration, and raised by the controller to the level it measures on the servo's own
+  frames, ``JacobianController.motion_noise2``): with a per-feature standard deviation ``sigma``
+  the noise on ``y`` is ``sigma_y = sqrt(2) sigma / (m dt)``; with the signal ``S^2 = max(||J_hat
+  u||^2, ||y||^2 - ||sigma_y||^2)`` and ``snr^2 = S^2 / ||sigma_y||^2``, the law is fed the shrunk
+  innovation ``y_eff = J_hat u + snr^2 / (1 + snr^2) (y - J_hat u)`` (a Kalman-like gain: a move
+  buried in the noise teaches little), and an update with ``snr < noise_snr`` is skipped (a noise
+  dead-zone, reason ``"noise"``; off by default: on the fake world and the linear plant the shrunk
+  update alone learnt better than skipping);
 - a conditioning guard (:meth:`JacobianEstimator.floor_singular_values`): the controller
   lifts the singular values of ``J_hat`` to ``s_max / cond_max`` when its condition number
   runs past ``cond_max`` (counted in ``n_floored``).
