@@ -635,6 +635,60 @@ def component_stats(labels: np.ndarray, n_labels: int, y0: int, y1: int, x0: int
 
 
 @njit(cache=True, nogil=True)
+def label_points(labels, lut, y0: int, y1: int, x0: int, x1: int, step: int, out) -> int:
+    """Every ``step``-th pixel ``(x, y)`` (row-major) of the window ``[y0:y1, x0:x1]`` whose
+    label is kept (``lut[label]`` true) into ``out`` (float64, as numpy's
+    ``nonzero(lut[labels[window]])[::step]`` plus the window's corner); returns how many."""
+    i = 0
+    m = 0
+    for y in range(y0, y1):
+        for x in range(x0, x1):
+            if lut[labels[y, x]]:
+                if i % step == 0:
+                    out[m, 0] = x
+                    out[m, 1] = y
+                    m += 1
+                i += 1
+    return m
+
+
+@njit(cache=True, nogil=True)
+def blob_centroids_near(labels, ks, boxes, pts, lo2: float, hi2: float, cx, cy, state) -> None:
+    """For each label ``ks[i]``: its centroid ``(cx[i], cy[i])`` (px, as numpy's mean of its
+    pixels' offsets in its box ``boxes[k] = (x0, y0, x1, y1)``, plus the box's corner) and
+    ``state[i]``: 1 if a point of ``pts`` ((M, 2) float64 ``(x, y)`` px) lies within squared
+    distance ``lo2`` (px^2) of it, else 2 if one lies within ``hi2``, else 0."""
+    for i in range(len(ks)):
+        k = ks[i]
+        x0 = boxes[k, 0]
+        y0 = boxes[k, 1]
+        sx = 0
+        sy = 0
+        n = 0
+        for y in range(y0, boxes[k, 3]):
+            for x in range(x0, boxes[k, 2]):
+                if labels[y, x] == k:
+                    sx += x - x0
+                    sy += y - y0
+                    n += 1
+        mx = sx / n + x0
+        my = sy / n + y0
+        cx[i] = mx
+        cy[i] = my
+        st = 0
+        for j in range(pts.shape[0]):
+            dx = pts[j, 0] - mx
+            dy = pts[j, 1] - my
+            d2 = dx * dx + dy * dy
+            if d2 <= lo2:
+                st = 1
+                break
+            if d2 <= hi2:
+                st = 2
+        state[i] = st
+
+
+@njit(cache=True, nogil=True)
 def keep_labels(labels: np.ndarray, lut: np.ndarray, y0: int, x0: int, out: np.ndarray) -> None:
     """``out[i, j] = lut[labels[y0 + i, x0 + j]]`` over ``out``'s shape (a window of kept
     labels, as numpy's ``lut[labels[window]]`` without its index array)."""

@@ -889,14 +889,24 @@ def _drop_far_blobs(keep: NDArray, areas: NDArray, labels: NDArray, boxes: NDArr
     x1, y1 = int(boxes[bk, 2].max()), int(boxes[bk, 3].max())
     lut = np.zeros(len(areas), bool)
     lut[bk] = True
-    ys, xs = np.nonzero(lut[labels[y0:y1, x0:x1]])
-    step = max(1, len(xs) // 4000)
-    bxy = np.column_stack([xs[::step] + x0, ys[::step] + y0]).astype(np.float64)
+    n_big = int(areas[bk].sum())  # every pixel of the larger pieces lies in their box
+    step = max(1, n_big // 4000)
+    bxy = np.empty((-(-n_big // step), 2))
+    _core.label_points(labels, lut, y0, y1, x0, x1, step, bxy)
     out = list(keep[big])
-    for k in keep[~big]:
-        ks = np.nonzero(labels[boxes[k, 1] : boxes[k, 3], boxes[k, 0] : boxes[k, 2]] == k)
-        c = np.array([ks[1].mean() + boxes[k, 0], ks[0].mean() + boxes[k, 1]])
-        if float(np.min(np.hypot(*(bxy - c).T))) <= cfg.max_gap_px:
+    small = keep[~big]
+    # each small piece's centroid, and whether it is surely near (or surely far from) the
+    # larger pieces' pixels, by squared distances with half a pixel to spare; only a piece
+    # in between (rare) is measured with numpy's hypot, so the test is exactly
+    # min(hypot) <= max_gap_px
+    g = float(cfg.max_gap_px)
+    sure = math.isfinite(g) and g >= 1.0
+    cx, cy = np.empty(len(small)), np.empty(len(small))
+    state = np.empty(len(small), np.int8)
+    lo2, hi2 = ((g - 0.5) ** 2, (g + 0.5) ** 2) if sure else (-1.0, math.inf)
+    _core.blob_centroids_near(labels, small, boxes, bxy, lo2, hi2, cx, cy, state)
+    for k, x, y, st in zip(small, cx, cy, state, strict=True):
+        if st == 1 or (st == 2 and float(np.min(np.hypot(*(bxy - (x, y)).T))) <= g):
             out.append(k)
     return np.sort(np.array(out, dtype=keep.dtype))
 
