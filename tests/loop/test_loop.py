@@ -260,6 +260,46 @@ def test_bridged_frames_are_not_checked_by_the_lyapunov_monitor() -> None:
     assert eps["none"].lyapunov is None and eps["none"].summary["lyapunov_bound_holds"] is None
 
 
+class Jittery(Bridged):
+    """Perfect perception with white noise of ``sigma`` px on every point from the
+    ``first``-th frame on (still frames before it see none, as a simulated camera's)."""
+
+    def __init__(self, first: int, sigma: float) -> None:
+        super().__init__(first)
+        self.sigma, self.rng = sigma, np.random.default_rng(0)
+
+    def __call__(self, frame, world) -> Measurement:  # type: ignore[no-untyped-def]
+        m = self.inner(frame, world)
+        self.k += 1
+        if self.k <= self.first or m.centreline is None:
+            return m
+        noise = self.rng.normal(0.0, self.sigma, m.centreline.shape)
+        return replace(m, centreline=m.centreline + noise)
+
+
+def test_the_estimator_is_told_the_noise_the_servo_measures() -> None:
+    """The still frames of the exploration see no noise; the servo's frames carry 0.5 px on
+    every point. The controller measures that on its own innovations and the estimator ends
+    the run weighing its updates by it; without the noise it keeps the still frames' 0."""
+    f = make_features("bezier3")
+    cfg = LoopConfig(duration=4.0, perfect_perception=True, frame_every=0, explore_settle=0.0)
+    noise = {}
+    for sigma in (0.0, 0.5):
+        w = FakeWorld()
+        lo, hi = w.velocity_limits()
+        ctl = make_controller(
+            "smc", n_features=6, n_joints=6, dt=1 / 30, u_min=tuple(lo), u_max=tuple(hi)
+        )
+        perceiver = Jittery(70, sigma)  # the exploration takes 70 frames: those stay clean
+        ep = run_episode(w, Task(w.shape(Q_GOAL), f, truth=w), ctl, perceiver, cfg)
+        assert perceiver.k - len(ep.log) == 70
+        noise[sigma] = (np.array(ep.summary["feature_noise"]), ctl.motion_noise2)
+    assert np.all(noise[0.0][0] < 1e-9)  # the still frames' level: rounding only
+    level, measured2 = noise[0.5]
+    assert np.all(level > 0.05) and np.allclose(level, level[0])
+    assert level[0] == pytest.approx(np.sqrt(measured2 / 6), rel=0.5)
+
+
 class _Bare:
     """An arm without a renderer or a ground truth: only what a real robot gives."""
 
