@@ -57,8 +57,10 @@ an ``ok`` frame (on all 81 it holds with those frames left out; docs/robustness.
 steps are recorded with ``measured=False``: they are not checked, their innovations are
 not used for the noise, and the bound starts again from ``V`` at the first measured step
 after them (a hybrid system's jump: the section-6 bound holds between jumps). ``checked``
-says what fraction of the steps was checked. A run whose measured frames break the bound
-still fails: every measured stretch is held to it from its own start.
+says what fraction of the steps was checked (a stretch's first step, where the bound
+starts, is not counted: measured frames that come one at a time between bridged ones are
+not checked at all). A run whose measured frames break the bound still fails: every
+measured stretch is held to it from its own start.
 """
 
 from __future__ import annotations
@@ -103,8 +105,10 @@ class LyapunovCheck:
         White feature noise estimated from the innovations, RMS of ``||n||`` (feature units);
         0 without innovations.
     checked : float
-        Fraction of the steps checked: those recorded as measured (the module doc); ``bound``
-        is NaN at the others.
+        Fraction of the steps checked: those recorded as measured, but for the first of each
+        stretch of measured steps, where the bound starts at ``V`` (the module doc); ``bound``
+        is NaN at the steps not measured. With none checked, ``holds`` is vacuous (the loop
+        then reports no check).
     """
 
     t: NDArray[np.float64]
@@ -265,8 +269,11 @@ class LyapunovMonitor:
         if nn > 0.0:
             bound = bound + np.sqrt(2.0 * np.maximum(bound - gain_terms, 0.0)) * nn + 0.5 * nn**2
         bound = np.where(meas, bound, np.nan)
-        slack = (bound - V)[meas]
-        tol = 1e-9 * np.maximum(1.0, np.abs(bound[meas]))
+        # a stretch's first step is its bound's start (bound = V): what is checked is how V
+        # moves from there, so a run whose measured frames come one at a time is not checked
+        checked = meas & (ts > 0.0)
+        slack = (bound - V)[checked]
+        tol = 1e-9 * np.maximum(1.0, np.abs(bound[checked]))
         holds = bool(np.all(slack >= -tol))
         return LyapunovCheck(
             t=t,
@@ -280,5 +287,5 @@ class LyapunovMonitor:
             parts=parts,
             d1_max=d1,
             noise=noise,
-            checked=float(meas.mean()) if n else 1.0,
+            checked=float(checked.mean()) if n else 1.0,
         )

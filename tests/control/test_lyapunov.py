@@ -10,6 +10,7 @@ from shapeservo.control import IntegralSMC, SMCConfig
 from shapeservo.estimation import make_estimator
 from shapeservo.lyapunov import LyapunovMonitor
 from shapeservo.plants import NonlinearPlant
+from shapeservo.robust import phi
 
 
 def logged_run(seed: int, n: int = 450) -> LyapunovMonitor:
@@ -117,31 +118,47 @@ def test_noise_allowance_keeps_a_good_run_and_still_catches_a_bad_one() -> None:
 
 
 def _jump_record(jump: float, measured: bool, drift: float = 0.2) -> LyapunovMonitor:
-    """A run within the design whose features jump by ``jump`` units for 10 frames (a stretch
-    bridged under an occluder), recorded as measured or not."""
+    """``sigma1`` of the surface's own dynamics ``sigma1' = -k1 sigma1 + Theta1 + d`` (Euler,
+    ``k1 = 1``, ``eta1_hat = 1``, a disturbance of ``drift`` units/s against the design 1),
+    whose features jump by ``jump`` units at frame 100 (a stretch bridged under an occluder,
+    frames 100-109), recorded as measured or not."""
     mon = LyapunovMonitor(
         DT, k1=1.0, gamma1=0.5, eps1=1.0, k2=0.0, gamma2=0.5, eps2=1.0, eta1_bound=1.0
     )
+    sig = np.zeros(2)
+    d = np.full(2, drift / np.sqrt(2.0))
     for k in range(300):
-        z = np.full(2, drift * (1 - np.exp(-k * DT)))
+        if k == 100:
+            sig = sig + jump
         bridged = 100 <= k < 110
-        ok = measured or not bridged
-        mon.record(z + (jump if bridged else 0.0), 1.0, np.zeros(2), 0.0, measured=ok)
+        mon.record(sig, 1.0, np.zeros(2), 0.0, measured=measured or not bridged)
+        theta = -phi(float(np.linalg.norm(sig)), 1.0) * sig
+        sig = sig + DT * (-sig + theta + d)
     return mon
 
 
 def test_frames_not_measured_are_not_checked_and_the_bound_restarts_after_them() -> None:
-    """A bridged stretch's jump fails the check when taken as measured; marked as not
-    measured it is left out (the bound starts again after it, ``checked`` says how much was
-    checked), and a run over the design still fails on its measured frames."""
+    """A jump fails the check when taken as measured. Marked as not measured, its frames
+    are left out and the bound starts again at the next measured frame (``bound = V``
+    there; without the restart the shifted features would break the old bound), that
+    first frame is not counted as checked, and a run over the design still fails on its
+    measured frames."""
     assert not _jump_record(15.0, measured=True).check().holds
     chk = _jump_record(15.0, measured=False).check()
-    assert chk.holds and chk.checked == pytest.approx(290 / 300)
+    assert chk.holds and chk.checked == pytest.approx(288 / 300)  # less 2 stretch starts
     assert np.isnan(chk.bound[100:110]).all() and np.isfinite(chk.bound[110:]).all()
+    assert chk.bound[110] == chk.V[110] and chk.V[110] > 100.0  # the restart
+    assert chk.V[110] > chk.bound[99] + 100.0  # far above the bound before the jump
     assert chk.d1_max < 1.0  # the jump is not taken for a disturbance
     assert not _jump_record(15.0, measured=False, drift=20.0).check().holds
+    # measured frames one at a time between bridged ones: nothing is checked
+    alt = LyapunovMonitor(DT, k1=1.0, gamma1=0.5, eps1=1.0, eta1_bound=1.0)
+    for k in range(100):
+        alt.record(np.full(2, 20.0 * k * DT), 1.0, measured=k % 2 == 0)
+    assert alt.check().checked == 0.0
     # an innovation across a frame not measured is not used for the noise
     mon = LyapunovMonitor(DT, k1=1.0, gamma1=0.5, eps1=1.0)
     for k in range(6):
         mon.record(np.zeros(2), 0.0, innovation=np.full(2, (-1.0) ** k), measured=k != 3)
-    assert np.isnan(np.array(mon._nu)[[0, 3, 4]]).all()
+    nu = np.array(mon._nu)
+    assert np.isnan(nu[[0, 3, 4]]).all() and np.isfinite(nu[[1, 2, 5]]).all()

@@ -11,6 +11,7 @@ the check does not give is left out, never guessed.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -93,7 +94,7 @@ def lyapunov_story(summary: dict[str, Any], check: Any = None) -> LyapunovStory 
             f"V of {parts}" if parts else "",
             f"rate a = {rate:.3g}/s" if rate is not None else "",
             # frames not a full measurement (a bridged gap) are not checked (lyapunov.py)
-            f"on the {100 * checked:.0f} % of the steps with measured features"
+            f"on the {math.floor(100 * checked)} % of the steps with measured features"
             if checked is not None and checked < 1.0
             else "",
         )
@@ -108,8 +109,9 @@ def lyapunov_story(summary: dict[str, Any], check: Any = None) -> LyapunovStory 
         over = V > bound + 1e-9 * np.maximum(1.0, np.abs(bound))
         if over.any():
             worst = float(np.max(V[over] / np.maximum(bound[over], 1e-300)))
+            share = over.sum() / max(int(np.isfinite(bound).sum()), 1)  # of the checked
             where = (
-                f": V > bound from t = {t[over][0]:.2f} s on {100 * over.mean():.0f} % of the "
+                f": V > bound from t = {t[over][0]:.2f} s on {100 * share:.0f} % of the "
                 f"steps, up to {worst:.3g} x the bound"
             )
         elif np.isfinite(bound).any():
