@@ -191,7 +191,8 @@ def _noisy_servo(  # type: ignore[no-untyped-def]
     features are measured with white noise of ``sigma`` per feature (feature units) and,
     with ``sway``, a slow oscillation of that amplitude (a swaying cable: not noise); the
     target moves every 2 s, so the arm keeps moving and the model error stays in the
-    innovation. Returns the controller and the naive noise estimate ``E||nu||^2 / 2``."""
+    innovation. Returns the controller, the naive noise estimate ``E||nu||^2 / 2`` and the
+    robust term's cap ``eta1_max`` as sized at the start."""
     rng = np.random.default_rng(seed)
     J = well_conditioned(6, 6, seed=seed, scale=300.0)
     ctl = make_controller(
@@ -206,6 +207,7 @@ def _noisy_servo(  # type: ignore[no-untyped-def]
     ctl.estimator.set_feature_noise(0.0)  # still frames that saw no noise
     plant = LinearPlant(J, np.zeros(6), DT)
     ctl.reset(plant.measure(), rng.normal(size=6) * 40.0, model_gain * J)
+    sized = ctl.eta1_max
     phase = rng.uniform(0, 2 * np.pi, 6)
     nu2, s_last, u = [], None, np.zeros(6)
     for k in range(steps):
@@ -219,21 +221,21 @@ def _noisy_servo(  # type: ignore[no-untyped-def]
         s_last = s
         u = ctl.step(s).u
         plant.step(u)
-    return ctl, 0.5 * float(np.mean(nu2))
+    return ctl, 0.5 * float(np.mean(nu2)), sized
 
 
 def test_motion_noise_is_measured_on_the_servos_own_frames_and_never_overestimated() -> None:
     """The noise only motion makes (the still frames before the servoing saw none) is
     measured from the innovation's lag-1 covariance: within 20 % of the true ``||sigma||^2``
-    on 4 of 4 seeds with the exact model; a 50 % model error in ``J_hat`` or a swaying cable
-    can only lower it (a lower bound), where half the innovation's mean square (the naive
-    estimate) counts them as noise."""
+    on 4 of 4 seeds with the exact model; with a 50 % model error in ``J_hat`` or a swaying
+    cable at most 10 % above it (a lower bound but for the sampling), where half the
+    innovation's mean square (the naive estimate) counts them as noise."""
     true2 = 6 * 0.5**2
     for seed in range(4):
-        exact, _ = _noisy_servo(0.5, 1.0, seed)
+        exact, _, _ = _noisy_servo(0.5, 1.0, seed)
         assert abs(exact.motion_noise2 / true2 - 1.0) < 0.2, (seed, exact.motion_noise2)
         for gain, sway in ((0.5, 0.0), (1.0, 3.0)):
-            ctl, naive2 = _noisy_servo(0.5, gain, seed, sway=sway)
+            ctl, naive2, _ = _noisy_servo(0.5, gain, seed, sway=sway)
             assert ctl.motion_noise2 < 1.1 * true2, (seed, gain, sway, ctl.motion_noise2)
             assert naive2 > 1.2 * true2, (seed, gain, sway, naive2)
 
@@ -241,16 +243,21 @@ def test_motion_noise_is_measured_on_the_servos_own_frames_and_never_overestimat
 def test_the_estimator_is_given_the_noise_measured_while_servoing() -> None:
     """Once ``MOTION_NOISE_FRAMES`` innovation pairs measure more noise than the still
     frames did, the estimator's ``feature_noise`` is that level in every feature; a quiet
-    servo leaves it alone, and the robust term's sizing (from the still frames, before the
-    run) does not move."""
-    quiet, _ = _noisy_servo(0.0, 1.0, 0, steps=120)
+    servo leaves it alone, the robust term's sizing (from the still frames, before the run)
+    does not move, and ``reset`` gives the estimator its earlier noise back, so a reused
+    controller sizes the next run as the first."""
+    quiet, _, _ = _noisy_servo(0.0, 1.0, 0, steps=120)
     assert quiet.motion_noise2 < 1e-12 and not np.any(quiet.estimator.feature_noise)
-    ctl, _ = _noisy_servo(0.5, 1.0, 0, steps=120)
-    sized = ctl.eta1_max
+    ctl, _, sized = _noisy_servo(0.5, 1.0, 0, steps=120)
     np.testing.assert_allclose(
         ctl.estimator.feature_noise, np.sqrt(ctl.motion_noise2 / 6), rtol=0.2
     )
     assert 0.4 < ctl.estimator.feature_noise[0] < 0.65
     assert ctl.eta1_max == sized
-    early, _ = _noisy_servo(0.5, 1.0, 0, steps=MOTION_NOISE_FRAMES)
-    assert not np.any(early.estimator.feature_noise)
+    ctl.reset(np.zeros(6), np.ones(6), np.eye(6) * 300.0)
+    assert not np.any(ctl.estimator.feature_noise)
+    # the first frame's innovation needs a frame before it: steps - 2 pairs
+    short, _, _ = _noisy_servo(0.5, 1.0, 0, steps=MOTION_NOISE_FRAMES + 1)
+    assert not np.any(short.estimator.feature_noise)
+    enough, _, _ = _noisy_servo(0.5, 1.0, 0, steps=MOTION_NOISE_FRAMES + 2)
+    assert np.all(enough.estimator.feature_noise > 0.0)

@@ -249,10 +249,11 @@ def test_bridged_frames_are_not_checked_by_the_lyapunov_monitor() -> None:
         )
         eps[case] = run_episode(w, Task(w.shape(Q_GOAL), f, truth=w), ctl, perceiver, cfg)
     ok, part = eps["ok"], eps["gap"]
-    assert ok.summary["lyapunov_checked"] == 1.0
+    # every step is checked but the first, where the bound starts
+    assert ok.summary["lyapunov_checked"] == pytest.approx(1.0 - 1.0 / len(ok.log))
     gap = (part.log.status == "gap").to_numpy()
-    assert 0 < gap.sum() < len(gap)
-    assert part.summary["lyapunov_checked"] == pytest.approx(1.0 - gap.mean())
+    assert 0 < gap.sum() < len(gap) and not gap[0] and gap[-1]  # one measured stretch
+    assert part.summary["lyapunov_checked"] == pytest.approx((len(gap) - gap.sum() - 1) / len(gap))
     assert np.isnan(part.lyapunov.bound[gap]).all()
     assert np.isfinite(part.lyapunov.bound[~gap]).all()
     # the one-frame jump is a disturbance (d1 = ds / dt) only where it is taken as measured
@@ -293,7 +294,8 @@ def test_the_estimator_is_told_the_noise_the_servo_measures() -> None:
         perceiver = Jittery(70, sigma)  # the exploration takes 70 frames: those stay clean
         ep = run_episode(w, Task(w.shape(Q_GOAL), f, truth=w), ctl, perceiver, cfg)
         assert perceiver.k - len(ep.log) == 70
-        noise[sigma] = (np.array(ep.summary["feature_noise"]), ctl.motion_noise2)
+        assert not np.any(np.array(ep.summary["feature_noise"]) > 1e-9)  # the still frames'
+        noise[sigma] = (np.array(ep.summary["feature_noise_servo"]), ctl.motion_noise2)
     assert np.all(noise[0.0][0] < 1e-9)  # the still frames' level: rounding only
     level, measured2 = noise[0.5]
     assert np.all(level > 0.05) and np.allclose(level, level[0])

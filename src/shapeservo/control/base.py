@@ -217,6 +217,8 @@ class JacobianController(ABC):
         self.innovation = 0.0
         self._nu2 = 0.0
         self._nu_alpha = 1.0 - float(np.exp(-config.dt / config.innovation_tau))
+        #: the estimator's feature noise before the servo's own was given to it
+        self._replaced_noise: NDArray[np.float64] | None = None
         self._reset_motion_noise()
         #: the last allocation's scale ``||J_hat u|| / ||J_hat v||`` (1: the designed rate ran)
         self.allocation_scale = 1.0
@@ -419,16 +421,23 @@ class JacobianController(ABC):
         #: ``nu_k`` the innovation of frame k (see ``innovation_gate``), white noise ``n_k``
         #: gives ``nu_k = n_k - n_{k-1} + m_k`` for a model error ``m_k``, so ``-E nu_k .
         #: nu_{k-1} = ||sigma_f||^2 - E m_k . m_{k-1}``: the noise, less the model error's
-        #: lag-1 part. A smooth model error, or a swaying cable (the PyElastica rod's
-        #: innovation has a lag-1 ratio of +0.7), only lowers it, so the estimate is a lower
-        #: bound of the noise and never makes the estimator learn less than the noise calls
-        #: for (the level of the same monitor as ``shapeservo.lyapunov``'s). The still frames
-        #: before the servoing, from which the estimator's ``feature_noise`` is set, miss the
-        #: noise that only motion makes (the pixels of a moving cable are quantised
-        #: differently each frame: 0.82 px against 0.036 px on the simulated camera,
-        #: docs/robustness.md); once ``MOTION_NOISE_FRAMES`` pairs measure more than 1.5x the
-        #: estimator's noise, the estimator is given the measured level (the same in every
-        #: feature), so its averaging window and shrinkage fit the noise of the servoing.
+        #: lag-1 part (the level ``shapeservo.lyapunov`` estimates). A model error that varies
+        #: smoothly, or a swaying cable (the PyElastica rod's innovation has a lag-1 ratio of
+        #: +0.7), is positively correlated from frame to frame and only lowers it: then it is
+        #: a lower bound of the noise and never makes the estimator learn less than the noise
+        #: calls for. (A model error that alternates sign frame by frame, e.g. ``u`` switching
+        #: between corners of the box with a wrong ``J_hat``, would raise it.) The still
+        #: frames before the servoing, from which the estimator's ``feature_noise`` is set,
+        #: miss the noise that only motion makes (a moving cable's pixels are quantised
+        #: differently each frame: 0.01-0.08 feature units still, 0.4-1.1 in motion on the
+        #: simulated camera, docs/robustness.md). Once ``MOTION_NOISE_FRAMES`` pairs measure
+        #: more than 1.5x the estimator's noise, the estimator is given the measured level
+        #: (the same in every feature), so its averaging window and shrinkage fit the noise of
+        #: the servoing; the innovation gate's scale, which counts that noise, widens with it.
+        #: :meth:`reset` gives the estimator back the noise it had before.
+        if self._replaced_noise is not None:
+            self.estimator.set_feature_noise(self._replaced_noise)
+            self._replaced_noise = None
         self.motion_noise2 = 0.0
         # the last frame's innovation and the buffer of this frame's (swapped each frame)
         self._nu_last, self._nu_new = np.zeros(self.p), np.zeros(self.p)
@@ -454,7 +463,7 @@ class JacobianController(ABC):
         self.innovation = math.sqrt(n2 / scale2)
         gate = self.config.innovation_gate
         # the first frames build the running mean (a rough J0 would look like a jump)
-        if gate > 0.0 and self.k > 5 and n2 > gate * gate * scale2:
+        if self.k > 5 and n2 > gate * gate * scale2:
             self._has_nu_last = False  # the pair across a jump is not noise
             return True
         self._nu2 += self._nu_alpha * (n2 - self._nu2)
@@ -468,6 +477,8 @@ class JacobianController(ABC):
                 self._nu_pairs >= MOTION_NOISE_FRAMES
                 and self.motion_noise2 > 1.5 * est._noise2 + 1e-20
             ):
+                if self._replaced_noise is None:
+                    self._replaced_noise = est.feature_noise.copy()
                 est.set_feature_noise(math.sqrt(self.motion_noise2 / self.p))
         self._nu_last, self._nu_new = self._nu_new, self._nu_last
         self._has_nu_last = True

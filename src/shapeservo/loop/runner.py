@@ -201,6 +201,8 @@ class _Servo:
         if feature_noise is not None and not np.any(est.feature_noise):
             est.set_feature_noise(feature_noise)
         ctl.reset(s0, self.s_d, J0)
+        #: the feature noise the estimator starts with (the still frames'), feature units
+        self.feature_noise0 = est.feature_noise.copy()
         self.start_px = self._truth_px() if self.truth is not None else m.pixels
         self.s_filt = s0.copy()
         self.monitor = ctl.lyapunov_monitor(self.dt)
@@ -503,7 +505,9 @@ class _Servo:
                 "explore_s": self.explore_s,
                 "controller_stats": ctl.counters(),
                 "estimator_stats": est.counters(),
-                "feature_noise": [float(x) for x in est.feature_noise],
+                "feature_noise": [float(x) for x in self.feature_noise0],
+                # raised by the controller to what it measured on the servo's own frames
+                "feature_noise_servo": [float(x) for x in est.feature_noise],
                 "explore_wall_s": self.explore_wall_s,
                 "perfect_perception": not self.needs_frame,
             }
