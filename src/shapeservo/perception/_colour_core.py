@@ -145,7 +145,8 @@ def end_run(
     min_b: float,
     max_c2: float,
 ) -> int:
-    """The first candidate ``k`` of ``ks`` (increasing, ``>= tip + 1``) such that the end
+    """The first candidate ``k`` of ``ks`` (increasing, ``>= tip + 1``; ``tip >= 1``, as
+    ``colour_path`` gives it: ``csum[tip - 1]`` is read) such that the end
     stretch ``c[tip:k]`` (float32 colours (n, 3), NaN rows count as agreeing) and the next
     ``inner`` samples differ in colour, each from the other's median (end stretch: its
     mean), in >= 80 % of their samples; -1 when none does."""
