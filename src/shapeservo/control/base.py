@@ -461,9 +461,8 @@ class JacobianController(ABC):
             self._nu_new,
         )
         self.innovation = math.sqrt(n2 / scale2)
-        gate = self.config.innovation_gate
         # the first frames build the running mean (a rough J0 would look like a jump)
-        if self.k > 5 and n2 > gate * gate * scale2:
+        if self.k > 5 and n2 > self.config.innovation_gate**2 * scale2:
             self._has_nu_last = False  # the pair across a jump is not noise
             return True
         self._nu2 += self._nu_alpha * (n2 - self._nu2)
