@@ -109,7 +109,7 @@ def lyapunov_story(summary: dict[str, Any], check: Any = None) -> LyapunovStory 
         over = V > bound + 1e-9 * np.maximum(1.0, np.abs(bound))
         if over.any():
             worst = float(np.max(V[over] / np.maximum(bound[over], 1e-300)))
-            share = over.sum() / max(int(np.isfinite(bound).sum()), 1)  # of the checked
+            share = over.sum() / max(int(np.isfinite(bound).sum()), 1)  # of the measured
             where = (
                 f": V > bound from t = {t[over][0]:.2f} s on {100 * share:.0f} % of the "
                 f"steps, up to {worst:.3g} x the bound"
